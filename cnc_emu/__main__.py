@@ -1,0 +1,5 @@
+import sys
+
+from cnc_emu.cli import main
+
+sys.exit(main())

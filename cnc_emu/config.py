@@ -1,0 +1,229 @@
+"""Machine configuration: TOML -> frozen dataclasses, with validation that names file and key.
+
+Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``.
+Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from importlib import resources
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from cnc_emu.errors import ConfigError
+
+AXIS_NAMES = ("x", "y", "z")
+
+
+@dataclass(frozen=True, slots=True)
+class AxisConfig:
+    max_velocity: float  # [mm/s]
+    max_accel: float  # [mm/s²]
+    max_jerk: float  # [mm/s³]
+    min: float  # [mm] soft limit
+    max: float  # [mm] soft limit
+
+
+@dataclass(frozen=True, slots=True)
+class DrivesConfig:
+    counts_per_mm: float = 10000.0  # [counts/mm] encoder resolution
+    kp: float = 0.0  # [1/s] position gain; 0 = derived from bandwidth_hz
+    bandwidth_hz: float = 40.0  # [Hz] position-loop bandwidth
+    velocity_feedforward: float = 1.0  # [-]
+    accel_feedforward: float = 1.0  # [-]
+    following_error_window: float = 1.0  # [mm] 0x6065
+    following_error_timeout: float = 0.005  # [s] 0x6066
+    inner_steps: int = 8  # position-loop steps per SYNC period
+    mass: float = 50.0  # [kg] moving mass per axis
+    viscous_friction: float = 200.0  # [N·s/m]
+    coulomb_friction: float = 20.0  # [N]
+    max_force: float = 5000.0  # [N] torque (force) saturation
+    heartbeat_ms: int = 100  # [ms] producer heartbeat time
+
+
+@dataclass(frozen=True, slots=True)
+class MachineConfig:
+    period: float  # [s] interpolation / SYNC period T
+    chord_tolerance: float  # [mm] δ
+    max_feed: float  # [mm/s] v_F
+    max_accel: float  # [mm/s²] tangential A_m
+    max_jerk: float  # [mm/s³] tangential J_m
+    corner_tolerance: float  # [mm]
+    tracking_error: float  # [mm] CTE planner bound
+    axes: Mapping[str, AxisConfig]
+    drives: DrivesConfig = field(default_factory=DrivesConfig)
+    name: str = "custom"
+    source: str = "<memory>"
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Configured axes in x, y, z order."""
+        return tuple(a for a in AXIS_NAMES if a in self.axes)
+
+    def axis_array(self, attr: str) -> "list[float]":
+        """One attribute of every axis x, y, z (inf / -inf bounds for an absent axis)."""
+        out = []
+        for a in AXIS_NAMES:
+            if a in self.axes:
+                out.append(float(getattr(self.axes[a], attr)))
+            else:
+                out.append(float("-inf") if attr == "min" else float("inf"))
+        return out
+
+    def replace(self, **changes: Any) -> "MachineConfig":
+        return dataclasses.replace(self, **changes)
+
+
+_MACHINE_REQUIRED = (
+    "period",
+    "chord_tolerance",
+    "max_feed",
+    "max_accel",
+    "max_jerk",
+    "corner_tolerance",
+    "tracking_error",
+)
+_AXIS_REQUIRED = ("max_velocity", "max_accel", "max_jerk", "min", "max")
+
+
+def _number(value: Any, key: str, file: str, *, positive: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"expected a number, got {value!r}", file=file, key=key)
+    v = float(value)
+    if v != v or v in (float("inf"), float("-inf")):
+        raise ConfigError("must be finite", file=file, key=key)
+    if positive and v <= 0:
+        raise ConfigError(f"must be positive, got {v}", file=file, key=key)
+    return v
+
+
+def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], required: tuple[str, ...],
+                prefix: str, file: str) -> None:
+    for k in table:
+        if k not in allowed:
+            raise ConfigError(f"unknown key (known: {', '.join(allowed)})", file=file,
+                              key=f"{prefix}.{k}")
+    for k in required:
+        if k not in table:
+            raise ConfigError("missing required key", file=file, key=f"{prefix}.{k}")
+
+
+def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
+                      name: str = "custom") -> MachineConfig:
+    """Validate a parsed TOML document and build a MachineConfig."""
+    for k in data:
+        if k not in ("machine", "axes", "drives"):
+            raise ConfigError("unknown table (known: machine, axes, drives)", file=file, key=k)
+    if "machine" not in data:
+        raise ConfigError("missing required table", file=file, key="machine")
+    if "axes" not in data or not data["axes"]:
+        raise ConfigError("missing required table (at least one axis)", file=file, key="axes")
+    m = data["machine"]
+    _check_keys(m, _MACHINE_REQUIRED, _MACHINE_REQUIRED, "machine", file)
+    mvals = {k: _number(m[k], f"machine.{k}", file) for k in _MACHINE_REQUIRED}
+    if not 0.000125 - 1e-12 <= mvals["period"] <= 0.010 + 1e-12:
+        raise ConfigError("must be between 0.000125 and 0.01 s", file=file, key="machine.period")
+    axes: dict[str, AxisConfig] = {}
+    for ax, table in data["axes"].items():
+        if ax not in AXIS_NAMES:
+            raise ConfigError(f"unknown axis (known: {', '.join(AXIS_NAMES)})", file=file,
+                              key=f"axes.{ax}")
+        if not isinstance(table, Mapping):
+            raise ConfigError("expected a table", file=file, key=f"axes.{ax}")
+        _check_keys(table, _AXIS_REQUIRED, _AXIS_REQUIRED, f"axes.{ax}", file)
+        vals = {}
+        for k in _AXIS_REQUIRED:
+            vals[k] = _number(table[k], f"axes.{ax}.{k}", file, positive=k not in ("min", "max"))
+        if vals["min"] >= vals["max"]:
+            raise ConfigError(f"min ({vals['min']}) must be below max ({vals['max']})", file=file,
+                              key=f"axes.{ax}.min")
+        axes[ax] = AxisConfig(**vals)
+    drives = DrivesConfig()
+    if "drives" in data:
+        d = data["drives"]
+        known = tuple(f.name for f in fields(DrivesConfig))
+        _check_keys(d, known, (), "drives", file)
+        dvals: dict[str, Any] = {}
+        for k, v in d.items():
+            nonneg = k in ("kp", "velocity_feedforward", "accel_feedforward", "viscous_friction",
+                           "coulomb_friction")
+            num = _number(v, f"drives.{k}", file, positive=not nonneg)
+            if nonneg and num < 0:
+                raise ConfigError(f"must not be negative, got {num}", file=file, key=f"drives.{k}")
+            if k in ("inner_steps", "heartbeat_ms"):
+                if num != int(num):
+                    raise ConfigError("must be an integer", file=file, key=f"drives.{k}")
+                num = int(num)
+            dvals[k] = num
+        drives = DrivesConfig(**dvals)
+    ordered = {a: axes[a] for a in AXIS_NAMES if a in axes}
+    return MachineConfig(**mvals, axes=MappingProxyType(ordered), drives=drives, name=name,
+                         source=file)
+
+
+def preset_names() -> list[str]:
+    """Names of the bundled machine presets."""
+    root = resources.files("cnc_emu.presets")
+    return sorted(p.name[:-5] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def load_machine(name_or_path: str | Path = "default") -> MachineConfig:
+    """A bundled preset by name, or any other value as a path to a TOML file."""
+    text: str
+    s = str(name_or_path)
+    if s in preset_names():
+        res = resources.files("cnc_emu.presets").joinpath(f"{s}.toml")
+        text = res.read_text(encoding="utf-8")
+        file = f"<preset {s}>"
+        name = s
+    else:
+        path = Path(s)
+        if not path.is_file():
+            raise ConfigError(
+                f"no such machine file or preset (presets: {', '.join(preset_names())})", file=s
+            )
+        text = path.read_text(encoding="utf-8")
+        file = str(path)
+        name = path.stem
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"invalid TOML: {exc}", file=file) from exc
+    return machine_from_dict(data, file=file, name=name)
+
+
+def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
+    """The TOML document of a MachineConfig (inverse of machine_from_dict)."""
+    out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}
+    out["axes"] = {a: dataclasses.asdict(c) for a, c in machine.axes.items()}
+    out["drives"] = dataclasses.asdict(machine.drives)
+    return out
+
+
+def with_overrides(machine: MachineConfig, overrides: Mapping[str, Any]) -> MachineConfig:
+    """Apply dotted-key overrides, e.g. ``{"machine.max_feed": 100, "axes.x.max_jerk": 1e4}``.
+
+    ``axes.*.KEY`` applies to every configured axis. The result is validated like a file.
+    """
+    data = machine_to_dict(machine)
+    for dotted, value in overrides.items():
+        parts = dotted.split(".")
+        if parts[0] == "axes" and len(parts) == 3 and parts[1] == "*":
+            targets = [data["axes"][a] for a in data["axes"]]
+        else:
+            node: Any = data
+            for p in parts[:-1]:
+                if not isinstance(node, dict) or p not in node:
+                    raise ConfigError("unknown key in override", file=machine.source, key=dotted)
+                node = node[p]
+            targets = [node]
+        for t in targets:
+            if parts[-1] not in t:
+                raise ConfigError("unknown key in override", file=machine.source, key=dotted)
+            t[parts[-1]] = value
+    return machine_from_dict(data, file=machine.source, name=machine.name)

@@ -1,0 +1,129 @@
+"""The canonical program: what the interpreter produces and every later room consumes.
+
+All coordinates are machine coordinates in mm (offsets, units and G53 already applied), feeds in
+mm/s, times in s. Each item carries the 1-based source line (and file) it came from.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any
+
+Vec3 = tuple[float, float, float]
+
+
+class PathMode(enum.Enum):
+    """Path control mode at the end of a move (G61, G61.1, G64)."""
+
+    EXACT_PATH = "G61"
+    EXACT_STOP = "G61.1"
+    BLEND = "G64"
+
+
+@dataclass(frozen=True, slots=True)
+class Motion:
+    """Common fields of every motion segment."""
+
+    line: int  # 1-based source line
+    start: Vec3  # [mm]
+    end: Vec3  # [mm]
+
+
+@dataclass(frozen=True, slots=True)
+class RapidMove(Motion):
+    """G0 straight traverse; runs at the axis limits."""
+
+    kind = "rapid"
+
+
+@dataclass(frozen=True, slots=True)
+class LineMove(Motion):
+    """G1 straight feed."""
+
+    feed: float = 0.0  # [mm/s]
+    path_mode: PathMode = PathMode.BLEND
+    blend_tolerance: float | None = None  # [mm] G64 P; None = machine corner_tolerance
+    kind = "line"
+
+
+@dataclass(frozen=True, slots=True)
+class ArcMove(Motion):
+    """G2/G3 circular or helical feed.
+
+    ``center`` lies in the plane of ``start`` (its component along ``normal`` equals the start's);
+    ``turns`` is LinuxCNC's rotation: +1 one counter-clockwise arc of less than or equal to a full
+    turn about ``normal``, -1 clockwise, ±(1 + n) with n extra full turns (G2/G3 P words).
+    The helix rises linearly along ``normal`` from start to end.
+    """
+
+    center: Vec3 = (0.0, 0.0, 0.0)
+    normal: Vec3 = (0.0, 0.0, 1.0)
+    turns: int = 1
+    feed: float = 0.0  # [mm/s]
+    path_mode: PathMode = PathMode.BLEND
+    blend_tolerance: float | None = None
+    kind = "arc"
+
+
+@dataclass(frozen=True, slots=True)
+class NurbsMove(Motion):
+    """G6.2 or G5.2 NURBS feed; knots normalized to [0, 1], len(knots) = len(points) + degree + 1."""
+
+    degree: int = 3
+    knots: tuple[float, ...] = ()
+    points: tuple[Vec3, ...] = ()
+    weights: tuple[float, ...] = ()
+    feed: float = 0.0  # [mm/s]
+    path_mode: PathMode = PathMode.BLEND
+    blend_tolerance: float | None = None
+    kind = "nurbs"
+
+
+@dataclass(frozen=True, slots=True)
+class Dwell:
+    """G4: stop, then wait."""
+
+    line: int
+    seconds: float
+    kind = "dwell"
+
+
+class EventKind(enum.Enum):
+    SPINDLE = "spindle"  # data: {"state": "cw"|"ccw"|"off", "speed": rpm}
+    COOLANT = "coolant"  # data: {"mist": bool, "flood": bool}
+    TOOL = "tool"  # data: {"select": n} (T) or {"change": n} (M6)
+    PAUSE = "pause"  # data: {"optional": bool} (M0 / M1)
+    MESSAGE = "message"  # data: {"text": str}
+    FEED_UNITS = "units"  # informational
+    PROGRAM_END = "end"  # data: {"code": "M2"|"M30"}
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """A non-motion action, in program order between motions. Pauses and program end stop motion."""
+
+    line: int
+    event: EventKind
+    data: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def kind(self) -> str:
+        return self.event.value
+
+
+Item = RapidMove | LineMove | ArcMove | NurbsMove | Dwell | Event
+FeedMove = LineMove | ArcMove | NurbsMove
+
+
+@dataclass(frozen=True, slots=True)
+class Program:
+    """An ordered, validated list of canonical items."""
+
+    items: tuple[Item, ...]
+    file: str = "<string>"
+    source_lines: int = 0
+
+    @property
+    def motions(self) -> list[Motion]:
+        return [it for it in self.items if isinstance(it, Motion)]
