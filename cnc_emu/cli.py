@@ -56,8 +56,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return int(args.func(args) or 0)
     except CncEmuError as exc:
-        print(f"cnc-emu {args.command}: {exc}" if not _is_located(exc) else str(exc),
-              file=sys.stderr)
+        print(
+            f"cnc-emu {args.command}: {exc}" if not _is_located(exc) else str(exc), file=sys.stderr
+        )
         return 2
     except KeyboardInterrupt:
         print("cnc-emu: interrupted", file=sys.stderr)

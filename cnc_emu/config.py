@@ -102,19 +102,26 @@ def _number(value: Any, key: str, file: str, *, positive: bool = True) -> float:
     return v
 
 
-def _check_keys(table: Mapping[str, Any], allowed: tuple[str, ...], required: tuple[str, ...],
-                prefix: str, file: str) -> None:
+def _check_keys(
+    table: Mapping[str, Any],
+    allowed: tuple[str, ...],
+    required: tuple[str, ...],
+    prefix: str,
+    file: str,
+) -> None:
     for k in table:
         if k not in allowed:
-            raise ConfigError(f"unknown key (known: {', '.join(allowed)})", file=file,
-                              key=f"{prefix}.{k}")
+            raise ConfigError(
+                f"unknown key (known: {', '.join(allowed)})", file=file, key=f"{prefix}.{k}"
+            )
     for k in required:
         if k not in table:
             raise ConfigError("missing required key", file=file, key=f"{prefix}.{k}")
 
 
-def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
-                      name: str = "custom") -> MachineConfig:
+def machine_from_dict(
+    data: Mapping[str, Any], *, file: str = "<memory>", name: str = "custom"
+) -> MachineConfig:
     """Validate a parsed TOML document and build a MachineConfig."""
     for k in data:
         if k not in ("machine", "axes", "drives"):
@@ -131,8 +138,9 @@ def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
     axes: dict[str, AxisConfig] = {}
     for ax, table in data["axes"].items():
         if ax not in AXIS_NAMES:
-            raise ConfigError(f"unknown axis (known: {', '.join(AXIS_NAMES)})", file=file,
-                              key=f"axes.{ax}")
+            raise ConfigError(
+                f"unknown axis (known: {', '.join(AXIS_NAMES)})", file=file, key=f"axes.{ax}"
+            )
         if not isinstance(table, Mapping):
             raise ConfigError("expected a table", file=file, key=f"axes.{ax}")
         _check_keys(table, _AXIS_REQUIRED, _AXIS_REQUIRED, f"axes.{ax}", file)
@@ -140,8 +148,11 @@ def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
         for k in _AXIS_REQUIRED:
             vals[k] = _number(table[k], f"axes.{ax}.{k}", file, positive=k not in ("min", "max"))
         if vals["min"] >= vals["max"]:
-            raise ConfigError(f"min ({vals['min']}) must be below max ({vals['max']})", file=file,
-                              key=f"axes.{ax}.min")
+            raise ConfigError(
+                f"min ({vals['min']}) must be below max ({vals['max']})",
+                file=file,
+                key=f"axes.{ax}.min",
+            )
         axes[ax] = AxisConfig(**vals)
     drives = DrivesConfig()
     if "drives" in data:
@@ -150,8 +161,13 @@ def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
         _check_keys(d, known, (), "drives", file)
         dvals: dict[str, Any] = {}
         for k, v in d.items():
-            nonneg = k in ("kp", "velocity_feedforward", "accel_feedforward", "viscous_friction",
-                           "coulomb_friction")
+            nonneg = k in (
+                "kp",
+                "velocity_feedforward",
+                "accel_feedforward",
+                "viscous_friction",
+                "coulomb_friction",
+            )
             num = _number(v, f"drives.{k}", file, positive=not nonneg)
             if nonneg and num < 0:
                 raise ConfigError(f"must not be negative, got {num}", file=file, key=f"drives.{k}")
@@ -162,8 +178,9 @@ def machine_from_dict(data: Mapping[str, Any], *, file: str = "<memory>",
             dvals[k] = num
         drives = DrivesConfig(**dvals)
     ordered = {a: axes[a] for a in AXIS_NAMES if a in axes}
-    return MachineConfig(**mvals, axes=MappingProxyType(ordered), drives=drives, name=name,
-                         source=file)
+    return MachineConfig(
+        **mvals, axes=MappingProxyType(ordered), drives=drives, name=name, source=file
+    )
 
 
 def preset_names() -> list[str]:

@@ -25,7 +25,9 @@ class ConfigError(CncEmuError, ValueError):
 class GcodeError(CncEmuError, ValueError):
     """A G-code program is invalid. `str(err)` is `FILE:LINE:COL: message`."""
 
-    def __init__(self, message: str, *, file: str = "<string>", line: int = 0, col: int = 0) -> None:
+    def __init__(
+        self, message: str, *, file: str = "<string>", line: int = 0, col: int = 0
+    ) -> None:
         self.message = message
         self.file = file
         self.line = line
