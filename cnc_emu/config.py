@@ -65,7 +65,7 @@ class MachineConfig:
         """Configured axes in x, y, z order."""
         return tuple(a for a in AXIS_NAMES if a in self.axes)
 
-    def axis_array(self, attr: str) -> "list[float]":
+    def axis_array(self, attr: str) -> list[float]:
         """One attribute of every axis x, y, z (inf / -inf bounds for an absent axis)."""
         out = []
         for a in AXIS_NAMES:
@@ -75,7 +75,7 @@ class MachineConfig:
                 out.append(float("-inf") if attr == "min" else float("inf"))
         return out
 
-    def replace(self, **changes: Any) -> "MachineConfig":
+    def replace(self, **changes: Any) -> MachineConfig:
         return dataclasses.replace(self, **changes)
 
 

@@ -68,7 +68,10 @@ class ArcMove(Motion):
 
 @dataclass(frozen=True, slots=True)
 class NurbsMove(Motion):
-    """G6.2 or G5.2 NURBS feed; knots normalized to [0, 1], len(knots) = len(points) + degree + 1."""
+    """G6.2 or G5.2 NURBS feed.
+
+    Knots normalized to [0, 1]; len(knots) = len(points) + degree + 1.
+    """
 
     degree: int = 3
     knots: tuple[float, ...] = ()

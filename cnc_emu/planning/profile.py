@@ -100,7 +100,7 @@ class FeedProfile:
 
 
 def concatenate(profiles: list[FeedProfile]) -> FeedProfile:
-    """Join profiles end to start, shifting time and arc length (each starts where the last ends)."""
+    """Join profiles end to start, shifting time and arc length."""
     if not profiles:
         raise PlanningError("no profiles to join")
     ts, ss, vs, as_, js = [np.zeros(1)], [np.zeros(1)], [profiles[0].v[:1]], [], []
