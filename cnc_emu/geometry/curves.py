@@ -1,0 +1,422 @@
+"""One curve protocol for lines, helical arcs and NURBS.
+
+Every curve answers, for a numpy array of its own parameter values ``u``: position and the 1st–3rd
+derivatives with respect to ``u`` (``derivatives``), curvature, arc length between parameters
+(adaptive Gauss–Legendre, relative error ≤ 1e-9), the inverse map arc length → parameter, and its
+parameter interval. Lines and arcs are parametrized by arc length (``u ∈ [0, L]``); NURBS by their
+knots normalized to ``[0, 1]``.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from cnc_emu.errors import GeometryError
+
+ArrayLike = float | Sequence[float] | np.ndarray
+
+# Gauss–Legendre rule on [-1, 1]; 10 points integrate degree-19 polynomials exactly.
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
+_REL_TOL = 1e-11  # per-interval acceptance (well under the 1e-9 contract)
+_MAX_DEPTH = 40
+
+
+def _as_u(u: ArrayLike) -> np.ndarray:
+    return np.atleast_1d(np.asarray(u, dtype=float))
+
+
+class Curve(ABC):
+    """The curve protocol (see module docstring)."""
+
+    @property
+    @abstractmethod
+    def interval(self) -> tuple[float, float]:
+        """Parameter interval (u0, u1)."""
+
+    @abstractmethod
+    def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
+        """[C, C', …, C^(n)] at ``u``, each of shape (len(u), 3)."""
+
+    def __call__(self, u: ArrayLike, order: int = 0) -> np.ndarray:
+        return self.derivatives(u, order)[order]
+
+    def breakpoints(self) -> np.ndarray:
+        """Inner parameter values where the curve loses smoothness (NURBS knots)."""
+        return np.zeros(0)
+
+    # -- derived quantities -------------------------------------------------------------------
+    def speed(self, u: ArrayLike) -> np.ndarray:
+        """‖C′(u)‖."""
+        return np.linalg.norm(self.derivatives(u, 1)[1], axis=1)
+
+    def curvature(self, u: ArrayLike) -> np.ndarray:
+        """κ(u) = ‖C′ × C″‖ / ‖C′‖³."""
+        _, d1, d2 = self.derivatives(u, 2)
+        sp = np.linalg.norm(d1, axis=1)
+        cr = np.linalg.norm(np.cross(d1, d2), axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = cr / sp**3
+        return np.where(sp > 0, k, 0.0)
+
+    @property
+    def start(self) -> np.ndarray:
+        return self(self.interval[0])[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self(self.interval[1])[0]
+
+    def tangent(self, u: ArrayLike) -> np.ndarray:
+        d1 = self.derivatives(u, 1)[1]
+        return d1 / np.linalg.norm(d1, axis=1, keepdims=True)
+
+    def start_tangent(self) -> np.ndarray:
+        return self.tangent(self.interval[0])[0]
+
+    def end_tangent(self) -> np.ndarray:
+        return self.tangent(self.interval[1])[0]
+
+    # -- arc length -----------------------------------------------------------------------------
+    def arc_length_between(self, ua: ArrayLike, ub: ArrayLike) -> np.ndarray:
+        """Arc length from ua[i] to ub[i] for every i (signed: negative where ub < ua)."""
+        a = _as_u(ua)
+        b = _as_u(ub)
+        a, b = np.broadcast_arrays(a, b)
+        lo = np.minimum(a, b)
+        hi = np.maximum(a, b)
+        out = _adaptive_gl(self.speed, lo.ravel(), hi.ravel(), self.breakpoints())
+        return np.where(b >= a, 1.0, -1.0) * out.reshape(a.shape)
+
+    def arc_length(self, ua: float | None = None, ub: float | None = None) -> float:
+        """Arc length between two parameters (default: the whole curve)."""
+        u0, u1 = self.interval
+        return float(self.arc_length_between(u0 if ua is None else ua, u1 if ub is None else ub)[0])
+
+    @property
+    def length(self) -> float:
+        cached = self.__dict__.get("_length")
+        if cached is None:
+            cached = self.arc_length()
+            self.__dict__["_length"] = cached
+        return cached
+
+    def arc_length_table(self, u: ArrayLike) -> np.ndarray:
+        """Cumulative arc length from u0 at each (sorted) parameter value."""
+        uu = _as_u(u)
+        starts = np.concatenate(([self.interval[0]], uu[:-1]))
+        return np.cumsum(self.arc_length_between(starts, uu))
+
+    def _length_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        grid = self.__dict__.get("_grid")
+        if grid is None:
+            u0, u1 = self.interval
+            edges = np.unique(np.concatenate(([u0], self.breakpoints(), [u1])))
+            per = 32
+            pieces = [
+                np.linspace(edges[i], edges[i + 1], per, endpoint=False)
+                for i in range(len(edges) - 1)
+            ]
+            ug = np.concatenate(pieces + [np.array([u1])])
+            sg = self.arc_length_table(ug)
+            grid = (ug, sg)
+            self.__dict__["_grid"] = grid
+        return grid
+
+    def u_at_length(self, s: ArrayLike) -> np.ndarray:
+        """Parameter u with arc length s from u0 (clamped to [0, length]); exact to ~1e-12 mm."""
+        ug, sg = self._length_grid()
+        ss = np.clip(_as_u(s), 0.0, sg[-1])
+        k = np.clip(np.searchsorted(sg, ss, side="right") - 1, 0, len(ug) - 2)
+        lo, hi = ug[k], ug[k + 1]
+        s_lo = sg[k]
+        seg = np.maximum(sg[k + 1] - s_lo, 1e-300)
+        u = lo + (hi - lo) * (ss - s_lo) / seg
+        for _ in range(30):
+            f = s_lo + _fixed_gl(self.speed, lo, u) - ss
+            sp = self.speed(u)
+            step = f / np.maximum(sp, 1e-300)
+            un = u - step
+            # keep inside the bracket; fall back to bisection where Newton leaves it
+            bad = (un < lo) | (un > hi) | ~np.isfinite(un)
+            mid = np.where(f > 0, (lo + u) / 2, (u + hi) / 2)
+            hi = np.where(f > 0, u, hi)
+            lo_new = np.where(f <= 0, u, lo)
+            s_lo = np.where(f <= 0, f + ss, s_lo)
+            lo = lo_new
+            un = np.where(bad, mid, un)
+            if np.all(np.abs(un - u) <= 1e-15 * np.maximum(1.0, np.abs(u))):
+                u = un
+                break
+            u = un
+        return u
+
+
+def _fixed_gl(speed, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """10-point Gauss–Legendre on each [a_i, b_i] (short intervals)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    half = (b - a) / 2.0
+    mid = (a + b) / 2.0
+    x = mid[:, None] + half[:, None] * _GL_X[None, :]
+    f = speed(x.ravel()).reshape(x.shape)
+    return half * (f @ _GL_W)
+
+
+def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.ndarray:
+    """Adaptive Gauss–Legendre (10-point, halving) of ``speed`` over many intervals at once."""
+    n = len(a)
+    out = np.zeros(n)
+    idx = np.arange(n)
+    lo, hi = a.astype(float), b.astype(float)
+    if len(breaks):
+        # split every interval at the inner breakpoints it contains
+        parts_lo, parts_hi, parts_idx = [], [], []
+        for bp in breaks:
+            inside = (lo < bp) & (bp < hi)
+            if np.any(inside):
+                parts_lo.append(lo[inside])
+                parts_hi.append(np.full(int(inside.sum()), bp))
+                parts_idx.append(idx[inside])
+                lo = np.where(inside, bp, lo)
+        lo = np.concatenate([lo, *parts_lo])
+        hi = np.concatenate([hi, *parts_hi])
+        idx = np.concatenate([idx, *parts_idx])
+    keep = hi > lo
+    lo, hi, idx = lo[keep], hi[keep], idx[keep]
+    whole = _fixed_gl(speed, lo, hi)
+    for _ in range(_MAX_DEPTH):
+        if len(lo) == 0:
+            break
+        mid = (lo + hi) / 2.0
+        left = _fixed_gl(speed, lo, mid)
+        right = _fixed_gl(speed, mid, hi)
+        fine = left + right
+        ok = np.abs(fine - whole) <= _REL_TOL * np.abs(fine) + 1e-300
+        np.add.at(out, idx[ok], fine[ok])
+        nok = ~ok
+        lo, hi, idx = (
+            np.concatenate([lo[nok], mid[nok]]),
+            np.concatenate([mid[nok], hi[nok]]),
+            np.concatenate([idx[nok], idx[nok]]),
+        )
+        whole = np.concatenate([left[nok], right[nok]])
+    if len(lo):
+        np.add.at(out, idx, whole)
+    return out
+
+
+def _vec(p: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
+    v = np.asarray(p, dtype=float).reshape(-1)
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise GeometryError(f"{name} must be 3 finite numbers, got {p!r}")
+    return v
+
+
+class Line(Curve):
+    """Straight segment parametrized by arc length u ∈ [0, L]."""
+
+    def __init__(self, start: Sequence[float], end: Sequence[float]) -> None:
+        self.p0 = _vec(start, "start")
+        self.p1 = _vec(end, "end")
+        d = self.p1 - self.p0
+        self._len = float(np.linalg.norm(d))
+        if self._len <= 0:
+            raise GeometryError("zero-length line")
+        self.direction = d / self._len
+        self.__dict__["_length"] = self._len
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return (0.0, self._len)
+
+    def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
+        uu = _as_u(u)
+        out = [self.p0[None, :] + uu[:, None] * self.direction[None, :]]
+        if n >= 1:
+            out.append(np.broadcast_to(self.direction, (len(uu), 3)).copy())
+        for _ in range(2, n + 1):
+            out.append(np.zeros((len(uu), 3)))
+        return out
+
+    def arc_length_between(self, ua: ArrayLike, ub: ArrayLike) -> np.ndarray:
+        return _as_u(ub) - _as_u(ua)
+
+    def u_at_length(self, s: ArrayLike) -> np.ndarray:
+        return np.clip(_as_u(s), 0.0, self._len)
+
+    def curvature(self, u: ArrayLike) -> np.ndarray:
+        return np.zeros(len(_as_u(u)))
+
+
+class Arc(Curve):
+    """Circular or helical arc about ``normal``, parametrized by arc length u ∈ [0, L].
+
+    ``turns`` is LinuxCNC's signed rotation count: +1 counter-clockwise about ``normal`` (sweep in
+    (0, 2π]), -1 clockwise, ±(1 + n) adds n full turns. The helix rises linearly along ``normal``.
+    """
+
+    def __init__(
+        self,
+        start: Sequence[float],
+        end: Sequence[float],
+        center: Sequence[float],
+        normal: Sequence[float] = (0.0, 0.0, 1.0),
+        turns: int = 1,
+    ) -> None:
+        p0 = _vec(start, "start")
+        p1 = _vec(end, "end")
+        c = _vec(center, "center")
+        nrm = _vec(normal, "normal")
+        nn = float(np.linalg.norm(nrm))
+        if nn == 0 or turns == 0:
+            raise GeometryError("arc needs a non-zero normal and turns")
+        nrm = nrm / nn
+        r0 = p0 - c
+        r0 = r0 - nrm * np.dot(r0, nrm)
+        radius = float(np.linalg.norm(r0))
+        if radius <= 0:
+            raise GeometryError("arc radius is zero")
+        e1 = r0 / radius
+        e2 = np.cross(nrm, e1)
+        r1 = p1 - c
+        h = float(np.dot(p1 - p0, nrm))
+        r1 = r1 - nrm * np.dot(r1, nrm)
+        ang = math.atan2(float(np.dot(r1, e2)), float(np.dot(r1, e1)))  # (-π, π]
+        ccw = ang % (2 * math.pi)
+        if ccw <= 1e-12:
+            ccw = 2 * math.pi
+        if turns > 0:
+            sweep = ccw + 2 * math.pi * (turns - 1)
+        else:
+            cw = 2 * math.pi - ccw if ccw < 2 * math.pi else 2 * math.pi
+            if cw <= 1e-12:
+                cw = 2 * math.pi
+            sweep = -(cw + 2 * math.pi * (-turns - 1))
+        self.center = c
+        self.normal = nrm
+        self.radius = radius
+        self.e1, self.e2 = e1, e2
+        self.sweep = sweep  # [rad], signed
+        self.height = h
+        self.turns = turns
+        self._len = math.hypot(radius * sweep, h)
+        self.__dict__["_length"] = self._len
+        self._base = c + 0.0  # center in the start plane
+        self._p_end = p1
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return (0.0, self._len)
+
+    def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
+        uu = _as_u(u)
+        w = self.sweep / self._len  # dθ/du
+        th = uu * w
+        c, s = np.cos(th)[:, None], np.sin(th)[:, None]
+        e1, e2, nrm = self.e1[None, :], self.e2[None, :], self.normal[None, :]
+        rh = self.height / self._len  # dz/du along normal
+        R = self.radius
+        out = [self._base[None, :] + R * (c * e1 + s * e2) + (uu * rh)[:, None] * nrm]
+        if n >= 1:
+            out.append(R * w * (-s * e1 + c * e2) + rh * nrm)
+        if n >= 2:
+            out.append(R * w**2 * (-c * e1 - s * e2))
+        if n >= 3:
+            out.append(R * w**3 * (s * e1 - c * e2))
+        return out
+
+    def arc_length_between(self, ua: ArrayLike, ub: ArrayLike) -> np.ndarray:
+        return _as_u(ub) - _as_u(ua)
+
+    def u_at_length(self, s: ArrayLike) -> np.ndarray:
+        return np.clip(_as_u(s), 0.0, self._len)
+
+    def curvature(self, u: ArrayLike) -> np.ndarray:
+        # helix: κ = R θ'^2 (with unit-speed parameter)
+        w = self.sweep / self._len
+        return np.full(len(_as_u(u)), self.radius * w * w)
+
+
+class Nurbs(Curve):
+    """NURBS of any degree through scipy's BSpline on homogeneous coordinates.
+
+    Knots may be any non-decreasing reals; they are normalized to [0, 1]. The curve must be clamped
+    (first and last degree+1 knots equal), inner knot multiplicity ≤ degree, weights > 0.
+    """
+
+    def __init__(
+        self,
+        degree: int,
+        knots: Sequence[float],
+        points: Sequence[Sequence[float]] | np.ndarray,
+        weights: Sequence[float] | None = None,
+    ) -> None:
+        p = int(degree)
+        pts = np.asarray(points, dtype=float)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise GeometryError("NURBS control points must be an (n, 3) array")
+        n = len(pts)
+        w = np.ones(n) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+        kv = np.asarray(knots, dtype=float).reshape(-1)
+        if p < 1:
+            raise GeometryError(f"NURBS degree must be at least 1, got {p}")
+        if n < p + 1:
+            raise GeometryError(f"NURBS of degree {p} needs at least {p + 1} control points")
+        if len(w) != n:
+            raise GeometryError("one weight per control point is required")
+        if len(kv) != n + p + 1:
+            raise GeometryError(
+                f"NURBS needs {n + p + 1} knots (control points + order), got {len(kv)}"
+            )
+        if not (np.all(np.isfinite(pts)) and np.all(np.isfinite(w)) and np.all(np.isfinite(kv))):
+            raise GeometryError("NURBS data must be finite")
+        if np.any(w <= 0):
+            raise GeometryError("NURBS weights must be positive")
+        if np.any(np.diff(kv) < 0):
+            raise GeometryError("NURBS knots must be non-decreasing")
+        if kv[-1] <= kv[0]:
+            raise GeometryError("NURBS knot vector spans no interval")
+        kv = (kv - kv[0]) / (kv[-1] - kv[0])
+        if np.any(kv[: p + 1] != 0.0) or np.any(kv[-(p + 1) :] != 1.0):
+            raise GeometryError(f"NURBS must be clamped: first and last {p + 1} knots equal")
+        inner = kv[p + 1 : -(p + 1)]
+        if len(inner):
+            _, counts = np.unique(inner, return_counts=True)
+            if np.any(counts > p):
+                raise GeometryError(f"inner knot multiplicity above the degree {p}")
+        self.degree = p
+        self.knots = kv
+        self.points = pts
+        self.weights = w
+        hom = np.hstack([pts * w[:, None], w[:, None]])
+        spl = BSpline(kv, hom, p, extrapolate=False)
+        self._spl = [spl] + [spl.derivative(k) for k in range(1, min(3, p) + 1)]
+        self._breaks = np.unique(inner)
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return (0.0, 1.0)
+
+    def breakpoints(self) -> np.ndarray:
+        return self._breaks
+
+    def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
+        uu = np.clip(_as_u(u), 0.0, 1.0)
+        h = [
+            self._spl[k](uu) if k < len(self._spl) else np.zeros((len(uu), 4)) for k in range(n + 1)
+        ]  # each (m, 4)
+        W = [hk[:, 3:4] for hk in h]
+        A = [hk[:, :3] for hk in h]
+        C = [A[0] / W[0]]
+        if n >= 1:
+            C.append((A[1] - W[1] * C[0]) / W[0])
+        if n >= 2:
+            C.append((A[2] - 2 * W[1] * C[1] - W[2] * C[0]) / W[0])
+        if n >= 3:
+            C.append((A[3] - 3 * W[1] * C[2] - 3 * W[2] * C[1] - W[3] * C[0]) / W[0])
+        return C

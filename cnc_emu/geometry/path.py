@@ -1,0 +1,214 @@
+"""Path: the ordered feed and rapid segments of a program, with the junction between each pair.
+
+A junction records the tangent turn angle, whether the join is tangent (G1-continuous) or a corner,
+and whether motion must stop there (exact stop, dwell, pause, tool change, rapid/feed change).
+Arc length ``s`` is global: ``s_start[i]`` is where segment i begins.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cnc_emu.config import AXIS_NAMES, MachineConfig
+from cnc_emu.errors import GcodeError, GeometryError
+from cnc_emu.gcode.program import (
+    ArcMove,
+    Dwell,
+    Event,
+    EventKind,
+    LineMove,
+    NurbsMove,
+    PathMode,
+    Program,
+    RapidMove,
+)
+from cnc_emu.geometry.curves import Arc, Curve, Line, Nurbs
+
+TANGENT_ANGLE = 1e-4  # [rad] turns below this are tangent joins (keep speed)
+MIN_LENGTH = 1e-9  # [mm] shorter moves are dropped
+
+
+class SegmentKind(enum.Enum):
+    FEED = "feed"
+    RAPID = "rapid"
+
+
+@dataclass(frozen=True, slots=True)
+class PathSegment:
+    curve: Curve
+    kind: SegmentKind
+    feed: float  # [mm/s] programmed (capped at max_feed); rapid: the axis-limited speed
+    line: int
+    path_mode: PathMode = PathMode.BLEND
+    blend_tolerance: float | None = None  # [mm] G64 P, None = machine corner_tolerance
+
+
+@dataclass(frozen=True, slots=True)
+class Junction:
+    turn_angle: float  # [rad] angle between the end tangent of one and start tangent of the next
+    tangent: bool  # G1-continuous join
+    stop: bool  # motion must come to rest here
+    dwell_s: float = 0.0  # [s] wait at rest
+    line: int = 0  # source line of the next segment
+
+
+@dataclass(frozen=True, slots=True)
+class PathEvent:
+    s: float  # [mm] where on the path the event happens
+    event: Event
+
+
+@dataclass(frozen=True, slots=True)
+class Path:
+    segments: tuple[PathSegment, ...]
+    junctions: tuple[Junction, ...]  # len(segments) - 1
+    s_start: np.ndarray  # [mm] (len(segments) + 1,), last = total length
+    events: tuple[PathEvent, ...] = ()
+    start_dwell_s: float = 0.0
+    end_dwell_s: float = 0.0
+    file: str = "<string>"
+    extras: dict = field(default_factory=dict)
+
+    @property
+    def length(self) -> float:
+        return float(self.s_start[-1])
+
+    def __len__(self) -> int:
+        return len(self.segments)
+
+    def locate(self, s: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+        """(segment index, arc length inside that segment) for global arc lengths ``s``."""
+        ss = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), 0.0, self.length)
+        idx = np.clip(np.searchsorted(self.s_start, ss, side="right") - 1, 0, len(self) - 1)
+        return idx, ss - self.s_start[idx]
+
+    def position(self, s: np.ndarray | float) -> np.ndarray:
+        """Exact position on the path at global arc lengths ``s`` ((n, 3))."""
+        idx, local = self.locate(s)
+        out = np.empty((len(idx), 3))
+        for i in np.unique(idx):
+            m = idx == i
+            c = self.segments[i].curve
+            out[m] = c(c.u_at_length(local[m]))
+        return out
+
+    @classmethod
+    def from_segments(
+        cls,
+        segments: Iterable[PathSegment],
+        *,
+        stops_after: Iterable[int] = (),
+        dwell_after: dict[int, float] | None = None,
+        file: str = "<string>",
+    ) -> Path:
+        """Build a Path from segments; junction kinds follow from the tangents and modes."""
+        segs = tuple(segments)
+        if not segs:
+            raise GeometryError("a path needs at least one segment")
+        stops = set(stops_after)
+        dwell_after = dwell_after or {}
+        junctions = []
+        for i in range(len(segs) - 1):
+            a, b = segs[i], segs[i + 1]
+            ta, tb = a.curve.end_tangent(), b.curve.start_tangent()
+            ang = math.acos(float(np.clip(np.dot(ta, tb), -1.0, 1.0)))
+            stop = (
+                i in stops
+                or a.kind != b.kind
+                or a.kind is SegmentKind.RAPID
+                or a.path_mode is not PathMode.BLEND
+                or ang > math.pi * 0.999
+            )
+            junctions.append(
+                Junction(
+                    turn_angle=ang,
+                    tangent=ang < TANGENT_ANGLE,
+                    stop=stop or dwell_after.get(i, 0.0) > 0,
+                    dwell_s=dwell_after.get(i, 0.0),
+                    line=b.line,
+                )
+            )
+        lengths = np.array([s.curve.length for s in segs])
+        s_start = np.concatenate(([0.0], np.cumsum(lengths)))
+        return cls(
+            segs,
+            tuple(junctions),
+            s_start,
+            file=file,
+            end_dwell_s=dwell_after.get(len(segs) - 1, 0.0),
+            start_dwell_s=dwell_after.get(-1, 0.0),
+        )
+
+    @classmethod
+    def from_program(cls, program: Program, machine: MachineConfig) -> Path:
+        """Turn a validated Program into a Path (rapids at the axis limits, feeds capped)."""
+        segs: list[PathSegment] = []
+        stops: set[int] = set()
+        dwell: dict[int, float] = {}
+        events: list[tuple[int, Event]] = []  # (segments before it, event)
+        vmax = np.array(machine.axis_array("max_velocity"))
+        for it in program.items:
+            last = len(segs) - 1
+            if isinstance(it, Dwell):
+                dwell[last] = dwell.get(last, 0.0) + it.seconds
+                stops.add(last)
+                continue
+            if isinstance(it, Event):
+                events.append((len(segs), it))
+                if it.event in (EventKind.PAUSE, EventKind.TOOL, EventKind.PROGRAM_END):
+                    if it.event is not EventKind.TOOL or "change" in it.data:
+                        stops.add(last)
+                continue
+            try:
+                seg = _segment(it, machine, vmax)
+            except GeometryError as exc:
+                raise GcodeError(str(exc), file=program.file, line=it.line, col=1) from exc
+            if seg is not None:
+                segs.append(seg)
+        if not segs:
+            raise GeometryError("the program has no motion")
+        path = cls.from_segments(segs, stops_after=stops, dwell_after=dwell, file=program.file)
+        pev = tuple(PathEvent(float(path.s_start[min(n, len(segs))]), ev) for n, ev in events)
+        return cls(
+            path.segments,
+            path.junctions,
+            path.s_start,
+            pev,
+            path.start_dwell_s,
+            path.end_dwell_s,
+            program.file,
+        )
+
+
+def _segment(it, machine: MachineConfig, vmax: np.ndarray) -> PathSegment | None:
+    start = np.asarray(it.start, dtype=float)
+    end = np.asarray(it.end, dtype=float)
+    if isinstance(it, RapidMove | LineMove):
+        if np.linalg.norm(end - start) < MIN_LENGTH:
+            return None
+        curve: Curve = Line(start, end)
+    elif isinstance(it, ArcMove):
+        curve = Arc(start, end, it.center, it.normal, it.turns)
+        if curve.length < MIN_LENGTH:
+            return None
+    elif isinstance(it, NurbsMove):
+        curve = Nurbs(it.degree, it.knots, it.points, it.weights)
+        if curve.length < MIN_LENGTH:
+            return None
+    else:  # pragma: no cover - every motion kind is handled above
+        raise GeometryError(f"unknown motion {type(it).__name__}")
+    if isinstance(it, RapidMove):
+        d = np.abs(curve.start_tangent())
+        with np.errstate(divide="ignore"):
+            feed = float(np.min(np.where(d > 1e-12, vmax / d, np.inf)))
+        for ax, comp in zip(AXIS_NAMES, d, strict=True):
+            if comp > 1e-12 and ax not in machine.axes:
+                raise GeometryError(f"axis {ax.upper()} is not configured on this machine")
+        return PathSegment(curve, SegmentKind.RAPID, feed, it.line, PathMode.EXACT_STOP)
+    feed = min(float(it.feed), machine.max_feed)
+    return PathSegment(curve, SegmentKind.FEED, feed, it.line, it.path_mode, it.blend_tolerance)

@@ -1,0 +1,160 @@
+"""Curves against independent oracles: de Boor written here, dense sampling, closed forms."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cnc_emu.errors import GeometryError
+from cnc_emu.geometry import Arc, Line, Nurbs
+
+
+def de_boor_nurbs(u: float, p: int, knots, pts, w) -> np.ndarray:
+    """Textbook de Boor on homogeneous points (independent of scipy)."""
+    knots = np.asarray(knots, float)
+    hom = np.hstack(
+        [np.asarray(pts, float) * np.asarray(w, float)[:, None], np.asarray(w)[:, None]]
+    )
+    n = len(pts) - 1
+    if u >= knots[n + 1]:
+        k = n
+    else:
+        k = int(np.searchsorted(knots, u, side="right") - 1)
+    d = [hom[j + k - p].copy() for j in range(p + 1)]
+    for r in range(1, p + 1):
+        for j in range(p, r - 1, -1):
+            den = knots[j + 1 + k - r] - knots[j + k - p]
+            alpha = 0.0 if den == 0 else (u - knots[j + k - p]) / den
+            d[j] = (1.0 - alpha) * d[j - 1] + alpha * d[j]
+    return d[p][:3] / d[p][3]
+
+
+@st.composite
+def nurbs_data(draw):
+    p = draw(st.integers(1, 5))
+    n = draw(st.integers(p + 1, p + 8))
+    rnd = np.random.default_rng(draw(st.integers(0, 2**31)))
+    pts = rnd.uniform(-50, 50, size=(n, 3))
+    w = rnd.uniform(0.3, 3.0, size=n)
+    inner = np.sort(rnd.uniform(0, 1, size=n - p - 1))
+    knots = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)]) * 7.0 - 2.0
+    return p, knots, pts, w
+
+
+@settings(max_examples=40, derandomize=True, deadline=None)
+@given(nurbs_data())
+def test_nurbs_matches_de_boor_and_finite_differences(data):
+    p, knots, pts, w = data
+    c = Nurbs(p, knots, pts, w)
+    kn = (knots - knots[0]) / (knots[-1] - knots[0])
+    us = np.linspace(0, 1, 23)
+    got = c(us)
+    want = np.array([de_boor_nurbs(u, p, kn, pts, w) for u in us])
+    np.testing.assert_allclose(got, want, atol=1e-9, err_msg=f"p={p} knots={knots.tolist()}")
+    # derivatives against central differences of the independent evaluator, away from knots
+    h = 1e-6
+    for u in np.linspace(0.03, 0.97, 9):
+        if np.min(np.abs(kn - u)) < 1e-3:
+            continue
+        d1 = c.derivatives([u], 1)[1][0]
+        fd = (de_boor_nurbs(u + h, p, kn, pts, w) - de_boor_nurbs(u - h, p, kn, pts, w)) / (2 * h)
+        np.testing.assert_allclose(d1, fd, rtol=1e-4, atol=1e-4 * (1 + np.abs(fd).max()))
+
+
+def test_nurbs_higher_derivatives_by_differences():
+    c = Nurbs(
+        4,
+        [0, 0, 0, 0, 0, 0.4, 1, 1, 1, 1, 1],
+        [[0, 0, 0], [1, 3, 1], [4, 2, -1], [6, -1, 2], [8, 0, 0], [9, 2, 1]],
+        [1, 0.7, 1.5, 1.0, 2.0, 1.0],
+    )
+    h = 1e-4
+    for u in (0.1, 0.3, 0.55, 0.8):
+        d = c.derivatives([u - h, u, u + h], 3)
+        np.testing.assert_allclose(d[2][1], (d[1][2] - d[1][0]) / (2 * h), rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(d[3][1], (d[2][2] - d[2][0]) / (2 * h), rtol=1e-5, atol=1e-5)
+
+
+@settings(max_examples=25, derandomize=True, deadline=None)
+@given(nurbs_data())
+def test_arc_length_against_dense_sampling(data):
+    p, knots, pts, w = data
+    c = Nurbs(p, knots, pts, w)
+    u = np.union1d(np.linspace(0, 1, 400001), c.knots)  # knots too: corners of degree 1
+    chord = np.sum(np.linalg.norm(np.diff(c(u), axis=0), axis=1))
+    assert c.length == pytest.approx(chord, rel=2e-6)
+    assert c.length >= chord * (1 - 1e-12)  # a chord sum never exceeds the arc length
+
+
+def test_arc_length_inverse_is_exact():
+    c = Nurbs(
+        3,
+        [0, 0, 0, 0, 0.3, 0.6, 1, 1, 1, 1],
+        [[0, 0, 0], [10, 40, 0], [30, -20, 5], [50, 30, 0], [70, 0, 0], [90, 10, 0]],
+        [1, 2, 0.5, 1, 3, 1],
+    )
+    s = np.linspace(0, c.length, 101)
+    u = c.u_at_length(s)
+    back = c.arc_length_between(np.zeros_like(u), u)
+    np.testing.assert_allclose(back, s, atol=1e-9 * c.length)
+
+
+def test_arc_closed_forms():
+    a = Arc((10, 0, 0), (0, 10, 0), (0, 0, 0), (0, 0, 1), 1)
+    assert a.length == pytest.approx(10 * math.pi / 2)
+    np.testing.assert_allclose(a.curvature([0.0, 5.0]), 0.1)
+    np.testing.assert_allclose(a.end, [0, 10, 0], atol=1e-12)
+    cw = Arc((10, 0, 0), (0, 10, 0), (0, 0, 0), (0, 0, 1), -1)
+    assert cw.length == pytest.approx(10 * 3 * math.pi / 2)
+    full = Arc((10, 0, 0), (10, 0, 0), (0, 0, 0), (0, 0, 1), 2)
+    assert full.length == pytest.approx(2 * 2 * math.pi * 10)
+    helix = Arc((5, 0, 0), (5, 0, 3), (0, 0, 0), (0, 0, 1), 1)
+    assert helix.length == pytest.approx(math.hypot(2 * math.pi * 5, 3))
+    u = np.linspace(0, helix.length, 200001)
+    chord = np.sum(np.linalg.norm(np.diff(helix(u), axis=0), axis=1))
+    assert helix.length == pytest.approx(chord, rel=1e-8)
+    # derivatives are consistent
+    h = 1e-5
+    d = helix.derivatives([1 - h, 1, 1 + h], 3)
+    np.testing.assert_allclose(d[1][1], (d[0][2] - d[0][0]) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(d[3][1], (d[2][2] - d[2][0]) / (2 * h), atol=1e-6)
+    assert np.linalg.norm(d[1][1]) == pytest.approx(1.0)
+
+
+def test_arc_in_other_planes():
+    # G18 (XZ plane, normal -Y as LinuxCNC uses for G18 CCW) and G19
+    a = Arc((10, 0, 0), (0, 0, 10), (0, 0, 0), (0, -1, 0), 1)
+    assert a.length == pytest.approx(5 * math.pi)
+    mid = a(a.length / 2)[0]
+    np.testing.assert_allclose(np.linalg.norm(mid), 10)
+
+
+def test_line():
+    ln = Line((0, 0, 0), (3, 4, 0))
+    assert ln.length == 5
+    np.testing.assert_allclose(ln(2.5), [[1.5, 2, 0]])
+    assert ln.curvature([1.0])[0] == 0
+
+
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        ((3, [0, 0, 0, 1, 1, 1, 1], [[0, 0, 0]] * 4, None), "knots"),
+        ((3, [0, 0, 0, 0, 1, 1, 1, 1], [[0, 0, 0]] * 4, [1, 1, 0, 1]), "weights"),
+        ((2, [0, 0, 0, 0.5, 0.4, 1, 1, 1], [[0, 0, 0]] * 5, None), "non-decreasing"),
+        ((2, [0, 0, 0.1, 0.5, 0.6, 1, 1, 1], [[0, 0, 0]] * 5, None), "clamped"),
+        ((2, [0, 0, 0, 0.5, 0.5, 0.5, 1, 1, 1], [[0, 0, 0]] * 6, None), "multiplicity"),
+    ],
+)
+def test_nurbs_rejects_degenerate(args, msg):
+    with pytest.raises(GeometryError, match=msg):
+        Nurbs(*args)
+
+
+def test_degenerate_line_and_arc():
+    with pytest.raises(GeometryError):
+        Line((1, 1, 1), (1, 1, 1))
+    with pytest.raises(GeometryError):
+        Arc((0, 0, 0), (1, 0, 0), (0, 0, 0))
