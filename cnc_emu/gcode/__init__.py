@@ -1,0 +1,72 @@
+"""G-code interpreter: RS274/NGC as LinuxCNC defines it, plus Fanuc G6.2 and LinuxCNC G5.2 NURBS.
+
+``parse_file`` / ``parse_string`` return a validated :class:`Program` of canonical items in mm,
+mm/s and machine coordinates, or raise :class:`cnc_emu.errors.GcodeError`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import GcodeError
+from cnc_emu.gcode.program import (
+    ArcMove,
+    Dwell,
+    Event,
+    EventKind,
+    LineMove,
+    NurbsMove,
+    PathMode,
+    Program,
+    RapidMove,
+)
+
+__all__ = [
+    "ArcMove",
+    "Dwell",
+    "Event",
+    "EventKind",
+    "LineMove",
+    "NurbsMove",
+    "PathMode",
+    "Program",
+    "RapidMove",
+    "parse_file",
+    "parse_string",
+]
+
+
+def parse_string(
+    text: str,
+    file: str = "<string>",
+    machine: MachineConfig | None = None,
+    *,
+    max_loop_iterations: int | None = None,
+) -> Program:
+    """Interpret G-code text; soft limits are checked when a machine config is given."""
+    from cnc_emu.gcode.interpreter import Interpreter
+
+    return Interpreter(text, file, machine, max_loop_iterations=max_loop_iterations).run()
+
+
+def parse_file(
+    path: str | Path, machine: MachineConfig | None = None, **kwargs: int | None
+) -> Program:
+    """Read and interpret a G-code file (UTF-8; undecodable bytes are a GcodeError)."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise GcodeError(
+            f"cannot read file: {exc.strerror}", file=str(path), line=1, col=1
+        ) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        col = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        raise GcodeError(
+            "Bad character used (not UTF-8)", file=str(path), line=line, col=col
+        ) from None
+    return parse_string(text, str(path), machine, **kwargs)

@@ -1,0 +1,613 @@
+"""Execution of one RS274/NGC block: modal state, offsets, motion, events (LinuxCNC order).
+
+State is kept in mm and machine coordinates; words are scaled by the active units on entry.
+The order of execution inside a block follows LinuxCNC: comments/messages, feed mode, F, S, T,
+M6, spindle, coolant, dwell, plane, units, cutter compensation, tool length, coordinate system,
+path control, distance mode, G10/G28/G30/G92, motion, stops.
+"""
+
+from __future__ import annotations
+
+import math
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.gcode.arcs import ArcSpecError, arc_bounds, center_from_radius, check_center, sweep
+from cnc_emu.gcode.control import Params
+from cnc_emu.gcode.expr import ExprError
+from cnc_emu.gcode.lexer import ParsedLine, evaluate
+from cnc_emu.gcode.limits import SoftLimits
+from cnc_emu.gcode.modal import (
+    COORD_SYSTEMS,
+    G_GROUPS,
+    G_UNSUPPORTED,
+    M_GROUPS,
+    Plane,
+    g_name,
+)
+from cnc_emu.gcode.nurbs_modes import NurbsModes
+from cnc_emu.gcode.program import (
+    ArcMove,
+    Dwell,
+    Event,
+    EventKind,
+    LineMove,
+    PathMode,
+    RapidMove,
+)
+
+INCH = 25.4
+AXES = ("X", "Y", "Z")
+AXIS_SET = frozenset(AXES)
+_NORMALS = {Plane.XY: (0.0, 0.0, 1.0), Plane.XZ: (0.0, 1.0, 0.0), Plane.YZ: (1.0, 0.0, 0.0)}
+_PLANE_LETTERS = {Plane.XY: ("I", "J", "K"), Plane.XZ: ("K", "I", "J"), Plane.YZ: ("J", "K", "I")}
+_PLANE_NAMES = {Plane.XY: "XY", Plane.XZ: "XZ", Plane.YZ: "YZ"}
+_FAST_OK = frozenset("XYZFN")
+ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")
+
+
+class BlockError(Exception):
+    """A block-level error; ``letter``/``code`` locate the column, ``line`` overrides the line."""
+
+    def __init__(
+        self,
+        message: str,
+        letter: str | None = None,
+        code: float | None = None,
+        *,
+        line: int = 0,
+        col: int = 0,
+    ) -> None:
+        super().__init__(message)
+        self.message = message
+        self.letter = letter
+        self.code = code
+        self.line = line
+        self.col = col
+
+
+class BlockExecutor:
+    """Modal state machine of the interpreter; appends canonical items to ``items``."""
+
+    def __init__(self, params: Params, machine: MachineConfig | None) -> None:
+        self.params = params
+        self.items: list = []
+        self.limits = SoftLimits(machine)
+        self.pos = [0.0, 0.0, 0.0]  # [mm] machine coordinates
+        self.g5x = [0.0, 0.0, 0.0]  # [mm] active G54.. offset
+        self.g92 = [0.0, 0.0, 0.0]  # [mm]
+        self.coord_system = 1
+        self.unit = 1.0  # mm per program unit
+        self.incremental = False
+        self.ijk_incremental = True
+        self.inverse_time = False
+        self.plane = Plane.XY
+        self.motion: int | None = 800  # G80 at start-up, as LinuxCNC
+        self.feed = 0.0  # F value in program units per minute
+        self.speed = 0.0
+        self.spindle = "off"
+        self.tool = 0
+        self.selected_tool = 0
+        self.mist = False
+        self.flood = False
+        self.path_mode = PathMode.BLEND
+        self.blend_tol: float | None = None
+        self.ended = False
+        self.nurbs = NurbsModes(self)
+        for k in range(5221, 5221 + 20 * 9, 20):
+            for j in range(3):
+                params.num.setdefault(k + j, 0.0)
+        params.num[5220] = 1.0
+
+    # -- parameters the interpreter exposes --------------------------------------------------------
+    def special_param(self, name: str) -> float | None:
+        """LinuxCNC's predefined read-only named parameters (a subset)."""
+        prog = self.program_pos()
+        table = {
+            "_x": prog[0],
+            "_y": prog[1],
+            "_z": prog[2],
+            "_feed": self.feed,
+            "_rpm": self.speed,
+            "_metric": 1.0 if self.unit == 1.0 else 0.0,
+            "_imperial": 0.0 if self.unit == 1.0 else 1.0,
+            "_absolute": 0.0 if self.incremental else 1.0,
+            "_incremental": 1.0 if self.incremental else 0.0,
+            "_coord_system": float(self.coord_system),
+            "_current_tool": float(self.tool),
+            "_selected_tool": float(self.selected_tool),
+            "_value": 0.0,
+            "_value_returned": 0.0,
+        }
+        return table.get(name)
+
+    def program_pos(self) -> list[float]:
+        """Current position in program coordinates and units."""
+        return [(self.pos[i] - self.g5x[i] - self.g92[i]) / self.unit for i in range(3)]
+
+    # -- entry points ------------------------------------------------------------------------------
+    def execute_fast(self, words: list[tuple[str, str]], line: int) -> None:
+        """Run a plain line of letter/number words (no expressions, comments or O-words)."""
+        w: dict[str, float] = {}
+        g: list[float] = []
+        m: list[float] = []
+        first = True
+        for letter, num in words:
+            if letter == "G":
+                g.append(float(num))
+            elif letter == "M":
+                m.append(float(num))
+            elif letter == "N":
+                if not first:
+                    raise BlockError("Bad character 'n' used", "N")
+            elif letter in w:
+                raise BlockError(f"Multiple {letter.lower()} words on one line", letter)
+            else:
+                w[letter] = float(num)
+            first = False
+        if not g and not m and self.motion == 10 and _FAST_OK.issuperset(w) and w:
+            if not self.nurbs.active:
+                self._fast_line(w, line)
+                return
+        self._block(w, g, m, line, ())
+
+    def execute(self, pl: ParsedLine, line: int) -> None:
+        """Run one lexed line."""
+        w: dict[str, float] = {}
+        g: list[float] = []
+        m: list[float] = []
+        params = self.params
+        for letter, value, col in pl.words:
+            try:
+                v = evaluate(value, params)
+            except ExprError as exc:
+                raise BlockError(str(exc), col=col) from None
+            if letter == "G":
+                g.append(v)
+            elif letter == "M":
+                m.append(v)
+            elif letter in w:
+                raise BlockError(f"Multiple {letter.lower()} words on one line", col=col)
+            else:
+                w[letter] = v
+        settings = []
+        for target, value, col in pl.assigns:
+            try:
+                v = evaluate(value, params)
+                t = target if isinstance(target, str | float) else target(params)
+            except ExprError as exc:
+                raise BlockError(str(exc), col=col) from None
+            settings.append((t, v, col))
+        for t, v, col in settings:
+            try:
+                if isinstance(t, str):
+                    params.set_named(t, v)
+                else:
+                    params.set_num(t, v)
+            except ExprError as exc:
+                raise BlockError(str(exc), col=col) from None
+        if w or g or m or pl.messages:
+            self._block(w, g, m, line, pl.messages)
+
+    def finish(self, line: int) -> None:
+        """End of program text: no NURBS definition may be left open."""
+        self.nurbs.check_closed(line)
+
+    # -- the fast path -----------------------------------------------------------------------------
+    def _fast_line(self, w: dict[str, float], line: int) -> None:
+        if "F" in w:
+            self._set_feed(w["F"])
+        end = self._target(w, False)
+        self._feed_move(end, w, line)
+
+    # -- the general block -------------------------------------------------------------------------
+    def _block(
+        self,
+        w: dict[str, float],
+        gs: list[float],
+        ms: list[float],
+        line: int,
+        messages: tuple[str, ...] | list[str],
+    ) -> None:
+        for letter in w:
+            if letter not in ALLOWED_LETTERS:
+                if letter in "ABCUVW":
+                    raise BlockError(f"Axis {letter} is not supported (only X, Y, Z)", letter)
+                raise BlockError(f"Bad character '{letter.lower()}' used", letter)
+        groups: dict[int, int] = {}
+        for v in gs:
+            code = round(v * 10.0)
+            if abs(v * 10.0 - code) > 1e-6 or code not in G_GROUPS:
+                raise BlockError("Unknown g code used", "G", v)
+            grp = G_GROUPS[code]
+            if grp in groups:
+                raise BlockError("Two g codes used from same modal group", "G", v)
+            if code in G_UNSUPPORTED:
+                raise BlockError(f"{g_name(code)} is not supported by this interpreter", "G", v)
+            groups[grp] = code
+        mgroups: dict[int, int] = {}
+        coolant: set[int] = set()
+        for v in ms:
+            code = round(v)
+            if v != code or code not in M_GROUPS:
+                raise BlockError("Unknown m code used", "M", v)
+            grp = M_GROUPS[code]
+            if grp == 8 and code in (7, 8) and coolant <= {7, 8} and code not in coolant:
+                coolant.add(code)
+                mgroups[grp] = code
+                continue
+            if grp in mgroups:
+                raise BlockError("Two m codes used from same modal group", "M", v)
+            mgroups[grp] = code
+            if grp == 8:
+                coolant.add(code)
+        for msg in messages:
+            self._event(line, EventKind.MESSAGE, {"text": msg})
+        self.check_machine_axes(w)
+        nurbs = self.nurbs
+        if nurbs.active and nurbs.consumes(w, groups, mgroups):
+            nurbs.continue_block(w, groups, line)
+            return
+        # feed mode, F, S, T
+        fm = groups.get(5)
+        if fm is not None:
+            inv = fm == 930
+            if inv != self.inverse_time:
+                self.inverse_time = inv
+                self.feed = 0.0
+        if "F" in w:
+            self._set_feed(w["F"])
+        if "S" in w:
+            if w["S"] < 0:
+                raise BlockError("Negative spindle speed used", "S")
+            self.speed = w["S"]
+            if self.spindle != "off" and 7 not in mgroups:
+                self._event(line, EventKind.SPINDLE, {"state": self.spindle, "speed": self.speed})
+        if "T" in w:
+            t = w["T"]
+            if t < 0:
+                raise BlockError("Negative tool id (tool not found)", "T")
+            if t != round(t):
+                raise BlockError("Tool number must be an integer", "T")
+            self.selected_tool = int(t)
+            self._event(line, EventKind.TOOL, {"select": self.selected_tool})
+        if mgroups.get(6) == 6:
+            self.tool = self.selected_tool
+            self._event(line, EventKind.TOOL, {"change": self.tool})
+        sp = mgroups.get(7)
+        if sp is not None:
+            self.spindle = {3: "cw", 4: "ccw", 5: "off"}[sp]
+            self._event(line, EventKind.SPINDLE, {"state": self.spindle, "speed": self.speed})
+        if coolant:
+            if 9 in coolant:
+                self.mist = self.flood = False
+            else:
+                self.mist = self.mist or 7 in coolant
+                self.flood = self.flood or 8 in coolant
+            self._event(line, EventKind.COOLANT, {"mist": self.mist, "flood": self.flood})
+        g0 = groups.get(0)
+        if g0 == 40:
+            if "P" not in w:
+                raise BlockError("Dwell time missing with G4", "G", 4.0)
+            if w["P"] < 0:
+                raise BlockError("Negative dwell time", "P")
+            self.items.append(Dwell(line=line, seconds=w["P"]))
+        plane = groups.get(2)
+        if plane is not None:
+            self.plane = {170: Plane.XY, 180: Plane.XZ, 190: Plane.YZ}[plane]
+        units = groups.get(6)
+        if units is not None:
+            self.unit = INCH if units == 200 else 1.0
+        cs = groups.get(12)
+        if cs is not None:
+            self._select_coord_system(COORD_SYSTEMS[cs])
+        pm = groups.get(13)
+        if pm is not None:
+            self._path_control(pm, w)
+        dm = groups.get(3)
+        if dm is not None:
+            self.incremental = dm == 910
+        am = groups.get(4)
+        if am is not None:
+            self.ijk_incremental = am == 911
+        motion_code = groups.get(1)
+        has_axes = not AXIS_SET.isdisjoint(w)
+        g0_uses_axes = g0 in (100, 280, 300, 920)
+        if g0_uses_axes and motion_code is not None and has_axes:
+            raise BlockError("Cannot use two g codes that both use axis values", "G")
+        if g0 is not None and g0 != 40 and g0 != 530:
+            self._nonmodal(g0, w, line)
+        if motion_code is None and has_axes and not g0_uses_axes:
+            if self.motion is None:
+                raise BlockError("Cannot use axis values without a g code that uses them", "X")
+            if self.motion == 800:
+                raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
+            motion_code = self.motion
+        if g0 == 530 and motion_code not in (0, 10):
+            raise BlockError("Must use G0 or G1 with G53", "G", 53.0)
+        if motion_code is not None:
+            self._motion(motion_code, w, line, g0 == 530, groups.get(1) is not None)
+        stop = mgroups.get(4)
+        if stop is not None:
+            if stop in (0, 60):
+                self._event(line, EventKind.PAUSE, {"optional": False})
+            elif stop == 1:
+                self._event(line, EventKind.PAUSE, {"optional": True})
+            else:
+                self.nurbs.check_closed(line)
+                self._event(line, EventKind.PROGRAM_END, {"code": f"M{stop}"})
+                self.ended = True
+
+    def check_machine_axes(self, w: dict[str, float]) -> None:
+        """An axis that the machine config does not have cannot be programmed."""
+        for a in self.limits.absent_axes:
+            if a in w:
+                raise BlockError(f"Axis {a} is not configured on this machine", a)
+
+    def _event(self, line: int, kind: EventKind, data: dict) -> None:
+        self.items.append(Event(line=line, event=kind, data=data))
+
+    def _set_feed(self, f: float) -> None:
+        if f < 0:
+            raise BlockError("Negative f word used", "F")
+        self.feed = f
+
+    def _path_control(self, code: int, w: dict[str, float]) -> None:
+        if code == 610:
+            self.path_mode, self.blend_tol = PathMode.EXACT_PATH, None
+        elif code == 611:
+            self.path_mode, self.blend_tol = PathMode.EXACT_STOP, None
+        else:
+            self.path_mode = PathMode.BLEND
+            if "P" in w:
+                if w["P"] < 0:
+                    raise BlockError("G64 P tolerance must not be negative", "P")
+                self.blend_tol = w["P"] * self.unit
+            else:
+                self.blend_tol = None
+            if "Q" in w and w["Q"] < 0:
+                raise BlockError("G64 Q tolerance must not be negative", "Q")
+
+    def _select_coord_system(self, n: int) -> None:
+        base = 5221 + 20 * (n - 1)
+        self.coord_system = n
+        self.params.num[5220] = float(n)
+        self.g5x = [self.params.num.get(base + j, 0.0) for j in range(3)]
+
+    # -- group 0 -----------------------------------------------------------------------------------
+    def _nonmodal(self, code: int, w: dict[str, float], line: int) -> None:
+        num = self.params.num
+        if code == 100:
+            self._g10(w)
+        elif code in (280, 300):
+            base = 5161 if code == 280 else 5181
+            given = [a for a in AXES if a in w]
+            mid = self._target(w, False)
+            self._rapid(mid, line)
+            home = list(self.pos)
+            for i, a in enumerate(AXES):
+                if not given or a in given:
+                    home[i] = num.get(base + i, 0.0)
+            self._rapid(home, line)
+        elif code in (281, 301):
+            base = 5161 if code == 281 else 5181
+            for i in range(3):
+                num[base + i] = self.pos[i]
+        elif code == 920:
+            if not any(a in w for a in AXES):
+                raise BlockError("All axes missing with G52 or G92", "G", 92.0)
+            for i, a in enumerate(AXES):
+                if a in w:
+                    self.g92[i] = self.pos[i] - self.g5x[i] - w[a] * self.unit
+                num[5211 + i] = self.g92[i]
+            num[5210] = 1.0
+        elif code == 921:
+            self.g92 = [0.0, 0.0, 0.0]
+            for i in range(3):
+                num[5211 + i] = 0.0
+            num[5210] = 0.0
+        elif code == 922:
+            self.g92 = [0.0, 0.0, 0.0]
+            num[5210] = 0.0
+        elif code == 923:
+            self.g92 = [num.get(5211 + i, 0.0) for i in range(3)]
+            num[5210] = 1.0
+
+    def _g10(self, w: dict[str, float]) -> None:
+        if "L" not in w:
+            raise BlockError("Line number missing with G10", "G", 10.0)
+        lv = w["L"]
+        if lv not in (2.0, 20.0):
+            raise BlockError(f"G10 L{lv:g} is not supported (only L2 and L20)", "L")
+        p = w.get("P")
+        if p is None or p != round(p) or not 0 <= p <= 9:
+            raise BlockError(f"P value out of range (0-9) with G10 L{int(lv)}", "P")
+        if "R" in w:
+            raise BlockError("G10 rotation R is not supported", "R")
+        n = int(p) or self.coord_system
+        base = 5221 + 20 * (n - 1)
+        num = self.params.num
+        for i, a in enumerate(AXES):
+            if a in w:
+                v = w[a] * self.unit
+                if lv == 20.0:
+                    v = self.pos[i] - self.g92[i] - v
+                num[base + i] = v
+        if n == self.coord_system:
+            self._select_coord_system(n)
+
+    # -- motion ------------------------------------------------------------------------------------
+    def _target(self, w: dict[str, float], g53: bool) -> list[float]:
+        pos = self.pos
+        end = list(pos)
+        u = self.unit
+        for i, a in enumerate(AXES):
+            v = w.get(a)
+            if v is None:
+                continue
+            if g53:
+                end[i] = v * u
+            elif self.incremental:
+                end[i] = pos[i] + v * u
+            else:
+                end[i] = v * u + self.g5x[i] + self.g92[i]
+        return end
+
+    def _motion(self, code: int, w: dict[str, float], line: int, g53: bool, explicit: bool) -> None:
+        nurbs = self.nurbs
+        if code not in (52, 53):
+            nurbs.check_closed(line, code)
+        if code == 800:
+            self.motion = 800
+            return
+        if code in (0, 10):
+            if g53 and self.incremental:
+                raise BlockError("Cannot use G53 incremental", "G", 53.0)
+            end = self._target(w, g53)
+            if code == 0:
+                self.motion = 0
+                self._rapid(end, line)
+            else:
+                self.motion = 10
+                self._feed_move(end, w, line)
+        elif code in (20, 30):
+            self._arc(code == 30, w, line)
+            self.motion = code
+        elif code in (52, 53):
+            nurbs.linuxcnc(code, w, line)
+        elif code == 62:
+            nurbs.fanuc_start(w, line)
+            self.motion = 62
+
+    def _rapid(self, end: list[float], line: int) -> None:
+        start = self.pos
+        if end == start:
+            return
+        self.limits.check_line(start, end, line, "Rapid")
+        self.items.append(RapidMove(line=line, start=tuple(start), end=tuple(end)))
+        self.pos = end
+
+    def feed_for_length(self, length: float, w: dict[str, float], what: str) -> float:
+        """Feed [mm/s] of a move of ``length`` mm under the active feed mode."""
+        if self.inverse_time:
+            if "F" not in w:
+                raise BlockError(f"F word missing with inverse time {what} move", "G")
+            f = w["F"]
+            if f <= 0:
+                raise BlockError(f"Zero F word with inverse time {what} move", "F")
+            return length * f / 60.0
+        if self.feed == 0.0:
+            if what == "G1":
+                raise BlockError("Cannot do G1 with zero feed rate", "G", 1.0)
+            raise BlockError("Cannot make arc with zero feed rate", "G")
+        return self.feed * self.unit / 60.0
+
+    def _feed_move(self, end: list[float], w: dict[str, float], line: int) -> None:
+        start = self.pos
+        dx, dy, dz = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        feed = self.feed_for_length(length, w, "G1")
+        if length == 0.0:
+            return
+        self.limits.check_line(start, end, line, "Linear")
+        self.items.append(
+            LineMove(
+                line=line,
+                start=tuple(start),
+                end=tuple(end),
+                feed=feed,
+                path_mode=self.path_mode,
+                blend_tolerance=self.blend_tol,
+            )
+        )
+        self.pos = end
+
+    def _arc(self, ccw: bool, w: dict[str, float], line: int) -> None:
+        plane = self.plane
+        i1, i2, i3 = plane.value
+        l1, l2, l3 = _PLANE_LETTERS[plane]
+        has_r = "R" in w
+        has_ijk = "I" in w or "J" in w or "K" in w
+        if not has_r and not has_ijk:
+            raise BlockError("R, I, J, and K words all missing for arc", "G")
+        if has_r and has_ijk:
+            raise BlockError("Mixed radius-ijk format for arc", "R")
+        self.feed_for_length(1.0, w, "arc")
+        pname = _PLANE_NAMES[plane]
+        if has_ijk and l3 in w:
+            raise BlockError(f"{l3} word given for arc in {pname} plane", l3)
+        a1, a2 = AXES[i1], AXES[i2]
+        if has_r and a1 not in w and a2 not in w:
+            raise BlockError(f"{a1} and {a2} words missing for arc in {pname} plane", "G")
+        turns = 1
+        if "P" in w:
+            p = w["P"]
+            if p != round(p):
+                raise BlockError("P value not an integer with G2 or G3", "P")
+            if p < 1:
+                raise BlockError("P value should be 1 or greater with G2 or G3", "P")
+            turns = int(p)
+        turns = turns if ccw else -turns
+        start = self.pos
+        end = self._target(w, False)
+        s1, s2, e1, e2 = start[i1], start[i2], end[i1], end[i2]
+        u = self.unit
+        try:
+            if has_r:
+                tol = 0.005 if u == 1.0 else 0.0005 * INCH
+                c1, c2 = center_from_radius(s1, s2, e1, e2, w["R"] * u, ccw, tol)
+            else:
+                if self.ijk_incremental:
+                    c1 = s1 + w.get(l1, 0.0) * u
+                    c2 = s2 + w.get(l2, 0.0) * u
+                else:
+                    for let in (l1, l2):
+                        if let not in w:
+                            raise BlockError(f"{let} word missing in absolute center arc", "G")
+                    off = [self.g5x[k] + self.g92[k] for k in range(3)]
+                    c1 = w[l1] * u + off[i1]
+                    c2 = w[l2] * u + off[i2]
+                abs_tol = (0.02 if u == 1.0 else 0.002 * INCH) * math.sqrt(2.0)
+                bad = check_center(s1, s2, e1, e2, c1, c2, abs_tol)
+                if bad is not None:
+                    detail = self._arc_detail(plane, start, end, c1, c2)
+                    raise BlockError(bad[0] + detail + bad[1], "G")
+        except ArcSpecError as exc:
+            raise BlockError(str(exc), "R" if has_r else "G") from None
+        total = sweep(s1, s2, e1, e2, c1, c2, turns)
+        r = math.hypot(s1 - c1, s2 - c2)
+        rise = end[i3] - start[i3]
+        length = math.hypot(r * total, rise)
+        feed = self.feed_for_length(length, w, "arc")
+        center = [0.0, 0.0, 0.0]
+        center[i1], center[i2], center[i3] = c1, c2, start[i3]
+        r_max = max(r, math.hypot(e1 - c1, e2 - c2))
+        (lo1, hi1), (lo2, hi2) = arc_bounds(s1, s2, c1, c2, r_max, total)
+        lo, hi = [0.0] * 3, [0.0] * 3
+        lo[i1], hi[i1], lo[i2], hi[i2] = lo1, hi1, lo2, hi2
+        lo[i3], hi[i3] = min(start[i3], end[i3]), max(start[i3], end[i3])
+        self.limits.check_box(lo, hi, line, "Circular")
+        self.items.append(
+            ArcMove(
+                line=line,
+                start=tuple(start),
+                end=tuple(end),
+                center=tuple(center),
+                normal=_NORMALS[plane],
+                turns=turns,
+                feed=feed,
+                path_mode=self.path_mode,
+                blend_tolerance=self.blend_tol,
+            )
+        )
+        self.pos = end
+
+    def _arc_detail(self, plane: Plane, start, end, c1: float, c2: float) -> str:
+        i1, i2, _ = plane.value
+        off = [self.g5x[k] + self.g92[k] for k in range(3)]
+        u = self.unit
+        a1, a2 = AXES[i1], AXES[i2]
+
+        def pt(p1: float, p2: float) -> str:
+            return f"({a1}{(p1 - off[i1]) / u:.4f},{a2}{(p2 - off[i2]) / u:.4f})"
+
+        return f" start={pt(start[i1], start[i2])} center={pt(c1, c2)} end={pt(end[i1], end[i2])}"

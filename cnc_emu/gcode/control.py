@@ -1,0 +1,150 @@
+"""Parameters and O-word control structure for the interpreter.
+
+``Params`` holds numbered parameters (#1..#5601; #1-#30 are local to a subroutine call), named
+local parameters per call level and ``#<_global>`` parameters. ``ControlIndex`` pre-scans the O-word
+lines of a file once, so that calls to subroutines defined later, ``if``/``elseif``/``else``
+chains, loops, ``break`` and ``continue`` jump by table lookup instead of re-reading the file.
+Offsets and stored positions (#5161.., #5181.., #5211.., #5221..) are kept in mm.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from cnc_emu.gcode.expr import ExprError
+from cnc_emu.gcode.lexer import OWord
+
+MAX_CALL_DEPTH = 50
+MAX_LOOP_ITERATIONS = 1_000_000
+MAX_EXECUTED_BLOCKS = 50_000_000
+
+
+@dataclass(slots=True)
+class Frame:
+    """One subroutine call level."""
+
+    return_pc: int
+    label: str
+    saved: dict[int, float]  # caller's #1..#30
+    named: dict[str, float] = field(default_factory=dict)
+    repeat_left: dict[int, int] = field(default_factory=dict)
+    call_line: int = 0
+
+
+class Params:
+    """The parameter store; implements the ``ParamContext`` protocol of the lexer."""
+
+    def __init__(self, special: Callable[[str], float | None]) -> None:
+        self.num: dict[int, float] = {}
+        self.globals: dict[str, float] = {}
+        self.frames: list[Frame] = [Frame(return_pc=-1, label="", saved={})]
+        self._special = special
+
+    def get_num(self, index: float) -> float:
+        k = round(index)
+        if k != index or not 1 <= k <= 5601:
+            raise ExprError("Parameter number out of range")
+        return self.num.get(k, 0.0)
+
+    def set_num(self, index: float, value: float) -> None:
+        k = round(index)
+        if k != index or not 1 <= k <= 5601:
+            raise ExprError("Parameter number out of range")
+        self.num[k] = value
+
+    def get_named(self, name: str) -> float:
+        if name.startswith("_"):
+            if name in self.globals:
+                return self.globals[name]
+            v = self._special(name)
+            if v is not None:
+                return v
+        else:
+            named = self.frames[-1].named
+            if name in named:
+                return named[name]
+        raise ExprError(f"Named parameter #<{name}> not defined")
+
+    def set_named(self, name: str, value: float) -> None:
+        if name.startswith("_"):
+            self.globals[name] = value
+        else:
+            self.frames[-1].named[name] = value
+
+    def exists(self, name: str) -> bool:
+        if name.startswith("_"):
+            return name in self.globals or self._special(name) is not None
+        return name in self.frames[-1].named
+
+
+class ControlIndex:
+    """Matching partners of O-word lines, built once from the lexed O-word lines of a file."""
+
+    def __init__(self, owords: dict[int, OWord]) -> None:
+        self.subs: dict[str, int] = {}  # label -> index of its 'sub' line
+        self.partner: dict[int, int] = {}  # if->next branch, while->endwhile, do->while, ...
+        self.endif: dict[int, int] = {}  # if/elseif/else -> endif
+        self.loop_of: dict[int, int] = {}  # break/continue -> loop start index
+        self.dowhile_end: set[int] = set()  # 'while' lines that close a 'do'
+        self.errors: dict[int, str] = {}
+        stacks: dict[str, list[tuple[str, int, list[int]]]] = {}
+        for idx in sorted(owords):
+            ow = owords[idx]
+            st = stacks.setdefault(ow.label, [])
+            kw = ow.keyword
+            if kw == "sub":
+                if ow.label in self.subs:
+                    self.errors[idx] = f"Duplicate definition of subroutine o<{ow.label}>"
+                else:
+                    self.subs[ow.label] = idx
+                st.append(("sub", idx, []))
+            elif kw == "endsub":
+                if st and st[-1][0] == "sub":
+                    self.partner[st.pop()[1]] = idx
+            elif kw in ("if", "do", "repeat"):
+                st.append((kw, idx, [idx]))
+            elif kw in ("elseif", "else"):
+                if st and st[-1][0] == "if":
+                    chain = st[-1][2]
+                    self.partner[chain[-1]] = idx
+                    chain.append(idx)
+                else:
+                    self.errors[idx] = f"{kw} without matching if for o<{ow.label}>"
+            elif kw == "endif":
+                if st and st[-1][0] == "if":
+                    chain = st.pop()[2]
+                    self.partner[chain[-1]] = idx
+                    for b in chain:
+                        self.endif[b] = idx
+                else:
+                    self.errors[idx] = f"endif without matching if for o<{ow.label}>"
+            elif kw == "while":
+                if st and st[-1][0] == "do":
+                    start = st.pop()[1]
+                    self.partner[start] = idx
+                    self.partner[idx] = start
+                    self.dowhile_end.add(idx)
+                else:
+                    st.append(("while", idx, [idx]))
+            elif kw == "endwhile":
+                if st and st[-1][0] == "while":
+                    start = st.pop()[1]
+                    self.partner[start] = idx
+                    self.partner[idx] = start
+                else:
+                    self.errors[idx] = f"endwhile without matching while for o<{ow.label}>"
+            elif kw == "endrepeat":
+                if st and st[-1][0] == "repeat":
+                    start = st.pop()[1]
+                    self.partner[start] = idx
+                    self.partner[idx] = start
+                else:
+                    self.errors[idx] = f"endrepeat without matching repeat for o<{ow.label}>"
+            elif kw in ("break", "continue"):
+                for entry in reversed(st):
+                    if entry[0] in ("while", "do", "repeat"):
+                        self.loop_of[idx] = entry[1]
+                        break
+                else:
+                    self.errors[idx] = f"{kw} outside a loop for o<{ow.label}>"
