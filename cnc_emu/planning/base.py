@@ -1,0 +1,162 @@
+"""The planner plugin contract: one public ``plan`` that validates, one hook that plugins implement.
+
+A planner turns a Path and a MachineConfig into a FeedProfile over global arc length s (0 to
+path.length, t from 0) that starts and ends at rest and is at rest at every junction with
+``stop=True`` (exact stops, dwells, rapid/feed changes). ``plan_iter`` yields the same profile in
+consecutive chunks (global s and t, each ending at a committed state) so that motion can start
+before the whole program has been planned; planners with a look-ahead window override
+``_plan_iter``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Iterator
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import InfeasibleError, PlanningError
+from cnc_emu.geometry import Path
+from cnc_emu.planning.profile import FeedProfile, concatenate
+
+FEED_TOL = 1e-6  # relative tolerance of the output checks
+REST_TOL = 1e-6  # [mm/s] what counts as "at rest"
+
+
+def _check_machine(machine: MachineConfig) -> None:
+    vals = {
+        "period": machine.period,
+        "chord_tolerance": machine.chord_tolerance,
+        "max_feed": machine.max_feed,
+        "max_accel": machine.max_accel,
+        "max_jerk": machine.max_jerk,
+        "corner_tolerance": machine.corner_tolerance,
+        "tracking_error": machine.tracking_error,
+    }
+    for name, ax in machine.axes.items():
+        for attr in ("max_velocity", "max_accel", "max_jerk"):
+            vals[f"axes.{name}.{attr}"] = getattr(ax, attr)
+    for key, v in vals.items():
+        if not (isinstance(v, int | float) and math.isfinite(v) and v > 0):
+            raise InfeasibleError(f"machine limit {key} must be positive and finite, got {v!r}")
+    if not machine.axes:
+        raise InfeasibleError("the machine has no axes")
+
+
+def _check_path(path: Path) -> None:
+    if len(path.segments) == 0 or not path.length > 0:
+        raise PlanningError("cannot plan an empty path")
+    if not np.all(np.isfinite(path.s_start)):
+        raise PlanningError("path arc lengths contain NaN or inf")
+    for i, seg in enumerate(path.segments):
+        if not (math.isfinite(seg.feed) and seg.feed > 0):
+            raise InfeasibleError(
+                f"segment {i} (line {seg.line}) has feed {seg.feed!r}: it must be positive"
+            )
+        for p in (seg.curve.start, seg.curve.end):
+            if not np.all(np.isfinite(p)):
+                raise PlanningError(f"segment {i} (line {seg.line}) has a non-finite point")
+
+
+def check_profile(profile: FeedProfile, path: Path, *, s_offset: float = 0.0) -> None:
+    """Raise PlanningError unless ``profile`` is a valid plan for (a chunk of) ``path``."""
+    profile.validate()
+    if profile.pieces == 0:
+        raise PlanningError("the planner returned an empty profile")
+    if profile.s[-1] > path.length * (1 + 1e-9) + 1e-9 or profile.s[0] < -1e-9:
+        raise PlanningError(f"profile runs outside the path (s up to {profile.s[-1]:.6g} mm)")
+    # feed within the programmed feed of the segment it is on
+    n = int(min(200000, max(1000, 20 * profile.pieces)))
+    tt = np.unique(np.concatenate((np.linspace(profile.t[0], profile.t[-1], n), profile.t)))
+    s, v, _, _ = profile.sample(tt)
+    idx, _ = path.locate(s)
+    feeds = np.array([seg.feed for seg in path.segments])
+    # at a junction the slower side's feed applies (within one ulp of s either side)
+    idx2, _ = path.locate(np.maximum(s - 1e-9, 0.0))
+    cap = np.maximum(feeds[idx], np.minimum(feeds[idx], feeds[idx2]))
+    over = v > cap * (1.0 + FEED_TOL) + 1e-9
+    if np.any(over):
+        k = int(np.argmax(v - cap))
+        raise PlanningError(
+            f"feed {v[k]:.6g} mm/s above the programmed {cap[k]:.6g} mm/s at s={s[k]:.6g} mm "
+            f"(segment {idx[k]}, line {path.segments[idx[k]].line})"
+        )
+    # at rest at every stop junction inside the chunk
+    for i, j in enumerate(path.junctions):
+        if not j.stop:
+            continue
+        sj = float(path.s_start[i + 1])
+        if not (profile.s[0] - 1e-9 < sj < profile.s[-1] - 1e-9):
+            continue
+        vj = float(np.interp(sj, s, v))
+        if vj > REST_TOL * 10 + 1e-6 * max(1.0, float(np.max(v))):
+            raise PlanningError(
+                f"not at rest at the stop after segment {i} (line {j.line}): {vj:.3g} mm/s"
+            )
+
+
+class Planner(ABC):
+    """Base class of every planner plugin (entry-point group ``cnc_emu.planners``)."""
+
+    name: str = "planner"
+    description: str = ""
+
+    def plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
+        """The validated FeedProfile for the whole path (at rest at both ends and at stops)."""
+        _check_machine(machine)
+        _check_path(path)
+        prof = self._plan(path, machine)
+        check_profile(prof, path)
+        if abs(prof.s[-1] - path.length) > 1e-6 * max(1.0, path.length):
+            raise PlanningError(
+                f"profile ends at s={prof.s[-1]:.9g} mm, path length is {path.length:.9g} mm"
+            )
+        if abs(prof.v[0]) > REST_TOL or abs(prof.v[-1]) > REST_TOL:
+            raise PlanningError(
+                f"profile must start and end at rest (v0={prof.v[0]:.3g}, v1={prof.v[-1]:.3g})"
+            )
+        return prof
+
+    def plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
+        """Consecutive validated chunks (global s and t) whose concatenation is the plan."""
+        _check_machine(machine)
+        _check_path(path)
+        s_end = 0.0
+        for chunk in self._plan_iter(path, machine):
+            if abs(chunk.s[0] - s_end) > 1e-6 * max(1.0, path.length):
+                raise PlanningError(f"chunk starts at s={chunk.s[0]:.9g}, expected {s_end:.9g}")
+            check_profile(_local(chunk), path, s_offset=chunk.s[0])
+            s_end = float(chunk.s[-1])
+            yield chunk
+
+    @abstractmethod
+    def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
+        """The hook: plan the whole path."""
+
+    def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
+        """Default: one chunk, the whole plan."""
+        yield self._plan(path, machine)
+
+
+def _local(chunk: FeedProfile) -> FeedProfile:
+    """The chunk with its time shifted to start at 0 (for validation)."""
+    return FeedProfile(
+        t=chunk.t - chunk.t[0], s=chunk.s, v=chunk.v, a=chunk.a, j=chunk.j, stats=chunk.stats
+    )
+
+
+def join_chunks(chunks: list[FeedProfile]) -> FeedProfile:
+    """Whole profile from consecutive chunks in global s and t."""
+    local = [_local(c) for c in chunks]
+    prof = concatenate(local)
+    return prof
+
+
+def timed(fn):
+    """Decorator-free helper: (result, wall seconds) of fn()."""
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0

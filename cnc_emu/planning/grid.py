@@ -1,0 +1,233 @@
+"""Discretize a Path (or a window of it) for planning: geometry and pointwise feed bounds on a grid.
+
+The grid is in global arc length s. Each segment gets as many points as its geometry needs: lines
+two, arcs one per 0.04 rad, NURBS at least ``min_points`` and then bisected wherever the turn
+angle or the relative change of the pointwise speed bound between neighbours is too large, so the
+bounds hold between grid points too. Derivatives with respect to s come from the curve's own
+derivatives by the chain rule:
+
+    C_s = C'/σ,  C_ss = C''/σ² − C'σ'/σ⁴,  C_sss = C'''/σ³ − 3C''σ'/σ⁵ + C'(3σ'² − σσ'')/σ⁷ …
+
+(σ = ‖C'‖, computed below in an equivalent form). Pointwise bounds on the feed v (mm/s):
+programmed feed, chord error κv² ≤ η_c·8δ/T², axis jerk |C_sss,k|·v³ ≤ η_j·J_k (DESIGN.md planning
+notes: the v³ terms of the axis jerk), corner and curvature-jump caps at junctions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.geometry import Arc, Line, Path
+
+CHORD_SAFETY = 0.95  # η_c: share of μ = 8δ/T² the bound may use
+JERK_SHARE = 0.45  # η_j: share of the axis jerk for the v³ geometric terms
+TURN_STEP = 0.04  # [rad] max tangent turn between neighbouring grid points
+BOUND_STEP = 0.03  # max relative change of the pointwise bound between neighbours
+MAX_POINTS_PER_SEGMENT = 40000
+LINE_POINTS = 9  # a line's bound is exact with few points (v² piecewise linear in s)
+
+
+@dataclass(frozen=True, slots=True)
+class PathGrid:
+    """Geometry and pointwise bounds at the grid points of a window of a path."""
+
+    s: np.ndarray  # [mm] (L,) global arc length, strictly increasing
+    seg: np.ndarray  # (L,) segment index (at a junction: the following segment)
+    u: np.ndarray  # (L,) curve parameter
+    t1: np.ndarray  # (L, 3) C_s (unit tangent)
+    t2: np.ndarray  # (L, 3) C_ss (curvature vector κN) [1/mm]
+    t3: np.ndarray  # (L, 3) C_sss [1/mm²]
+    vmax: np.ndarray  # [mm/s] (L,) pointwise feed bound (all of the above)
+    v_feed: np.ndarray  # [mm/s] (L,) programmed feed only
+    first_segment: int
+    last_segment: int  # inclusive
+
+    @property
+    def size(self) -> int:
+        return len(self.s)
+
+    @property
+    def kappa(self) -> np.ndarray:
+        return np.linalg.norm(self.t2, axis=1)
+
+
+def s_derivatives(d: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C_s, C_ss, C_sss) from [C, C', C'', C'''] with respect to the curve parameter."""
+    _, d1, d2, d3 = d
+    sig = np.linalg.norm(d1, axis=1)
+    sig = np.maximum(sig, 1e-300)
+    us = 1.0 / sig
+    sp = np.sum(d1 * d2, axis=1) / sig  # σ'
+    spp = (np.sum(d2 * d2, axis=1) + np.sum(d1 * d3, axis=1)) / sig - sp * sp / sig
+    uss = -sp / sig**3
+    usss = us * (-spp / sig**3 + 3.0 * sp * sp / sig**4)
+    c1 = d1 * us[:, None]
+    c2 = d2 * (us * us)[:, None] + d1 * uss[:, None]
+    c3 = d3 * (us**3)[:, None] + 3.0 * d2 * (us * uss)[:, None] + d1 * usss[:, None]
+    return c1, c2, c3
+
+
+def _axis_limits(machine: MachineConfig, attr: str) -> np.ndarray:
+    return np.asarray(machine.axis_array(attr), dtype=float)
+
+
+def _point_bound(c2, c3, feed, machine: MachineConfig) -> np.ndarray:
+    """Pointwise feed bound from feed, chord error and the v³ axis-jerk terms."""
+    mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
+    kap = np.linalg.norm(c2, axis=1)
+    with np.errstate(divide="ignore"):
+        v_chord = np.where(kap > 1e-300, np.sqrt(mu / kap), np.inf)
+        jl = _axis_limits(machine, "max_jerk")
+        r = np.max(np.abs(c3) / jl, axis=1)
+        v_jerk = np.where(r > 1e-300, np.cbrt(JERK_SHARE / r), np.inf)
+    return np.minimum(np.minimum(feed, v_chord), v_jerk)
+
+
+def _segment_params(curve, feed: float, machine: MachineConfig, min_points: int) -> np.ndarray:
+    u0, u1 = curve.interval
+    if isinstance(curve, Line):
+        return np.linspace(u0, u1, LINE_POINTS)
+    if isinstance(curve, Arc):
+        ang = curve.length * float(curve.curvature(u0)[0])
+        n = max(3, int(math.ceil(ang / TURN_STEP)) + 1)
+        return np.linspace(u0, u1, n)
+    edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
+    per = max(4, int(math.ceil(min_points / max(1, len(edges) - 1))))
+    u = np.unique(
+        np.concatenate(
+            [np.linspace(edges[i], edges[i + 1], per + 1) for i in range(len(edges) - 1)]
+        )
+    )
+    for _ in range(14):
+        d = curve.derivatives(u, 3)
+        c1, c2, c3 = s_derivatives(d)
+        ds = np.linalg.norm(np.diff(d[0], axis=0), axis=1)
+        kap = np.linalg.norm(c2, axis=1)
+        turn = 0.5 * (kap[1:] + kap[:-1]) * ds
+        vb = _point_bound(c2, c3, feed, machine)
+        rel = np.abs(np.diff(np.log(np.maximum(vb, 1e-9))))
+        bad = (turn > TURN_STEP) | (rel > BOUND_STEP)
+        if not np.any(bad) or len(u) > MAX_POINTS_PER_SEGMENT:
+            break
+        mids = 0.5 * (u[:-1] + u[1:])[bad]
+        u = np.unique(np.concatenate((u, mids)))
+    return u
+
+
+def corner_speed(
+    t_in: np.ndarray, t_out: np.ndarray, tolerance: float, machine: MachineConfig
+) -> float:
+    """Junction feed at a non-tangent corner (no blend geometry is inserted).
+
+    Three caps: the deviation ``tolerance`` with the axis acceleration (the speed at which a blend
+    arc within the tolerance would be taken, junction-deviation style), and the step the setpoints
+    make at the corner: the velocity of axis k jumps by v·|Δt_k| within about one period, so
+    v·|Δt_k| ≤ A_k·T and v·|Δt_k| ≤ J_k·T².
+    """
+    cos_t = float(np.clip(np.dot(t_in, t_out), -1.0, 1.0))
+    theta = math.acos(cos_t)
+    if theta >= math.pi * 0.999:
+        return 0.0
+    a_min = float(np.min(_axis_limits(machine, "max_accel")))
+    sin_h = math.sin(0.5 * (math.pi - theta))  # sin of half the interior angle
+    r_blend = tolerance * sin_h / max(1.0 - sin_h, 1e-12)
+    v_tol = math.sqrt(a_min * r_blend)
+    dt = np.abs(t_out - t_in)
+    al = _axis_limits(machine, "max_accel")
+    jl = _axis_limits(machine, "max_jerk")
+    with np.errstate(divide="ignore"):
+        v_a = float(np.min(np.where(dt > 1e-15, 0.5 * al * machine.period / dt, np.inf)))
+        v_j = float(np.min(np.where(dt > 1e-15, 0.5 * jl * machine.period**2 / dt, np.inf)))
+    return max(0.0, min(v_tol, v_a, v_j))
+
+
+def curvature_jump_speed(c2_in: np.ndarray, c2_out: np.ndarray, machine: MachineConfig) -> float:
+    """Feed cap where the curvature vector jumps (tangent join line→arc, degree-2 knots).
+
+    The axis acceleration then steps by v²·|ΔC_ss,k| within about a period, an axis jerk of about
+    v²·|ΔC_ss,k|/T: keep it within half the axis jerk limit.
+    """
+    dk = np.abs(c2_out - c2_in)
+    jl = _axis_limits(machine, "max_jerk")
+    with np.errstate(divide="ignore"):
+        v2 = np.where(dk > 1e-12, 0.5 * jl * machine.period / dk, np.inf)
+    return float(np.sqrt(np.min(v2)))
+
+
+def build_grid(
+    path: Path, machine: MachineConfig, first: int, last: int, min_points: int = 252
+) -> PathGrid:
+    """The grid over segments ``first..last`` (inclusive) of ``path``."""
+    ss, segs, us, t1s, t2s, t3s, vbs, vfs = [], [], [], [], [], [], [], []
+    caps: list[tuple[int, float]] = []  # (grid index, feed cap)
+    n_total = 0
+    for i in range(first, last + 1):
+        seg = path.segments[i]
+        c = seg.curve
+        u = _segment_params(c, seg.feed, machine, min_points)
+        d = c.derivatives(u, 3)
+        c1, c2, c3 = s_derivatives(d)
+        s_loc = c.arc_length_table(u)
+        s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
+        feed = np.full(len(u), seg.feed)
+        vb = _point_bound(c2, c3, seg.feed, machine)
+        # curvature jumps at inner breakpoints
+        for ub in c.breakpoints():
+            eps = 1e-9
+            dl = s_derivatives(c.derivatives(np.array([ub - eps]), 3))[1][0]
+            dr = s_derivatives(c.derivatives(np.array([ub + eps]), 3))[1][0]
+            k = int(np.argmin(np.abs(u - ub)))
+            caps.append((n_total + k, curvature_jump_speed(dl, dr, machine)))
+        if i > first:
+            # the junction point: keep the following segment's geometry, merge the bounds
+            j = path.junctions[i - 1]
+            prev_vb, prev_feed = vbs[-1][-1], vfs[-1][-1]
+            for arr in (ss, segs, us, t1s, t2s, t3s, vbs, vfs):
+                arr[-1] = arr[-1][:-1]
+            n_total -= 1
+            vb[0] = min(vb[0], prev_vb)
+            feed[0] = min(feed[0], prev_feed)
+            t_in = path.segments[i - 1].curve.end_tangent()
+            if j.stop:
+                cap = 0.0
+            elif j.tangent:
+                pc = path.segments[i - 1].curve
+                c2_in = s_derivatives(pc.derivatives(np.array([pc.interval[1]]), 3))[1][0]
+                cap = curvature_jump_speed(c2_in, c2[0], machine)
+            else:
+                prev = path.segments[i - 1]
+                tol = prev.blend_tolerance
+                tol = machine.corner_tolerance if tol is None else tol
+                cap = corner_speed(t_in, c1[0], tol, machine)
+            caps.append((n_total, cap))
+        ss.append(path.s_start[i] + s_loc)
+        segs.append(np.full(len(u), i))
+        us.append(u)
+        t1s.append(c1)
+        t2s.append(c2)
+        t3s.append(c3)
+        vbs.append(vb)
+        vfs.append(feed)
+        n_total += len(u)
+    s = np.concatenate(ss)
+    vmax = np.concatenate(vbs)
+    for k, cap in caps:
+        vmax[k] = min(vmax[k], cap)
+    # enforce strict increase (tiny NURBS spans can collapse numerically)
+    keep = np.concatenate(([True], np.diff(s) > 1e-12))
+    return PathGrid(
+        s=s[keep],
+        seg=np.concatenate(segs)[keep],
+        u=np.concatenate(us)[keep],
+        t1=np.concatenate(t1s)[keep],
+        t2=np.concatenate(t2s)[keep],
+        t3=np.concatenate(t3s)[keep],
+        vmax=vmax[keep],
+        v_feed=np.concatenate(vfs)[keep],
+        first_segment=first,
+        last_segment=last,
+    )

@@ -1,0 +1,305 @@
+"""Stage two of TFSS: the jerk-limited method of eliminating interaction (JMEI, paper §4.2).
+
+Input: a feed bound on a grid of arc length (the MTTP result). Corners are its local minima
+(Algorithm 1 step 1). Severe overlaps (Eq. 26: the corners are too close for the jerk-limited
+transition) are merged to the lower speed, re-evaluating backwards (Algorithm 1); the peak between
+two corners is the grid maximum between them or, for slight overlaps, the highest reachable one
+by bisection on Eq. 27 (Algorithm 2). Between corners a bell of at most seven phases (§4.1).
+
+Beyond the paper: a bell may cross the bound between its corners (a curvature-limited plateau or a
+bound rising more slowly than the bell); then the limiting point is added as a corner (both ends of
+a flat stretch for a plateau) and the planning is repeated until no bell crosses. Spans whose
+peak equals the higher corner speed cruise at the lower speed and make their transition at the
+end nearer the higher corner, so they follow a monotone bound from below.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cnc_emu.planning.profile import FeedProfile
+from cnc_emu.planning.scurve import (
+    Pieces,
+    bell_pieces,
+    integrate_pieces,
+    reachable_peak,
+    transition_distance,
+    transition_pieces,
+)
+
+CROSS_TOL = 1e-6  # relative tolerance of the bound-crossing test
+MAX_CROSS_ITER = 40
+V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
+
+
+@dataclass(frozen=True, slots=True)
+class JmeiResult:
+    """The stage-two profile and its bookkeeping."""
+
+    profile: FeedProfile
+    corners: int  # corners found in the bound (local minima, ends included)
+    corners_merged: int  # corners whose speed Algorithm 1 lowered
+    corners_added: int  # limiting points added where a bell crossed the bound
+    corner_s: np.ndarray  # [mm] final corner positions
+    corner_v: np.ndarray  # [mm/s] final corner speeds
+    corner_piece: np.ndarray  # index of the profile piece boundary at each corner
+    found_s: np.ndarray  # [mm] positions of the corners found in the bound
+    merged_s: np.ndarray  # [mm] positions of the corners Algorithm 1 (or the scan) lowered
+
+
+def find_corners(v: np.ndarray) -> np.ndarray:
+    """Indices of local minima of ``v`` (both ends of a flat minimum), the ends included."""
+    n = len(v)
+    if n <= 2:
+        return np.arange(n)
+    # collapse runs of equal values
+    change = np.concatenate(([True], v[1:] != v[:-1]))
+    starts = np.flatnonzero(change)
+    ends = np.concatenate((starts[1:] - 1, [n - 1]))
+    rv = v[starts]
+    m = len(rv)
+    is_min = np.zeros(m, dtype=bool)
+    if m >= 3:
+        is_min[1:-1] = (rv[:-2] > rv[1:-1]) & (rv[2:] > rv[1:-1])
+    out = [0, n - 1]
+    for r in np.flatnonzero(is_min):
+        out.append(int(starts[r]))
+        out.append(int(ends[r]))
+    return np.unique(np.asarray(out, dtype=int))
+
+
+def merge_severe(
+    vc: np.ndarray, dist: np.ndarray, am: float, jm: float, fixed: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Algorithm 1: where D_min(j, j+1) > P(j, j+1) (Eq. 26) both corners take the minimum speed;
+    then the earlier pairs are re-evaluated. A corner flagged ``fixed`` (the committed start of a
+    window, an added limiting point) is never raised; a fixed corner that would have to be lowered
+    instead caps its neighbour at the speed reachable from it."""
+    v = vc.astype(float).copy()
+    lowered = np.zeros(len(v), dtype=bool)
+    j = 0
+    guard = 0
+    while j < len(v) - 1:
+        guard += 1
+        if guard > 50 * len(v) + 100:
+            break
+        d = float(transition_distance(v[j], v[j + 1], am, jm))
+        if d > dist[j] * (1.0 + 1e-12):
+            lo_idx = j if v[j] < v[j + 1] else j + 1
+            hi_idx = j + 1 if lo_idx == j else j
+            if fixed[hi_idx]:
+                # the higher corner cannot move: the lower one cannot go up either, so the higher
+                # is capped at what is reachable (only happens for a fixed lower-speed start)
+                v[hi_idx] = _reachable(v[lo_idx], dist[j], am, jm)
+            else:
+                v[hi_idx] = v[lo_idx]
+            lowered[hi_idx] = True
+            if hi_idx == j and j > 0:
+                j -= 1
+                continue
+        j += 1
+    return v, lowered
+
+
+def scan_reachable(
+    vc: np.ndarray, dist: np.ndarray, am: float, jm: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Bidirectional scan: forward and backward, cap each corner at the speed reachable from its
+    neighbour with a jerk-limited transition (Klipper-style look-ahead on corner speeds)."""
+    v = vc.astype(float).copy()
+    before = v.copy()
+    for k in range(len(v) - 1):  # forward: can we accelerate from k to k+1?
+        if v[k + 1] > v[k] and float(transition_distance(v[k], v[k + 1], am, jm)) > dist[k]:
+            v[k + 1] = _reachable(v[k], dist[k], am, jm)
+    for k in range(len(v) - 1, 0, -1):  # backward: can we decelerate from k-1 to k?
+        if v[k - 1] > v[k] and float(transition_distance(v[k], v[k - 1], am, jm)) > dist[k - 1]:
+            v[k - 1] = _reachable(v[k], dist[k - 1], am, jm)
+    return v, v < before
+
+
+def _reachable(v0: float, dist: float, am: float, jm: float) -> float:
+    """Highest speed reachable from v0 (a = 0 at both ends) within ``dist``."""
+    lo, hi = v0, v0 + 1.0
+    while float(transition_distance(v0, hi, am, jm)) < dist and hi < 1e9:
+        hi *= 2.0
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if float(transition_distance(v0, mid, am, jm)) <= dist:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def span_pieces(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> Pieces:
+    """The bell of one span; with no peak above the higher corner, cruise low, then transition."""
+    if dist <= 0.0:
+        return Pieces(np.zeros(0), np.zeros(0))
+    if vp > max(v1, v2) * (1.0 + 1e-12) + 1e-12:
+        return bell_pieces(v1, v2, vp, dist, am, jm)
+    tr = transition_pieces(v1, v2, am, jm)
+    d_tr = float(transition_distance(v1, v2, am, jm))
+    low = min(v1, v2)
+    cruise = dist - d_tr
+    if cruise <= 0.0 or low <= V_EPS:
+        if low <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
+            # cannot cruise at rest: use a bell with a tiny peak instead
+            vp2 = float(reachable_peak(v1, v2, dist, max(v1, v2) * 4 + 1.0, am, jm))
+            return bell_pieces(v1, v2, vp2, dist, am, jm)
+        return tr
+    c = Pieces(np.array([cruise / low]), np.zeros(1))
+    if v1 < v2:
+        return Pieces(np.concatenate((c.dt, tr.dt)), np.concatenate((c.j, tr.j)))
+    return Pieces(np.concatenate((tr.dt, c.dt)), np.concatenate((tr.j, c.j)))
+
+
+def build_profile(
+    s_c: np.ndarray, v_c: np.ndarray, peaks: np.ndarray, am: float, jm: float
+) -> tuple[FeedProfile, np.ndarray]:
+    """Concatenate the span bells into one FeedProfile (global s, t from 0).
+
+    Also returns, for each corner, the index of the piece boundary where the profile reaches it.
+    """
+    dts, js = [], []
+    anchors = [0]  # piece boundary at each corner, to snap s exactly
+    count = 0
+    for k in range(len(s_c) - 1):
+        p = span_pieces(
+            float(v_c[k]), float(v_c[k + 1]), float(peaks[k]), float(s_c[k + 1] - s_c[k]), am, jm
+        )
+        keep = p.dt > 1e-11
+        dts.append(p.dt[keep])
+        js.append(p.j[keep])
+        count += int(np.sum(keep))
+        anchors.append(count)
+    dt = np.concatenate(dts) if dts else np.zeros(0)
+    j = np.concatenate(js) if js else np.zeros(0)
+    s, v, a = integrate_pieces(float(s_c[0]), float(v_c[0]), 0.0, dt, j)
+    # snap the corner states (removes round-off drift; a = 0 at corners by construction)
+    for k, idx in enumerate(anchors):
+        if 0 < idx <= len(dt):
+            s[idx] = s_c[k]
+            v[idx] = v_c[k]
+    t = np.concatenate(([0.0], np.cumsum(dt)))
+    prof = FeedProfile(t=t, s=s, v=np.maximum(v, 0.0), a=a[:-1], j=j)
+    return prof, np.asarray(anchors, dtype=int)
+
+
+def _crossings(
+    prof: FeedProfile, gs: np.ndarray, gv: np.ndarray, dt_sample: float
+) -> list[tuple[float, float]]:
+    """Runs where the profile's feed exceeds the bound: (s of the worst ratio, ratio)."""
+    if prof.pieces == 0:
+        return []
+    n = int(min(400000, max(200, np.ceil(prof.duration / dt_sample))))
+    tt = np.linspace(0.0, prof.duration, n + 1)
+    # include the piece boundaries (the bell's extremes of a are there)
+    tt = np.unique(np.concatenate((tt, prof.t)))
+    s, v, _, _ = prof.sample(tt)
+    b2 = np.interp(s, gs, gv * gv)
+    over = v * v > b2 * (1.0 + 2 * CROSS_TOL) + 1e-12
+    if not np.any(over):
+        return []
+    out = []
+    idx = np.flatnonzero(over)
+    breaks = np.flatnonzero(np.diff(idx) > 1)
+    run_starts = np.concatenate(([0], breaks + 1))
+    run_ends = np.concatenate((breaks, [len(idx) - 1]))
+    for a, b in zip(run_starts, run_ends):
+        sel = idx[a : b + 1]
+        ratio = v[sel] / np.sqrt(np.maximum(b2[sel], 1e-300))
+        k = int(np.argmax(ratio))
+        out.append((float(s[sel[k]]), float(ratio[k])))
+    return out
+
+
+def jmei(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    am: float,
+    jm: float,
+    *,
+    period: float = 0.001,
+    v_start: float | None = None,
+    merge: str = "paper",
+    extra_corners: np.ndarray | None = None,
+) -> JmeiResult:
+    """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
+
+    ``v_start``: the committed feed at gs[0] (fixed; default the bound there). ``merge``:
+    "paper" (Algorithm 1: both corners take the minimum) or "scan" (bidirectional scan: only the
+    higher corner is lowered, to the speed reachable from the lower one).
+    """
+    gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
+    if v_start is not None:
+        gv[0] = min(gv[0], v_start) if merge == "scan" else v_start
+    base = find_corners(gv)
+    n_found = len(base)
+    corner_set = set(base.tolist())
+    added = set()
+    if extra_corners is not None:
+        corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
+    merged_total = 0
+    prof = None
+    for _ in range(MAX_CROSS_ITER):
+        ci = np.asarray(sorted(corner_set), dtype=int)
+        s_c = gs[ci]
+        v_c = gv[ci].copy()
+        fixed = np.zeros(len(ci), dtype=bool)
+        fixed[0] = v_start is not None
+        dist = np.diff(s_c)
+        if merge == "scan":
+            v_c, merged = scan_reachable(v_c, dist, am, jm)
+        else:
+            v_c, merged = merge_severe(v_c, dist, am, jm, fixed)
+        merged_total = int(np.sum(merged))
+        merged_at = s_c[merged]
+        # boundary value F_m: the largest bound at grid points between two corners
+        fm = np.maximum(v_c[:-1], v_c[1:])
+        for k in range(len(ci) - 1):
+            if ci[k + 1] - ci[k] > 1:
+                fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
+        peaks = reachable_peak(v_c[:-1], v_c[1:], dist, fm, am, jm)
+        prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
+        last_ci = ci
+        cross = _crossings(prof, gs, gv, period * 0.5)
+        if not cross:
+            break
+        new = set()
+        for s_star, _ in cross:
+            k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
+            k = k if abs(gs[k] - s_star) < abs(gs[k - 1] - s_star) else k - 1
+            # extend over a flat stretch of the bound
+            lo = hi = k
+            lim = gv[k] * (1.0 + 1e-3)
+            while lo > 0 and gv[lo - 1] <= lim:
+                lo -= 1
+            while hi < len(gv) - 1 and gv[hi + 1] <= lim:
+                hi += 1
+            for q in {k, lo, hi}:
+                if q not in corner_set:
+                    new.add(q)
+        if not new:
+            # the crossing sits between grid points already used as corners: lower both ends
+            for s_star, ratio in cross:
+                k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
+                for q in (k - 1, k):
+                    gv[q] = gv[q] / min(ratio, 2.0)
+            continue
+        corner_set |= new
+        added |= new
+    ci = last_ci
+    assert prof is not None
+    return JmeiResult(
+        profile=prof,
+        corners=n_found,
+        corners_merged=merged_total,
+        corners_added=len(added),
+        corner_s=gs[ci],
+        corner_v=v_c,
+        corner_piece=anchors,
+        found_s=gs[base],
+        merged_s=merged_at,
+    )

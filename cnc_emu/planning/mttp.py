@@ -1,0 +1,273 @@
+"""Stage one of TFSS: the minimum-time trajectory planning (MTTP) problem on a grid (paper §2–3).
+
+Variables on the path parameter p (the curve parameter m of the paper, or arc length):
+α = ṗ², β = p̈, α' = 2β (Eq. 13, 15). Constraints at every grid point (Eq. 14):
+
+    0 ≤ α ≤ α_max(p)                    feed ‖C'‖²α ≤ v_F², chord error |C'×C''|/‖C'‖·α ≤ μ
+                                        and any further pointwise bound (axis jerk, junctions)
+    a_lo ≤ C''(p)·α + C'(p)·β ≤ a_hi    every programmed axis
+
+Two solvers for the same constraint set:
+
+* :func:`solve_reach` — exact for the discretization used by TOPP-RA (β constant on each grid
+  interval, α_{i+1} = α_i + 2Δ_i β_i, constraints at the interval start): a backward pass computes
+  the largest controllable α at each point, a forward pass the largest reachable one. The result
+  is the pointwise-maximal feasible α, the optimum of Eq. 16 and Eq. 17 alike (Theorem 1).
+* :func:`solve_lp` — HiGHS through ``scipy.optimize.linprog`` on sparse matrices, either the
+  paper's radial-basis-function transcription (Eq. 19–25, ``transcription="rbf"``) or the same
+  forward-difference discretization as the reachability solver (``transcription="fd"``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+from cnc_emu.errors import InfeasibleError, PlanningError
+
+
+@dataclass(frozen=True, slots=True)
+class MttpProblem:
+    """The discretized MTTP constraint set."""
+
+    p: np.ndarray  # (L,) grid of the path parameter, strictly increasing
+    d1: np.ndarray  # (L, 3) C'(p)
+    d2: np.ndarray  # (L, 3) C''(p)
+    a_lo: np.ndarray  # (3,) [mm/s²] axis acceleration lower bounds (−inf: unconstrained)
+    a_hi: np.ndarray  # (3,) [mm/s²] upper bounds (+inf: unconstrained)
+    alpha_max: np.ndarray  # (L,) pointwise upper bound on α
+    alpha_start: float = 0.0  # α at p[0]
+    alpha_end: float = 0.0  # α at p[-1]
+
+    @property
+    def size(self) -> int:
+        return len(self.p)
+
+
+@dataclass(frozen=True, slots=True)
+class MttpSolution:
+    """α on the grid and the traversal time it implies."""
+
+    p: np.ndarray  # (L,)
+    alpha: np.ndarray  # (L,)
+    traversal_time_s: float  # [s]
+    solve_time_s: float  # [s] wall time of the solver alone
+    solver: str
+
+
+def traversal_time(p: np.ndarray, alpha: np.ndarray) -> float:
+    """Time to traverse the grid with α linear in p on each interval: Σ 2Δp / (√α_i + √α_{i+1})."""
+    r = np.sqrt(np.maximum(alpha, 0.0))
+    den = r[:-1] + r[1:]
+    if np.any(den <= 0.0):
+        return float("inf")
+    return float(np.sum(2.0 * np.diff(p) / den))
+
+
+def _control_bounds(prob: MttpProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """β bounds at each point as affine functions of α: β ≥ cl + el·α, β ≤ cu + eu·α.
+
+    Returns (cl, el, cu, eu), each (L, 3); rows of axes that do not bound β hold ∓inf / 0.
+    Axes with C'_k = 0 give pure α bounds, folded into the caller's α_max via :func:`_alpha_static`.
+    """
+    d1, d2 = prob.d1, prob.d2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(np.abs(d1) > 1e-12, 1.0 / d1, 0.0)
+    pos = inv > 0
+    neg = inv < 0
+    # d2 α + d1 β ∈ [lo, hi] → β ∈ [(lo − d2 α)/d1, (hi − d2 α)/d1] for d1 > 0 (else swapped)
+    lo = np.broadcast_to(prob.a_lo, d1.shape)
+    hi = np.broadcast_to(prob.a_hi, d1.shape)
+    with np.errstate(invalid="ignore"):
+        c_from_lo = lo * inv
+        c_from_hi = hi * inv
+    e = -d2 * inv
+    cl = np.where(pos, c_from_lo, np.where(neg, c_from_hi, -np.inf))
+    cu = np.where(pos, c_from_hi, np.where(neg, c_from_lo, np.inf))
+    el = np.where(pos | neg, e, 0.0)
+    eu = np.where(pos | neg, e, 0.0)
+    cl = np.where(np.isfinite(cl), cl, -np.inf)
+    cu = np.where(np.isfinite(cu), cu, np.inf)
+    el = np.where(np.isfinite(cl), el, 0.0)
+    eu = np.where(np.isfinite(cu), eu, 0.0)
+    return cl, el, cu, eu
+
+
+def _alpha_static(prob: MttpProblem, cl, el, cu, eu) -> np.ndarray:
+    """α_max tightened by the constraints that do not involve the next point."""
+    xs = np.minimum(prob.alpha_max, np.inf).astype(float).copy()
+    # axes with C'_k = 0: lo ≤ d2 α ≤ hi
+    zero = np.abs(prob.d1) <= 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cap_hi = np.where(zero & (prob.d2 > 0), prob.a_hi / prob.d2, np.inf)
+        cap_lo = np.where(zero & (prob.d2 < 0), prob.a_lo / prob.d2, np.inf)
+    xs = np.minimum(xs, np.min(np.minimum(cap_hi, cap_lo), axis=1))
+    # β_lower(α) ≤ β_upper(α) for every pair (k lower, m upper): (el_k − eu_m) α ≤ cu_m − cl_k
+    for k in range(cl.shape[1]):
+        for m in range(cu.shape[1]):
+            g = el[:, k] - eu[:, m]
+            h = cu[:, m] - cl[:, k]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cap = np.where((g > 1e-300) & np.isfinite(h), h / g, np.inf)
+            xs = np.minimum(xs, cap)
+    return np.maximum(xs, 0.0)
+
+
+def solve_reach(prob: MttpProblem) -> MttpSolution:
+    """Backward (controllable) then forward (reachable) pass: the pointwise-maximal feasible α."""
+    t0 = time.perf_counter()
+    n = prob.size
+    if n < 2:
+        raise PlanningError("MTTP grid needs at least 2 points")
+    dp = np.diff(prob.p)
+    cl, el, cu, eu = _control_bounds(prob)
+    xs = _alpha_static(prob, cl, el, cu, eu)
+    # backward: k_i = min(xs_i, min_k (k_{i+1} − 2Δ cl_k) / (1 + 2Δ el_k)) over the lower bounds
+    gb = 1.0 + 2.0 * dp[:, None] * el[:-1]
+    hb = 2.0 * dp[:, None] * cl[:-1]
+    act_b = np.isfinite(hb) & (gb > 1e-12)
+    inv_gb = np.where(act_b, 1.0 / np.where(act_b, gb, 1.0), 0.0)
+    hb = np.where(act_b, hb, 0.0)
+    # forward: x_{i+1} = min(k_{i+1}, min_m x_i (1 + 2Δ eu_m) + 2Δ cu_m)
+    gf = 1.0 + 2.0 * dp[:, None] * eu[:-1]
+    hf = 2.0 * dp[:, None] * cu[:-1]
+    act_f = np.isfinite(hf)
+    gf = np.where(act_f, gf, 0.0)
+    hf = np.where(act_f, hf, np.inf)
+    xs_l = xs.tolist()
+    inv_gb_l, hb_l, act_b_l = inv_gb.tolist(), hb.tolist(), act_b.tolist()
+    kb = [0.0] * n
+    kb[-1] = min(prob.alpha_end, xs_l[-1])
+    inf = float("inf")
+    for i in range(n - 2, -1, -1):
+        nxt = kb[i + 1]
+        best = xs_l[i]
+        ig, hh, aa = inv_gb_l[i], hb_l[i], act_b_l[i]
+        for k in range(3):
+            if aa[k]:
+                c = (nxt - hh[k]) * ig[k]
+                if c < best:
+                    best = c
+        kb[i] = best if best > 0.0 else 0.0
+    if prob.alpha_start > kb[0] * (1 + 1e-9) + 1e-12:
+        raise InfeasibleError(
+            f"MTTP start state α={prob.alpha_start:.6g} is not controllable (max {kb[0]:.6g})"
+        )
+    gf_l, hf_l = gf.tolist(), hf.tolist()
+    x = [0.0] * n
+    x[0] = min(prob.alpha_start, kb[0])
+    for i in range(n - 1):
+        xi = x[i]
+        best = kb[i + 1]
+        g, h = gf_l[i], hf_l[i]
+        for m in range(3):
+            if h[m] != inf:
+                c = xi * g[m] + h[m]
+                if c < best:
+                    best = c
+        x[i + 1] = best if best > 0.0 else 0.0
+    alpha = np.asarray(x)
+    dt = time.perf_counter() - t0
+    return MttpSolution(prob.p, alpha, traversal_time(prob.p, alpha), dt, "reach")
+
+
+def _axis_rows(prob: MttpProblem, a_alpha: sp.spmatrix, a_beta: sp.spmatrix, rows: np.ndarray):
+    """Stack lo ≤ diag(d2_k)·Aα + diag(d1_k)·Aβ ≤ hi for every bounded axis as A_ub x ≤ b_ub."""
+    blocks, rhs = [], []
+    for k in range(3):
+        lo, hi = float(prob.a_lo[k]), float(prob.a_hi[k])
+        if not (np.isfinite(lo) or np.isfinite(hi)):
+            continue
+        m = sp.diags(prob.d2[rows, k]) @ a_alpha + sp.diags(prob.d1[rows, k]) @ a_beta
+        if np.isfinite(hi):
+            blocks.append(m)
+            rhs.append(np.full(m.shape[0], hi))
+        if np.isfinite(lo):
+            blocks.append(-m)
+            rhs.append(np.full(m.shape[0], -lo))
+    return blocks, rhs
+
+
+def solve_lp(prob: MttpProblem, transcription: str = "rbf", width: float = 0.75) -> MttpSolution:
+    """Maximize Σ ‖C'‖⁴ α Δp (Eq. 17/22) subject to Eq. 14 with HiGHS on sparse matrices.
+
+    ``transcription="rbf"``: α = Σ N_i(p) ξ_i, β = ½ Σ N_i'(p) ξ_i with Gaussian N_i centred on the
+    grid points, width ``width`` × the local spacing (Eq. 19–25); α is then read at the grid points.
+    ``transcription="fd"``: variables α_i, β_i = (α_{i+1} − α_i)/(2Δ_i), the reachability
+    solver's discretization (the two solvers must then agree to solver precision).
+    """
+    t0 = time.perf_counter()
+    n = prob.size
+    p = prob.p
+    dp = np.diff(p)
+    w = np.zeros(n)
+    w[:-1] += 0.5 * dp
+    w[1:] += 0.5 * dp
+    speed4 = np.sum(prob.d1**2, axis=1) ** 2
+    cost = -(speed4 * w)
+    if transcription == "fd":
+        a_alpha = sp.identity(n, format="csr")[:-1]
+        inv2 = 0.5 / dp
+        a_beta = sp.diags([-inv2, inv2], [0, 1], shape=(n - 1, n), format="csr")
+        blocks, rhs = _axis_rows(prob, a_alpha, a_beta, np.arange(n - 1))
+        cl, el, cu, eu = _control_bounds(prob)
+        ub = _alpha_static(prob, cl, el, cu, eu)
+        bounds = np.column_stack([np.zeros(n), ub])
+        bounds[0] = (prob.alpha_start, prob.alpha_start)
+        bounds[-1] = (prob.alpha_end, prob.alpha_end)
+        a_ub = sp.vstack(blocks, format="csr") if blocks else None
+        b_ub = np.concatenate(rhs) if rhs else None
+        res = linprog(cost, A_ub=a_ub, b_ub=b_ub, bounds=bounds, method="highs")
+        if res.status != 0:
+            raise InfeasibleError(f"MTTP LP (fd) failed: {res.message}")
+        alpha = np.clip(res.x, 0.0, None)
+    elif transcription == "rbf":
+        h = np.empty(n)
+        h[1:-1] = 0.5 * (p[2:] - p[:-2])
+        h[0], h[-1] = dp[0], dp[-1]
+        sig = width * h
+        band = 8
+        rows, cols, nv, dv = [], [], [], []
+        for off in range(-band, band + 1):
+            j = np.arange(max(0, -off), min(n, n - off))
+            i = j + off  # basis index
+            z = (p[j] - p[i]) / sig[i]
+            g = np.exp(-0.5 * z * z)
+            rows.append(j)
+            cols.append(i)
+            nv.append(g)
+            dv.append(-z / sig[i] * g)
+        r, c = np.concatenate(rows), np.concatenate(cols)
+        nmat = sp.csr_matrix((np.concatenate(nv), (r, c)), shape=(n, n))
+        dmat = sp.csr_matrix((0.5 * np.concatenate(dv), (r, c)), shape=(n, n))
+        blocks, rhs = _axis_rows(prob, nmat, dmat, np.arange(n))
+        inner = np.arange(1, n - 1)
+        blocks.append(nmat[inner])
+        rhs.append(np.minimum(prob.alpha_max[inner], 1e300))
+        blocks.append(-nmat)
+        rhs.append(np.zeros(n))
+        a_ub = sp.vstack(blocks, format="csr")
+        b_ub = np.concatenate(rhs)
+        a_eq = nmat[[0, n - 1]]
+        b_eq = np.array([prob.alpha_start, prob.alpha_end])
+        res = linprog(
+            cost @ nmat,
+            A_ub=a_ub,
+            b_ub=b_ub,
+            A_eq=a_eq,
+            b_eq=b_eq,
+            bounds=(None, None),
+            method="highs",
+        )
+        if res.status != 0:
+            raise InfeasibleError(f"MTTP LP (rbf) failed: {res.message}")
+        alpha = np.clip(nmat @ res.x, 0.0, prob.alpha_max)
+        alpha[0], alpha[-1] = prob.alpha_start, prob.alpha_end
+    else:
+        raise PlanningError(f"unknown MTTP transcription {transcription!r} (known: rbf, fd)")
+    dt = time.perf_counter() - t0
+    return MttpSolution(p, alpha, traversal_time(p, alpha), dt, f"lp-{transcription}")

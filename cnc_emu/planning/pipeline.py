@@ -1,0 +1,299 @@
+"""Look-ahead engine shared by the bound-based planners (TFSS, SCD).
+
+The path is split at stops (exact stops, dwells, rapid/feed changes): the plan on one side of a
+stop does not depend on the other. A stop-to-stop run is planned in windows of whole segments at
+least ``window_factor`` stopping distances long, each ending at rest; the part up to the last
+corner that lies more than a guard distance (about two stopping distances) before the window end
+is committed, and the next window starts there from the committed corner state (feed v, a = 0)
+with the previous window's stage-one value. Where the window is longer than the stopping distance
+this gives the same profile as planning the run at once, and the first chunk only needs the first
+window.
+
+Each window: grid → stage one (bound on the feed) → stage two (JMEI bells) → check of the axis
+acceleration and jerk implied by the profile on the grid geometry; where a limit is exceeded the
+bound is lowered locally and the window re-planned (a few rounds at most).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import PlanningError
+from cnc_emu.geometry import Path
+from cnc_emu.planning.grid import PathGrid, build_grid
+from cnc_emu.planning.jmei import JmeiResult, jmei
+from cnc_emu.planning.mttp import traversal_time
+from cnc_emu.planning.profile import FeedProfile
+from cnc_emu.planning.scurve import transition_distance
+
+ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
+TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
+CHECK_ROUNDS = 8
+
+
+@dataclass(frozen=True, slots=True)
+class StageOne:
+    """Result of a stage-one bound: feed bound on the grid and its traversal time."""
+
+    v: np.ndarray  # [mm/s] (L,)
+    time_s: float  # [s] traversal time of the bound
+    solve_time_s: float  # [s]
+
+
+StageOneFn = Callable[[PathGrid, MachineConfig, float, np.ndarray], StageOne]
+
+
+@dataclass(slots=True)
+class WindowStats:
+    corners: int = 0
+    corners_merged: int = 0
+    corners_added: int = 0
+    mttp_time_s: float = 0.0
+    stage_one_solve_s: float = 0.0
+    check_rounds: int = 0
+    windows: int = 0
+    grid_points: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def tangential_limits(machine: MachineConfig) -> tuple[float, float]:
+    """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits."""
+    a_ax = float(np.min(machine.axis_array("max_accel")))
+    j_ax = float(np.min(machine.axis_array("max_jerk")))
+    return (
+        min(machine.max_accel, ACCEL_SHARE * a_ax),
+        min(machine.max_jerk, TAN_JERK_SHARE * j_ax),
+    )
+
+
+def stopping_distance(v: float, machine: MachineConfig) -> float:
+    """Jerk-limited distance from feed v to rest plus the acceleration-limited one (guard)."""
+    am, jm = tangential_limits(machine)
+    a_ax = float(np.min(machine.axis_array("max_accel")))
+    return float(transition_distance(v, 0.0, am, jm)) + v * v / (2.0 * a_ax)
+
+
+def axis_excess(
+    prof: FeedProfile, grid: PathGrid, machine: MachineConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per sample: (s, worst ratio of axis |accel| or |jerk| to its limit) for the profile."""
+    dt = machine.period * 0.5
+    n = int(min(400000, max(200, np.ceil(prof.duration / dt))))
+    tt = np.unique(np.concatenate((np.linspace(0.0, prof.duration, n + 1), prof.t)))
+    s, v, a, j = prof.sample(tt)
+    t1 = np.column_stack([np.interp(s, grid.s, grid.t1[:, k]) for k in range(3)])
+    t2 = np.column_stack([np.interp(s, grid.s, grid.t2[:, k]) for k in range(3)])
+    t3 = np.column_stack([np.interp(s, grid.s, grid.t3[:, k]) for k in range(3)])
+    vv = v[:, None]
+    acc = t2 * vv**2 + t1 * a[:, None]
+    jerk = t3 * vv**3 + 3.0 * t2 * (vv * a[:, None]) + t1 * j[:, None]
+    al = np.asarray(machine.axis_array("max_accel"))
+    jl = np.asarray(machine.axis_array("max_jerk"))
+    ratio = np.maximum(np.max(np.abs(acc) / al, axis=1), np.max(np.abs(jerk) / jl, axis=1))
+    return s, ratio
+
+
+def plan_window(
+    grid: PathGrid,
+    machine: MachineConfig,
+    stage_one: StageOneFn,
+    *,
+    v_start: float,
+    alpha_start: float,
+    end_at_rest: bool = True,
+    merge: str = "paper",
+) -> tuple[JmeiResult, StageOne, WindowStats]:
+    """Stage one, stage two and the axis check for one window."""
+    am, jm = tangential_limits(machine)
+    vmax = grid.vmax.copy()
+    stats = WindowStats(windows=1, grid_points=grid.size)
+    res: JmeiResult | None = None
+    first: StageOne | None = None
+    for rnd in range(CHECK_ROUNDS):
+        so = stage_one(grid, machine, alpha_start, vmax)
+        if first is None:
+            first = so
+        stats.stage_one_solve_s += so.solve_time_s
+        res = jmei(
+            grid.s,
+            so.v,
+            am,
+            jm,
+            period=machine.period,
+            v_start=v_start,
+            merge=merge,
+        )
+        s_bad, ratio = axis_excess(res.profile, grid, machine)
+        stats.check_rounds = rnd + 1
+        over = ratio > 1.0 + 1e-9
+        if not np.any(over):
+            break
+        # lower the bound around each offending sample (grid points within a period's travel)
+        prof_s, prof_v = res.profile.s, res.profile.v
+        bad_s = s_bad[over]
+        bad_r = ratio[over]
+        lo = np.searchsorted(grid.s, bad_s, side="right") - 1
+        factor = np.full(grid.size, 1.0)
+        for off in (-1, 0, 1, 2):
+            k = np.clip(lo + off, 0, grid.size - 1)
+            np.minimum.at(factor, k, np.maximum(0.5, 0.97 / np.sqrt(bad_r)))
+        v_here = np.interp(grid.s, prof_s, prof_v)
+        new_cap = np.where(factor < 1.0, v_here * factor, np.inf)
+        vmax = np.minimum(vmax, new_cap)
+        vmax[0] = max(vmax[0], v_start)
+    assert res is not None and first is not None
+    stats.corners = res.corners
+    stats.corners_merged = res.corners_merged
+    stats.corners_added = res.corners_added
+    stats.mttp_time_s = first.time_s
+    return res, first, stats
+
+
+def _runs(path: Path) -> list[tuple[int, int]]:
+    """Stop-to-stop runs of segment indices (inclusive)."""
+    out, a = [], 0
+    for i, j in enumerate(path.junctions):
+        if j.stop:
+            out.append((a, i))
+            a = i + 1
+    out.append((a, len(path.segments) - 1))
+    return out
+
+
+def _slice_profile(prof: FeedProfile, n_pieces: int) -> FeedProfile:
+    return FeedProfile(
+        t=prof.t[: n_pieces + 1],
+        s=prof.s[: n_pieces + 1],
+        v=prof.v[: n_pieces + 1],
+        a=prof.a[:n_pieces],
+        j=prof.j[:n_pieces],
+    )
+
+
+def _dwell(s: float, seconds: float) -> FeedProfile:
+    return FeedProfile(
+        t=np.array([0.0, seconds]),
+        s=np.array([s, s]),
+        v=np.zeros(2),
+        a=np.zeros(1),
+        j=np.zeros(1),
+    )
+
+
+def plan_chunks(
+    path: Path,
+    machine: MachineConfig,
+    stage_one: StageOneFn,
+    *,
+    merge: str = "paper",
+    window_factor: float = 4.0,
+    min_points: int = 252,
+    stats_out: WindowStats | None = None,
+) -> Iterator[FeedProfile]:
+    """Yield committed chunks (local time from 0, global s) of the plan of ``path``."""
+    v_top = max(seg.feed for seg in path.segments)
+    d_stop = stopping_distance(v_top, machine)
+    win_len = window_factor * d_stop
+    guard = 2.0 * d_stop
+    total = stats_out if stats_out is not None else WindowStats()
+    if path.start_dwell_s > 0:
+        yield _dwell(0.0, path.start_dwell_s)
+    for a, b in _runs(path):
+        seg = a
+        s_commit = float(path.s_start[a])
+        v_c, alpha_c = 0.0, 0.0
+        while True:
+            # the window: whole segments from `seg` until long enough past the commit point
+            e = seg
+            while e < b and path.s_start[e + 1] - s_commit < win_len:
+                e += 1
+            grid = build_grid(path, machine, seg, e, min_points=min_points)
+            keep = grid.s >= s_commit - 1e-9
+            if not keep[0] or np.sum(~keep) > 0:
+                grid = _trim(grid, keep)
+            t0 = time.perf_counter()
+            res, so, st = plan_window(
+                grid, machine, stage_one, v_start=v_c, alpha_start=alpha_c, merge=merge
+            )
+            total.extra["stage_two_s"] = total.extra.get("stage_two_s", 0.0) + (
+                time.perf_counter() - t0 - st.stage_one_solve_s
+            )
+            total.stage_one_solve_s += st.stage_one_solve_s
+            total.check_rounds = max(total.check_rounds, st.check_rounds)
+            total.windows += 1
+            total.grid_points += st.grid_points
+            prof = res.profile
+            window_end = float(path.s_start[e + 1])
+            if e >= b:
+                _count(total, res, so, grid, s_commit, np.inf)
+                yield _with_bound(prof, grid, so, s_commit, np.inf)
+                break
+            # commit up to the last corner at least `guard` before the window end
+            ok = np.flatnonzero((res.corner_s <= window_end - guard) & (res.corner_s > s_commit))
+            if len(ok) == 0:
+                if e < b:
+                    win_len *= 2.0  # no corner to commit at yet: look further ahead
+                    continue
+            k = int(ok[-1])
+            n_pieces = int(res.corner_piece[k])
+            s_next = float(res.corner_s[k])
+            _count(total, res, so, grid, s_commit, s_next)
+            yield _with_bound(_slice_profile(prof, n_pieces), grid, so, s_commit, s_next)
+            s_commit = s_next
+            v_c = float(res.corner_v[k])
+            gi = int(np.searchsorted(grid.s, s_commit - 1e-9))
+            alpha_c = float(so.v[gi] ** 2)
+            seg = int(grid.seg[gi])
+            win_len = window_factor * d_stop
+        dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
+        if dwell > 0:
+            yield _dwell(float(path.s_start[b + 1]), dwell)
+
+
+def _trim(grid: PathGrid, keep: np.ndarray) -> PathGrid:
+    return PathGrid(
+        s=grid.s[keep],
+        seg=grid.seg[keep],
+        u=grid.u[keep],
+        t1=grid.t1[keep],
+        t2=grid.t2[keep],
+        t3=grid.t3[keep],
+        vmax=grid.vmax[keep],
+        v_feed=grid.v_feed[keep],
+        first_segment=grid.first_segment,
+        last_segment=grid.last_segment,
+    )
+
+
+def _count(total: WindowStats, res: JmeiResult, so: StageOne, grid: PathGrid, s0, s1) -> None:
+    """Add the corners and the stage-one time of the committed part [s0, s1)."""
+
+    def inside(x: np.ndarray) -> int:
+        return (
+            int(np.sum((x >= s0 - 1e-9) & (x < s1 - 1e-9)))
+            if s1 < np.inf
+            else int(np.sum(x >= s0 - 1e-9))
+        )
+
+    total.corners += inside(res.found_s)
+    total.corners_merged += inside(res.merged_s)
+    sel = (grid.s >= s0 - 1e-9) & (grid.s <= s1 + 1e-9)
+    if np.sum(sel) >= 2:
+        total.mttp_time_s += traversal_time(grid.s[sel], so.v[sel] ** 2)
+
+
+def _with_bound(prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1) -> FeedProfile:
+    sel = (grid.s >= s0 - 1e-9) & (grid.s <= s1 + 1e-9)
+    return FeedProfile(
+        t=prof.t, s=prof.s, v=prof.v, a=prof.a, j=prof.j, bound_s=grid.s[sel], bound_v=so.v[sel]
+    )
+
+
+def require_rest(prof: FeedProfile) -> None:
+    if abs(prof.v[-1]) > 1e-6:
+        raise PlanningError("window did not end at rest")

@@ -1,0 +1,135 @@
+"""Jerk-limited velocity transitions: the bell-shaped (7-phase) profile of the paper's §4.1.
+
+A transition from feed V1 to V2 starts and ends at zero acceleration. With tangential limits A_m,
+J_m it has three substages (jerk +J, 0, −J) when |V1 − V2| > A_m²/J_m, otherwise two substages and
+peak acceleration A_m' = sqrt(|V1 − V2|·J_m) ≤ A_m (Fig. 2). A bell between two corners is an
+acceleration transition V1 → Vp, a cruise at Vp and a deceleration Vp → V2: seven phases at most.
+
+Eq. 26 / Eq. 27 (distance of a transition) are :func:`transition_distance`; Algorithm 2's reachable
+peak is :func:`reachable_peak` (vectorized bisection). Everything here is plain numpy on arrays.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Pieces:
+    """A run of constant-jerk pieces that starts at (v0, a0 = 0)."""
+
+    dt: np.ndarray  # [s] piece durations
+    j: np.ndarray  # [mm/s³] piece jerks
+
+
+def transition_distance(v1: np.ndarray, v2: np.ndarray, am: float, jm: float) -> np.ndarray:
+    """Distance of the jerk-limited transition V1 → V2 (Eq. 26 and Eq. 27)."""
+    v1 = np.asarray(v1, dtype=float)
+    v2 = np.asarray(v2, dtype=float)
+    dv = np.abs(v2 - v1)
+    three = dv > am * am / jm
+    d3 = 0.5 * (v1 + v2) * (am / jm + dv / np.maximum(am, 1e-300))
+    d2 = (v1 + v2) * np.sqrt(dv / jm)
+    return np.where(three, d3, d2)
+
+
+def transition_time(v1: np.ndarray, v2: np.ndarray, am: float, jm: float) -> np.ndarray:
+    """Duration of the jerk-limited transition V1 → V2."""
+    dv = np.abs(np.asarray(v2, dtype=float) - np.asarray(v1, dtype=float))
+    return np.where(dv > am * am / jm, am / jm + dv / am, 2.0 * np.sqrt(dv / jm))
+
+
+def transition_pieces(v1: float, v2: float, am: float, jm: float) -> Pieces:
+    """The 2 or 3 constant-jerk substages of the transition V1 → V2 (a = 0 at both ends)."""
+    dv = v2 - v1
+    sgn = 1.0 if dv >= 0 else -1.0
+    dv = abs(dv)
+    if dv <= 0.0:
+        return Pieces(np.zeros(0), np.zeros(0))
+    if dv > am * am / jm:
+        tj = am / jm
+        ta = dv / am - tj
+        if ta > 0.0:
+            return Pieces(np.array([tj, ta, tj]), sgn * np.array([jm, 0.0, -jm]))
+        return Pieces(np.array([tj, tj]), sgn * np.array([jm, -jm]))
+    tj = float(np.sqrt(dv / jm))
+    return Pieces(np.array([tj, tj]), sgn * np.array([jm, -jm]))
+
+
+def reachable_peak(
+    v1: np.ndarray,
+    v2: np.ndarray,
+    dist: np.ndarray,
+    vmax: np.ndarray,
+    am: float,
+    jm: float,
+    iterations: int = 64,
+) -> np.ndarray:
+    """Highest peak Vp ≤ vmax with d(V1→Vp) + d(Vp→V2) ≤ dist (Algorithm 2, by bisection).
+
+    The distance of the bell is increasing in Vp, so bisection on [max(V1, V2), vmax] converges.
+    Where even Vp = max(V1, V2) does not fit (a severe overlap), max(V1, V2) is returned;
+    Algorithm 1 is expected to have removed those.
+    """
+    v1 = np.asarray(v1, dtype=float)
+    v2 = np.asarray(v2, dtype=float)
+    dist = np.asarray(dist, dtype=float)
+    lo = np.maximum(v1, v2)
+    hi = np.maximum(np.asarray(vmax, dtype=float), lo)
+
+    def need(vp: np.ndarray) -> np.ndarray:
+        return transition_distance(v1, vp, am, jm) + transition_distance(vp, v2, am, jm)
+
+    ok_hi = need(hi) <= dist
+    a, b = lo.copy(), hi.copy()
+    for _ in range(iterations):
+        mid = 0.5 * (a + b)
+        fits = need(mid) <= dist
+        a = np.where(fits, mid, a)
+        b = np.where(fits, b, mid)
+    return np.where(ok_hi, hi, a)
+
+
+def bell_pieces(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> Pieces:
+    """Accelerate V1 → Vp, cruise at Vp, decelerate Vp → V2, covering exactly ``dist``.
+
+    Vp must satisfy the distance budget (see :func:`reachable_peak`); a negative remainder below
+    1e-9·dist is absorbed.
+    """
+    up = transition_pieces(v1, vp, am, jm)
+    down = transition_pieces(vp, v2, am, jm)
+    d_up = float(transition_distance(v1, vp, am, jm))
+    d_down = float(transition_distance(vp, v2, am, jm))
+    cruise = dist - d_up - d_down
+    parts_dt = [up.dt]
+    parts_j = [up.j]
+    if cruise > 0.0 and vp > 0.0:
+        parts_dt.append(np.array([cruise / vp]))
+        parts_j.append(np.zeros(1))
+    parts_dt.append(down.dt)
+    parts_j.append(down.j)
+    return Pieces(np.concatenate(parts_dt), np.concatenate(parts_j))
+
+
+def integrate_pieces(
+    s0: float, v0: float, a0: float, dt: np.ndarray, j: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Exact states (s, v, a) at the piece boundaries, len(dt) + 1 each."""
+    n = len(dt)
+    s = np.empty(n + 1)
+    v = np.empty(n + 1)
+    a = np.empty(n + 1)
+    s[0], v[0], a[0] = s0, v0, a0
+    for k in range(n):
+        h = dt[k]
+        s[k + 1] = s[k] + h * (v[k] + h * (a[k] / 2.0 + h * j[k] / 6.0))
+        v[k + 1] = v[k] + h * (a[k] + h * j[k] / 2.0)
+        a[k + 1] = a[k] + h * j[k]
+    return s, v, a
+
+
+def bell_duration(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> float:
+    """Total duration of :func:`bell_pieces`."""
+    return float(np.sum(bell_pieces(v1, v2, vp, dist, am, jm).dt))

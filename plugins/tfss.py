@@ -1,0 +1,124 @@
+"""TFSS: the paper's two-stage feedrate scheduling (MTTP bound, then JMEI bells)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import PlanningError
+from cnc_emu.geometry import Path
+from cnc_emu.planning.base import Planner, join_chunks
+from cnc_emu.planning.grid import PathGrid
+from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach
+from cnc_emu.planning.pipeline import StageOne, StageOneFn, WindowStats, plan_chunks
+from cnc_emu.planning.profile import FeedProfile
+
+MTTP_SOLVERS = ("reach", "lp")
+
+
+def mttp_problem(
+    grid: PathGrid, machine: MachineConfig, alpha_start: float, vmax: np.ndarray
+) -> MttpProblem:
+    """Eq. 14 on the grid, parameter = arc length (so α = v², C' = T, C'' = κN)."""
+    a_hi = np.asarray(machine.axis_array("max_accel"), dtype=float)
+    return MttpProblem(
+        p=grid.s,
+        d1=grid.t1,
+        d2=grid.t2,
+        a_lo=-a_hi,
+        a_hi=a_hi,
+        alpha_max=vmax**2,
+        alpha_start=min(alpha_start, float(vmax[0]) ** 2),
+        alpha_end=0.0,
+    )
+
+
+def mttp_stage_one(solver: str = "reach") -> StageOneFn:
+    """Stage one of TFSS with the given MTTP solver."""
+    if solver not in MTTP_SOLVERS:
+        raise PlanningError(f"unknown MTTP solver {solver!r} (known: {', '.join(MTTP_SOLVERS)})")
+
+    def run(grid: PathGrid, machine: MachineConfig, alpha_start: float, vmax: np.ndarray):
+        prob = mttp_problem(grid, machine, alpha_start, vmax)
+        sol = solve_reach(prob) if solver == "reach" else solve_lp(prob, "rbf")
+        alpha = np.minimum(sol.alpha, prob.alpha_max)
+        return StageOne(np.sqrt(np.maximum(alpha, 0.0)), sol.traversal_time_s, sol.solve_time_s)
+
+    return run
+
+
+class TfssPlanner(Planner):
+    """Two-stage feed scheduling (paper): MTTP minimum-time bound, then JMEI jerk-limited bells."""
+
+    name = "tfss"
+    description = (
+        "Two-stage feed scheduling (paper): MTTP minimum-time bound, then JMEI jerk-limited bells"
+    )
+
+    def __init__(self, mttp: str = "reach", window_factor: float = 4.0) -> None:
+        if mttp not in MTTP_SOLVERS:
+            raise PlanningError(f"unknown MTTP solver {mttp!r} (known: {', '.join(MTTP_SOLVERS)})")
+        self.mttp = mttp
+        self.window_factor = window_factor
+
+    def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
+        t0 = time.perf_counter()
+        stats = WindowStats()
+        chunks = list(self._chunks(path, machine, stats))
+        prof = join_chunks(chunks)
+        return _with_stats(prof, chunks, stats, time.perf_counter() - t0, self.mttp)
+
+    def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
+        t_global = 0.0
+        for chunk in self._chunks(path, machine, WindowStats()):
+            yield FeedProfile(
+                t=chunk.t + t_global,
+                s=chunk.s,
+                v=chunk.v,
+                a=chunk.a,
+                j=chunk.j,
+                bound_s=chunk.bound_s,
+                bound_v=chunk.bound_v,
+            )
+            t_global += chunk.duration
+
+    def _chunks(self, path: Path, machine: MachineConfig, stats: WindowStats):
+        return plan_chunks(
+            path,
+            machine,
+            mttp_stage_one(self.mttp),
+            merge="paper",
+            window_factor=self.window_factor,
+            stats_out=stats,
+        )
+
+
+def _with_stats(
+    prof: FeedProfile, chunks: list[FeedProfile], stats: WindowStats, wall: float, solver: str
+) -> FeedProfile:
+    bs = [c.bound_s for c in chunks if c.bound_s is not None]
+    bv = [c.bound_v for c in chunks if c.bound_v is not None]
+    return FeedProfile(
+        t=prof.t,
+        s=prof.s,
+        v=prof.v,
+        a=prof.a,
+        j=prof.j,
+        bound_s=np.concatenate(bs) if bs else None,
+        bound_v=np.concatenate(bv) if bv else None,
+        stats={
+            "corners": stats.corners,
+            "corners_merged": stats.corners_merged,
+            "corners_added": stats.corners_added,
+            "mttp_time_s": stats.mttp_time_s,
+            "mttp_solver": solver,
+            "mttp_solve_s": stats.stage_one_solve_s,
+            "planning_time_s": wall,
+            "windows": stats.windows,
+            "grid_points": stats.grid_points,
+            "check_rounds": stats.check_rounds,
+        },
+    )
