@@ -1,0 +1,453 @@
+"""The controller: planning → interpolation → link → telemetry, window by window.
+
+Two ways in:
+
+- :func:`run_program` runs a whole program and returns a :class:`RunResult` (summary with the
+  DESIGN.md keys, setpoint arrays, actual positions when drives ran, events, fault record).
+- :class:`Controller` is the step-wise API (for the TUI)::
+
+      ctl = Controller(machine, planner="tfss", mapper="exact", link="virtual")
+      ctl.load("gcode_samples/star.ngc")
+      ctl.start()
+      for win in ctl.windows(max_ticks=50):   # TelemetryWindow per call, simulated time
+          ...                                  # (ctl.feed_hold(), resume(), abort(),
+      result = ctl.result()                    #  set_feed_override(r) from any thread)
+      ctl.close()
+
+Feed hold, resume and override act by time scaling of the planned profile along the path with
+smooth ramps (see :mod:`cnc_emu.interpolation.timeline`); abort and link or drive faults make a
+jerk-limited controlled stop along the path. The setpoint stream never jumps by more than vmax·T
+and never carries NaN (the link validates it too).
+"""
+
+from __future__ import annotations
+
+import collections
+import enum
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.errors import DriveFaultError, LinkError
+from cnc_emu.gcode.program import Program
+from cnc_emu.geometry.path import Path, PathEvent
+from cnc_emu.interpolation.interpolator import Interpolator, Setpoints
+from cnc_emu.interpolation.timeline import Phase, Timeline
+from cnc_emu.telemetry import runinfo
+
+ProgressFn = Callable[[float, float], None]  # (fraction of the path done, simulated time [s])
+
+
+class RunState(enum.Enum):
+    IDLE = "idle"
+    RUNNING = "running"
+    HOLDING = "holding"  # decelerating for a feed hold
+    HELD = "held"
+    STOPPING = "stopping"  # controlled stop (abort or fault)
+    DONE = "done"
+    ABORTED = "aborted"
+    FAULT = "fault"
+
+
+@dataclass(frozen=True, slots=True)
+class FaultRecord:
+    """A link or drive fault and the controlled stop that followed."""
+
+    kind: enum.Enum | str  # cnc_emu.link.faults.FaultKind
+    message: str
+    detected_period: int
+    detected_t: float  # [s]
+    injected_t: float | None = None  # [s] onset of an injected fault, if any
+    node: int | None = None
+    stop_periods: int = 0  # periods from detection to rest
+
+    @property
+    def latency_periods(self) -> float | None:
+        """Periods from the injected onset to detection (None without an injection)."""
+        if self.injected_t is None:
+            return None
+        return (self.detected_t - self.injected_t) / max(self.period_s, 1e-12)
+
+    @property
+    def period_s(self) -> float:
+        return self.detected_t / self.detected_period if self.detected_period else 0.0
+
+    def error(self) -> DriveFaultError | LinkError:
+        """The exception that reports this fault."""
+        kind = getattr(self.kind, "name", str(self.kind))
+        text = f"{kind.lower()}: {self.message} (detected at t={self.detected_t:.4f} s, "
+        text += f"stopped in {self.stop_periods} periods)"
+        if kind in ("DRIVE_FAULT", "FOLLOWING_ERROR"):
+            return DriveFaultError(text)
+        return LinkError(text)
+
+
+@dataclass(frozen=True, slots=True)
+class EventRecord:
+    t: float  # [s] when the path point of the event was passed
+    s: float  # [mm]
+    event: Any  # cnc_emu.gcode.program.Event
+
+
+@dataclass(frozen=True, slots=True)
+class TelemetryWindow:
+    """What one ``step_window`` produced: setpoints, and feedback when drives run."""
+
+    setpoints: Setpoints
+    actual: np.ndarray | None  # [mm] (n, 3)
+    following_error: np.ndarray | None  # [mm] (n,) |actual_k − target_(k−1)|
+    state: RunState
+    override: float
+    line: np.ndarray  # (n,) source line of each setpoint's segment
+    fraction: float  # of the path length done
+
+
+@dataclass(frozen=True, slots=True)
+class RunResult:
+    """A finished run (see :func:`run_program`)."""
+
+    summary: dict[str, Any]
+    setpoints: Setpoints
+    actual: np.ndarray | None
+    events: tuple[EventRecord, ...]
+    fault: FaultRecord | None
+    path: Path
+    machine: MachineConfig
+    metrics: Any = None  # cnc_emu.telemetry.metrics.MotionMetrics
+    link_stats: Any = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def raise_for_fault(self) -> None:
+        """Raise DriveFaultError or LinkError if the run ended on a fault."""
+        if self.fault is not None:
+            raise self.fault.error()
+
+
+def load_path(program_or_path: Program | str | FsPath, machine: MachineConfig) -> Path:
+    """A Path from a Program or a G-code file (validated)."""
+    if isinstance(program_or_path, Path):
+        return program_or_path
+    if not isinstance(program_or_path, Program):
+        from cnc_emu.gcode import parse_file
+
+        program_or_path = parse_file(program_or_path, machine)
+    return Path.from_program(program_or_path, machine)
+
+
+class Controller:
+    """Step-wise controller; commands from other threads are applied at the next window."""
+
+    def __init__(
+        self,
+        machine: MachineConfig | str,
+        planner: str = "tfss",
+        mapper: str = "exact",
+        link: str = "none",
+        realtime: bool = False,
+        inject: Any = None,
+        log_path: str | FsPath | None = None,
+    ) -> None:
+        self.machine = load_machine(machine) if isinstance(machine, str) else machine
+        self.planner_name = planner
+        self.mapper_name = mapper
+        self.link = link or "none"
+        self.realtime = realtime
+        self.inject = inject
+        self.log_path = log_path
+        self.path: Path | None = None
+        self.state = RunState.IDLE
+        self.override = 1.0
+        self.planning_time_s = 0.0
+        self.fault: FaultRecord | None = None
+        self._commands: collections.deque[tuple[str, float]] = collections.deque()
+        self._parts: list[Setpoints] = []
+        self._actual: list[np.ndarray] = []
+        self._fe: list[np.ndarray] = []
+        self._chunks: Iterator[Any] | None = None
+        self._master: Any = None
+        self._events: list[EventRecord] = []
+        self._next_event = 0
+        self._stop_started: int | None = None
+
+    # -- set-up ---------------------------------------------------------------------------------
+    def load(self, program_or_path: Program | str | FsPath | Path) -> Path:
+        """Parse (if a file) and build the path; no motion yet."""
+        self.path = load_path(program_or_path, self.machine)
+        return self.path
+
+    def start(self) -> None:
+        """Start planning and, with a link, bring the drives up at the path start."""
+        if self.path is None:
+            raise RuntimeError("Controller.start() before load()")
+        m = self.machine
+        self._planner = _get_planner(self.planner_name)
+        self._chunks = iter(self._planner.plan_iter(self.path, m))
+        self.interp = Interpolator(self.path, m, self.mapper_name)
+        a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
+        j_lim = min([m.max_jerk] + [ax.max_jerk for ax in m.axes.values()])
+        v_ref = max(seg.feed for seg in self.path.segments)
+        self.timeline = Timeline(m.period, self.path.length, a_lim, j_lim, min(v_ref, m.max_feed))
+        if self.link != "none":
+            from cnc_emu.link.master import CspMaster
+
+            nodes = (1, 2, 3)[: max(1, len(m.axis_names))]
+            self._master = CspMaster(
+                m,
+                link=self.link,
+                realtime=self.realtime,
+                inject=self.inject,
+                log_path=self.log_path,
+                nodes=nodes,
+            )
+            self._master.start(self.path.segments[0].curve.start)
+        self.state = RunState.RUNNING
+
+    # -- commands (thread-safe: queued) ---------------------------------------------------------
+    def feed_hold(self) -> None:
+        """Decelerate to rest along the path (smooth ramp of the override to 0)."""
+        self._commands.append(("hold", 0.0))
+
+    def resume(self) -> None:
+        """Continue after a hold, ramping back to the current override."""
+        self._commands.append(("resume", 0.0))
+
+    def set_feed_override(self, ratio: float) -> None:
+        """Feed override 0.1–1.5 (clamped), reached through a smooth ramp, never a jump."""
+        self._commands.append(("override", float(min(max(ratio, 0.1), 1.5))))
+
+    def abort(self) -> None:
+        """Controlled jerk-limited stop along the path, then end the run (ABORTED)."""
+        self._commands.append(("abort", 0.0))
+
+    def _apply_commands(self) -> None:
+        tl = self.timeline
+        while self._commands:
+            cmd, val = self._commands.popleft()
+            if self.state in (RunState.STOPPING, RunState.DONE, RunState.ABORTED, RunState.FAULT):
+                continue
+            if cmd == "hold":
+                tl.set_rate(0.0)
+                self.state = RunState.HOLDING
+            elif cmd == "resume" and self.state in (RunState.HOLDING, RunState.HELD):
+                tl.set_rate(self.override)
+                self.state = RunState.RUNNING
+            elif cmd == "override":
+                self.override = val
+                if self.state is RunState.RUNNING:
+                    tl.set_rate(val)
+            elif cmd == "abort":
+                tl.stop()
+                self._stop_started = tl.k_next
+                self.state = RunState.STOPPING if tl.phase is Phase.STOPPING else RunState.ABORTED
+
+    # -- the cycle ------------------------------------------------------------------------------
+    def _plan_more(self) -> bool:
+        """Load the next planned chunk; False when planning is finished."""
+        assert self._chunks is not None
+        t0 = time.perf_counter()
+        try:
+            chunk = next(self._chunks)
+        except StopIteration:
+            self.timeline.finished = True
+            return False
+        finally:
+            self.planning_time_s += time.perf_counter() - t0
+        self.timeline.add_chunk(chunk)
+        return True
+
+    @property
+    def finished(self) -> bool:
+        return self.state in (RunState.DONE, RunState.ABORTED, RunState.FAULT)
+
+    def step_window(self, max_ticks: int | None = None) -> TelemetryWindow | None:
+        """Produce (and stream, with a link) the next window of setpoints; None when finished."""
+        if self.finished:
+            return None
+        if self.state is RunState.IDLE:
+            self.start()
+        self._apply_commands()
+        tl = self.timeline
+        ticks = tl.next_ticks(max_ticks)
+        while ticks is None and tl.phase is not Phase.DONE:
+            if tl.finished or not self._plan_more():
+                tl.finished = True
+            ticks = tl.next_ticks(max_ticks)
+        if ticks is None:
+            self._finish()
+            return None
+        seg, u, xyz = self.interp.map_s(ticks.s, ticks.v, ticks.a)
+        sp = Setpoints(ticks.k, ticks.t, ticks.s, ticks.v, ticks.a, ticks.j, seg, u, xyz)
+        actual = fe = None
+        if self._master is not None:
+            sp, actual, fe = self._stream(sp)
+        self._parts.append(sp)
+        if actual is not None:
+            self._actual.append(actual)
+            self._fe.append(fe)
+        self._collect_events(sp)
+        if tl.phase is Phase.HELD and self.state is RunState.HOLDING:
+            self.state = RunState.HELD
+        if tl.phase is Phase.DONE:
+            self._finish()
+        lines = np.array([s.line for s in self.path.segments])[sp.segment]
+        frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
+        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac)
+
+    def windows(self, max_ticks: int | None = None) -> Iterator[TelemetryWindow]:
+        """Iterate ``step_window`` until the run is finished."""
+        while (w := self.step_window(max_ticks)) is not None:
+            yield w
+
+    def _stream(self, sp: Setpoints) -> tuple[Setpoints, np.ndarray, np.ndarray]:
+        n = len(sp)
+        actual = np.empty((n, 3))
+        fe = np.empty(n)
+        master = self._master
+        for i in range(n):
+            fb = master.step(sp.xyz[i])
+            actual[i] = fb.actual_mm
+            fe[i] = fb.following_error_mm
+            if fb.fault is not None and self.fault is None and self.state is not RunState.STOPPING:
+                self._on_fault(fb, sp, i)
+                keep = i + 1
+                return _head(sp, keep), actual[:keep], fe[:keep]
+        return sp, actual, fe
+
+    def _on_fault(self, fb: Any, sp: Setpoints, i: int) -> None:
+        tl = self.timeline
+        tl.rewind(int(sp.k[i]) + 1, (float(sp.s[i]), float(sp.feed[i]), float(sp.accel[i])))
+        self.interp.reset()
+        tl.stop()
+        self._stop_started = int(sp.k[i]) + 1
+        inj = runinfo.injected_onset(self.inject, fb.fault)
+        self.fault = FaultRecord(
+            kind=fb.fault,
+            message=fb.message,
+            detected_period=int(fb.k),
+            detected_t=float(fb.t),
+            injected_t=inj[0],
+            node=inj[1],
+        )
+        self.state = RunState.STOPPING
+
+    def _collect_events(self, sp: Setpoints) -> None:
+        evs = self.path.events
+        while self._next_event < len(evs) and len(sp):
+            ev: PathEvent = evs[self._next_event]
+            hit = np.flatnonzero(sp.s >= ev.s - 1e-9)
+            if len(hit) == 0:
+                break
+            j = int(hit[0])
+            self._events.append(EventRecord(float(sp.t[j]), float(ev.s), ev.event))
+            self._next_event += 1
+
+    def _finish(self) -> None:
+        if self.fault is not None:
+            last_k = int(self._parts[-1].k[-1]) if self._parts else 0
+            stop = last_k - (self._stop_started or last_k) + 1
+            self.fault = _replace(self.fault, stop_periods=stop)
+            self.state = RunState.FAULT
+        elif self.state is RunState.STOPPING:
+            self.state = RunState.ABORTED
+        elif not self.finished:
+            self.state = RunState.DONE
+
+    def close(self) -> None:
+        """Disable the drives and flush the run log (safe to call twice)."""
+        if self._master is not None:
+            self._master.close()
+
+    # -- results --------------------------------------------------------------------------------
+    def result(self, metrics: bool = True) -> RunResult:
+        """The RunResult of what ran so far (normally after the run finished)."""
+        assert self.path is not None
+        sp = Setpoints.concatenate(self._parts)
+        actual = np.concatenate(self._actual) if self._actual else None
+        stats = self._master.stats if self._master is not None else None
+        tl = self.timeline
+        machining = float(sum(c.duration for c in tl.chunks))
+        if self.fault is not None or self.state is not RunState.DONE or tl.rate != 1.0:
+            machining = float(sp.t[-1] - sp.t[0]) if len(sp) else 0.0
+        summary, met, extra = runinfo.summarize(
+            self.path,
+            self.machine,
+            sp,
+            actual,
+            stats,
+            planner=self.planner_name,
+            mapper=self.mapper_name,
+            planning_time_s=self.planning_time_s,
+            machining_time_s=machining,
+            metrics=metrics,
+        )
+        summary["state"] = self.state.value
+        if self.fault is not None:
+            summary["fault"] = getattr(self.fault.kind, "name", str(self.fault.kind)).lower()
+            summary["fault_message"] = self.fault.message
+        return RunResult(
+            summary=summary,
+            setpoints=sp,
+            actual=actual,
+            events=tuple(self._events),
+            fault=self.fault,
+            path=self.path,
+            machine=self.machine,
+            metrics=met,
+            link_stats=stats,
+            extra=extra,
+        )
+
+
+def _get_planner(name: str) -> Any:
+    try:
+        from cnc_emu.planning import get_planner
+    except ImportError:  # planning package without the helper yet: resolve directly
+        from cnc_emu.registry import PLANNER_GROUP, resolve
+
+        return resolve(PLANNER_GROUP, name)()
+    return get_planner(name)
+
+
+def _head(sp: Setpoints, n: int) -> Setpoints:
+    names = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
+    return Setpoints(*(getattr(sp, a)[:n] for a in names))
+
+
+def _replace(rec: FaultRecord, **kw: Any) -> FaultRecord:
+    import dataclasses
+
+    return dataclasses.replace(rec, **kw)
+
+
+def run_program(
+    program_or_path: Program | str | FsPath,
+    machine: MachineConfig | str,
+    planner: str = "tfss",
+    mapper: str = "exact",
+    link: str = "none",
+    realtime: bool = False,
+    inject: Any = None,
+    log_path: str | FsPath | None = None,
+    progress: ProgressFn | None = None,
+    metrics: bool = True,
+) -> RunResult:
+    """Plan, interpolate and (with a link) stream a whole program; the result keeps a fault.
+
+    On a link or drive fault the controller stops along the path and the result carries a
+    :class:`FaultRecord` (``result.raise_for_fault()`` raises DriveFaultError or LinkError).
+    """
+    ctl = Controller(machine, planner, mapper, link, realtime, inject, log_path)
+    ctl.load(program_or_path)
+    try:
+        ctl.start()
+        for w in ctl.windows():
+            if progress is not None and len(w.setpoints):
+                progress(w.fraction, float(w.setpoints.t[-1]))
+    finally:
+        ctl.close()
+    return ctl.result(metrics=metrics)

@@ -1,0 +1,181 @@
+"""Fixed-period interpolator: s_k = s(kT) from a FeedProfile → (segment, u_k) → C(u_k).
+
+Whole windows at once: lines and arcs (arc-length parametrized) are evaluated for every tick with
+array arithmetic over all segments; every other curve (NURBS) goes through the mapper once per
+run of consecutive ticks on it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import InterpolationError
+from cnc_emu.geometry.curves import Arc, Line
+from cnc_emu.geometry.path import Path
+from cnc_emu.interpolation.mappers import Mapper, PrevTick, get_mapper
+from cnc_emu.planning.profile import FeedProfile
+
+_KIND_LINE, _KIND_ARC, _KIND_OTHER = 0, 1, 2
+_TICK_EPS = 1e-9  # [periods] a tick this close to a window edge belongs to the edge
+
+
+@dataclass(frozen=True, slots=True)
+class Setpoints:
+    """One setpoint per period (a window, or a whole run once concatenated)."""
+
+    k: np.ndarray  # (n,) int64 period index
+    t: np.ndarray  # [s] (n,) k·T
+    s: np.ndarray  # [mm] (n,) commanded arc length from the program start
+    feed: np.ndarray  # [mm/s] (n,) commanded feed
+    accel: np.ndarray  # [mm/s²] (n,) commanded tangential acceleration
+    jerk: np.ndarray  # [mm/s³] (n,) commanded tangential jerk
+    segment: np.ndarray  # (n,) int path segment index
+    u: np.ndarray  # (n,) curve parameter on that segment
+    xyz: np.ndarray  # [mm] (n, 3) axis setpoints
+
+    def __len__(self) -> int:
+        return len(self.k)
+
+    @staticmethod
+    def empty() -> Setpoints:
+        z = np.zeros(0)
+        return Setpoints(
+            np.zeros(0, np.int64), z, z, z, z, z, np.zeros(0, int), z, np.zeros((0, 3))
+        )
+
+    @staticmethod
+    def concatenate(parts: list[Setpoints]) -> Setpoints:
+        """Join windows in order."""
+        parts = [p for p in parts if len(p)]
+        if not parts:
+            return Setpoints.empty()
+        names = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
+        return Setpoints(*(np.concatenate([getattr(p, n) for p in parts]) for n in names))
+
+
+def window_ticks(t_offset: float, duration: float, period: float, last: bool) -> tuple[int, int]:
+    """Tick range [k_first, k_stop) of a profile covering [t_offset, t_offset + duration].
+
+    A tick on the end boundary belongs to the next window, except for the last window, which
+    also gets the first tick at or after its end (the final, at-rest setpoint).
+    """
+    k_first = math.ceil(t_offset / period - _TICK_EPS)
+    end = (t_offset + duration) / period
+    k_stop = math.ceil(end - _TICK_EPS)
+    if last:
+        k_stop = math.ceil(end - _TICK_EPS) + 1
+    return k_first, max(k_stop, k_first)
+
+
+class Interpolator:
+    """Samples FeedProfiles of one Path at the machine period and maps them onto the curves."""
+
+    def __init__(
+        self,
+        path: Path,
+        machine: MachineConfig,
+        mapper: str | Mapper = "exact",
+        period: float | None = None,
+    ) -> None:
+        self.path = path
+        self.machine = machine
+        self.period = float(period if period is not None else machine.period)
+        self.mapper = get_mapper(mapper)
+        n = len(path)
+        self._kind = np.full(n, _KIND_OTHER, dtype=np.int8)
+        self._p0 = np.zeros((n, 3))
+        self._e1 = np.zeros((n, 3))
+        self._e2 = np.zeros((n, 3))
+        self._nrm = np.zeros((n, 3))
+        self._rad = np.zeros(n)
+        self._w = np.zeros(n)
+        self._rh = np.zeros(n)
+        self._len = np.array([seg.curve.length for seg in path.segments])
+        for i, seg in enumerate(path.segments):
+            c = seg.curve
+            if isinstance(c, Line):
+                self._kind[i] = _KIND_LINE
+                self._p0[i] = c.p0
+                self._e1[i] = c.direction
+            elif isinstance(c, Arc):
+                self._kind[i] = _KIND_ARC
+                self._p0[i] = c.center
+                self._e1[i], self._e2[i], self._nrm[i] = c.e1, c.e2, c.normal
+                self._rad[i] = c.radius
+                self._w[i] = c.sweep / c.length
+                self._rh[i] = c.height / c.length
+        self._last: tuple[int, PrevTick] | None = None
+
+    def reset(self) -> None:
+        """Forget the previous tick (sequential mappers restart from the exact parameter)."""
+        self._last = None
+
+    def map_s(
+        self, s: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(segment, u, xyz) for consecutive ticks with global arc lengths ``s``."""
+        s = np.asarray(s, dtype=float)
+        if not np.all(np.isfinite(s)):
+            raise InterpolationError("commanded arc length is not finite")
+        idx, local = self.path.locate(s)
+        local = np.minimum(local, self._len[idx])
+        kind = self._kind[idx]
+        u = local.copy()
+        xyz = np.empty((len(s), 3))
+        lin = kind == _KIND_LINE
+        if np.any(lin):
+            ii = idx[lin]
+            xyz[lin] = self._p0[ii] + local[lin, None] * self._e1[ii]
+        arc = kind == _KIND_ARC
+        if np.any(arc):
+            ii = idx[arc]
+            th = local[arc] * self._w[ii]
+            r = self._rad[ii, None]
+            xyz[arc] = (
+                self._p0[ii]
+                + r * np.cos(th)[:, None] * self._e1[ii]
+                + r * np.sin(th)[:, None] * self._e2[ii]
+                + (local[arc] * self._rh[ii])[:, None] * self._nrm[ii]
+            )
+        other = np.flatnonzero(kind == _KIND_OTHER)
+        if len(other):
+            cuts = np.flatnonzero(np.diff(idx[other]) != 0) + 1
+            for run in np.split(other, cuts):
+                if len(run) == 0:
+                    continue
+                seg = int(idx[run[0]])
+                curve = self.path.segments[seg].curve
+                prev = self._last[1] if self._last and self._last[0] == seg else None
+                uu = self.mapper.map(curve, local[run], v[run], a[run], self.period, prev)
+                u[run] = uu
+                xyz[run] = curve(uu)
+                self._last = (seg, PrevTick(float(uu[-1]), float(v[run[-1]]), float(a[run[-1]])))
+        if len(s) and kind[-1] != _KIND_OTHER:
+            self._last = None
+        if not np.all(np.isfinite(xyz)):
+            raise InterpolationError("a setpoint is not finite")
+        return idx, u, xyz
+
+    def sample(self, profile: FeedProfile, k_first: int, k_stop: int, t_offset: float = 0.0):
+        """Setpoints for ticks k_first ≤ k < k_stop of ``profile`` placed at ``t_offset``."""
+        k = np.arange(k_first, k_stop, dtype=np.int64)
+        t = k * self.period
+        s, v, a, j = profile.sample(t - t_offset)
+        seg, u, xyz = self.map_s(s, v, a)
+        return Setpoints(k, t, s, v, a, np.asarray(j, dtype=float), seg, u, xyz)
+
+    def window(self, profile: FeedProfile, t_offset: float = 0.0, last: bool = True) -> Setpoints:
+        """All ticks of one profile window (see :func:`window_ticks`)."""
+        k0, k1 = window_ticks(t_offset, profile.duration, self.period, last)
+        return self.sample(profile, k0, k1, t_offset)
+
+
+def interpolate(
+    path: Path, profile: FeedProfile, machine: MachineConfig, mapper: str | Mapper = "exact"
+) -> Setpoints:
+    """Setpoints of a whole profile (convenience for scripts and tests)."""
+    return Interpolator(path, machine, mapper).window(profile, 0.0, last=True)

@@ -1,0 +1,396 @@
+"""Parameter mappers: local arc length s on a curve → curve parameter u (DESIGN.md contract).
+
+Entry-point group ``cnc_emu.mappers``:
+
+- ``exact`` (default): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
+  then Newton on the arc-length equation S(u) = s with a 6-point Gauss–Legendre integral from the
+  nearest table node, until |S(u) − s| is at round-off.
+- ``fcp``: the paper's feed-correction polynomials (§4.3, Eq. 28–39).
+- ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential).
+
+Lines and arcs are parametrized by arc length: every mapper returns u = s there.
+A mapper is called once per run of consecutive ticks on one curve (a whole window at once).
+"""
+
+from __future__ import annotations
+
+import weakref
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from cnc_emu.geometry.curves import Arc, Curve, Line
+from cnc_emu.registry import MAPPER_GROUP, resolve
+
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+
+
+@dataclass(frozen=True, slots=True)
+class PrevTick:
+    """The previous tick on the same curve (for sequential mappers)."""
+
+    u: float  # curve parameter
+    v: float  # [mm/s] commanded feed at that tick
+    a: float  # [mm/s²] commanded tangential acceleration at that tick
+
+
+def is_arc_length_parametrized(curve: Curve) -> bool:
+    """True for curves whose parameter is their arc length (lines, arcs)."""
+    return isinstance(curve, Line | Arc)
+
+
+def gl_length(curve: Curve, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """6-point Gauss–Legendre arc length on each short interval [a_i, b_i] (signed)."""
+    half = (b - a) / 2.0
+    mid = (a + b) / 2.0
+    x = mid[:, None] + half[:, None] * _GL_X[None, :]
+    sp = curve.speed(x.ravel()).reshape(x.shape)
+    return half * (sp @ _GL_W)
+
+
+def _speed_and_dot(curve: Curve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """‖C′(u)‖ and C′·C″ at u."""
+    _, d1, d2 = curve.derivatives(u, 2)
+    return np.linalg.norm(d1, axis=1), np.einsum("ij,ij->i", d1, d2)
+
+
+class Mapper(ABC):
+    """Maps local arc lengths on one curve to curve parameters.
+
+    Subclasses implement ``_map`` for curves that are not arc-length parametrized; per-curve
+    preparation (tables, polynomials) is cached for the life of the curve.
+    """
+
+    name = ""
+    description = ""
+    sequential = False  # True: u depends on the previous tick, not on s alone
+
+    def __init__(self, **options: Any) -> None:
+        self.options = options
+        self._cache: weakref.WeakKeyDictionary[Curve, Any] = weakref.WeakKeyDictionary()
+
+    def prepared(self, curve: Curve) -> Any:
+        """Per-curve data, built once (see ``_prepare``)."""
+        data = self._cache.get(curve)
+        if data is None:
+            data = self._prepare(curve)
+            self._cache[curve] = data
+        return data
+
+    def _prepare(self, curve: Curve) -> Any:
+        return None
+
+    def map(
+        self,
+        curve: Curve,
+        s_local: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        period: float,
+        prev: PrevTick | None = None,
+    ) -> np.ndarray:
+        """Curve parameters for the local arc lengths ``s_local`` (consecutive ticks).
+
+        ``v`` and ``a`` are the commanded feed and tangential acceleration at each tick, ``period``
+        the tick period T; ``prev`` the previous tick on this curve, if any.
+        """
+        s = np.clip(np.asarray(s_local, dtype=float), 0.0, curve.length)
+        if is_arc_length_parametrized(curve):
+            return s
+        u0, u1 = curve.interval
+        return np.clip(self._map(curve, s, np.asarray(v), np.asarray(a), period, prev), u0, u1)
+
+    @abstractmethod
+    def _map(
+        self,
+        curve: Curve,
+        s: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        period: float,
+        prev: PrevTick | None,
+    ) -> np.ndarray: ...
+
+
+# -- exact ---------------------------------------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class _Table:
+    u: np.ndarray  # node parameters
+    S: np.ndarray  # exact arc length at the nodes
+    du: np.ndarray  # du/dS at the nodes
+    q: float  # bound on |C'·C''| / (2‖C'‖³) (Newton's quadratic-convergence constant)
+
+
+class ExactMapper(Mapper):
+    """Hermite predictor of u(S) plus Newton on the arc-length equation: |S(u) − s| at round-off."""
+
+    name = "exact"
+    description = "predictor + Newton correction on the arc-length equation (machine precision)"
+
+    def __init__(
+        self,
+        node_spacing: float = 0.05,
+        max_nodes_per_span: int = 256,
+        max_newton: int = 8,
+        **options: Any,
+    ) -> None:
+        super().__init__(**options)
+        self.node_spacing = float(node_spacing)  # [mm] target table spacing
+        self.max_nodes_per_span = int(max_nodes_per_span)
+        self.max_newton = int(max_newton)
+
+    def _prepare(self, curve: Curve) -> _Table:
+        u0, u1 = curve.interval
+        edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
+        span_len = curve.arc_length_between(edges[:-1], edges[1:])
+        counts = np.clip(np.ceil(span_len / self.node_spacing), 8, self.max_nodes_per_span)
+        parts = [
+            np.linspace(edges[i], edges[i + 1], int(counts[i]), endpoint=False)
+            for i in range(len(edges) - 1)
+        ]
+        u = np.concatenate(parts + [np.array([u1])])
+        S = curve.arc_length_table(u)
+        sp, dot = _speed_and_dot(curve, u)
+        sp = np.maximum(sp, 1e-300)
+        q = 2.0 * float(np.max(np.abs(dot) / (2 * sp**3)))
+        return _Table(u, S, 1.0 / sp, max(q, 1e-12))
+
+    def _map(self, curve, s, v, a, period, prev):
+        tab: _Table = self.prepared(curve)
+        i = np.clip(np.searchsorted(tab.S, s, side="right") - 1, 0, len(tab.u) - 2)
+        h = tab.S[i + 1] - tab.S[i]
+        ok = h > 0
+        hs = np.where(ok, h, 1.0)
+        t = np.where(ok, (s - tab.S[i]) / hs, 0.0)
+        t2, t3 = t * t, t * t * t
+        u = (
+            (2 * t3 - 3 * t2 + 1) * tab.u[i]
+            + (t3 - 2 * t2 + t) * hs * tab.du[i]
+            + (-2 * t3 + 3 * t2) * tab.u[i + 1]
+            + (t3 - t2) * hs * tab.du[i + 1]
+        )
+        lo, hi = tab.u[i], tab.u[i + 1]
+        u = np.clip(u, lo, hi)
+        # Newton on F(u) = S(u) - s. After a step from residual f the residual is about
+        # q·f² with q = |C'·C''| / (2‖C'‖³): stop once that is below round-off.
+        floor = 1e-15 * max(1.0, float(tab.S[-1]))
+        todo = np.arange(len(s))
+        for _ in range(self.max_newton):
+            uu, ll = u[todo], lo[todo]
+            f = tab.S[i[todo]] + gl_length(curve, ll, uu) - s[todo]
+            u[todo] = np.clip(uu - f / curve.speed(uu), ll, hi[todo])
+            todo = todo[tab.q * f * f > floor]
+            if len(todo) == 0:
+                break
+        return u
+
+
+# -- feed-correction polynomials (paper §4.3) ------------------------------------------------------
+@dataclass(frozen=True, slots=True)
+class FcpPiece:
+    S0: float  # [mm] arc length at the piece start
+    S1: float  # [mm] arc length at the piece end
+    tau: np.ndarray  # (8,) coefficients τ0..τ7 of f(λ) = τ0 λ^7 + … + τ7 (Eq. 30)
+    test_error: float  # mean |m̃ − f(λ̃)| over the piece's midpoint test pairs (Eq. 39)
+
+
+@dataclass(frozen=True, slots=True)
+class FcpTable:
+    pieces: tuple[FcpPiece, ...]
+    starts: np.ndarray  # S0 of every piece
+    coef: np.ndarray  # (n, 8)
+    nodes: int  # number of (m_i, S_i) pairs from the adaptive quadrature
+
+
+def _simpson(curve: Curve, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    m = (a + b) / 2.0
+    f = curve.speed(np.concatenate([a, m, b])).reshape(3, -1)
+    return (b - a) / 6.0 * (f[0] + 4.0 * f[1] + f[2])
+
+
+def adaptive_pairs(
+    curve: Curve, tol: float = 1e-9, min_per_span: int = 4, max_depth: int = 30
+) -> tuple[np.ndarray, np.ndarray]:
+    """(m_i, S_i) pairs from adaptive Simpson quadrature of ‖C′‖ (paper's [28]).
+
+    An interval is split in halves until Simpson on it and on its halves agree to ``tol`` times
+    the curve length (scaled by the interval's share of the parameter range). The pairs are the leaf
+    interval ends; S_i is then the exact (adaptive Gauss–Legendre) arc length from the start.
+    """
+    u0, u1 = curve.interval
+    edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
+    lo = np.concatenate(
+        [np.linspace(edges[i], edges[i + 1], min_per_span + 1)[:-1] for i in range(len(edges) - 1)]
+    )
+    hi = np.concatenate([lo[1:], [u1]])
+    whole = _simpson(curve, lo, hi)
+    budget = tol * max(float(np.sum(whole)), 1e-300) / (u1 - u0)
+    ends = [np.array([u1])]
+    for depth in range(max_depth):
+        mid = (lo + hi) / 2.0
+        left, right = _simpson(curve, lo, mid), _simpson(curve, mid, hi)
+        ok = np.abs(left + right - whole) <= 15.0 * budget * (hi - lo)
+        if depth == max_depth - 1:
+            ok[:] = True
+        ends += [lo[ok], mid[ok]]
+        nok = ~ok
+        if not np.any(nok):
+            break
+        lo, hi = np.concatenate([lo[nok], mid[nok]]), np.concatenate([mid[nok], hi[nok]])
+        whole = np.concatenate([left[nok], right[nok]])
+    m = np.unique(np.concatenate(ends))
+    S = np.concatenate(([0.0], np.cumsum(curve.arc_length_between(m[:-1], m[1:]))))
+    return m, S
+
+
+def fit_fcp(
+    m: np.ndarray,
+    lam: np.ndarray,
+    boundary: np.ndarray,
+) -> np.ndarray:
+    """Constrained least squares of Eq. 34 with the six boundary conditions of Eq. 36 (Eq. 38).
+
+    ``boundary`` = [m^b, (S_N−S_0)·m_s^b, (S_N−S_0)²·m_ss^b, m^e, (S_N−S_0)·m_s^e,
+    (S_N−S_0)²·m_ss^e]. Returns τ0..τ7 from the KKT system [[ΘᵀΘ, Γᵀ], [Γ, 0]]·[τ; Λ] = [Θᵀm; ζ].
+    """
+    powers = np.arange(7, -1, -1)
+    theta = lam[:, None] ** powers[None, :]
+    gamma = np.array(
+        [
+            [0, 0, 0, 0, 0, 0, 0, 1],
+            [0, 0, 0, 0, 0, 0, 1, 0],
+            [0, 0, 0, 0, 0, 2, 0, 0],
+            [1, 1, 1, 1, 1, 1, 1, 1],
+            [7, 6, 5, 4, 3, 2, 1, 0],
+            [42, 30, 20, 12, 6, 2, 0, 0],
+        ],
+        dtype=float,
+    )
+    kkt = np.zeros((14, 14))
+    kkt[:8, :8] = theta.T @ theta
+    kkt[:8, 8:] = gamma.T
+    kkt[8:, :8] = gamma
+    rhs = np.concatenate([theta.T @ m, boundary])
+    try:
+        sol = np.linalg.solve(kkt, rhs)
+    except np.linalg.LinAlgError:
+        sol = np.linalg.lstsq(kkt, rhs, rcond=None)[0]
+    return sol[:8]
+
+
+def poly_eval(coef: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Horner evaluation of f(λ) = τ0 λ^7 + … + τ7; ``coef`` (8,) or (n, 8) row per λ."""
+    c = np.atleast_2d(coef)
+    out = np.broadcast_to(c[:, 0], lam.shape).astype(float)
+    for k in range(1, 8):
+        out = out * lam + c[:, k]
+    return out
+
+
+class FcpMapper(Mapper):
+    """The paper's 7th-order feed-correction polynomials, split in halves until Eq. 39 holds.
+
+    Boundary derivatives use dm/dS = 1/‖C′‖ and d²m/dS² = −(C′·C″)/‖C′‖⁴ (the paper's Eq. 35
+    prints dS/dm; Eq. 36 needs the derivatives of m with respect to S, which these are).
+    ``tolerance`` is ε of Eq. 39, in curve-parameter units.
+    """
+
+    name = "fcp"
+    description = "paper's 7th-order feed-correction polynomials (§4.3, Eq. 28-39)"
+
+    def __init__(self, tolerance: float = 1e-9, quad_tol: float = 1e-9, **options: Any) -> None:
+        super().__init__(**options)
+        self.tolerance = float(tolerance)
+        self.quad_tol = float(quad_tol)
+
+    def _prepare(self, curve: Curve) -> FcpTable:
+        m, S = adaptive_pairs(curve, self.quad_tol)
+        mt = (m[:-1] + m[1:]) / 2.0  # Eq. 28
+        St = S[:-1] + curve.arc_length_between(m[:-1], mt)
+        sp, dot = _speed_and_dot(curve, m)
+        ms = 1.0 / sp
+        mss = -dot / sp**4
+        pieces: list[FcpPiece] = []
+        stack = [(0, len(m) - 1)]
+        while stack:
+            lo, hi = stack.pop()
+            span = S[hi] - S[lo]
+            lam = (S[lo : hi + 1] - S[lo]) / span  # Eq. 29
+            bc = np.array(
+                [m[lo], span * ms[lo], span**2 * mss[lo], m[hi], span * ms[hi], span**2 * mss[hi]]
+            )
+            tau = fit_fcp(m[lo : hi + 1], lam, bc)
+            lt = (St[lo:hi] - S[lo]) / span
+            err = float(np.mean(np.abs(mt[lo:hi] - poly_eval(tau, lt))))  # Eq. 39
+            if err > self.tolerance and hi - lo + 1 > 8:
+                mid = (lo + hi) // 2
+                stack += [(mid, hi), (lo, mid)]
+                continue
+            pieces.append(FcpPiece(float(S[lo]), float(S[hi]), tau, err))
+        pieces.sort(key=lambda p: p.S0)
+        return FcpTable(
+            tuple(pieces),
+            np.array([p.S0 for p in pieces]),
+            np.array([p.tau for p in pieces]),
+            len(m),
+        )
+
+    def _map(self, curve, s, v, a, period, prev):
+        tab: FcpTable = self.prepared(curve)
+        k = np.clip(np.searchsorted(tab.starts, s, side="right") - 1, 0, len(tab.pieces) - 1)
+        s0 = tab.starts[k]
+        s1 = np.array([p.S1 for p in tab.pieces])[k]
+        lam = (s - s0) / (s1 - s0)
+        return poly_eval(tab.coef[k], lam)
+
+
+# -- Taylor ----------------------------------------------------------------------------------------
+class Taylor1Mapper(Mapper):
+    """First-order Taylor update u ← u + v·T/‖C′(u)‖ (drifts; for comparison)."""
+
+    name = "taylor1"
+    description = "first-order Taylor parameter update (for comparison)"
+    sequential = True
+    order = 1
+
+    def _map(self, curve, s, v, a, period, prev):
+        n = len(s)
+        u = np.empty(n)
+        u1 = curve.interval[1]
+        if prev is None:
+            cur = float(curve.u_at_length(s[:1])[0])
+        else:
+            cur = min(self._step(curve, prev.u, prev.v, prev.a, period), u1)
+        u[0] = cur
+        for i in range(1, n):
+            cur = min(self._step(curve, cur, float(v[i - 1]), float(a[i - 1]), period), u1)
+            u[i] = cur
+        return u
+
+    def _step(self, curve: Curve, u: float, v: float, a: float, period: float) -> float:
+        _, d1, d2 = curve.derivatives(np.array([u]), 2)
+        sp2 = float(d1[0] @ d1[0])
+        sp = sp2**0.5
+        du = v * period / sp
+        if self.order >= 2:
+            dot = float(d1[0] @ d2[0])
+            du += 0.5 * period**2 * (a / sp - v * v * dot / (sp2 * sp2))
+        return u + du
+
+
+class Taylor2Mapper(Taylor1Mapper):
+    """Second-order Taylor update u ← u + vT/‖C′‖ + T²/2·(a/‖C′‖ − v²·C′·C″/‖C′‖⁴)."""
+
+    name = "taylor2"
+    description = "second-order Taylor parameter update (for comparison)"
+    order = 2
+
+
+def get_mapper(name_or_mapper: str | Mapper = "exact", **options: Any) -> Mapper:
+    """A mapper instance from its registered name (or the instance itself)."""
+    if isinstance(name_or_mapper, Mapper):
+        return name_or_mapper
+    cls = resolve(MAPPER_GROUP, name_or_mapper)
+    return cls(**options)

@@ -1,0 +1,234 @@
+"""The commanded motion along the path, tick by tick: planned chunks, feed override, hold, stop.
+
+The planned profile S(τ) arrives in chunks (look-ahead windows). Feed override and feed hold act
+by time scaling: the planned time τ advances at a rate r(t) (the override ratio), and a change of
+r is a smooth cubic ramp (smoothstep) whose length keeps the extra tangential acceleration S′·ṙ
+and jerk S′·r̈ within half the machine limits at the reference feed. Then
+
+    s = S(τ),  v = S′r,  a = S″r² + S′ṙ,  j = S‴r³ + 3S″rṙ + S′r̈.
+
+A controlled stop (abort, link or drive fault) replaces the plan by a jerk-limited stop from the
+current (s, v, a) (see :func:`~cnc_emu.interpolation.motion.jerk_limited_stop`).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cnc_emu.interpolation.motion import jerk_limited_stop
+from cnc_emu.planning.profile import FeedProfile
+
+_EPS = 1e-9  # [s] planned-time tolerance at chunk edges
+
+
+class Phase(enum.Enum):
+    MOVING = "moving"  # following the plan (any override, including ramps)
+    HELD = "held"  # r = 0 after a completed hold ramp
+    STOPPING = "stopping"  # on a controlled-stop profile
+    DONE = "done"  # final setpoint emitted
+
+
+@dataclass(frozen=True, slots=True)
+class Ticks:
+    """Commanded tangential state at consecutive ticks."""
+
+    k: np.ndarray  # int64
+    t: np.ndarray  # [s]
+    s: np.ndarray  # [mm]
+    v: np.ndarray  # [mm/s]
+    a: np.ndarray  # [mm/s²]
+    j: np.ndarray  # [mm/s³]
+    rate: np.ndarray  # [-] override ratio in effect
+
+
+def _local(p: FeedProfile) -> FeedProfile:
+    if p.t[0] == 0.0:
+        return p
+    return FeedProfile(p.t - p.t[0], p.s, p.v, p.a, p.j, p.bound_s, p.bound_v, p.stats)
+
+
+class Timeline:
+    """Generates (s, v, a, j) per tick from planned chunks, with override, hold and stop."""
+
+    def __init__(
+        self,
+        period: float,
+        length: float,
+        a_limit: float,
+        j_limit: float,
+        v_ref: float,
+    ) -> None:
+        self.period = float(period)
+        self.length = float(length)  # [mm] path length (a stop never runs past it)
+        self.a_limit = float(a_limit)
+        self.j_limit = float(j_limit)
+        self.v_ref = float(v_ref)
+        self.chunks: list[FeedProfile] = []
+        self._offsets: list[float] = [0.0]  # planned-time start of each chunk, + loaded end
+        self.finished = False  # no more chunks will come
+        self.k_next = 0
+        self.phase = Phase.MOVING
+        # rate ramp, anchored at tick k_a with planned time tau_a
+        self._k_a, self._tau_a = 0, 0.0
+        self._r0 = self._r1 = 1.0
+        self._ramp = 0.0  # [s] ramp duration
+        self._stop: FeedProfile | None = None
+        self._k_stop = 0
+        self.last: tuple[float, float, float] = (0.0, 0.0, 0.0)  # (s, v, a) of the last tick
+
+    # -- plan -----------------------------------------------------------------------------------
+    @property
+    def loaded_end(self) -> float:
+        """[s] planned time covered by the chunks so far."""
+        return self._offsets[-1]
+
+    def add_chunk(self, profile: FeedProfile) -> None:
+        """Append the next planned chunk (global s; its own time from 0 or global)."""
+        p = _local(profile)
+        self.chunks.append(p)
+        self._offsets.append(self._offsets[-1] + p.duration)
+
+    def sample_plan(self, tau: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(S, S′, S″, S‴) of the loaded plan at planned times ``tau`` (clamped)."""
+        tau = np.asarray(tau, dtype=float)
+        out = [np.empty(len(tau)) for _ in range(4)]
+        off = np.asarray(self._offsets)
+        idx = np.clip(np.searchsorted(off, tau, side="right") - 1, 0, len(self.chunks) - 1)
+        for c in np.unique(idx):
+            m = idx == c
+            res = self.chunks[c].sample(tau[m] - off[c])
+            for o, r in zip(out, res, strict=True):
+                o[m] = r
+        return tuple(out)
+
+    # -- rate -----------------------------------------------------------------------------------
+    def _rate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(tau, r, ṙ, r̈) at absolute times t under the current ramp."""
+        dt = t - self._k_a * self.period
+        dr = self._r1 - self._r0
+        D = self._ramp
+        if D <= 0 or dr == 0:
+            tau = self._tau_a + self._r1 * dt
+            z = np.zeros_like(dt)
+            return tau, np.full_like(dt, self._r1), z, z
+        x = np.clip(dt / D, 0.0, 1.0)
+        integ = np.where(dt < D, D * (x**3 - x**4 / 2.0), D / 2.0 + (dt - D))
+        tau = self._tau_a + self._r0 * dt + dr * integ
+        r = self._r0 + dr * (3 * x**2 - 2 * x**3)
+        inside = dt < D
+        rd = np.where(inside, dr * 6 * x * (1 - x) / D, 0.0)
+        rdd = np.where(inside, dr * (6 - 12 * x) / D**2, 0.0)
+        return tau, r, rd, rdd
+
+    def ramp_duration(self, dr: float) -> float:
+        """[s] length of a rate ramp of size ``dr`` within half the tangential limits."""
+        dv = abs(dr) * self.v_ref
+        if dv == 0:
+            return 0.0
+        d = max(1.5 * dv / (0.5 * self.a_limit), math.sqrt(6.0 * dv / (0.5 * self.j_limit)))
+        return max(d, 2 * self.period)
+
+    def set_rate(self, target: float) -> None:
+        """Ramp the planned-time rate (feed override) to ``target`` from the next tick on."""
+        if self.phase in (Phase.STOPPING, Phase.DONE):
+            return
+        k = self.k_next
+        tau, r, _, _ = self._rate(np.array([k * self.period]))
+        self._k_a, self._tau_a = k, float(tau[0])
+        self._r0, self._r1 = float(r[0]), float(target)
+        self._ramp = self.ramp_duration(self._r1 - self._r0)
+        self.phase = Phase.MOVING
+
+    @property
+    def rate(self) -> float:
+        """The rate the current ramp is heading to."""
+        return self._r1
+
+    def stop(self) -> None:
+        """Controlled stop from the state of the last emitted tick."""
+        if self.phase in (Phase.STOPPING, Phase.DONE):
+            return
+        s, v, a = self.last
+        prof = jerk_limited_stop(s, v, a, self.a_limit, self.j_limit)
+        if prof.pieces == 0:  # already at rest
+            self.phase = Phase.DONE
+            return
+        self._stop = prof
+        self._k_stop = self.k_next - 1
+        self.phase = Phase.STOPPING
+
+    # -- ticks ----------------------------------------------------------------------------------
+    def next_ticks(self, max_ticks: int | None = None) -> Ticks | None:
+        """The next ticks; None when more chunks are needed first (or when done)."""
+        if self.phase is Phase.DONE:
+            return None
+        T = self.period
+        if self.phase is Phase.STOPPING:
+            return self._stop_ticks(max_ticks or 256)
+        if not self.chunks:
+            return None
+        n = max_ticks
+        if n is None:
+            if self._ramp <= 0 and self._r1 > 0:
+                tau0 = float(self._rate(np.array([self.k_next * T]))[0][0])
+                n = max(1, math.ceil((self.loaded_end - tau0) / (self._r1 * T)) + 2)
+            else:
+                n = 256
+        k = self.k_next + np.arange(n, dtype=np.int64)
+        t = k * T
+        tau, r, rd, rdd = self._rate(t)
+        done = False
+        inside = tau < self.loaded_end - _EPS
+        if not self.finished:
+            m = int(np.argmin(inside)) if not np.all(inside) else n
+            if m == 0:
+                return None
+        else:
+            m = int(np.argmin(inside)) + 1 if not np.all(inside) else n
+            done = not np.all(inside)
+        k, t, tau, r, rd, rdd = k[:m], t[:m], tau[:m], r[:m], rd[:m], rdd[:m]
+        S, S1, S2, S3 = self.sample_plan(np.minimum(tau, self.loaded_end))
+        v = S1 * r
+        a = S2 * r * r + S1 * rd
+        j = S3 * r**3 + 3 * S2 * r * rd + S1 * rdd
+        if done:
+            v[-1] = a[-1] = j[-1] = 0.0
+            self.phase = Phase.DONE
+        elif self._r1 == 0 and self._ramp > 0 and (t[-1] - self._k_a * T) >= self._ramp:
+            self.phase = Phase.HELD
+        return self._emit(Ticks(k, t, S, v, a, j, r))
+
+    def _stop_ticks(self, n: int) -> Ticks:
+        T = self.period
+        prof = self._stop
+        assert prof is not None
+        k = self.k_next + np.arange(n, dtype=np.int64)
+        dt = (k - self._k_stop) * T
+        over = dt >= prof.duration - _EPS
+        if np.any(over):
+            m = int(np.argmax(over)) + 1
+            k, dt = k[:m], dt[:m]
+            self.phase = Phase.DONE
+        s, v, a, j = prof.sample(dt)
+        s = np.minimum(s, self.length)
+        j = np.asarray(j, dtype=float)
+        if self.phase is Phase.DONE:
+            v[-1] = a[-1] = j[-1] = 0.0
+        return self._emit(Ticks(k, k * T, s, v, a, j, np.zeros(len(k))))
+
+    def _emit(self, ticks: Ticks) -> Ticks:
+        if len(ticks.k):
+            self.k_next = int(ticks.k[-1]) + 1
+            self.last = (float(ticks.s[-1]), float(ticks.v[-1]), float(ticks.a[-1]))
+        return ticks
+
+    def rewind(self, k_next: int, state: tuple[float, float, float]) -> None:
+        """Forget ticks from ``k_next`` on (they were not sent); ``state`` is the last sent tick."""
+        self.k_next = int(k_next)
+        self.last = state
+        if self.phase is Phase.DONE:
+            self.phase = Phase.MOVING

@@ -1,0 +1,145 @@
+"""Assemble a run's summary (DESIGN.md keys) and RunResult from the controller's records."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from cnc_emu.interpolation.interpolator import Setpoints
+
+SUMMARY_KEYS = (
+    "planner",
+    "mapper",
+    "period_s",
+    "planning_time_s",
+    "machining_time_s",
+    "setpoints",
+    "max_chord_error_mm",
+    "mean_chord_error_mm",
+    "max_feed_fluctuation",
+    "max_axis_velocity",
+    "max_axis_accel",
+    "max_axis_jerk",
+    "max_tangential_jerk",
+)
+LINK_KEYS = (
+    "link",
+    "max_following_error_mm",
+    "mean_contour_error_mm",
+    "max_contour_error_mm",
+    "frames_sent",
+    "frames_lost",
+    "deadline_misses",
+    "period_jitter_p99_us",
+)
+
+
+def injected_onset(inject: Any, kind: Any) -> tuple[float | None, int | None]:
+    """(onset time [s], node) of the injected fault that explains ``kind``, if any."""
+    if inject is None:
+        return None, None
+    try:
+        from cnc_emu.link.spec import InjectSpec, parse_inject
+
+        spec = inject if isinstance(inject, InjectSpec) else parse_inject(inject)
+    except Exception:  # noqa: BLE001 - an unparsable spec was already rejected by the master
+        return None, None
+    name = getattr(kind, "name", str(kind))
+    cands: list[tuple[float, int | None]] = []
+    if spec.fault_node is not None and name in ("DRIVE_FAULT", "FOLLOWING_ERROR"):
+        cands.append((spec.fault_node.at_s, spec.fault_node.node))
+    if spec.heartbeat_stop is not None and name == "HEARTBEAT_TIMEOUT":
+        cands.append((spec.heartbeat_stop.at_s, spec.heartbeat_stop.node))
+    if spec.silence_at_s is not None and name in ("BUS_SILENT", "TPDO_LOST", "LINK_ERROR"):
+        cands.append((spec.silence_at_s, None))
+    if not cands:
+        return None, None
+    return min(cands, key=lambda c: c[0])
+
+
+def contour_errors(path: Any, sp: Setpoints, actual: np.ndarray) -> np.ndarray:
+    """[mm] distance of each actual position to the commanded path.
+
+    Uses the link helper's :mod:`cnc_emu.telemetry.contour` when present; otherwise the distance
+    to the polyline of the setpoints near the same period (setpoints are ≤ 0.1 µm from the path).
+    """
+    try:
+        from cnc_emu.telemetry import contour  # type: ignore[attr-defined]
+
+        fn = getattr(contour, "contour_errors", None)
+        if fn is not None:
+            return np.asarray(fn(path, sp, actual), dtype=float)
+    except ImportError:
+        pass
+    return polyline_distance(sp.xyz, actual)
+
+
+def polyline_distance(poly: np.ndarray, pts: np.ndarray, reach: int = 200) -> np.ndarray:
+    """Distance from pts[k] to the polyline poly[k-reach : k+reach] (both (n, 3))."""
+    n = len(pts)
+    out = np.full(n, np.inf)
+    if len(poly) < 2:
+        return np.linalg.norm(pts - poly[:1], axis=1) if len(poly) else out
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    den = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
+    m = len(a)
+    for off in range(-reach, reach + 1):
+        idx = np.arange(n) + off
+        ok = (idx >= 0) & (idx < m)
+        if not np.any(ok):
+            continue
+        ii = idx[ok]
+        p = pts[ok]
+        t = np.clip(np.einsum("ij,ij->i", p - a[ii], ab[ii]) / den[ii], 0.0, 1.0)
+        d = np.linalg.norm(p - a[ii] - t[:, None] * ab[ii], axis=1)
+        out[ok] = np.minimum(out[ok], d)
+    return out
+
+
+def summarize(
+    path: Any,
+    machine: Any,
+    sp: Setpoints,
+    actual: np.ndarray | None,
+    stats: Any,
+    *,
+    planner: str,
+    mapper: str,
+    planning_time_s: float,
+    machining_time_s: float,
+    metrics: bool = True,
+) -> tuple[dict[str, Any], Any, dict[str, Any]]:
+    """(summary dict with the DESIGN.md keys, MotionMetrics or None, extra arrays)."""
+    from cnc_emu.telemetry.metrics import compute_metrics
+
+    met = compute_metrics(path, sp, machine) if metrics and len(sp) else None
+    summary: dict[str, Any] = {
+        "planner": planner,
+        "mapper": mapper,
+        "period_s": machine.period,
+        "planning_time_s": float(planning_time_s),
+        "machining_time_s": float(machining_time_s),
+        "setpoints": int(len(sp)),
+    }
+    if met is not None:
+        summary.update(met.summary())
+    summary["path_length_mm"] = float(path.length)
+    extra: dict[str, Any] = {}
+    if stats is not None and actual is not None:
+        ce = contour_errors(path, sp, actual)
+        extra["contour_error"] = ce
+        summary.update(
+            {
+                "link": str(stats.link),
+                "max_following_error_mm": float(stats.max_following_error_mm),
+                "mean_contour_error_mm": float(np.mean(ce)) if len(ce) else 0.0,
+                "max_contour_error_mm": float(np.max(ce)) if len(ce) else 0.0,
+                "frames_sent": int(stats.frames_sent),
+                "frames_lost": int(stats.frames_lost),
+                "deadline_misses": int(stats.deadline_misses),
+                "period_jitter_p99_us": float(stats.period_jitter_p99_us),
+            }
+        )
+    return summary, met, extra

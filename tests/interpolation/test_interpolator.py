@@ -1,0 +1,74 @@
+"""Interpolator: tick placement, window joins, vectorized lines/arcs against the curves."""
+
+import numpy as np
+import pytest
+from conftest import star_nurbs
+
+from cnc_emu.config import load_machine
+from cnc_emu.geometry import Arc, Line, Path, PathSegment, SegmentKind
+from cnc_emu.interpolation.interpolator import Interpolator, Setpoints, interpolate, window_ticks
+from cnc_emu.interpolation.motion import rest_to_rest
+from cnc_emu.planning.profile import FeedProfile
+
+
+@pytest.fixture
+def machine():
+    return load_machine("paper-star")
+
+
+def mixed_path() -> Path:
+    c = star_nurbs()
+    e = c.end
+    t = c.end_tangent()
+    ln = Line(e, e + 10 * t)
+    n = np.cross(t, [0, 0, 1.0])
+    n /= np.linalg.norm(n)
+    arc = Arc(ln.p1, ln.p1 + 8 * n, ln.p1 + 4 * n, normal=np.cross(t, n), turns=1)
+    segs = [PathSegment(x, SegmentKind.FEED, 100.0, i + 1) for i, x in enumerate((c, ln, arc))]
+    return Path.from_segments(segs)
+
+
+def test_window_ticks():
+    assert window_ticks(0.0, 0.0105, 1e-3, last=False) == (0, 11)
+    assert window_ticks(0.0, 0.0105, 1e-3, last=True) == (0, 12)
+    assert window_ticks(0.0105, 0.0095, 1e-3, last=True) == (11, 21)
+    # a boundary exactly on a tick goes to the next window
+    assert window_ticks(0.0, 0.010, 1e-3, last=False) == (0, 10)
+    assert window_ticks(0.010, 0.005, 1e-3, last=False)[0] == 10
+
+
+def test_setpoints_on_the_exact_path(machine):
+    path = mixed_path()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    sp = interpolate(path, prof, machine)
+    assert sp.k[0] == 0 and np.all(np.diff(sp.k) == 1)
+    assert sp.t[-1] >= prof.duration and sp.t[-2] < prof.duration
+    np.testing.assert_allclose(sp.xyz[0], path.segments[0].curve.start, atol=1e-12)
+    np.testing.assert_allclose(sp.xyz[-1], path.segments[-1].curve.end, atol=1e-9)
+    # every setpoint is the exact path point at its commanded s (geometry's own inverse)
+    np.testing.assert_allclose(sp.xyz, path.position(sp.s), atol=1e-9)
+    assert set(np.unique(sp.segment)) == {0, 1, 2}
+
+
+def test_windows_join_exactly(machine):
+    path = mixed_path()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    whole = interpolate(path, prof, machine)
+    # split the profile into two chunks at an arbitrary piece boundary
+    k = 3
+    a = FeedProfile(prof.t[: k + 1], prof.s[: k + 1], prof.v[: k + 1], prof.a[:k], prof.j[:k])
+    b = FeedProfile(prof.t[k:] - prof.t[k], prof.s[k:], prof.v[k:], prof.a[k:], prof.j[k:])
+    it = Interpolator(path, machine)
+    parts = [it.window(a, 0.0, last=False), it.window(b, a.duration, last=True)]
+    joined = Setpoints.concatenate(parts)
+    np.testing.assert_array_equal(joined.k, whole.k)
+    np.testing.assert_allclose(joined.xyz, whole.xyz, atol=1e-9)
+
+
+def test_at_rest_and_no_nan(machine):
+    path = mixed_path()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    sp = interpolate(path, prof, machine, "fcp")
+    assert np.all(np.isfinite(sp.xyz))
+    step = np.linalg.norm(np.diff(sp.xyz, axis=0), axis=1)
+    assert step.max() <= 100 * machine.period * (1 + 1e-3)  # fcp: within its fluctuation

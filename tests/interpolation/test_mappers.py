@@ -1,0 +1,172 @@
+"""Mappers against the exact arc length (adaptive quadrature) and against scipy's integrator."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import quad
+
+from cnc_emu.errors import PluginError
+from cnc_emu.geometry import Arc, Line, Nurbs
+from cnc_emu.interpolation.mappers import (
+    ExactMapper,
+    FcpMapper,
+    PrevTick,
+    Taylor1Mapper,
+    Taylor2Mapper,
+    fit_fcp,
+    get_mapper,
+    poly_eval,
+)
+
+
+def true_length(curve, u: float) -> float:
+    """Arc length from 0 to u by scipy.integrate.quad (split at the knots)."""
+    pts = [b for b in curve.breakpoints() if b < u]
+    total, lo = 0.0, 0.0
+    for b in [*pts, u]:
+        val, _ = quad(
+            lambda x: float(curve.speed(np.array([x]))[0]),
+            lo,
+            b,
+            epsabs=1e-13,
+            epsrel=1e-13,
+            limit=200,
+        )
+        total += val
+        lo = b
+    return total
+
+
+def test_registered_names():
+    for name, cls in [
+        ("exact", ExactMapper),
+        ("fcp", FcpMapper),
+        ("taylor1", Taylor1Mapper),
+        ("taylor2", Taylor2Mapper),
+    ]:
+        assert isinstance(get_mapper(name), cls)
+    with pytest.raises(PluginError, match="known"):
+        get_mapper("nope")
+
+
+def test_exact_meets_arc_length_to_round_off(star):
+    m = ExactMapper()
+    s = np.linspace(0, star.length, 5001)
+    u = m.map(star, s, s * 0, s * 0, 1e-3)
+    assert np.all(np.diff(u) > 0)
+    got = star.arc_length_table(u)
+    assert np.max(np.abs(got - s)) < 1e-10 * star.length
+    # a few points against scipy's quad (independent integrator)
+    for k in (137, 2500, 4999):
+        assert abs(true_length(star, float(u[k])) - s[k]) < 1e-9
+
+
+def test_exact_relative_displacement_per_period(star):
+    s = np.linspace(0, star.length, 20001)
+    u = ExactMapper().map(star, s, s * 0, s * 0, 1e-3)
+    ds = star.arc_length_between(u[:-1], u[1:])
+    assert np.max(np.abs(ds - np.diff(s)) / np.diff(s)) < 1e-8
+
+
+def test_lines_and_arcs_are_identity():
+    ln = Line([0, 0, 0], [3, 4, 0])
+    arc = Arc([1, 0, 0], [0, 1, 0], [0, 0, 0])
+    s = np.array([0.0, 1.0, 2.5, 5.0, 7.0])
+    for name in ("exact", "fcp", "taylor1", "taylor2"):
+        m = get_mapper(name)
+        np.testing.assert_array_equal(m.map(ln, s, s, s, 1e-3), np.clip(s, 0, 5))
+        ss = np.linspace(0, arc.length, 7)
+        np.testing.assert_array_equal(m.map(arc, ss, ss, ss, 1e-3), ss)
+
+
+def test_fcp_kkt_meets_boundary_conditions():
+    lam = np.linspace(0, 1, 30)
+    m = np.sin(lam) + 0.1 * lam**3
+    bc = np.array([0.0, 1.0, 0.0, np.sin(1) + 0.1, np.cos(1) + 0.3, -np.sin(1) + 0.6])
+    tau = fit_fcp(m, lam, bc)
+    d1 = np.polyder(tau)
+    d2 = np.polyder(d1)
+    np.testing.assert_allclose(
+        [
+            np.polyval(tau, 0),
+            np.polyval(d1, 0),
+            np.polyval(d2, 0),
+            np.polyval(tau, 1),
+            np.polyval(d1, 1),
+            np.polyval(d2, 1),
+        ],
+        bc,
+        atol=1e-10,
+    )
+    np.testing.assert_allclose(poly_eval(tau, lam), np.polyval(tau, lam), atol=1e-14)
+    assert np.max(np.abs(poly_eval(tau, lam) - m)) < 1e-6
+
+
+def test_fcp_eq39_and_fluctuation(star):
+    m = FcpMapper()
+    tab = m.prepared(star)
+    assert len(tab.pieces) > 1  # the star needs several polynomials
+    assert abs(tab.pieces[0].S0) < 1e-12 and abs(tab.pieces[-1].S1 - star.length) < 1e-9
+    # contiguous pieces
+    for a, b in zip(tab.pieces[:-1], tab.pieces[1:]):
+        assert a.S1 == b.S0
+    s = np.linspace(0, star.length, 40001)
+    u = m.map(star, s, s * 0, s * 0, 1e-3)
+    ds = star.arc_length_between(u[:-1], u[1:])
+    fl = np.abs(ds - np.diff(s)) / np.diff(s)
+    assert fl.max() < 1e-3
+    assert fl.max() > 1e-12  # it is an approximation, not the exact inverse
+
+
+def test_fcp_is_continuous_across_pieces(star):
+    m = FcpMapper()
+    tab = m.prepared(star)
+    b = np.array([p.S1 for p in tab.pieces[:-1]])
+    eps = 1e-7
+    left = m.map(star, b - eps, b * 0, b * 0, 1e-3)
+    right = m.map(star, b + eps, b * 0, b * 0, 1e-3)
+    assert np.max(np.abs(right - left)) < 1e-7
+
+
+def test_taylor_second_order_beats_first(star):
+    # constant feed: s = v t
+    T, v = 1e-3, 200.0
+    n = int(star.length / (v * T)) - 2
+    s = v * T * np.arange(n)
+    vv = np.full(n, v)
+    aa = np.zeros(n)
+    exact = ExactMapper().map(star, s, vv, aa, T)
+    errs = []
+    for cls in (Taylor1Mapper, Taylor2Mapper):
+        u = cls().map(star, s, vv, aa, T)
+        errs.append(np.max(np.abs(star.arc_length_table(u) - star.arc_length_table(exact))))
+    assert errs[1] < errs[0]
+    assert errs[0] > 1e-4  # first order drifts visibly over the star
+
+
+def test_taylor_continues_from_previous_tick(star):
+    T = 1e-3
+    s = np.linspace(0, 10, 11)
+    v = np.full(11, 10.0 / T / 10)
+    m = Taylor2Mapper()
+    whole = m.map(star, s, v, v * 0, T)
+    first = m.map(star, s[:5], v[:5], v[:5] * 0, T)
+    rest = m.map(star, s[5:], v[5:], v[5:] * 0, T, PrevTick(float(first[-1]), float(v[4]), 0.0))
+    np.testing.assert_allclose(np.concatenate([first, rest]), whole, rtol=0, atol=1e-15)
+
+
+@settings(derandomize=True, max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.integers(2, 5))
+def test_exact_on_random_nurbs(seed, p):
+    rnd = np.random.default_rng(seed)
+    n = p + 1 + int(rnd.integers(0, 6))
+    pts = rnd.uniform(-30, 30, size=(n, 3))
+    w = rnd.uniform(0.3, 3.0, size=n)
+    inner = np.sort(rnd.uniform(0.05, 0.95, n - p - 1))
+    kv = np.concatenate([[0] * (p + 1), inner, [1] * (p + 1)])
+    c = Nurbs(p, kv, pts, w)
+    s = np.sort(rnd.uniform(0, c.length, 300))
+    u = ExactMapper().map(c, s, s * 0, s * 0, 1e-3)
+    err = np.abs(c.arc_length_table(u) - s)
+    assert err.max() < 1e-9 * max(1.0, c.length), (seed, p, err.max())
