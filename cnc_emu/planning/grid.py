@@ -75,8 +75,10 @@ def _axis_limits(machine: MachineConfig, attr: str) -> np.ndarray:
     return np.asarray(machine.axis_array(attr), dtype=float)
 
 
-def _point_bound(c2, c3, feed, machine: MachineConfig) -> np.ndarray:
+def _point_bound(c2, c3, feed, machine: MachineConfig, limits: bool = True) -> np.ndarray:
     """Pointwise feed bound from feed, chord error and the v³ axis-jerk terms."""
+    if not limits:
+        return np.full(len(c2), float(feed))
     mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
     kap = np.linalg.norm(c2, axis=1)
     with np.errstate(divide="ignore"):
@@ -119,7 +121,11 @@ def _segment_params(curve, feed: float, machine: MachineConfig, min_points: int)
 
 
 def corner_speed(
-    t_in: np.ndarray, t_out: np.ndarray, tolerance: float, machine: MachineConfig
+    t_in: np.ndarray,
+    t_out: np.ndarray,
+    tolerance: float,
+    machine: MachineConfig,
+    jerk: bool = True,
 ) -> float:
     """Junction feed at a non-tangent corner (no blend geometry is inserted).
 
@@ -142,7 +148,7 @@ def corner_speed(
     with np.errstate(divide="ignore"):
         v_a = float(np.min(np.where(dt > 1e-15, 0.5 * al * machine.period / dt, np.inf)))
         v_j = float(np.min(np.where(dt > 1e-15, 0.5 * jl * machine.period**2 / dt, np.inf)))
-    return max(0.0, min(v_tol, v_a, v_j))
+    return max(0.0, min(v_tol, v_a, v_j if jerk else np.inf))
 
 
 def curvature_jump_speed(c2_in: np.ndarray, c2_out: np.ndarray, machine: MachineConfig) -> float:
@@ -159,9 +165,18 @@ def curvature_jump_speed(c2_in: np.ndarray, c2_out: np.ndarray, machine: Machine
 
 
 def build_grid(
-    path: Path, machine: MachineConfig, first: int, last: int, min_points: int = 252
+    path: Path,
+    machine: MachineConfig,
+    first: int,
+    last: int,
+    min_points: int = 252,
+    limits: bool = True,
 ) -> PathGrid:
-    """The grid over segments ``first..last`` (inclusive) of ``path``."""
+    """The grid over segments ``first..last`` (inclusive) of ``path``.
+
+    ``limits=False``: the feed bound is the programmed feed and the stops only (no chord error,
+    no jerk terms; corners capped by the acceleration step alone), for planners without them.
+    """
     ss, segs, us, t1s, t2s, t3s, vbs, vfs = [], [], [], [], [], [], [], []
     caps: list[tuple[int, float]] = []  # (grid index, feed cap)
     n_total = 0
@@ -174,9 +189,9 @@ def build_grid(
         s_loc = c.arc_length_table(u)
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
-        vb = _point_bound(c2, c3, seg.feed, machine)
+        vb = _point_bound(c2, c3, seg.feed, machine, limits)
         # curvature jumps at inner breakpoints
-        for ub in c.breakpoints():
+        for ub in c.breakpoints() if limits else ():
             eps = 1e-9
             dl = s_derivatives(c.derivatives(np.array([ub - eps]), 3))[1][0]
             dr = s_derivatives(c.derivatives(np.array([ub + eps]), 3))[1][0]
@@ -194,6 +209,8 @@ def build_grid(
             t_in = path.segments[i - 1].curve.end_tangent()
             if j.stop:
                 cap = 0.0
+            elif j.tangent and not limits:
+                cap = np.inf
             elif j.tangent:
                 pc = path.segments[i - 1].curve
                 c2_in = s_derivatives(pc.derivatives(np.array([pc.interval[1]]), 3))[1][0]
@@ -202,7 +219,7 @@ def build_grid(
                 prev = path.segments[i - 1]
                 tol = prev.blend_tolerance
                 tol = machine.corner_tolerance if tol is None else tol
-                cap = corner_speed(t_in, c1[0], tol, machine)
+                cap = corner_speed(t_in, c1[0], tol, machine, jerk=limits)
             caps.append((n_total, cap))
         ss.append(path.s_start[i] + s_loc)
         segs.append(np.full(len(u), i))

@@ -224,13 +224,16 @@ def jmei(
     period: float = 0.001,
     v_start: float | None = None,
     merge: str = "paper",
+    on_cross: str = "corner",
     extra_corners: np.ndarray | None = None,
 ) -> JmeiResult:
     """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
 
     ``v_start``: the committed feed at gs[0] (fixed; default the bound there). ``merge``:
     "paper" (Algorithm 1: both corners take the minimum) or "scan" (bidirectional scan: only the
-    higher corner is lowered, to the speed reachable from the lower one).
+    higher corner is lowered, to the speed reachable from the lower one). ``on_cross``: what to
+    do where a bell crosses the bound: "corner" (add the limiting point as a corner, TFSS) or
+    "lower" (one bell per span: lower its peak, then its corner speeds, until it fits; SCD).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -243,7 +246,8 @@ def jmei(
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     merged_total = 0
     prof = None
-    for _ in range(MAX_CROSS_ITER):
+    peak_cap: dict[tuple[int, int], float] = {}
+    for _ in range(MAX_CROSS_ITER * (3 if on_cross == "lower" else 1)):
         ci = np.asarray(sorted(corner_set), dtype=int)
         s_c = gs[ci]
         v_c = gv[ci].copy()
@@ -261,12 +265,26 @@ def jmei(
         for k in range(len(ci) - 1):
             if ci[k + 1] - ci[k] > 1:
                 fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
+        for k in range(len(ci) - 1):
+            cap = peak_cap.get((int(ci[k]), int(ci[k + 1])))
+            if cap is not None:
+                fm[k] = max(min(fm[k], cap), v_c[k], v_c[k + 1])
         peaks = reachable_peak(v_c[:-1], v_c[1:], dist, fm, am, jm)
         prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
         last_ci = ci
         cross = _crossings(prof, gs, gv, period * 0.5)
         if not cross:
             break
+        if on_cross == "lower":
+            for s_star, ratio in cross:
+                k = int(np.clip(np.searchsorted(s_c, s_star, side="right") - 1, 0, len(ci) - 2))
+                top = max(v_c[k], v_c[k + 1])
+                if peaks[k] > top * (1.0 + 1e-9) + 1e-9:
+                    peak_cap[(int(ci[k]), int(ci[k + 1]))] = max(top, peaks[k] / ratio * 0.999)
+                else:
+                    for q in (ci[k], ci[k + 1]):
+                        gv[q] = gv[q] / min(ratio * 1.001, 2.0)
+            continue
         new = set()
         for s_star, _ in cross:
             k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))

@@ -105,8 +105,8 @@ def plan_window(
     *,
     v_start: float,
     alpha_start: float,
-    end_at_rest: bool = True,
     merge: str = "paper",
+    on_cross: str = "corner",
 ) -> tuple[JmeiResult, StageOne, WindowStats]:
     """Stage one, stage two and the axis check for one window."""
     am, jm = tangential_limits(machine)
@@ -127,6 +127,7 @@ def plan_window(
             period=machine.period,
             v_start=v_start,
             merge=merge,
+            on_cross=on_cross,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
@@ -191,6 +192,7 @@ def plan_chunks(
     stage_one: StageOneFn,
     *,
     merge: str = "paper",
+    on_cross: str = "corner",
     window_factor: float = 4.0,
     min_points: int = 252,
     stats_out: WindowStats | None = None,
@@ -218,7 +220,13 @@ def plan_chunks(
                 grid = _trim(grid, keep)
             t0 = time.perf_counter()
             res, so, st = plan_window(
-                grid, machine, stage_one, v_start=v_c, alpha_start=alpha_c, merge=merge
+                grid,
+                machine,
+                stage_one,
+                v_start=v_c,
+                alpha_start=alpha_c,
+                merge=merge,
+                on_cross=on_cross,
             )
             total.extra["stage_two_s"] = total.extra.get("stage_two_s", 0.0) + (
                 time.perf_counter() - t0 - st.stage_one_solve_s

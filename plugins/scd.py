@@ -1,0 +1,92 @@
+"""SCD: sharp-corner detection with jerk-limited S-curves (the paper's reference [6])."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.geometry import Path
+from cnc_emu.planning.base import Planner, join_chunks
+from cnc_emu.planning.grid import PathGrid
+from cnc_emu.planning.mttp import traversal_time
+from cnc_emu.planning.pipeline import StageOne, WindowStats, plan_chunks
+from cnc_emu.planning.profile import FeedProfile
+
+CENTRIPETAL_SHARE = 0.5  # κv² may use this share of the smallest axis acceleration
+
+
+def pointwise_bound(
+    grid: PathGrid, machine: MachineConfig, alpha_start: float, vmax: np.ndarray
+) -> StageOne:
+    """Feed limit, chord error and centripetal acceleration, point by point (no optimization).
+
+    ``vmax`` already holds the feed, chord-error, axis-jerk and junction caps of the grid; the
+    centripetal acceleration κv² ≤ share·A_axis leaves the rest of the axis acceleration to the
+    tangential S-curves.
+    """
+    t0 = time.perf_counter()
+    a_c = CENTRIPETAL_SHARE * float(np.min(machine.axis_array("max_accel")))
+    kap = grid.kappa
+    with np.errstate(divide="ignore"):
+        v_c = np.where(kap > 1e-300, np.sqrt(a_c / kap), np.inf)
+    v = np.minimum(vmax, v_c)
+    v[0] = min(v[0], np.sqrt(alpha_start)) if alpha_start > 0 else 0.0
+    v[-1] = 0.0
+    return StageOne(v, traversal_time(grid.s, v * v), time.perf_counter() - t0)
+
+
+class ScdPlanner(Planner):
+    """Sharp-corner detection (ref. [6]): pointwise feed bound, S-curves between its minima."""
+
+    name = "scd"
+    description = "Sharp-corner detection (paper ref. [6]): pointwise bound, S-curves, conservative"
+
+    def __init__(self, window_factor: float = 4.0) -> None:
+        self.window_factor = window_factor
+
+    def _chunks(self, path: Path, machine: MachineConfig, stats: WindowStats):
+        return plan_chunks(
+            path,
+            machine,
+            pointwise_bound,
+            merge="scan",
+            on_cross="lower",
+            window_factor=self.window_factor,
+            stats_out=stats,
+        )
+
+    def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
+        t0 = time.perf_counter()
+        stats = WindowStats()
+        chunks = list(self._chunks(path, machine, stats))
+        prof = join_chunks(chunks)
+        bs = [c.bound_s for c in chunks if c.bound_s is not None]
+        bv = [c.bound_v for c in chunks if c.bound_v is not None]
+        return FeedProfile(
+            t=prof.t,
+            s=prof.s,
+            v=prof.v,
+            a=prof.a,
+            j=prof.j,
+            bound_s=np.concatenate(bs) if bs else None,
+            bound_v=np.concatenate(bv) if bv else None,
+            stats={
+                "corners": stats.corners,
+                "corners_merged": stats.corners_merged,
+                "mttp_time_s": None,
+                "bound_time_s": stats.mttp_time_s,
+                "planning_time_s": time.perf_counter() - t0,
+                "windows": stats.windows,
+                "grid_points": stats.grid_points,
+                "check_rounds": stats.check_rounds,
+            },
+        )
+
+    def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
+        t_global = 0.0
+        for chunk in self._chunks(path, machine, WindowStats()):
+            yield FeedProfile(t=chunk.t + t_global, s=chunk.s, v=chunk.v, a=chunk.a, j=chunk.j)
+            t_global += chunk.duration
