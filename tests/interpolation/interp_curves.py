@@ -1,7 +1,6 @@
 """Shared curves and paths for the interpolation tests (built here, not from samples)."""
 
 import numpy as np
-import pytest
 
 from cnc_emu.geometry import Nurbs
 
@@ -17,8 +16,3 @@ def star_nurbs(weight: float = 3.0) -> Nurbs:
     w = np.ones(n)
     w[::2] = weight
     return Nurbs(3, kv, pts, w)
-
-
-@pytest.fixture
-def star() -> Nurbs:
-    return star_nurbs()

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from conftest import star_nurbs
+from interp_curves import star_nurbs
 
 from cnc_emu.config import load_machine
 from cnc_emu.geometry import Arc, Line, Path, PathSegment, SegmentKind

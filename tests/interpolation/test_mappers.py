@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from interp_curves import star_nurbs
 from scipy.integrate import quad
 
 from cnc_emu.errors import PluginError
@@ -36,6 +37,11 @@ def true_length(curve, u: float) -> float:
         total += val
         lo = b
     return total
+
+
+@pytest.fixture
+def star():
+    return star_nurbs()
 
 
 def test_registered_names():

@@ -1,0 +1,143 @@
+"""`cnc-emu run PROGRAM`: plan, interpolate, stream to the drives, write the DESIGN.md outputs."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+from typing import Any
+
+from cnc_emu.commands.common import add_machine_arg
+
+
+def _link_available() -> bool:
+    try:
+        return importlib.util.find_spec("cnc_emu.link.master") is not None
+    except (ImportError, ValueError):
+        return False
+
+
+DEFAULT_LINK = "virtual" if _link_available() else "none"
+
+
+def add_run_args(p: argparse.ArgumentParser) -> None:
+    """Options shared by `run` and `compare`."""
+    add_machine_arg(p)
+    p.add_argument("--mapper", default="exact", help="parameter mapper (default: exact)")
+    p.add_argument(
+        "--link",
+        default=DEFAULT_LINK,
+        metavar="LINK",
+        help="none | virtual | serial-pty | slcan:PORT | socketcan:IFACE "
+        f"(default: {DEFAULT_LINK})",
+    )
+    p.add_argument("--realtime", action="store_true", help="pace the periods by the wall clock")
+    p.add_argument("--inject", default=None, metavar="SPEC", help="faults, e.g. drop=0.01")
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("run", help="plan, interpolate and run a program; write setpoints/summary")
+    p.add_argument("program", help="G-code file")
+    p.add_argument("--planner", default="tfss", help="planner plugin (default: tfss)")
+    add_run_args(p)
+    p.add_argument("--setpoints", default=None, metavar="FILE.csv", help="setpoint CSV")
+    p.add_argument("--summary-json", default=None, metavar="FILE.json", help="summary JSON")
+    p.add_argument("--log", default=None, metavar="FILE", help="run log (.csv or .npz)")
+    p.add_argument("--quiet", action="store_true", help="no human summary")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from cnc_emu.config import load_machine
+    from cnc_emu.telemetry.outputs import write_setpoints_csv, write_summary_json
+
+    console = Console(stderr=False)
+    machine = load_machine(args.machine)
+    result = _run_with_progress(args, machine, console)
+    if args.setpoints:
+        write_setpoints_csv(args.setpoints, result.setpoints, result.actual)
+    if args.summary_json:
+        write_summary_json(args.summary_json, result.summary)
+    if not args.quiet:
+        console.print(summary_table(result.summary, machine))
+    result.raise_for_fault()
+    return 0
+
+
+def _run_with_progress(args: argparse.Namespace, machine: Any, console: Any) -> Any:
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from cnc_emu.controller import run_program
+
+    kwargs = dict(
+        planner=args.planner,
+        mapper=args.mapper,
+        link=args.link,
+        realtime=args.realtime,
+        inject=args.inject,
+        log_path=getattr(args, "log", None),
+    )
+    if getattr(args, "quiet", False) or not console.is_terminal:
+        return run_program(args.program, machine, **kwargs)
+    with Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        TextColumn("{task.percentage:>5.1f}%  t={task.fields[t]:.3f} s"),
+        TimeElapsedColumn(),
+        console=console,
+        transient=True,
+    ) as prog:
+        task = prog.add_task(f"{args.planner}/{args.mapper}", total=1.0, t=0.0)
+
+        def progress(frac: float, t: float) -> None:
+            prog.update(task, completed=frac, t=t)
+
+        return run_program(args.program, machine, progress=progress, **kwargs)
+
+
+def summary_table(summary: dict[str, Any], machine: Any) -> Any:
+    """A short rich table of the summary, with the limit ratios."""
+    from rich.table import Table
+
+    t = Table(title=f"{summary.get('planner')}/{summary.get('mapper')}", show_header=False)
+    t.add_column("figure")
+    t.add_column("value", justify="right")
+    rows = [
+        ("planning time", f"{summary.get('planning_time_s', 0):.3f} s"),
+        ("machining time", f"{summary.get('machining_time_s', 0):.4f} s"),
+        ("setpoints", f"{summary.get('setpoints', 0)}"),
+    ]
+    if "max_chord_error_mm" in summary:
+        rows += [
+            (
+                "max chord error",
+                f"{summary['max_chord_error_mm'] * 1e3:.4f} µm "
+                f"(δ = {machine.chord_tolerance * 1e3:g} µm)",
+            ),
+            ("max feed fluctuation", f"{summary['max_feed_fluctuation']:.3g}"),
+            (
+                "max axis accel",
+                f"{summary['max_axis_accel']:.1f} mm/s² ({summary['axis_accel_ratio']:.3f}×)",
+            ),
+            (
+                "max axis jerk",
+                f"{summary['max_axis_jerk']:.0f} mm/s³ ({summary['axis_jerk_ratio']:.3f}×)",
+            ),
+        ]
+    if "link" in summary:
+        rows += [
+            ("link", str(summary["link"])),
+            ("max following error", f"{summary['max_following_error_mm'] * 1e3:.2f} µm"),
+            (
+                "contour error mean/max",
+                f"{summary['mean_contour_error_mm'] * 1e3:.2f} / "
+                f"{summary['max_contour_error_mm'] * 1e3:.2f} µm",
+            ),
+            ("frames sent/lost", f"{summary['frames_sent']} / {summary['frames_lost']}"),
+        ]
+    if "fault" in summary:
+        rows.append(("FAULT", f"[red]{summary['fault']}: {summary.get('fault_message', '')}"))
+    for r in rows:
+        t.add_row(*r)
+    return t
