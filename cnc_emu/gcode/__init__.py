@@ -43,15 +43,26 @@ def parse_string(
     machine: MachineConfig | None = None,
     *,
     max_loop_iterations: int | None = None,
+    block_delete: bool = False,
 ) -> Program:
-    """Interpret G-code text; soft limits are checked when a machine config is given."""
+    """Interpret G-code text; soft limits are checked when a machine config is given.
+
+    ``block_delete`` is the operator's block-delete switch: when on, lines starting with ``/``
+    are skipped (off by default, as in LinuxCNC and rs274).
+    """
     from cnc_emu.gcode.interpreter import Interpreter
 
-    return Interpreter(text, file, machine, max_loop_iterations=max_loop_iterations).run()
+    return Interpreter(
+        text,
+        file,
+        machine,
+        max_loop_iterations=max_loop_iterations,
+        block_delete=block_delete,
+    ).run()
 
 
 def parse_file(
-    path: str | Path, machine: MachineConfig | None = None, **kwargs: int | None
+    path: str | Path, machine: MachineConfig | None = None, **kwargs: int | bool | None
 ) -> Program:
     """Read and interpret a G-code file (UTF-8; undecodable bytes are a GcodeError)."""
     p = Path(path)
@@ -69,4 +80,4 @@ def parse_file(
         raise GcodeError(
             "Bad character used (not UTF-8)", file=str(path), line=line, col=col
         ) from None
-    return parse_string(text, str(path), machine, **kwargs)
+    return parse_string(text, str(path), machine, **kwargs)  # type: ignore[arg-type]

@@ -81,7 +81,7 @@ class BlockExecutor:
         self.ijk_incremental = True
         self.inverse_time = False
         self.plane = Plane.XY
-        self.motion: int | None = 800  # G80 at start-up, as LinuxCNC
+        self.motion: int | None = None  # no motion mode at start-up, as LinuxCNC
         self.feed = 0.0  # F value in program units per minute
         self.speed = 0.0
         self.spindle = "off"
@@ -120,6 +120,11 @@ class BlockExecutor:
         }
         return table.get(name)
 
+    @property
+    def _off(self) -> tuple[float, float, float]:
+        a, b = self.g5x, self.g92
+        return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
     def program_pos(self) -> list[float]:
         """Current position in program coordinates and units."""
         return [(self.pos[i] - self.g5x[i] - self.g92[i]) / self.unit for i in range(3)]
@@ -140,12 +145,17 @@ class BlockExecutor:
                 if not first:
                     raise BlockError("Bad character 'n' used", "N")
             elif letter in w:
-                raise BlockError(f"Multiple {letter.lower()} words on one line", letter)
+                raise BlockError(f"Multiple {letter} words on one line", letter)
             else:
                 w[letter] = float(num)
             first = False
-        if not g and not m and self.motion == 10 and _FAST_OK.issuperset(w) and w:
-            if not self.nurbs.active:
+        if not m and w and _FAST_OK.issuperset(w) and self.nurbs.idle:
+            if not g:
+                if self.motion == 10:
+                    self._fast_line(w, line)
+                    return
+            elif len(g) == 1 and g[0] == 1.0:
+                self.motion = 10
                 self._fast_line(w, line)
                 return
         self._block(w, g, m, line, ())
@@ -166,7 +176,7 @@ class BlockExecutor:
             elif letter == "M":
                 m.append(v)
             elif letter in w:
-                raise BlockError(f"Multiple {letter.lower()} words on one line", col=col)
+                raise BlockError(f"Multiple {letter} words on one line", col=col)
             else:
                 w[letter] = v
         settings = []
@@ -196,8 +206,25 @@ class BlockExecutor:
     def _fast_line(self, w: dict[str, float], line: int) -> None:
         if "F" in w:
             self._set_feed(w["F"])
-        end = self._target(w, False)
-        self._feed_move(end, w, line)
+        pos = self.pos
+        u = self.unit
+        x, y, z = pos
+        if self.incremental:
+            if "X" in w:
+                x += w["X"] * u
+            if "Y" in w:
+                y += w["Y"] * u
+            if "Z" in w:
+                z += w["Z"] * u
+        else:
+            off = self._off
+            if "X" in w:
+                x = w["X"] * u + off[0]
+            if "Y" in w:
+                y = w["Y"] * u + off[1]
+            if "Z" in w:
+                z = w["Z"] * u + off[2]
+        self._feed_move([x, y, z], w, line)
 
     # -- the general block -------------------------------------------------------------------------
     def _block(
@@ -231,10 +258,6 @@ class BlockExecutor:
             if v != code or code not in M_GROUPS:
                 raise BlockError("Unknown m code used", "M", v)
             grp = M_GROUPS[code]
-            if grp == 8 and code in (7, 8) and coolant <= {7, 8} and code not in coolant:
-                coolant.add(code)
-                mgroups[grp] = code
-                continue
             if grp in mgroups:
                 raise BlockError("Two m codes used from same modal group", "M", v)
             mgroups[grp] = code
@@ -311,6 +334,8 @@ class BlockExecutor:
             self.ijk_incremental = am == 911
         motion_code = groups.get(1)
         has_axes = not AXIS_SET.isdisjoint(w)
+        if motion_code == 800 and has_axes:
+            raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
         g0_uses_axes = g0 in (100, 280, 300, 920)
         if g0_uses_axes and motion_code is not None and has_axes:
             raise BlockError("Cannot use two g codes that both use axis values", "G")
@@ -528,9 +553,9 @@ class BlockExecutor:
         has_r = "R" in w
         has_ijk = "I" in w or "J" in w or "K" in w
         if not has_r and not has_ijk:
-            raise BlockError("R, I, J, and K words all missing for arc", "G")
+            raise BlockError("R I J K words all missing for arc", "G")
         if has_r and has_ijk:
-            raise BlockError("Mixed radius-ijk format for arc", "R")
+            raise BlockError("Mixed radius IJK format for arc", "R")
         self.feed_for_length(1.0, w, "arc")
         pname = _PLANE_NAMES[plane]
         if has_ijk and l3 in w:
@@ -542,7 +567,7 @@ class BlockExecutor:
         if "P" in w:
             p = w["P"]
             if p != round(p):
-                raise BlockError("P value not an integer with G2 or G3", "P")
+                raise BlockError("P value not an integer with M19 G2 or G3", "P")
             if p < 1:
                 raise BlockError("P value should be 1 or greater with G2 or G3", "P")
             turns = int(p)

@@ -81,7 +81,7 @@ class Params:
 class ControlIndex:
     """Matching partners of O-word lines, built once from the lexed O-word lines of a file."""
 
-    def __init__(self, owords: dict[int, OWord]) -> None:
+    def __init__(self, owords: dict[int, OWord], lines: list[str] | None = None) -> None:
         self.subs: dict[str, int] = {}  # label -> index of its 'sub' line
         self.partner: dict[int, int] = {}  # if->next branch, while->endwhile, do->while, ...
         self.endif: dict[int, int] = {}  # if/elseif/else -> endif
@@ -142,9 +142,16 @@ class ControlIndex:
                 else:
                     self.errors[idx] = f"endrepeat without matching repeat for o<{ow.label}>"
             elif kw in ("break", "continue"):
+                text = lines[idx] if lines is not None else f"o{ow.label} {kw}"
                 for entry in reversed(st):
-                    if entry[0] in ("while", "do", "repeat"):
+                    if entry[0] in ("while", "do"):
                         self.loop_of[idx] = entry[1]
                         break
+                    if entry[0] == "repeat":  # LinuxCNC allows break/continue in while/do only
+                        self.errors[idx] = (
+                            f"{idx + 1}: no matching while/do label: '{text}' "
+                            f"(found 'repeat' in line {entry[1] + 1})"
+                        )
+                        break
                 else:
-                    self.errors[idx] = f"{kw} outside a loop for o<{ow.label}>"
+                    self.errors[idx] = f"{idx + 1}: no matching while/do label: '{text}'"

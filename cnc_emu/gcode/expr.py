@@ -73,7 +73,7 @@ def apply_binary(op: str, a: float, b: float) -> float:
         return r + abs(b) if r < 0.0 else r
     if op == "**":
         if a < 0.0 and math.floor(b) != b:
-            raise ExprError("Attempt to raise negative to non-integer power")
+            raise ExprError("Attempt to raise negative to non integer power")
         if a == 0.0 and b < 0.0:
             raise ExprError("Attempt to divide by zero")
         try:

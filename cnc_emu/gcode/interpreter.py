@@ -33,8 +33,10 @@ class Interpreter:
         *,
         max_loop_iterations: int | None = None,
         max_call_depth: int | None = None,
+        block_delete: bool = False,
     ) -> None:
         self.file = file
+        self.block_delete = block_delete
         self.lines = text.splitlines()
         self.max_loops = max_loop_iterations or control.MAX_LOOP_ITERATIONS
         self.max_depth = max_call_depth or control.MAX_CALL_DEPTH
@@ -49,9 +51,9 @@ class Interpreter:
                         pl = lex_line(raw)
                     except LexError:
                         continue  # reported if and when the line executes
-                    if pl.oword is not None and not pl.deleted:
+                    if pl.oword is not None and not (pl.deleted and block_delete):
                         owords[idx] = pl.oword
-        self.index = ControlIndex(owords)
+        self.index = ControlIndex(owords, self.lines)
 
     def _special(self, name: str) -> float | None:
         return self.block.special_param(name)
@@ -128,7 +130,7 @@ class Interpreter:
                     break
                 pc += 1
                 continue
-            if pl.deleted:
+            if pl.deleted and self.block_delete:
                 pc += 1
                 continue
             if pl.oword is None and not pl.words and not pl.assigns and not pl.messages:
@@ -202,7 +204,8 @@ class Interpreter:
             return self._partner(pc, f"endsub for o<{ow.label}> sub") + 1
         if kw in ("endsub", "return"):
             if len(self.params.frames) == 1:
-                raise BlockError(f"{kw} outside a subroutine: o<{ow.label}>")
+                text = self.lines[pc].strip()
+                raise BlockError(f"{pc + 1}: not in a subroutine definition: '{text}'")
             if ow.args:
                 value = evaluate(ow.args[0], self.params)
                 self.params.globals["_value"] = value

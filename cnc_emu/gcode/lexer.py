@@ -60,7 +60,7 @@ class ParsedLine:
     assigns: list[tuple[Value, Value, int]] = field(default_factory=list)  # (#index|name, value)
     messages: list[str] = field(default_factory=list)
     oword: OWord | None = None
-    deleted: bool = False  # block delete '/'
+    deleted: bool = False  # starts with the block-delete slash '/'
     percent: bool = False  # a '%' program delimiter line
     fast: bool = False  # all values are plain floats and columns are not tracked
 
@@ -68,6 +68,7 @@ class ParsedLine:
 _FAST_LINE = re.compile(r"[ \t]*(?:[A-Z][ \t]*[-+]?(?:\d+\.?\d*|\.\d+)[ \t]*)*\r?\n?")
 _FAST_WORD = re.compile(r"([A-Z])[ \t]*([-+]?(?:\d+\.?\d*|\.\d+))")
 _NUMBER = re.compile(r"\d+\.?\d*|\.\d+")
+_LINE_NUMBER = re.compile(r"n\d*\.?\d*")
 _MSG = re.compile(r"\s*msg\s*,(.*)$", re.IGNORECASE | re.DOTALL)
 _KEYWORDS = (
     "endsub",
@@ -139,7 +140,8 @@ class _Reader:
         self.i = 0
 
     def col(self, i: int | None = None) -> int:
-        return self.cols[self.i if i is None else min(i, len(self.cols) - 1)]
+        k = self.i if i is None else i
+        return self.cols[min(k, len(self.cols) - 1)]
 
     def fail(self, message: str, i: int | None = None) -> LexError:
         return LexError(message, self.col(i))
@@ -149,14 +151,14 @@ class _Reader:
 
     def real_value(self) -> Value:
         c = self.peek()
+        if c == "":
+            raise self.fail("No characters found in reading real value")
         if c == "[":
             return self.expression()
         if c == "#":
             return self.parameter()
         if c in "+-":
             self.i += 1
-            if self.peek() == "" or self.peek() in "+-":
-                raise self.fail("No characters found in reading real value")
             v = self.real_value()
             if c == "+":
                 return v
@@ -168,9 +170,11 @@ class _Reader:
         m = _NUMBER.match(self.s, self.i)
         if m is None:
             raise self.fail("No characters found in reading real value")
+        if m.end() < len(self.s) and self.s[m.end()] == ".":
+            tail = re.compile(r"[\d.]*").match(self.s, m.start())
+            text = tail.group() if tail else m.group()
+            raise self.fail(f"bad number format (trailing characters) parsing '{text}'")
         self.i = m.end()
-        if self.peek() == ".":
-            raise self.fail(f"bad number format (trailing characters) parsing '{m.group()}.'")
         return float(m.group())
 
     def expression(self) -> Value:
@@ -324,14 +328,16 @@ def lex_line(text: str) -> ParsedLine:
         return out
     r = _Reader(s, cols)
     if s[0] == "/":
-        out.deleted = True
-        return out
+        out.deleted = True  # the interpreter skips it only when block delete is switched on
+        r.i = 1
+        if len(s) == 1:
+            return out
     if s == "%":
         out.percent = True
         return out
-    if s[0] == "n":
-        m = re.compile(r"n\d*\.?\d*").match(s)
-        r.i = m.end() if m else 1
+    if r.peek() == "n":
+        m = _LINE_NUMBER.match(s, r.i)
+        r.i = m.end() if m else r.i + 1
     if r.peek() == "o":
         out.oword = _oword(r)
         return out

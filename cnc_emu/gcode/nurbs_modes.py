@@ -62,7 +62,13 @@ class NurbsModes:
 
     @property
     def active(self) -> bool:
+        """A G6.2 definition is open."""
         return self.fanuc is not None
+
+    @property
+    def idle(self) -> bool:
+        """No NURBS definition of either dialect is open."""
+        return self.fanuc is None and self.g52 is None
 
     # -- Fanuc G6.2 ----------------------------------------------------------------------------
     def fanuc_start(self, w: dict[str, float], line: int) -> None:

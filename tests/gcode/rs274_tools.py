@@ -1,0 +1,151 @@
+"""Run LinuxCNC's rs274 and turn its canonical output into comparable moves (test helper).
+
+Not a test module: ``record()`` writes the fixtures (``python tests/gcode/rs274_tools.py``), and
+the agreement tests import ``canon_moves``/``compare`` from here. rs274 prints positions in
+program coordinates and program units; offsets come as SET_G5X_OFFSET / SET_G92_OFFSET lines, so
+machine mm = (position + g5x + g92) x units.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+PROGRAMS = HERE / "rs274"
+TOOL_TABLE = HERE.parent / "fixtures" / "rs274_tools.tbl"
+_CALL = re.compile(r"^\s*\d+\s+N\S*\s+([A-Z_0-9]+)\((.*)\)\s*$")
+
+
+@dataclass(frozen=True, slots=True)
+class CanonMove:
+    kind: str  # rapid | line | arc | nurbs
+    end: tuple[float, float, float] | None  # machine mm (None for nurbs)
+    feed: float | None  # mm/s
+    center: tuple[float, float, float] | None = None
+    normal: tuple[float, float, float] | None = None
+    turns: int | None = None
+    n_points: int | None = None
+
+
+def run_rs274(program: Path) -> dict:
+    """Run rs274 on ``program``; return {"rc", "canon", "error", "error_text"}."""
+    exe = shutil.which("rs274")
+    if exe is None:
+        raise RuntimeError("rs274 not installed")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out.txt"
+        proc = subprocess.run(
+            [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), str(program), str(out)],
+            capture_output=True,
+            text=True,
+            timeout=30,
+            cwd=tmp,
+        )
+        canon = out.read_text().splitlines() if out.exists() else []
+    err = [ln for ln in proc.stderr.splitlines() if ln.strip() and ln.strip() != "executing"]
+    err += [ln for ln in proc.stdout.splitlines() if ln.strip() and ln.strip() != "executing"]
+    return {
+        "rc": proc.returncode,
+        "canon": canon,
+        "error": err[0].replace("executing", "").strip() if err and proc.returncode else "",
+        "error_text": err[1].strip() if len(err) > 1 and proc.returncode else "",
+    }
+
+
+def _floats(args: str) -> list[float]:
+    return [float(a) for a in args.split(",") if a.strip() and _isnum(a)]
+
+
+def _isnum(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def canon_moves(canon: list[str]) -> list[CanonMove]:
+    """Moves of an rs274 canonical listing in machine mm and mm/s (zero-length lines dropped)."""
+    scale = 1.0
+    g5x = [0.0, 0.0, 0.0]
+    g92 = [0.0, 0.0, 0.0]
+    feed = 0.0  # program units per minute
+    plane = "XY"
+    pos = [0.0, 0.0, 0.0]
+    moves: list[CanonMove] = []
+    for raw in canon:
+        m = _CALL.match(raw)
+        if not m:
+            continue
+        name, args = m.group(1), m.group(2)
+        if name == "USE_LENGTH_UNITS":
+            scale = 25.4 if "INCHES" in args else 1.0
+        elif name == "SET_G5X_OFFSET":
+            v = _floats(args)
+            g5x = [v[1] * scale, v[2] * scale, v[3] * scale]
+        elif name == "SET_G92_OFFSET":
+            v = _floats(args)
+            g92 = [v[0] * scale, v[1] * scale, v[2] * scale]
+        elif name == "SET_FEED_RATE":
+            feed = _floats(args)[0]
+        elif name == "SELECT_PLANE":
+            plane = args.replace("CANON_PLANE_", "").strip()
+        elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED"):
+            v = _floats(args)
+            end = [v[k] * scale + g5x[k] + g92[k] for k in range(3)]
+            if max(abs(end[k] - pos[k]) for k in range(3)) < 1e-9:
+                continue
+            kind = "rapid" if name == "STRAIGHT_TRAVERSE" else "line"
+            f = None if kind == "rapid" else feed * scale / 60.0
+            moves.append(CanonMove(kind, tuple(end), f))  # type: ignore[arg-type]
+            pos = end
+        elif name == "ARC_FEED":
+            v = _floats(args)
+            e1, e2, c1, c2, rot, e3 = v[:6]
+            idx = {"XY": (0, 1, 2), "XZ": (2, 0, 1), "YZ": (1, 2, 0)}[plane]
+            normal = [0.0, 0.0, 0.0]
+            normal[idx[2]] = 1.0
+            end = [0.0, 0.0, 0.0]
+            center = [0.0, 0.0, 0.0]
+            end[idx[0]], end[idx[1]], end[idx[2]] = e1, e2, e3
+            center[idx[0]], center[idx[1]] = c1, c2
+            end = [end[k] * scale + g5x[k] + g92[k] for k in range(3)]
+            center = [center[k] * scale + g5x[k] + g92[k] for k in range(3)]
+            center[idx[2]] = pos[idx[2]]
+            moves.append(
+                CanonMove(
+                    "arc",
+                    tuple(end),  # type: ignore[arg-type]
+                    feed * scale / 60.0,
+                    tuple(center),  # type: ignore[arg-type]
+                    tuple(normal),  # type: ignore[arg-type]
+                    int(rot),
+                )
+            )
+            pos = end
+        elif name == "NURBS_FEED":
+            n = int(args.split(",")[0])
+            moves.append(CanonMove("nurbs", None, feed * scale / 60.0, n_points=n))
+            pos = [math.nan] * 3  # rs274 does not print the end; the next move tells
+    return moves
+
+
+def record() -> None:
+    """Re-record every fixture ``rs274/NAME.rs274.json`` from the installed rs274."""
+    for prog in sorted(PROGRAMS.glob("*.ngc")):
+        data = run_rs274(prog)
+        (PROGRAMS / f"{prog.stem}.rs274.json").write_text(json.dumps(data, indent=1) + "\n")
+        print(prog.name, "rc", data["rc"], data["error"])
+
+
+if __name__ == "__main__":
+    record()
+    sys.exit(0)

@@ -1,0 +1,94 @@
+"""Agreement with LinuxCNC's rs274: recorded fixtures always, and a live re-run when installed.
+
+For every program in tests/gcode/rs274/: if rs274 accepted it, our canonical moves (end points,
+arc centers, normals, turns, feeds) equal its STRAIGHT_TRAVERSE / STRAIGHT_FEED / ARC_FEED /
+NURBS_FEED calls within 1e-4 mm (feeds within 1e-4 mm/min); if rs274 rejected it, we reject it
+too, on the same source line and with the same message (case-insensitive) unless listed below.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+
+import pytest
+from rs274_tools import PROGRAMS, CanonMove, canon_moves, run_rs274
+
+from cnc_emu.errors import GcodeError
+from cnc_emu.gcode import parse_file
+from cnc_emu.gcode.program import ArcMove, LineMove, NurbsMove, RapidMove
+
+TOL = 1e-4
+# rs274 messages we deliberately word differently (we still reject on the same line).
+DIFFERENT_WORDING = {
+    "err_48": "rs274 reports an internal conversion failure for a missing operand",
+}
+FIXTURES = sorted(PROGRAMS.glob("*.ngc"))
+
+
+def _ours(program: Path) -> list[CanonMove]:
+    out: list[CanonMove] = []
+    for it in parse_file(program).items:
+        if isinstance(it, RapidMove):
+            out.append(CanonMove("rapid", it.end, None))
+        elif isinstance(it, LineMove):
+            out.append(CanonMove("line", it.end, it.feed))
+        elif isinstance(it, ArcMove):
+            out.append(CanonMove("arc", it.end, it.feed, it.center, it.normal, it.turns))
+        elif isinstance(it, NurbsMove):
+            out.append(CanonMove("nurbs", None, it.feed, n_points=len(it.points)))
+    return out
+
+
+def _close(a: tuple[float, ...] | None, b: tuple[float, ...] | None) -> bool:
+    if a is None or b is None:
+        return a is b
+    return all(abs(x - y) <= TOL for x, y in zip(a, b, strict=True))
+
+
+def check_agreement(program: Path, ref: dict) -> None:
+    """Assert that our interpretation of ``program`` agrees with rs274's result ``ref``."""
+    if ref["rc"] != 0:
+        with pytest.raises(GcodeError) as info:
+            parse_file(program)
+        err = info.value
+        assert err.line >= 1 and err.col >= 1
+        lines = program.read_text().splitlines()
+        assert lines[err.line - 1].strip() == ref["error_text"].strip(), (err, ref)
+        if program.stem not in DIFFERENT_WORDING:
+            assert err.message.lower() == ref["error"].lower(), (err.message, ref["error"])
+        return
+    ours = _ours(program)
+    theirs = canon_moves(ref["canon"])
+    assert [m.kind for m in ours] == [m.kind for m in theirs]
+    for a, b in zip(ours, theirs, strict=True):
+        assert _close(a.end, b.end), (a, b)
+        if a.kind != "rapid":
+            assert b.feed is not None and a.feed is not None
+            assert math.isclose(a.feed * 60.0, b.feed * 60.0, abs_tol=TOL), (a, b)
+        if a.kind == "arc":
+            assert _close(a.center, b.center), (a, b)
+            assert a.normal == b.normal and a.turns == b.turns, (a, b)
+        if a.kind == "nurbs":
+            assert a.n_points == b.n_points, (a, b)
+
+
+@pytest.mark.parametrize("program", FIXTURES, ids=[p.stem for p in FIXTURES])
+def test_agrees_with_recorded_rs274(program: Path) -> None:
+    ref = json.loads((PROGRAMS / f"{program.stem}.rs274.json").read_text())
+    check_agreement(program, ref)
+
+
+@pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC rs274 not installed")
+@pytest.mark.parametrize("program", FIXTURES, ids=[p.stem for p in FIXTURES])
+def test_agrees_with_live_rs274(program: Path) -> None:
+    check_agreement(program, run_rs274(program))
+
+
+def test_fixture_set_is_complete() -> None:
+    assert len(FIXTURES) >= 60
+    assert sum(1 for p in FIXTURES if p.stem.startswith("err_")) >= 50
+    for p in FIXTURES:
+        assert (PROGRAMS / f"{p.stem}.rs274.json").exists(), p
