@@ -1,0 +1,100 @@
+"""`cnc-emu compare PROGRAM --planners tfss,scd,cte`: the paper's Table 1 and Fig. 5."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from cnc_emu.commands.run import add_run_args
+
+# (label, summary key, scale, unit, format)
+ROWS = (
+    ("planning time", "planning_time_s", 1.0, "s", "{:.3f}"),
+    ("machining time", "machining_time_s", 1.0, "s", "{:.4f}"),
+    ("max chord error", "max_chord_error_mm", 1e3, "µm", "{:.4f}"),
+    ("mean chord error", "mean_chord_error_mm", 1e3, "µm", "{:.4f}"),
+    ("max axis accel", "max_axis_accel", 1.0, "mm/s²", "{:.1f}"),
+    ("max axis jerk", "max_axis_jerk", 1.0, "mm/s³", "{:.0f}"),
+    ("axis jerk / limit", "axis_jerk_ratio", 1.0, "", "{:.3f}"),
+    ("max tangential jerk", "max_tangential_jerk", 1.0, "mm/s³", "{:.0f}"),
+    ("max feed fluctuation", "max_feed_fluctuation", 1.0, "", "{:.2e}"),
+    ("mean contour error", "mean_contour_error_mm", 1e3, "µm", "{:.2f}"),
+    ("max contour error", "max_contour_error_mm", 1e3, "µm", "{:.2f}"),
+    ("max following error", "max_following_error_mm", 1e3, "µm", "{:.2f}"),
+)
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser("compare", help="planners side by side: the paper's Table 1 and Fig. 5")
+    p.add_argument("program", help="G-code file")
+    p.add_argument("--planners", default="tfss,scd,cte", help="comma-separated planner names")
+    add_run_args(p)
+    p.add_argument("--plot", default=None, metavar="FILE.png", help="write the Fig. 5 plot")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead")
+    p.set_defaults(func=main)
+
+
+def compare_table(summaries: dict[str, dict[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the comparison: one row per figure, one column per planner."""
+    header = ["figure", *summaries]
+    rows = []
+    for label, key, scale, unit, fmt in ROWS:
+        if not any(key in s for s in summaries.values()):
+            continue
+        cells = []
+        for s in summaries.values():
+            v = s.get(key)
+            cells.append(fmt.format(v * scale) if isinstance(v, int | float) else "–")
+        rows.append([f"{label} ({unit})" if unit else label, *cells])
+    return header, rows
+
+
+def run_all(args: argparse.Namespace, machine: Any) -> dict[str, Any]:
+    """RunResult of every planner (in order)."""
+    from cnc_emu.controller import run_program
+
+    planners = [p.strip() for p in args.planners.split(",") if p.strip()]
+    results = {}
+    for name in planners:
+        results[name] = run_program(
+            args.program,
+            machine,
+            planner=name,
+            mapper=args.mapper,
+            link=args.link,
+            realtime=args.realtime,
+            inject=args.inject,
+        )
+    return results
+
+
+def main(args: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from cnc_emu.config import load_machine
+    from cnc_emu.telemetry.outputs import summary_json
+
+    machine = load_machine(args.machine)
+    results = run_all(args, machine)
+    summaries = {k: r.summary for k, r in results.items()}
+    if args.plot:
+        from cnc_emu.telemetry.plots import compare_figure
+
+        compare_figure(results, machine, args.plot, title=f"{args.program} on {machine.name}")
+    if args.json:
+        print(summary_json({"program": args.program, "machine": machine.name, **summaries}))
+    else:
+        header, rows = compare_table(summaries)
+        table = Table(title=f"{args.program} on {machine.name} (mapper {args.mapper})")
+        for i, h in enumerate(header):
+            table.add_column(h, justify="left" if i == 0 else "right")
+        for r in rows:
+            table.add_row(*r)
+        Console().print(table)
+        if args.plot:
+            Console().print(f"plot written to {args.plot}")
+    faults = [r for r in results.values() if r.fault is not None]
+    if faults:
+        faults[0].raise_for_fault()
+    return 0
