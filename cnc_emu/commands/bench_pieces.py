@@ -1,0 +1,347 @@
+"""The pieces of `cnc-emu bench`: each returns Figures; the peers run on the same input.
+
+Pieces delegate to the rooms' own bench helpers where they exist (``cnc_emu.gcode.bench``,
+``cnc_emu.planning.bench``, ``cnc_emu.interpolation.bench``, ``cnc_emu.link.bench``) and
+measure the whole-pipeline figures (time to first setpoint, peak memory, rs274) here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+
+@dataclass(frozen=True, slots=True)
+class Figure:
+    """One measured figure, and its peer's figure on the same input where there is one."""
+
+    group: str  # e.g. "MTTP vs toppra, 252 grid points"
+    name: str  # e.g. "solve time"
+    ours: float | None
+    unit: str = ""
+    peer: float | None = None
+    peer_name: str = ""
+    note: str = ""
+
+    @property
+    def ratio(self) -> float | None:
+        """ours / peer (None without a peer or for a zero peer)."""
+        if self.ours is None or self.peer in (None, 0):
+            return None
+        return self.ours / self.peer
+
+
+RS274 = "/usr/bin/rs274"
+SEED = 0
+
+
+def _helper(module: str, name: str) -> Callable[..., Any]:
+    """A room's bench function; ImportError / AttributeError say which one is missing."""
+    mod = importlib.import_module(module)
+    fn = getattr(mod, name, None)
+    if fn is None:
+        raise AttributeError(f"{module}.{name} not provided")
+    return fn
+
+
+def _as_dict(result: Any) -> dict[str, Any]:
+    if dataclasses.is_dataclass(result) and not isinstance(result, type):
+        return dataclasses.asdict(result)
+    if isinstance(result, Mapping):
+        return dict(result)
+    raise TypeError(f"unexpected bench result {type(result).__name__}")
+
+
+def _num(d: Mapping[str, Any], *names: str) -> float | None:
+    for n in names:
+        v = d.get(n)
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            return float(v)
+    return None
+
+
+def generic_figures(group: str, result: Any) -> list[Figure]:
+    """One figure per numeric entry of a helper's result (for results without an adapter)."""
+    out = []
+    for k, v in _as_dict(result).items():
+        if isinstance(v, int | float) and not isinstance(v, bool):
+            unit = "s" if k.endswith("_s") else ""
+            out.append(Figure(group, k, float(v), unit))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# parser, and rs274 on the same program
+
+
+def rs274_program(n_blocks: int, seed: int = SEED) -> str:
+    """The generated CAM program cut before its G6.2 finishing (rs274 has no G6.2)."""
+    gen = _helper("cnc_emu.gcode.bench", "generate_cam_program")
+    lines = gen(n_blocks, seed).splitlines()
+    cut = next((i for i, line in enumerate(lines) if line.startswith("G6.2")), len(lines))
+    body = [line for line in lines[:cut] if line != "%"]
+    return "\n".join(["%", *body, "G0 Z20", "M5", "M30", "%"]) + "\n"
+
+
+def time_rs274(text: str, repeats: int = 3) -> float:
+    """Best wall time [s] of ``rs274 -g -n 2 -t TOOLTABLE FILE OUT`` on `text`, minus the best
+    time on an empty program (process start-up)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        (d / "tools.tbl").write_text("T1 P1 D6.0 Z0 ;\n", encoding="utf-8")
+        (d / "prog.ngc").write_text(text, encoding="utf-8")
+        (d / "empty.ngc").write_text("%\nM30\n%\n", encoding="utf-8")
+
+        def best(name: str) -> float:
+            times = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                proc = subprocess.run(
+                    [RS274, "-g", "-n", "2", "-t", "tools.tbl", name, "out.txt"],
+                    cwd=d,
+                    capture_output=True,
+                    timeout=300,
+                    check=False,
+                )
+                times.append(time.perf_counter() - t0)
+                if proc.returncode != 0:
+                    raise RuntimeError(f"rs274 exit {proc.returncode}: {proc.stdout[-200:]!r}")
+            return min(times)
+
+        return max(best("prog.ngc") - best("empty.ngc"), 1e-9)
+
+
+def piece_parser(quick: bool) -> list[Figure]:
+    """Interpreter lines/s on the generated CAM program; rs274 on its G0–G3 part."""
+    group = "G-code interpreter"
+    n = 5_000 if quick else 50_000
+    parse_speed = _helper("cnc_emu.gcode.bench", "parse_speed")
+    full = _as_dict(parse_speed(n, SEED, 1 if quick else 3))
+    figs = [Figure(group, f"lines/s, CAM program {n} lines (G0–G3 + G6.2)", full["lines_per_s"])]
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_string
+
+    text = rs274_program(n)
+    n_lines = text.count("\n")
+    machine = load_machine("default")
+    ours = min(_timed(lambda: parse_string(text, "<bench>", machine)) for _ in range(3))
+    name = f"lines/s, same program without G6.2 ({n_lines} lines)"
+    if shutil.which(RS274) is None:
+        figs.append(Figure(group, name, n_lines / ours, note="rs274 not installed"))
+        return figs
+    peer = time_rs274(text)
+    figs.append(
+        Figure(
+            group,
+            name,
+            n_lines / ours,
+            peer=n_lines / peer,
+            peer_name="rs274",
+            note="rs274: wall time minus its start-up",
+        )
+    )
+    return figs
+
+
+def _timed(fn: Callable[[], Any]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+# ---------------------------------------------------------------------------------------------
+# helpers of the planning, interpolation and link rooms
+
+
+def piece_mttp(quick: bool) -> list[Figure]:
+    """MTTP solve time and traversal time against toppra on the same grid."""
+    fn = _helper("cnc_emu.planning.bench", "mttp_vs_toppra")
+    figs = []
+    for n in (252, 1000):
+        d = _as_dict(fn(n))
+        group = f"MTTP vs toppra, {n} grid points"
+        solve, peer_solve = _num(d, "solve_s", "ours_solve_s"), _num(d, "toppra_solve_s")
+        trav, peer_trav = _num(d, "traversal_s", "ours_traversal_s"), _num(d, "toppra_traversal_s")
+        if solve is None or trav is None:
+            figs.extend(generic_figures(group, d))
+            continue
+        figs.append(Figure(group, "solve time", solve, "s", peer_solve, "toppra"))
+        figs.append(Figure(group, "traversal time", trav, "s", peer_trav, "toppra"))
+    return figs
+
+
+def piece_scurve(quick: bool) -> list[Figure]:
+    """7-phase segment duration and throughput against ruckig on random boundary conditions."""
+    fn = _helper("cnc_emu.planning.bench", "scurve_vs_ruckig")
+    n = 2_000 if quick else 20_000
+    d = _as_dict(fn(n, SEED))
+    group = f"7-phase segment vs ruckig, {n} random cases"
+    diff = _num(d, "max_duration_diff_s", "max_abs_duration_diff_s")
+    ours, peer = _num(d, "ours_per_s", "segments_per_s"), _num(d, "ruckig_per_s")
+    if diff is None or ours is None:
+        return generic_figures(group, d)
+    return [
+        Figure(group, "max |duration − ruckig|", diff, "s"),
+        Figure(group, "segments/s", ours, "", peer, "ruckig"),
+    ]
+
+
+def piece_interpolation(quick: bool) -> list[Figure]:
+    """Offline interpolation throughput."""
+    fn = _helper("cnc_emu.interpolation.bench", "setpoints_per_second")
+    d = fn() if not quick else _call_quick(fn)
+    group = "offline interpolation"
+    if isinstance(d, int | float):
+        return [Figure(group, "setpoints/s", float(d))]
+    dd = _as_dict(d)
+    v = _num(dd, "setpoints_per_s", "setpoints_per_second")
+    return [Figure(group, "setpoints/s", v)] if v is not None else generic_figures(group, dd)
+
+
+def _call_quick(fn: Callable[..., Any]) -> Any:
+    try:
+        return fn(quick=True)
+    except TypeError:
+        return fn()
+
+
+def piece_lockstep(quick: bool) -> list[Figure]:
+    """Full pipeline in lockstep with three drives on the virtual bus: real-time factor."""
+    fn = _helper("cnc_emu.link.bench", "lockstep_rtf")
+    seconds = 2.0 if quick else 20.0
+    d = fn(seconds)
+    group = "lockstep, 3 drives, virtual bus"
+    if isinstance(d, int | float):
+        return [Figure(group, f"real-time factor ({seconds:g} s simulated)", float(d), "×")]
+    dd = _as_dict(d)
+    v = _num(dd, "rtf", "real_time_factor")
+    if v is None:
+        return generic_figures(group, dd)
+    return [Figure(group, f"real-time factor ({seconds:g} s simulated)", v, "×")]
+
+
+def piece_realtime(quick: bool) -> list[Figure]:
+    """1 kHz real-time loop with three drives: period jitter and deadline misses."""
+    fn = _helper("cnc_emu.link.bench", "realtime_jitter")
+    seconds = 3.0 if quick else 60.0
+    dd = _as_dict(fn(seconds))
+    group = f"real time 1 kHz, 3 drives, {seconds:g} s"
+    keys = (
+        ("jitter p50", ("p50_us", "jitter_p50_us"), "µs"),
+        ("jitter p99", ("p99_us", "jitter_p99_us"), "µs"),
+        ("jitter max", ("max_us", "jitter_max_us"), "µs"),
+        ("deadline misses", ("deadline_misses", "misses"), "count"),
+        ("frames lost", ("frames_lost",), "count"),
+    )
+    figs = [Figure(group, label, _num(dd, *names), unit) for label, names, unit in keys]
+    if all(f.ours is None for f in figs):
+        return generic_figures(group, dd)
+    return [f for f in figs if f.ours is not None]
+
+
+# ---------------------------------------------------------------------------------------------
+# whole pipeline: time to first setpoint, peak memory
+
+
+def time_to_first_setpoint(program: Any, machine: Any, repeats: int = 3) -> float:
+    """Median wall time [s] from a validated Program to the first setpoint (link none)."""
+    from cnc_emu.controller import Controller
+
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        ctl = Controller(machine, "tfss", "exact", "none")
+        ctl.load(program)
+        ctl.start()
+        win = ctl.step_window(max_ticks=1)
+        times.append(time.perf_counter() - t0)
+        ctl.close()
+        if win is None or len(win.setpoints) == 0:
+            raise RuntimeError("no setpoint produced")
+    return statistics.median(times)
+
+
+def piece_first_setpoint(quick: bool) -> list[Figure]:
+    """Time to first setpoint for a 200-block and a 20,000-block program (tfss, link none)."""
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_string
+
+    gen = _helper("cnc_emu.gcode.bench", "generate_cam_program")
+    machine = load_machine("default")
+    group = "time to first setpoint (tfss)"
+    sizes = (200, 2_000) if quick else (200, 20_000)
+    out = []
+    base = None
+    for n in sizes:
+        program = parse_string(gen(n, SEED), f"<cam {n}>", machine)
+        t = time_to_first_setpoint(program, machine, 1 if quick and n > 200 else 3)
+        out.append(Figure(group, f"{n}-block program", t, "s", base, "200 blocks" if base else ""))
+        base = base or t
+    return out
+
+
+_MEMORY_SCRIPT = r"""
+import json, resource, sys
+from cnc_emu.config import load_machine
+from cnc_emu.controller import run_program
+from cnc_emu.gcode import parse_string
+from cnc_emu.gcode.bench import generate_cam_program
+m = load_machine("default")
+program = parse_string(generate_cam_program(int(sys.argv[1]), 0), "<cam>", m)
+base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+r = run_program(program, m, planner="tfss", link="none")
+peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+print(json.dumps({"base_kib": base, "peak_kib": peak, "setpoints": r.summary["setpoints"]}))
+"""
+
+
+def peak_memory(n_blocks: int) -> dict[str, float]:
+    """Peak RSS [MiB] of a fresh process that runs an `n_blocks` program (tfss, link none),
+    and its RSS after imports and parsing."""
+    proc = subprocess.run(
+        [sys.executable, "-c", _MEMORY_SCRIPT, str(n_blocks)],
+        capture_output=True,
+        text=True,
+        timeout=1800,
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.strip().splitlines()[-1] if proc.stderr else "failed")
+    d = json.loads(proc.stdout.strip().splitlines()[-1])
+    return {
+        "peak_mib": d["peak_kib"] / 1024,
+        "base_mib": d["base_kib"] / 1024,
+        "setpoints": float(d["setpoints"]),
+    }
+
+
+def piece_memory(quick: bool) -> list[Figure]:
+    """Peak memory of a full run of the long program, in a subprocess."""
+    n = 2_000 if quick else 20_000
+    d = peak_memory(n)
+    group = f"peak memory, {n}-block program"
+    note = f"{int(d['setpoints'])} setpoints; RSS after import+parse {d['base_mib']:.0f} MiB"
+    return [Figure(group, "peak RSS (full run, tfss, link none)", d["peak_mib"], "MiB", note=note)]
+
+
+PIECES: list[tuple[str, Callable[[bool], list[Figure]]]] = [
+    ("MTTP vs toppra", piece_mttp),
+    ("7-phase segment vs ruckig", piece_scurve),
+    ("G-code interpreter", piece_parser),
+    ("offline interpolation", piece_interpolation),
+    ("lockstep, 3 drives", piece_lockstep),
+    ("real time 1 kHz", piece_realtime),
+    ("time to first setpoint", piece_first_setpoint),
+    ("peak memory", piece_memory),
+]
