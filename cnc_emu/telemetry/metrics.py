@@ -22,7 +22,7 @@ from cnc_emu.interpolation.interpolator import Setpoints
 
 MOVING_DS = 1e-6  # [mm] a period moving less than this (1 nm) is "at rest" for the fluctuation
 _SAMPLES = 9  # samples per curve piece before refinement
-_REFINE = 4  # parabolic refinement steps
+_REFINE = 8  # parabolic refinement steps
 
 
 @dataclass(frozen=True, slots=True)
