@@ -85,9 +85,18 @@ def _roughing(rng: random.Random, n: int, out: list[str]) -> tuple[float, float,
 
 
 def _finishing(
-    rng: random.Random, n: int, out: list[str], start: tuple[float, float, float]
+    rng: random.Random,
+    n: int,
+    out: list[str],
+    start: tuple[float, float, float],
+    dialect: str = "g6.2",
 ) -> None:
-    """Wavy finishing rows, each a chain of cubic G6.2 NURBS blocks (6 control points each)."""
+    """Wavy finishing rows, each a chain of cubic NURBS blocks (6 control points each).
+
+    ``dialect`` "g6.2" writes Fanuc blocks with the clamped uniform knots 0 0 0 0 1 2 3 3 3 3,
+    "g5.2" writes LinuxCNC G5.2/G5.3 blocks (L4), whose generated knots are the same vector, so
+    both dialects describe the same curves.
+    """
     out.append("G0 Z5")
     y = -50.0
     x = -90.0
@@ -104,12 +113,18 @@ def _finishing(
             py = y + 3.0 * math.sin(phase + 0.35 * (px - x)) * (1 if i < 5 else 0)
             pts.append((px, py))
         knots = [0, 0, 0, 0, 1, 2, 3, 3, 3, 3]
-        out.append(f"G6.2 P4 K0 X{_f(x)} Y{_f(y)} Z{_f(z)} R1 F3000")
-        for i in range(1, 6):
-            r = 1.0 if i % 2 else rng.choice((1.0, 1.2, 0.8))
-            out.append(f"K{knots[i]} X{_f(pts[i][0])} Y{_f(pts[i][1])} Z{_f(z)} R{_f(r)}")
-        for k in knots[6:]:
-            out.append(f"K{k}")
+        ws = [1.0 if i % 2 else rng.choice((1.0, 1.2, 0.8)) for i in range(6)]
+        if dialect == "g5.2":
+            out.append(f"G5.2 X{_f(pts[1][0])} Y{_f(pts[1][1])} P{_f(ws[1])} L4 F3000")
+            for i in range(2, 6):
+                out.append(f"X{_f(pts[i][0])} Y{_f(pts[i][1])} P{_f(ws[i])}")
+            out.append("G5.3")
+        else:
+            out.append(f"G6.2 P4 K0 X{_f(x)} Y{_f(y)} Z{_f(z)} R1 F3000")
+            for i in range(1, 6):
+                out.append(f"K{knots[i]} X{_f(pts[i][0])} Y{_f(pts[i][1])} Z{_f(z)} R{_f(ws[i])}")
+            for k in knots[6:]:
+                out.append(f"K{k}")
         written += per
         x, y = pts[-1]
         if x > 80.0:
@@ -123,14 +138,19 @@ def _finishing(
             written += 3
 
 
-def generate_cam_program(n_blocks: int, seed: int = 0) -> str:
-    """A deterministic CAM-style program of about ``n_blocks`` lines (G0/G1/G2/G3 + G6.2)."""
+def generate_cam_program(n_blocks: int, seed: int = 0, dialect: str = "g6.2") -> str:
+    """A deterministic CAM-style program of about ``n_blocks`` lines (G0/G1/G2/G3 + NURBS).
+
+    ``dialect`` selects the finishing NURBS syntax: "g6.2" (Fanuc) or "g5.2" (LinuxCNC).
+    """
+    if dialect not in ("g6.2", "g5.2"):
+        raise ValueError(f"unknown NURBS dialect {dialect!r} (g6.2 or g5.2)")
     rng = random.Random(seed)
     out: list[str] = list(PREAMBLE)
     body = max(n_blocks - len(PREAMBLE) - len(POSTAMBLE), 20)
     n_rough = int(body * 0.8)
     end = _roughing(rng, n_rough, out)
-    _finishing(rng, body - n_rough, out, end)
+    _finishing(rng, body - n_rough, out, end, dialect)
     out.extend(POSTAMBLE)
     return "\n".join(out) + "\n"
 

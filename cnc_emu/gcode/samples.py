@@ -1,0 +1,128 @@
+"""Generators of the bundled sample programs (gcode_samples/): the paper's star and fan curves.
+
+``star_program``: the §5.1 star as ONE cubic G6.2 NURBS whose control polygon is a pentagram
+visited in star order and closed; double, weighted control points at the five tips pull the curve
+close to them and give five sharp curvature peaks.
+``fan_program``: the §5.2 fan, one cubic G6.2 NURBS with 45 control points that zig-zag between
+an inner and an outer arc of a 120° fan about 100 mm wide (uniform clamped knots, unit weights).
+"""
+
+from __future__ import annotations
+
+import math
+
+STAR_RADIUS = 35.0  # [mm] tip radius: the star is about 70 mm across
+STAR_TIP_WEIGHT = 2.0
+FAN_OUTER = 58.0  # [mm] 120° at this radius is 100 mm wide
+FAN_INNER = 36.0  # [mm]
+FAN_POINTS = 45
+
+
+def _num(v: float) -> str:
+    s = f"{v:.6f}".rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
+def uniform_clamped_knots(n_points: int, order: int) -> list[float]:
+    """Clamped uniform knots 0, 1, 2, ... (LinuxCNC's G5.2 vector; normalized when parsed)."""
+    inner = n_points - order
+    return [0.0] * order + [float(i + 1) for i in range(inner)] + [float(inner + 1)] * order
+
+
+def g62_block(
+    points: list[tuple[float, float, float]],
+    weights: list[float],
+    knots: list[float],
+    order: int,
+    feed: float,
+) -> list[str]:
+    """The lines of one G6.2 NURBS definition (first point = the current position)."""
+    if len(knots) != len(points) + order:
+        raise ValueError("knot count must equal control points + order")
+    x, y, z = points[0]
+    lines = [
+        f"G6.2 P{order} K{_num(knots[0])} X{_num(x)} Y{_num(y)} Z{_num(z)} "
+        f"R{_num(weights[0])} F{_num(feed)}"
+    ]
+    for k, (px, py, pz), w in zip(knots[1:], points[1:], weights[1:]):
+        lines.append(f"K{_num(k)} X{_num(px)} Y{_num(py)} Z{_num(pz)} R{_num(w)}")
+    lines.extend(f"K{_num(k)}" for k in knots[len(points) :])
+    return lines
+
+
+def star_geometry() -> tuple[list[tuple[float, float, float]], list[float], list[float]]:
+    """Control points, weights and knots of the star NURBS (cubic, closed, 12 points).
+
+    The polygon starts and ends at the midpoint of the edge from the top tip to the third tip
+    and visits the tips in star order (every second tip); each tip is a double control point
+    of weight STAR_TIP_WEIGHT, so the curve turns sharply there but stays C2 (five curvature
+    peaks), and the closing join is tangent because both ends run along the same edge.
+    """
+    tips = [
+        (
+            STAR_RADIUS * math.cos(math.radians(90.0 + 72.0 * k)),
+            STAR_RADIUS * math.sin(math.radians(90.0 + 72.0 * k)),
+            0.0,
+        )
+        for k in range(5)
+    ]
+    star_order = [2, 4, 1, 3, 0]
+    mid = ((tips[0][0] + tips[2][0]) / 2.0, (tips[0][1] + tips[2][1]) / 2.0, 0.0)
+    points = [mid]
+    weights = [1.0]
+    for i in star_order:
+        points += [tips[i], tips[i]]
+        weights += [STAR_TIP_WEIGHT, STAR_TIP_WEIGHT]
+    points.append(mid)
+    weights.append(1.0)
+    return points, weights, uniform_clamped_knots(len(points), 4)
+
+
+def star_program(feed_mm_min: float = 30000.0) -> str:
+    """The five-pointed star sample (paper §5.1: F30000 = 500 mm/s)."""
+    points, weights, knots = star_geometry()
+    x0, y0, _ = points[0]
+    out = [
+        "%",
+        "(star: one cubic G6.2 NURBS, pentagram control polygon in star order, closed)",
+        "(paper 5.1: run with --machine paper-star; F30000 = 500 mm/s)",
+        "G21 G90 G17 G94 G40 G49 G80 G54 G64",
+        f"G0 X{_num(x0)} Y{_num(y0)} Z0",
+        *g62_block(points, weights, knots, 4, feed_mm_min),
+        "M2",
+        "%",
+    ]
+    return "\n".join(out) + "\n"
+
+
+def fan_geometry() -> tuple[list[tuple[float, float, float]], list[float], list[float]]:
+    """Control points, weights and knots of the fan NURBS (cubic, 45 points)."""
+    n_ribs = (FAN_POINTS - 1) // 2  # 22 ribs of two points each, plus the closing point
+    angles = [math.radians(150.0 - 120.0 * i / (n_ribs - 1)) for i in range(n_ribs)]
+    points: list[tuple[float, float, float]] = []
+    for i, a in enumerate(angles):
+        radii = (FAN_INNER, FAN_OUTER) if i % 2 == 0 else (FAN_OUTER, FAN_INNER)
+        for r in radii:
+            points.append((r * math.cos(a), r * math.sin(a) - 20.0, 0.0))
+    last = angles[-1]
+    r_end = FAN_INNER if n_ribs % 2 == 0 else FAN_OUTER
+    points.append(((r_end - 6.0) * math.cos(last), (r_end - 6.0) * math.sin(last) - 20.0, 0.0))
+    weights = [1.0] * len(points)
+    return points, weights, uniform_clamped_knots(len(points), 4)
+
+
+def fan_program(feed_mm_min: float = 4800.0) -> str:
+    """The fan-shaped sample (paper §5.2: F4800 or F6000, 45 control points)."""
+    points, weights, knots = fan_geometry()
+    x0, y0, _ = points[0]
+    out = [
+        "%",
+        f"(fan: one cubic G6.2 NURBS with {len(points)} control points; paper 5.2)",
+        f"(run with --machine paper-fan; F{_num(feed_mm_min)})",
+        "G21 G90 G17 G94 G40 G49 G80 G54 G64",
+        f"G0 X{_num(x0)} Y{_num(y0)} Z0",
+        *g62_block(points, weights, knots, 4, feed_mm_min),
+        "M2",
+        "%",
+    ]
+    return "\n".join(out) + "\n"
