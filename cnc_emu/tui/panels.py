@@ -1,0 +1,184 @@
+"""DRO, status panel and the three live plots."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from rich.table import Table
+from rich.text import Text
+from textual.widgets import Static
+from textual_plotext import PlotextPlot
+
+from cnc_emu.tui.telemetry_ring import History, LinkStatus, RunState, Sample, decimate
+
+
+@dataclass(frozen=True, slots=True)
+class DroView:
+    """Everything the DRO shows, computed by the app from the newest sample and the plan."""
+
+    sample: Sample | None
+    override: float
+    length_mm: float
+    duration_s: float  # planned machining time at 100 %
+    remaining_s: float
+    planner: str
+    mapper: str
+    state: RunState
+
+
+def _fmt_time(t: float) -> str:
+    if not math.isfinite(t):
+        return "--:--.-"
+    m, s = divmod(max(0.0, t), 60.0)
+    return f"{int(m):02d}:{s:04.1f}"
+
+
+class Dro(Static):
+    """Digital read-out: commanded and actual X Y Z, feed, override, progress, planner."""
+
+    def show(self, view: DroView) -> None:
+        """Redraw from `view`."""
+        smp = view.sample
+        tab = Table.grid(padding=(0, 1), expand=True)
+        tab.add_column(justify="left", style="bold", no_wrap=True)
+        tab.add_column(justify="right", no_wrap=True)
+        tab.add_column(justify="right", no_wrap=True)
+        tab.add_row("", Text("cmd", style="dim"), Text("act", style="dim"))
+        for i, ax in enumerate("XYZ"):
+            cmd = f"{smp.cmd[i]:9.3f}" if smp else "--"
+            act = f"{smp.act[i]:9.3f}" if smp and smp.act is not None else "--"
+            tab.add_row(ax, cmd, act)
+        feed = f"{smp.feed:8.2f} mm/s" if smp else "--"
+        tab.add_row("F", feed, f"{view.override * 100:3.0f} %")
+        done = smp.s if smp else 0.0
+        tab.add_row("S", f"{done:8.2f}", f"/ {view.length_mm:.2f} mm")
+        elapsed = smp.t if smp else 0.0
+        tab.add_row("T", _fmt_time(elapsed), f"left {_fmt_time(view.remaining_s)}")
+        tab.add_row("", Text(f"{view.planner} / {view.mapper}", style="cyan"), "")
+        self.update(tab)
+
+
+SHORT_STATE = {
+    "NOT_READY_TO_SWITCH_ON": "not ready",
+    "SWITCH_ON_DISABLED": "switch-on disabled",
+    "READY_TO_SWITCH_ON": "ready",
+    "SWITCHED_ON": "switched on",
+    "OPERATION_ENABLED": "op. enabled",
+    "QUICK_STOP_ACTIVE": "quick stop",
+    "FAULT_REACTION_ACTIVE": "fault reaction",
+    "FAULT": "FAULT",
+}
+
+
+class StatusPanel(Static):
+    """Run state, link statistics, each drive's CiA 402 state and any faults."""
+
+    def show(self, state: RunState, link: LinkStatus, message: str = "") -> None:
+        """Redraw the panel."""
+        state_style = {
+            RunState.ERROR: "bold red",
+            RunState.FAULT: "bold red",
+            RunState.ABORTED: "bold yellow",
+            RunState.HOLDING: "bold yellow",
+            RunState.HELD: "bold yellow",
+            RunState.RUNNING: "bold green",
+            RunState.DONE: "bold cyan",
+        }.get(state, "bold")
+        out = Text()
+        out.append(f" {state.value.upper()} ", style=state_style + " reverse")
+        jit = "--" if link.jitter_p99_us is None else f"{link.jitter_p99_us:.0f}µs"
+        out.append(f" {link.kind} ", style="bold")
+        out.append(
+            f"{link.frames_per_s:,.0f} fr/s · sent {link.frames_sent:,} · lost {link.frames_lost}"
+            f" · misses {link.deadline_misses} · p99 {jit}\n"
+        )
+        if link.drives:
+            out.append(" 402:", style="dim")
+            for d in link.drives:
+                style = "bold red" if "FAULT" in d.state else ""
+                if d.state == "OPERATION_ENABLED":
+                    style = "green"
+                out.append(f" {d.axis.upper()}#{d.node} ", style="bold")
+                out.append(SHORT_STATE.get(d.state, d.state.lower()), style=style)
+        else:
+            out.append(" drives: none (setpoints only)", style="dim")
+        out.append("\n")
+        for f in link.faults:
+            out.append(f" fault: {f}\n", style="bold red")
+        if message:
+            out.append(f" {message}", style="italic")
+        self.update(out)
+
+
+class LivePlot(PlotextPlot):
+    """A plotext plot whose data the app replaces on each refresh."""
+
+    def draw(self) -> None:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _axes(self, title: str) -> None:
+        plt = self.plt
+        plt.clear_data()
+        plt.clear_figure()
+        plt.title(title)
+
+    @property
+    def _bins(self) -> int:
+        return max(20, 2 * self.size.width)
+
+
+class FeedPlot(LivePlot):
+    """Commanded feed against time, over the planned profile and the MTTP bound."""
+
+    def draw_feed(
+        self,
+        hist: History,
+        planned: tuple[list[float], list[float]] | None,
+        bound: tuple[list[float], list[float]] | None,
+    ) -> None:
+        """Replace the data and refresh."""
+        self._axes("feed [mm/s] vs t [s]")
+        plt = self.plt
+        if bound is not None and bound[0]:
+            plt.plot(bound[0], bound[1], label="MTTP bound", color="red", marker="braille")
+        if planned is not None and planned[0]:
+            plt.plot(planned[0], planned[1], label="planned", color="blue", marker="braille")
+        if len(hist):
+            t, v = decimate(hist.t, hist.feed, self._bins)
+            plt.plot(t, v, label="commanded", color="green", marker="braille")
+        self.refresh()
+
+
+class ChordPlot(LivePlot):
+    """Chord error against time with the tolerance line."""
+
+    def draw_chord(self, hist: History, tolerance_mm: float) -> None:
+        """Replace the data and refresh (µm)."""
+        self._axes("chord error [µm]")
+        plt = self.plt
+        if len(hist):
+            t, e = decimate(hist.t, hist.chord, self._bins, peak=True)
+            plt.plot(t, [x * 1e3 for x in e], label="chord", color="green", marker="braille")
+            plt.plot([t[0], t[-1]], [tolerance_mm * 1e3] * 2, label="tol", color="red")
+        else:
+            plt.plot([0, 1], [tolerance_mm * 1e3] * 2, label="tol", color="red")
+        self.refresh()
+
+
+class FollowPlot(LivePlot):
+    """Following error per axis against time."""
+
+    def draw_following(self, hist: History, axes: tuple[str, ...] = ("x", "y", "z")) -> None:
+        """Replace the data and refresh (µm)."""
+        self._axes("following error [µm]")
+        plt = self.plt
+        cols = {"x": hist.fx, "y": hist.fy, "z": hist.fz}
+        colors = {"x": "red", "y": "green", "z": "blue"}
+        if len(hist):
+            for ax in axes:
+                t, e = decimate(hist.t, cols[ax], self._bins, peak=True)
+                plt.plot(t, [x * 1e3 for x in e], label=ax, color=colors[ax], marker="braille")
+        else:
+            plt.plot([0, 1], [0, 0], color="gray")
+        self.refresh()
