@@ -56,8 +56,10 @@ class BlockError(Exception):
         *,
         line: int = 0,
         col: int = 0,
+        nth: int = 1,
     ) -> None:
         super().__init__(message)
+        self.nth = nth
         self.message = message
         self.letter = letter
         self.code = code
@@ -145,7 +147,7 @@ class BlockExecutor:
                 if not first:
                     raise BlockError("Bad character 'n' used", "N")
             elif letter in w:
-                raise BlockError(f"Multiple {letter} words on one line", letter)
+                raise BlockError(f"Multiple {letter} words on one line", letter, nth=2)
             else:
                 w[letter] = float(num)
             first = False

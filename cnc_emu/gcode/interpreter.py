@@ -62,7 +62,7 @@ class Interpreter:
     def _error(self, idx: int, message: str, col: int = 1) -> GcodeError:
         return GcodeError(message, file=self.file, line=idx + 1, col=max(col, 1))
 
-    def _col_of(self, idx: int, letter: str | None, code: float | None) -> int:
+    def _col_of(self, idx: int, letter: str | None, code: float | None, nth: int = 1) -> int:
         if letter is None:
             raw = self.lines[idx]
             return len(raw) - len(raw.lstrip()) + 1
@@ -70,9 +70,12 @@ class Interpreter:
             pl = lex_line(self.lines[idx])
         except LexError as exc:
             return exc.col
+        seen = 0
         for let, val, col in pl.words:
             if let == letter and (code is None or (isinstance(val, float) and val == code)):
-                return col
+                seen += 1
+                if seen == nth:
+                    return col
         for let, _val, col in pl.words:
             if let == letter:
                 return col
@@ -107,7 +110,7 @@ class Interpreter:
                         blk.execute_fast(fast, pc + 1)
                     except BlockError as exc:
                         raise self._error(
-                            pc, exc.message, self._col_of(pc, exc.letter, exc.code)
+                            pc, exc.message, self._col_of(pc, exc.letter, exc.code, exc.nth)
                         ) from None
                     except (ExprError, ValueError, OverflowError) as exc:
                         raise self._error(pc, str(exc)) from None
