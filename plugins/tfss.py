@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 
 import numpy as np
 
@@ -43,8 +44,17 @@ def mttp_stage_one(solver: str = "reach") -> StageOneFn:
 
     def run(grid: PathGrid, machine: MachineConfig, alpha_start: float, vmax: np.ndarray):
         prob = mttp_problem(grid, machine, alpha_start, vmax)
-        sol = solve_reach(prob) if solver == "reach" else solve_lp(prob, "rbf")
-        alpha = np.minimum(sol.alpha, prob.alpha_max)
+        if solver == "reach":
+            sol = solve_reach(prob)
+            alpha = sol.alpha
+        else:
+            sol = solve_lp(prob, "rbf")
+            # the RBF solution holds at the grid points only; project it onto the discretized
+            # constraint set (the reachability passes with α ≤ α_lp) so stage two gets a
+            # feasible, ripple-free bound
+            proj = solve_reach(replace(prob, alpha_max=np.minimum(prob.alpha_max, sol.alpha)))
+            alpha = proj.alpha
+        alpha = np.minimum(alpha, prob.alpha_max)
         return StageOne(np.sqrt(np.maximum(alpha, 0.0)), sol.traversal_time_s, sol.solve_time_s)
 
     return run

@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import peak_prominences
 
 from cnc_emu.planning.profile import FeedProfile
 from cnc_emu.planning.scurve import (
@@ -31,6 +32,7 @@ from cnc_emu.planning.scurve import (
 
 CROSS_TOL = 1e-6  # relative tolerance of the bound-crossing test
 MAX_CROSS_ITER = 40
+CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to be a corner
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
 
@@ -49,8 +51,12 @@ class JmeiResult:
     merged_s: np.ndarray  # [mm] positions of the corners Algorithm 1 (or the scan) lowered
 
 
-def find_corners(v: np.ndarray) -> np.ndarray:
-    """Indices of local minima of ``v`` (both ends of a flat minimum), the ends included."""
+def find_corners(v: np.ndarray, prominence: float = 0.0) -> np.ndarray:
+    """Indices of local minima of ``v`` (both ends of a flat minimum), the ends included.
+
+    ``prominence`` (mm/s): a minimum counts only if the feed rises by at least this much on both
+    sides before it comes back below it (removes numerical ripples, e.g. of an RBF solution).
+    """
     n = len(v)
     if n <= 2:
         return np.arange(n)
@@ -64,7 +70,11 @@ def find_corners(v: np.ndarray) -> np.ndarray:
     if m >= 3:
         is_min[1:-1] = (rv[:-2] > rv[1:-1]) & (rv[2:] > rv[1:-1])
     out = [0, n - 1]
-    for r in np.flatnonzero(is_min):
+    mins = np.flatnonzero(is_min)
+    if prominence > 0.0 and len(mins):
+        prom = peak_prominences(-rv, mins)[0]
+        mins = mins[prom >= prominence]
+    for r in mins:
         out.append(int(starts[r]))
         out.append(int(ends[r]))
     return np.unique(np.asarray(out, dtype=int))
@@ -238,7 +248,7 @@ def jmei(
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
         gv[0] = min(gv[0], v_start) if merge == "scan" else v_start
-    base = find_corners(gv)
+    base = find_corners(gv, prominence=CORNER_PROMINENCE * float(np.max(gv, initial=0.0)))
     n_found = len(base)
     corner_set = set(base.tolist())
     added = set()

@@ -29,6 +29,8 @@ from scipy.optimize import linprog
 
 from cnc_emu.errors import InfeasibleError, PlanningError
 
+BIG = 1e15  # α bounds above this are treated as absent in the LP
+
 
 @dataclass(frozen=True, slots=True)
 class MttpProblem:
@@ -192,13 +194,21 @@ def _axis_rows(prob: MttpProblem, a_alpha: sp.spmatrix, a_beta: sp.spmatrix, row
     return blocks, rhs
 
 
-def solve_lp(prob: MttpProblem, transcription: str = "rbf", width: float = 0.75) -> MttpSolution:
+def solve_lp(
+    prob: MttpProblem, transcription: str = "rbf", width: float = 1.0, objective: str = "uniform"
+) -> MttpSolution:
     """Maximize Σ ‖C'‖⁴ α Δp (Eq. 17/22) subject to Eq. 14 with HiGHS on sparse matrices.
 
     ``transcription="rbf"``: α = Σ N_i(p) ξ_i, β = ½ Σ N_i'(p) ξ_i with Gaussian N_i centred on the
     grid points, width ``width`` × the local spacing (Eq. 19–25); α is then read at the grid points.
     ``transcription="fd"``: variables α_i, β_i = (α_{i+1} − α_i)/(2Δ_i), the reachability
     solver's discretization (the two solvers must then agree to solver precision).
+
+    ``objective``: "paper" weights α by ‖C'‖⁴Δp (Eq. 17/22), "uniform" by Δp. Theorem 1 makes
+    every positive weighting equivalent for the continuous problem, but the RBF problem has no
+    pointwise-maximal solution: where ‖C'‖ is small (near heavy-weighted control points, e.g.
+    the star's tips) the Eq. 17 weight nearly vanishes and the LP leaves dips in α there (4–6 %
+    slower on the star). The uniform weight (default) stays within 0.2 % of the exact optimum.
     """
     t0 = time.perf_counter()
     n = prob.size
@@ -207,8 +217,14 @@ def solve_lp(prob: MttpProblem, transcription: str = "rbf", width: float = 0.75)
     w = np.zeros(n)
     w[:-1] += 0.5 * dp
     w[1:] += 0.5 * dp
-    speed4 = np.sum(prob.d1**2, axis=1) ** 2
+    if objective == "paper":
+        speed4 = np.sum(prob.d1**2, axis=1) ** 2  # Eq. 17: ‖C'‖⁴ α = ‖C'‖² v²
+    elif objective == "uniform":
+        speed4 = np.ones(n)
+    else:
+        raise PlanningError(f"unknown MTTP objective {objective!r} (known: paper, uniform)")
     cost = -(speed4 * w)
+    cost = cost / max(float(np.max(np.abs(cost))), 1e-300)  # scale only (same optimum)
     if transcription == "fd":
         a_alpha = sp.identity(n, format="csr")[:-1]
         inv2 = 0.5 / dp
@@ -216,6 +232,7 @@ def solve_lp(prob: MttpProblem, transcription: str = "rbf", width: float = 0.75)
         blocks, rhs = _axis_rows(prob, a_alpha, a_beta, np.arange(n - 1))
         cl, el, cu, eu = _control_bounds(prob)
         ub = _alpha_static(prob, cl, el, cu, eu)
+        ub = np.where(ub < BIG, ub, np.inf)
         bounds = np.column_stack([np.zeros(n), ub])
         bounds[0] = (prob.alpha_start, prob.alpha_start)
         bounds[-1] = (prob.alpha_end, prob.alpha_end)
@@ -246,8 +263,9 @@ def solve_lp(prob: MttpProblem, transcription: str = "rbf", width: float = 0.75)
         dmat = sp.csr_matrix((0.5 * np.concatenate(dv), (r, c)), shape=(n, n))
         blocks, rhs = _axis_rows(prob, nmat, dmat, np.arange(n))
         inner = np.arange(1, n - 1)
+        inner = inner[prob.alpha_max[inner] < BIG]
         blocks.append(nmat[inner])
-        rhs.append(np.minimum(prob.alpha_max[inner], 1e300))
+        rhs.append(prob.alpha_max[inner])
         blocks.append(-nmat)
         rhs.append(np.zeros(n))
         a_ub = sp.vstack(blocks, format="csr")

@@ -1,0 +1,113 @@
+"""`cnc-emu plan FILE --planner NAME --machine M [--mttp reach|lp] [--json] [--plot feed.png]`.
+
+Plans the program and reports the planning time (wall time of planning alone, in process), the
+machining time and the corners (found, merged). ``--plot`` draws the feed against arc length with
+the stage-one bound dashed (the paper's Fig. 7b).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from typing import Any
+
+from cnc_emu.commands.common import add_machine_arg
+
+
+def register(subparsers: Any) -> None:
+    """Add the `plan` subcommand."""
+    p = subparsers.add_parser(
+        "plan",
+        help="plan the feed of a G-code program and report times and corners",
+        description="Parse FILE, build its path and plan the feed with a planner plugin.",
+    )
+    p.add_argument("file", metavar="FILE", help="G-code program")
+    p.add_argument("--planner", default="tfss", help="planner plugin name (see `cnc-emu plugins`)")
+    add_machine_arg(p)
+    p.add_argument(
+        "--mttp",
+        choices=("reach", "lp"),
+        default=None,
+        help="TFSS stage-one solver: reach (default, exact reachability) or lp (HiGHS, RBF)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--plot", metavar="PNG", help="plot feed vs arc length with the bound dashed")
+    p.set_defaults(func=run)
+
+
+def summary(profile, planner: str, planning_time_s: float) -> dict[str, Any]:
+    """The JSON object of `plan --json` (DESIGN.md contract keys first)."""
+    st = profile.stats
+    out: dict[str, Any] = {
+        "planner": planner,
+        "planning_time_s": planning_time_s,
+        "machining_time_s": profile.duration,
+        "mttp_time_s": st.get("mttp_time_s"),
+        "corners": int(st.get("corners", 0)),
+        "corners_merged": int(st.get("corners_merged", 0)),
+        "length_mm": profile.length,
+        "max_feed": float(profile.v.max()),
+        "pieces": profile.pieces,
+    }
+    for k in ("corners_added", "mttp_solver", "mttp_solve_s", "windows", "grid_points"):
+        if k in st:
+            out[k] = st[k]
+    return out
+
+
+def plot_feed(profile, path: str, title: str) -> None:
+    """Feed against arc length (solid) with the stage-one bound (dashed), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    t = np.linspace(0.0, profile.duration, max(2000, int(profile.duration / 1e-3)))
+    s, v, _, _ = profile.sample(t)
+    fig, ax = plt.subplots(figsize=(10, 4))
+    ax.plot(s, v * 60.0, label=title)
+    if profile.bound_s is not None and profile.bound_v is not None:
+        ax.plot(profile.bound_s, profile.bound_v * 60.0, "--", label="stage-one bound (MTTP)")
+    ax.set_xlabel("arc length (mm)")
+    ax.set_ylabel("feed (mm/min)")
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def run(args: argparse.Namespace) -> int:
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning import get_planner
+
+    machine = load_machine(args.machine)
+    program = parse_file(args.file, machine)
+    path = Path.from_program(program, machine)
+    options = {"mttp": args.mttp} if args.mttp else {}
+    if options and args.planner != "tfss":
+        options = {}
+    planner = get_planner(args.planner, **options)
+    t0 = time.perf_counter()
+    profile = planner.plan(path, machine)
+    wall = time.perf_counter() - t0
+    out = summary(profile, args.planner, wall)
+    if args.plot:
+        plot_feed(profile, args.plot, args.planner)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"planner          {args.planner}")
+    print(f"planning time    {wall:.4f} s")
+    print(f"machining time   {profile.duration:.4f} s")
+    if out["mttp_time_s"] is not None:
+        print(f"MTTP bound time  {out['mttp_time_s']:.4f} s")
+    print(f"corners          {out['corners']} found, {out['corners_merged']} merged")
+    print(f"length           {profile.length:.3f} mm")
+    if args.plot:
+        print(f"plot             {args.plot}")
+    return 0

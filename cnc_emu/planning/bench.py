@@ -1,0 +1,174 @@
+"""Benchmarks of the planning stages against their peers (called by `cnc-emu bench`).
+
+* :func:`mttp_vs_toppra`: the MTTP of the star in the paper's form (curve parameter m on a
+  uniform grid, feed, axis acceleration and chord-error constraints) solved by our reachability
+  solver, by the HiGHS LP (RBF transcription and the reachability discretization) and by toppra's
+  TOPP-RA with its seidel solver on the same gridpoints, path and limits (toppra gets the
+  acceleration constraint in collocation form, like ours, and the feed/chord-error bound as a
+  custom constraint on ṁ²).
+* :func:`scurve_vs_ruckig`: duration of our 7-phase segment against ruckig's time-optimal 1-DOF
+  trajectory for random rest-to-rest and velocity-to-velocity moves, and throughput of both.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach, traversal_time
+from cnc_emu.planning.samples import star_nurbs
+from cnc_emu.planning.scurve import bell_duration, reachable_peak, transition_distance
+
+
+def star_problem(grid_points: int, machine: MachineConfig | None = None) -> MttpProblem:
+    """Eq. 14 for the star on L uniform interior points of m ∈ [0, 1] plus both ends."""
+    m = machine or load_machine("paper-star")
+    c = star_nurbs()
+    u = np.linspace(0.0, 1.0, grid_points + 2)
+    _, d1, d2, _ = c.derivatives(u, 3)
+    sp = np.linalg.norm(d1, axis=1)
+    cr = np.linalg.norm(np.cross(d1, d2), axis=1)
+    mu = 8.0 * m.chord_tolerance / m.period**2
+    with np.errstate(divide="ignore"):
+        a_chord = np.where(cr > 1e-300, mu * sp / np.maximum(cr, 1e-300), np.inf)
+    amax = np.minimum(m.max_feed**2 / sp**2, a_chord)
+    a_hi = np.asarray(m.axis_array("max_accel"), dtype=float)
+    return MttpProblem(p=u, d1=d1, d2=d2, a_lo=-a_hi, a_hi=a_hi, alpha_max=amax)
+
+
+def _toppra(prob: MttpProblem) -> tuple[float, float]:
+    """(solve time [s], traversal time [s]) of toppra/seidel on ``prob``."""
+    import toppra
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    curve = star_nurbs()
+
+    class _Path(toppra.interpolator.AbstractGeometricPath):
+        def __call__(self, path_positions, order=0):
+            s = np.atleast_1d(np.asarray(path_positions, dtype=float))
+            out = curve.derivatives(s, max(order, 0))[order]
+            return out if np.ndim(path_positions) else out[0]
+
+        @property
+        def dof(self):
+            return 3
+
+        @property
+        def path_interval(self):
+            return np.array([0.0, 1.0])
+
+    grid = prob.p
+    bound = prob.alpha_max
+
+    class _AlphaBound(constraint.LinearConstraint):
+        """Feed and chord error as a bound on x = ṁ² at the gridpoints."""
+
+        def __init__(self):
+            super().__init__()
+            self.dof = 3
+            self.discretization_type = constraint.DiscretizationType.Collocation
+
+        def compute_constraint_params(self, path, gridpoints):
+            xb = np.interp(gridpoints, grid, np.minimum(bound, 1e12))
+            return None, None, None, None, None, None, np.column_stack([np.zeros_like(xb), xb])
+
+    alim = np.column_stack([prob.a_lo, prob.a_hi])
+    acc = constraint.JointAccelerationConstraint(
+        alim, discretization_scheme=constraint.DiscretizationType.Collocation
+    )
+    path = _Path()
+    t0 = time.perf_counter()
+    inst = algo.TOPPRA([_AlphaBound(), acc], path, gridpoints=grid, solver_wrapper="seidel")
+    out = inst.compute_parameterization(0.0, 0.0)
+    dt = time.perf_counter() - t0
+    sd = np.asarray(out[1], dtype=float)
+    return dt, traversal_time(grid, sd * sd)
+
+
+def _best_of(fn, repeat: int):
+    best, res = np.inf, None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        res = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, res
+
+
+def mttp_vs_toppra(grid_points: int, repeat: int = 3) -> dict[str, Any]:
+    """Solve time and traversal time of reach, LP and toppra on the star (best of ``repeat``)."""
+    prob = star_problem(grid_points)
+    t_reach, reach = _best_of(lambda: solve_reach(prob), repeat)
+    t_lp, lp = _best_of(lambda: solve_lp(prob, "rbf"), 1)
+    t_fd, fd = _best_of(lambda: solve_lp(prob, "fd"), 1)
+    out: dict[str, Any] = {
+        "grid_points": grid_points,
+        "reach_solve_s": t_reach,
+        "reach_traversal_s": reach.traversal_time_s,
+        "lp_solve_s": t_lp,
+        "lp_traversal_s": lp.traversal_time_s,
+        "lp_fd_solve_s": t_fd,
+        "lp_fd_traversal_s": fd.traversal_time_s,
+    }
+    try:
+        best = np.inf
+        tt = np.nan
+        for _ in range(repeat):
+            dt, tt = _toppra(prob)
+            best = min(best, dt)
+        out["toppra_solve_s"] = best
+        out["toppra_traversal_s"] = tt
+        out["solve_ratio_reach_over_toppra"] = t_reach / best
+        out["traversal_ratio_reach_over_toppra"] = reach.traversal_time_s / tt
+        out["solve_ratio_lp_over_toppra"] = t_lp / best
+    except ImportError as exc:
+        out["toppra_error"] = f"toppra not importable: {exc}"
+    return out
+
+
+def scurve_vs_ruckig(n_cases: int, seed: int = 0) -> dict[str, Any]:
+    """Duration agreement and throughput of our 7-phase segment against ruckig (1 DOF)."""
+    import ruckig
+
+    rng = np.random.default_rng(seed)
+    am, jm = 2500.0, 50000.0
+    v1 = np.where(rng.random(n_cases) < 0.5, 0.0, rng.uniform(0, 400, n_cases))
+    v2 = np.where(rng.random(n_cases) < 0.5, 0.0, rng.uniform(0, 400, n_cases))
+    vmax = np.maximum(v1, v2) + rng.uniform(1.0, 300.0, n_cases)
+    d = transition_distance(v1, v2, am, jm) + rng.uniform(1e-3, 300.0, n_cases)
+    t0 = time.perf_counter()
+    vp = reachable_peak(v1, v2, d, vmax, am, jm)
+    ours = np.array([bell_duration(v1[i], v2[i], vp[i], d[i], am, jm) for i in range(n_cases)])
+    t_ours = time.perf_counter() - t0
+    otg = ruckig.Ruckig(1)
+    traj = ruckig.Trajectory(1)
+    inp = ruckig.InputParameter(1)
+    inp.max_acceleration = [am]
+    inp.max_jerk = [jm]
+    theirs = np.empty(n_cases)
+    t0 = time.perf_counter()
+    for i in range(n_cases):
+        inp.current_position = [0.0]
+        inp.current_velocity = [float(v1[i])]
+        inp.current_acceleration = [0.0]
+        inp.target_position = [float(d[i])]
+        inp.target_velocity = [float(v2[i])]
+        inp.target_acceleration = [0.0]
+        inp.max_velocity = [float(vmax[i])]
+        otg.calculate(inp, traj)
+        theirs[i] = traj.duration
+    t_theirs = time.perf_counter() - t0
+    rel = np.abs(ours - theirs) / np.maximum(theirs, 1e-12)
+    return {
+        "cases": n_cases,
+        "seed": seed,
+        "max_rel_duration_diff": float(np.max(rel)),
+        "mean_rel_duration_diff": float(np.mean(rel)),
+        "max_abs_duration_diff_s": float(np.max(np.abs(ours - theirs))),
+        "ours_per_s": n_cases / t_ours,
+        "ruckig_per_s": n_cases / t_theirs,
+        "throughput_ratio": (n_cases / t_ours) / (n_cases / t_theirs),
+    }

@@ -1,0 +1,67 @@
+"""MTTP: reachability solver against the HiGHS LP (both transcriptions) and toppra."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cnc_emu.planning.bench import mttp_vs_toppra, star_problem
+from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach, traversal_time
+
+
+def _constraint_violation(prob: MttpProblem, alpha: np.ndarray) -> float:
+    """Worst violation of the discretized constraints (independent re-evaluation)."""
+    beta = np.diff(alpha) / (2.0 * np.diff(prob.p))
+    acc = prob.d2[:-1] * alpha[:-1, None] + prob.d1[:-1] * beta[:, None]
+    over_hi = np.max(acc - prob.a_hi) / np.max(prob.a_hi)
+    over_lo = np.max(prob.a_lo - acc) / np.max(prob.a_hi)
+    over_bound = np.max((alpha - prob.alpha_max) / np.maximum(prob.alpha_max, 1e-9))
+    return float(max(over_hi, over_lo, over_bound, -np.min(alpha)))
+
+
+@pytest.mark.parametrize("grid_points", [252, 1000])
+def test_reach_equals_lp_on_the_same_grid(grid_points: int) -> None:
+    prob = star_problem(grid_points)
+    reach = solve_reach(prob)
+    fd = solve_lp(prob, "fd")
+    rbf = solve_lp(prob, "rbf")
+    assert _constraint_violation(prob, reach.alpha) < 1e-9
+    # same discretization: the LP optimum is the reachability result
+    assert fd.traversal_time_s == pytest.approx(reach.traversal_time_s, rel=1e-6)
+    # the paper's RBF transcription (Eq. 19-25) is a different discretization: within 0.5 %
+    assert rbf.traversal_time_s == pytest.approx(reach.traversal_time_s, rel=5e-3)
+
+
+def test_reach_is_pointwise_maximal() -> None:
+    """Theorem 1: every feasible α lies below the reachability result at every grid point."""
+    prob = star_problem(300)
+    reach = solve_reach(prob)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        # a random lower pointwise bound gives another feasible solution, never higher
+        shrink = rng.uniform(0.3, 1.0, prob.size)
+        other = solve_reach(
+            MttpProblem(prob.p, prob.d1, prob.d2, prob.a_lo, prob.a_hi, prob.alpha_max * shrink)
+        )
+        assert _constraint_violation(prob, other.alpha) < 1e-9
+        assert np.all(other.alpha <= reach.alpha * (1 + 1e-12) + 1e-15)
+    # and it is tight: raising any interior point breaks a constraint
+    k = prob.size // 3
+    bumped = reach.alpha.copy()
+    bumped[k] *= 1.01
+    assert _constraint_violation(prob, bumped) > 1e-6
+
+
+def test_traversal_time_of_constant_feed_line() -> None:
+    p = np.linspace(0.0, 10.0, 11)
+    assert traversal_time(p, np.full(11, 4.0)) == pytest.approx(5.0)
+
+
+pytest.importorskip("toppra")
+
+
+@pytest.mark.parametrize("grid_points", [252, 1000])
+def test_reach_matches_toppra(grid_points: int) -> None:
+    out = mttp_vs_toppra(grid_points, repeat=1)
+    assert out["reach_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=1e-5)
+    assert out["lp_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=5e-3)
