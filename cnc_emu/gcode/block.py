@@ -272,6 +272,8 @@ class BlockExecutor:
         if nurbs.active and nurbs.consumes(w, groups, mgroups):
             nurbs.continue_block(w, groups, line)
             return
+        if "K" in w and self.motion == 62 and 1 not in groups and self.plane is Plane.XY:
+            raise BlockError("G6.2 NURBS: K word after the curve is complete (too many knots)", "K")
         # feed mode, F, S, T
         fm = groups.get(5)
         if fm is not None:

@@ -62,6 +62,12 @@ class Interpreter:
     def _error(self, idx: int, message: str, col: int = 1) -> GcodeError:
         return GcodeError(message, file=self.file, line=idx + 1, col=max(col, 1))
 
+    def _located(self, pc: int, exc: BlockError) -> GcodeError:
+        """A GcodeError for a BlockError raised while running line index ``pc``."""
+        idx = exc.line - 1 if exc.line else pc
+        col = exc.col or self._col_of(idx, exc.letter, exc.code, exc.nth)
+        return self._error(idx, exc.message, col)
+
     def _col_of(self, idx: int, letter: str | None, code: float | None, nth: int = 1) -> int:
         if letter is None:
             raw = self.lines[idx]
@@ -109,9 +115,7 @@ class Interpreter:
                     try:
                         blk.execute_fast(fast, pc + 1)
                     except BlockError as exc:
-                        raise self._error(
-                            pc, exc.message, self._col_of(pc, exc.letter, exc.code, exc.nth)
-                        ) from None
+                        raise self._located(pc, exc) from None
                     except (ExprError, ValueError, OverflowError) as exc:
                         raise self._error(pc, str(exc)) from None
                     if blk.ended:
@@ -158,8 +162,7 @@ class Interpreter:
             try:
                 blk.execute(pl, pc + 1)
             except BlockError as exc:
-                col = exc.col or self._col_of(pc, exc.letter, exc.code)
-                raise self._error(pc, exc.message, col) from None
+                raise self._located(pc, exc) from None
             except ExprError as exc:
                 raise self._error(pc, str(exc), self._first_col(pl)) from None
             if blk.ended:
@@ -174,7 +177,7 @@ class Interpreter:
         try:
             blk.finish(last + 1)
         except BlockError as exc:
-            raise self._error(exc.line - 1 if exc.line else last, exc.message, exc.col) from None
+            raise self._located(last, exc) from None
         return Program(items=tuple(blk.items), file=self.file, source_lines=n)
 
     @staticmethod

@@ -46,7 +46,9 @@ class SoftLimits:
             detail = f"{name}={value:.4f} < min {self.lo[axis]:.4f}"
             side = "negative"
         raise BlockError(
-            f"{kind} move on line {line} would exceed {name}'s {side} limit ({detail})", name
+            f"{kind} move on line {line} would exceed {name}'s {side} limit ({detail})",
+            name,
+            line=line,
         )
 
     def check_box(self, lo: Sequence[float], hi: Sequence[float], line: int, kind: str) -> None:
