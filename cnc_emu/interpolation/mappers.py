@@ -211,7 +211,7 @@ def _simpson(curve: Curve, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def adaptive_pairs(
-    curve: Curve, tol: float = 1e-9, min_per_span: int = 4, max_depth: int = 30
+    curve: Curve, tol: float = 1e-9, min_per_span: int = 32, max_depth: int = 30
 ) -> tuple[np.ndarray, np.ndarray]:
     """(m_i, S_i) pairs from adaptive Simpson quadrature of ‖C′‖ (paper's [28]).
 
