@@ -69,7 +69,7 @@ from types import MappingProxyType
 from typing import Any
 
 from cnc_emu.config import AxisConfig, DrivesConfig, MachineConfig, preset_names
-from cnc_emu.errors import ConfigError
+from cnc_emu.errors import CncEmuError, ConfigError
 
 TOP_KEYS = (
     "name",
@@ -270,6 +270,7 @@ def _scenario_from_dict(
             raise ConfigError(
                 "fault injection needs a link (link = 'virtual')", file=file, key="inject"
             )
+        _check_inject(inject, file)
     overrides = data.get("overrides", {})
     if not isinstance(overrides, Mapping):
         raise ConfigError("expected a table", file=file, key="overrides")
@@ -299,6 +300,18 @@ def _scenario_from_dict(
         outcome=outcome,
         source=file,
     )
+
+
+def _check_inject(text: str, file: str) -> None:
+    """Validate an injection string with the link's own parser, when the link room has one."""
+    try:
+        from cnc_emu.link.spec import parse_inject
+    except ImportError:
+        return
+    try:
+        parse_inject(text)
+    except CncEmuError as exc:
+        raise ConfigError(str(exc), file=file, key="inject") from exc
 
 
 def _expectation(e: Any, index: int, file: str) -> Expectation:

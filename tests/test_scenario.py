@@ -198,3 +198,12 @@ def test_outcome_clean_and_fault() -> None:
     assert not all(o.passed for o in evaluate_outcome(exp, None))
     unknown_latency = {"kind": "following_error", "node": 2}
     assert not all(o.passed for o in evaluate_outcome(exp, unknown_latency))
+
+
+def test_inject_is_validated_by_the_link_parser(tmp_path: Path) -> None:
+    pytest.importorskip("cnc_emu.link.spec")
+    ok = _load({"link": "virtual", "inject": "fault_node=2@0.5s"}, tmp_path)
+    assert ok.inject == "fault_node=2@0.5s"
+    with pytest.raises(ConfigError) as ei:
+        _load({"link": "virtual", "inject": "explode=1"}, tmp_path)
+    assert ei.value.key == "inject" and "explode" in str(ei.value)

@@ -136,3 +136,68 @@ def test_write_results_csv(tmp_path: Path) -> None:
     assert float(got[0]["machining_time_s"]) == 20.0
     assert got[0]["extra_key"] == "" and got[1]["extra_key"] == "7"
     assert columns(rows).index("machining_time_s") < columns(rows).index("max_axis_jerk")
+
+
+PROGRAM = "G21 G90 G17\nG0 X0 Y0 Z5\nG1 Z-1 F300\nG1 X10 Y0 F1200\nG2 X20 Y0 I5 J0\nG1 X0 Y0\nM2\n"
+
+
+@pytest.fixture
+def program(tmp_path: Path) -> Path:
+    p = tmp_path / "part.ngc"
+    p.write_text(PROGRAM, encoding="utf-8")
+    return p
+
+
+def _check_real(rows: list[dict]) -> None:
+    assert all(r["status"] == "ok" for r in rows), [r["error"] for r in rows]
+    by = {(r["planner"], r["machine.max_feed"]): r for r in rows}
+    for planner in ("tfss", "scd"):
+        slow, fast = by[(planner, 5.0)], by[(planner, 15.0)]
+        # a lower feed cap must lengthen the run: the override reached the worker
+        assert slow["machining_time_s"] > fast["machining_time_s"] * 1.5
+        assert slow["max_feed_fluctuation"] < 1e-3
+
+
+def test_real_runs_on_process_pool(program: Path) -> None:
+    cases = build_cases(
+        [str(program)], ["tfss", "scd"], "default", [("machine.max_feed", (5.0, 15.0))]
+    )
+    with cf.ProcessPoolExecutor(2) as ex:
+        rows = run_sweep(cases, ex)
+    _check_real(rows)
+
+
+def test_real_runs_on_dask_local_cluster(program: Path) -> None:
+    distributed = pytest.importorskip("dask.distributed")
+    cases = build_cases(
+        [str(program)], ["tfss", "scd"], "default", [("machine.max_feed", (5.0, 15.0))]
+    )
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        rows = run_sweep(cases, client.get_executor())
+    _check_real(rows)
+
+
+def test_cli_sweep(program: Path, tmp_path: Path) -> None:
+    from cnc_emu.cli import main
+
+    out = tmp_path / "res.csv"
+    argv = ["sweep", str(program), "--planners", "tfss,nope", "--link", "none"]
+    argv += ["--vary", "machine.max_feed=5,15", "--workers", "2", "--out", str(out)]
+    assert main(argv) == 1  # the unknown planner fails its runs, the others still run
+    with out.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["planner"], r["status"]) for r in rows] == [
+        ("tfss", "ok"),
+        ("tfss", "ok"),
+        ("nope", "error"),
+        ("nope", "error"),
+    ]
+    assert "nope" in rows[2]["error"]
+    assert float(rows[0]["machining_time_s"]) > float(rows[1]["machining_time_s"])
+    argv[3] = "tfss"
+    assert main(argv) == 0
