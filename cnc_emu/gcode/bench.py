@@ -90,7 +90,7 @@ def _finishing(
     out: list[str],
     start: tuple[float, float, float],
     dialect: str = "g6.2",
-) -> None:
+) -> tuple[float, float, float]:
     """Wavy finishing rows, each a chain of cubic NURBS blocks (6 control points each).
 
     ``dialect`` "g6.2" writes Fanuc blocks with the clamped uniform knots 0 0 0 0 1 2 3 3 3 3,
@@ -136,6 +136,7 @@ def _finishing(
             out.append(f"G0 X{_f(x)} Y{_f(y)}")
             out.append(f"G1 Z{_f(z)} F600")
             written += 3
+    return x, y, z
 
 
 def generate_cam_program(n_blocks: int, seed: int = 0, dialect: str = "g6.2") -> str:
@@ -150,7 +151,12 @@ def generate_cam_program(n_blocks: int, seed: int = 0, dialect: str = "g6.2") ->
     body = max(n_blocks - len(PREAMBLE) - len(POSTAMBLE), 20)
     n_rough = int(body * 0.8)
     end = _roughing(rng, n_rough, out)
-    _finishing(rng, body - n_rough, out, end, dialect)
+    x, y, _ = _finishing(rng, body - n_rough, out, end, dialect)
+    missing = n_blocks - len(out) - len(POSTAMBLE) if dialect == "g6.2" else 0
+    if missing > 0:
+        out.append(f"G1 X{_f(x)} Y{_f(y)} F1200")
+        for i in range(missing - 1):
+            out.append(f"X{_f(x + 0.5 * ((i + 1) % 2))}")
     out.extend(POSTAMBLE)
     return "\n".join(out) + "\n"
 
