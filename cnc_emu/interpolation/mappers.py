@@ -151,7 +151,8 @@ class ExactMapper(Mapper):
             for i in range(len(edges) - 1)
         ]
         u = np.concatenate(parts + [np.array([u1])])
-        S = curve.arc_length_table(u)
+        # nodes are close (≤ node_spacing apart, inside one knot span): Gauss–Legendre per gap
+        S = np.concatenate(([0.0], np.cumsum(gl_length(curve, u[:-1], u[1:]))))
         sp, dot = _speed_and_dot(curve, u)
         sp = np.maximum(sp, 1e-300)
         q = 2.0 * float(np.max(np.abs(dot) / (2 * sp**3)))

@@ -1,0 +1,71 @@
+"""Offline interpolation throughput for `cnc-emu bench` (measured, not estimated).
+
+The profile is planned first (not timed); then the interpolator samples it window by window
+exactly as the controller does (profile sampling, segment lookup, mapper, curve evaluation).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.geometry.path import Path
+from cnc_emu.interpolation.interpolator import Interpolator, window_ticks
+from cnc_emu.planning.profile import FeedProfile
+
+
+def _cam_path(n_blocks: int, machine: MachineConfig) -> Path:
+    from cnc_emu.gcode import parse_string
+    from cnc_emu.gcode.bench import generate_cam_program
+
+    program = parse_string(generate_cam_program(n_blocks), machine=machine)
+    return Path.from_program(program, machine)
+
+
+def throughput(
+    path: Path,
+    machine: MachineConfig,
+    mapper: str = "exact",
+    planner: str = "constant",
+    repeats: int = 3,
+) -> dict[str, Any]:
+    """Best-of-``repeats`` setpoints per second of interpolating ``path``'s plan."""
+    from cnc_emu.planning import get_planner
+
+    chunks = list(get_planner(planner).plan_iter(path, machine))
+    best = float("inf")
+    n = 0
+    for _ in range(repeats):
+        it = Interpolator(path, machine, mapper)  # fresh mapper caches: preparation is timed
+        t_off = 0.0
+        n = 0
+        t0 = time.perf_counter()
+        for i, ch in enumerate(chunks):
+            local = ch.t - ch.t[0]
+            k0, k1 = window_ticks(t_off, float(local[-1]), it.period, i == len(chunks) - 1)
+            prof = FeedProfile(local, ch.s, ch.v, ch.a, ch.j)
+            n += len(it.sample(prof, k0, k1, t_off))
+            t_off += float(local[-1])
+        best = min(best, time.perf_counter() - t0)
+    return {
+        "setpoints": n,
+        "seconds": best,
+        "setpoints_per_second": n / best if best > 0 else float("inf"),
+        "mapper": mapper,
+        "planner": planner,
+        "segments": len(path),
+    }
+
+
+def setpoints_per_second(
+    quick: bool = False, mapper: str = "exact", machine: str | MachineConfig = "default"
+) -> dict[str, Any]:
+    """Throughput on the CAM-style benchmark program (G0/G1/G2/G3 roughing + G6.2 finishing).
+
+    Returns ``setpoints_per_second`` (the headline figure), the setpoint count, the best time,
+    and the number of path segments; the program mixes lines, arcs and NURBS as a part does.
+    """
+    m = load_machine(machine) if isinstance(machine, str) else machine
+    path = _cam_path(2_000 if quick else 20_000, m)
+    return throughput(path, m, mapper=mapper, repeats=1 if quick else 3)
