@@ -164,7 +164,9 @@ def generate_cam_program(n_blocks: int, seed: int = 0, dialect: str = "g6.2") ->
 def parse_speed(n_lines: int = 100_000, seed: int = 0, repeats: int = 1) -> dict[str, float]:
     """Measure interpreter throughput on a generated CAM program of ``n_lines`` lines.
 
-    Returns ``lines``, ``items``, ``seconds`` (best of ``repeats``) and ``lines_per_s``.
+    Returns ``lines``, ``items``, ``seconds`` (best wall time of ``repeats``), ``lines_per_s``,
+    and the same on process CPU time (``cpu_seconds``, ``lines_per_cpu_s``), which is less
+    disturbed by other processes on a loaded machine.
     """
     from cnc_emu.config import load_machine
     from cnc_emu.gcode import parse_string
@@ -172,16 +174,19 @@ def parse_speed(n_lines: int = 100_000, seed: int = 0, repeats: int = 1) -> dict
     text = generate_cam_program(n_lines, seed)
     machine = load_machine("default")
     n = text.count("\n")
-    best = math.inf
+    best = best_cpu = math.inf
     items = 0
     for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         program = parse_string(text, "<bench>", machine)
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
         items = len(program.items)
     return {
         "lines": float(n),
         "items": float(items),
         "seconds": best,
         "lines_per_s": n / best if best > 0 else math.inf,
+        "cpu_seconds": best_cpu,
+        "lines_per_cpu_s": n / best_cpu if best_cpu > 0 else math.inf,
     }

@@ -42,7 +42,55 @@ _NORMALS = {Plane.XY: (0.0, 0.0, 1.0), Plane.XZ: (0.0, 1.0, 0.0), Plane.YZ: (1.0
 _PLANE_LETTERS = {Plane.XY: ("I", "J", "K"), Plane.XZ: ("K", "I", "J"), Plane.YZ: ("J", "K", "I")}
 _PLANE_NAMES = {Plane.XY: "XY", Plane.XZ: "XZ", Plane.YZ: "YZ"}
 _FAST_OK = frozenset("XYZFN")
+_NURBS_OK = frozenset("KXYZRN")
 ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")
+
+
+def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple:
+    """Slot descriptors' setters of a frozen slots dataclass, base classes included."""
+    out = []
+    for name in names:
+        for klass in cls.__mro__:
+            d = klass.__dict__.get(name)
+            if d is not None and hasattr(d, "__set__"):
+                out.append(d.__set__)
+                break
+        else:
+            raise TypeError(f"{cls.__name__}.{name} is not a slot")
+    return tuple(out)
+
+
+_LINE_FIELDS = ("line", "start", "end", "feed", "path_mode", "blend_tolerance")
+try:
+    _LINE_SET = _slot_setters(LineMove, _LINE_FIELDS)
+except TypeError:  # not a slots class: use the ordinary constructor
+    _LINE_SET = ()
+
+
+def new_line_move(
+    line: int,
+    start: tuple,
+    end: tuple,
+    feed: float,
+    mode: PathMode,
+    tol: float | None,
+) -> LineMove:
+    """Build a LineMove without the frozen-dataclass ``__init__`` (the parser's hot path).
+
+    Equivalent to ``LineMove(line, start, end, feed, mode, tol)``; it writes the slots
+    directly, which is 2-3x faster than the generated ``__init__`` of a frozen dataclass.
+    """
+    if not _LINE_SET:
+        return LineMove(line, start, end, feed, mode, tol)
+    obj = object.__new__(LineMove)
+    s_line, s_start, s_end, s_feed, s_mode, s_tol = _LINE_SET
+    s_line(obj, line)
+    s_start(obj, start)
+    s_end(obj, end)
+    s_feed(obj, feed)
+    s_mode(obj, mode)
+    s_tol(obj, tol)
+    return obj
 
 
 class BlockError(Exception):
@@ -74,6 +122,9 @@ class BlockExecutor:
         self.params = params
         self.items: list = []
         self.limits = SoftLimits(machine)
+        absent = set(self.limits.absent_axes)  # words for these take the checked slow path
+        self._fast_ok = _FAST_OK - absent
+        self._nurbs_ok = _NURBS_OK - absent
         self.pos = [0.0, 0.0, 0.0]  # [mm] machine coordinates
         self.g5x = [0.0, 0.0, 0.0]  # [mm] active G54.. offset
         self.g92 = [0.0, 0.0, 0.0]  # [mm]
@@ -151,7 +202,10 @@ class BlockExecutor:
             else:
                 w[letter] = float(num)
             first = False
-        if not m and w and _FAST_OK.issuperset(w) and self.nurbs.idle:
+        if not g and not m and self.nurbs.active and "K" in w and self._nurbs_ok.issuperset(w):
+            self.nurbs.continue_block(w, {}, line)
+            return
+        if not m and w and self._fast_ok.issuperset(w) and self.nurbs.idle:
             if not g:
                 if self.motion == 10:
                     self._fast_line(w, line)
@@ -537,16 +591,10 @@ class BlockExecutor:
         feed = self.feed_for_length(length, w, "G1")
         if length == 0.0:
             return
-        self.limits.check_line(start, end, line, "Linear")
+        if self.limits.enabled:
+            self.limits.check_line(start, end, line, "Linear")
         self.items.append(
-            LineMove(
-                line=line,
-                start=tuple(start),
-                end=tuple(end),
-                feed=feed,
-                path_mode=self.path_mode,
-                blend_tolerance=self.blend_tol,
-            )
+            new_line_move(line, tuple(start), tuple(end), feed, self.path_mode, self.blend_tol)
         )
         self.pos = end
 

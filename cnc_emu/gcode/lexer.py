@@ -65,10 +65,12 @@ class ParsedLine:
     fast: bool = False  # all values are plain floats and columns are not tracked
 
 
-_FAST_LINE = re.compile(r"[ \t]*(?:[A-Z][ \t]*[-+]?(?:\d+\.?\d*|\.\d+)[ \t]*)*\r?\n?")
-_FAST_WORD = re.compile(r"([A-Z])[ \t]*([-+]?(?:\d+\.?\d*|\.\d+))")
-_NUMBER = re.compile(r"\d+\.?\d*|\.\d+")
-_LINE_NUMBER = re.compile(r"n\d*\.?\d*")
+# ASCII digits only: float() would also accept other Unicode digits, LinuxCNC does not.
+_SIMPLE_LINE = re.compile(r"(?:[A-Z][-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+) ?)*")
+_FAST_LINE = re.compile(r"[ \t]*(?:[A-Z][ \t]*[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)[ \t]*)*\r?\n?")
+_FAST_WORD = re.compile(r"([A-Z])[ \t]*([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+))")
+_NUMBER = re.compile(r"[0-9]+\.?[0-9]*|\.[0-9]+")
+_LINE_NUMBER = re.compile(r"n[0-9]*\.?[0-9]*")
 _MSG = re.compile(r"\s*msg\s*,(.*)$", re.IGNORECASE | re.DOTALL)
 _KEYWORDS = (
     "endsub",
@@ -93,7 +95,7 @@ WORD_LETTERS = frozenset("abcdfghijklmpqrstuvwxyz")
 def lex_fast(text: str) -> list[tuple[str, str]] | None:
     """Words of a plain line (letters and numbers only) or None if the slow path is needed."""
     up = text.upper()
-    if _FAST_LINE.fullmatch(up) is None:
+    if _SIMPLE_LINE.fullmatch(up) is None and _FAST_LINE.fullmatch(up) is None:
         return None
     return _FAST_WORD.findall(up)
 
@@ -171,7 +173,7 @@ class _Reader:
         if m is None:
             raise self.fail("No characters found in reading real value")
         if m.end() < len(self.s) and self.s[m.end()] == ".":
-            tail = re.compile(r"[\d.]*").match(self.s, m.start())
+            tail = re.compile(r"[0-9.]*").match(self.s, m.start())
             text = tail.group() if tail else m.group()
             raise self.fail(f"bad number format (trailing characters) parsing '{text}'")
         self.i = m.end()

@@ -138,3 +138,15 @@ def test_rapid_has_no_feed_and_lines_get_mm_per_s() -> None:
     prog = parse_string("G0 X1\nG1 X2 F1200\n")
     assert isinstance(prog.motions[0], RapidMove)
     assert math.isclose(prog.motions[1].feed, 20.0)
+
+
+def test_axis_absent_from_the_machine_cannot_be_programmed() -> None:
+    from cnc_emu.config import load_machine, machine_from_dict, machine_to_dict
+
+    d = machine_to_dict(load_machine("default"))
+    del d["axes"]["z"]
+    xy = machine_from_dict(d, file="xy.toml")
+    parse_string("G0 X1 Y1\n", machine=xy)
+    for text in ("G0 X1 Z1\n", "G1 Z1 F10\n", "F10\nG1 X1\nZ1\n"):
+        with pytest.raises(GcodeError, match="Axis Z is not configured on this machine"):
+            parse_string(text, machine=xy)
