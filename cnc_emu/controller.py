@@ -389,6 +389,7 @@ class Controller:
         if self.fault is not None:
             summary["fault"] = getattr(self.fault.kind, "name", str(self.fault.kind)).lower()
             summary["fault_message"] = self.fault.message
+        summary = runinfo.order_summary(summary)
         return RunResult(
             summary=summary,
             setpoints=sp,

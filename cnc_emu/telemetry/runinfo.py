@@ -142,4 +142,10 @@ def summarize(
                 "period_jitter_p99_us": float(stats.period_jitter_p99_us),
             }
         )
-    return summary, met, extra
+    return order_summary(summary), met, extra
+
+
+def order_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """DESIGN.md keys first (in their order), then the link keys, then the extras."""
+    first = [k for k in SUMMARY_KEYS + LINK_KEYS if k in summary]
+    return {k: summary[k] for k in first + [k for k in summary if k not in first]}
