@@ -1,0 +1,102 @@
+"""`cnc-emu drives`: emulated CiA 402 drives as their own process on a CAN link.
+
+    cnc-emu drives --link slcan:/dev/pts/3|virtual:CHANNEL|socketcan:vcan0 [--machine M]
+                   [--nodes 1,2,3]
+
+Serves until killed (SIGINT/SIGTERM) or until every drive received NMT reset node (0x81).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+from typing import Any
+
+from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.config import DrivesConfig, load_machine
+from cnc_emu.errors import LinkError
+
+
+def _nodes(text: str) -> tuple[int, ...]:
+    try:
+        nodes = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"bad node list {text!r} (e.g. 1,2,3)") from None
+    if not nodes or any(not 1 <= n <= 127 for n in nodes) or len(set(nodes)) != len(nodes):
+        raise argparse.ArgumentTypeError(f"node ids must be distinct, 1..127: {text!r}")
+    return nodes
+
+
+def register(subparsers: Any) -> None:
+    """Add the `drives` subcommand."""
+    p = subparsers.add_parser(
+        "drives",
+        help="run emulated CiA 402 servo drives on a CAN link (own process)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--link",
+        required=True,
+        metavar="LINK",
+        help="slcan:PORT, virtual:CHANNEL or socketcan:IFACE",
+    )
+    add_machine_arg(p)
+    p.add_argument("--nodes", type=_nodes, default=(1, 2, 3), help="node ids (x,y,z order)")
+    p.add_argument("--drives-json", default=None, help=argparse.SUPPRESS)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Serve the drives until killed or reset."""
+    from cnc_emu.drives.host import DriveHost
+    from cnc_emu.link.bus import open_bus
+    from cnc_emu.link.spec import LinkKind, parse_link_spec
+
+    spec = parse_link_spec(args.link)
+    if spec.kind not in (LinkKind.SLCAN, LinkKind.VIRTUAL, LinkKind.SOCKETCAN) or not spec.channel:
+        raise LinkError(f"drives need slcan:PORT, virtual:CHANNEL or socketcan:IFACE, got {spec}")
+    machine = load_machine(args.machine)
+    if args.drives_json:
+        data = json.loads(args.drives_json)
+        machine = machine.replace(
+            period=float(data["period"]), drives=DrivesConfig(**data["drives"])
+        )
+    bus = open_bus(spec.kind.value, spec.channel)
+    host = DriveHost(bus, machine, args.nodes)
+
+    def _stop(signum: int, frame: object) -> None:
+        host.stop()
+
+    signal.signal(signal.SIGTERM, _stop)
+    try:
+        host.serve_forever(exit_on_reset=True)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        bus.shutdown()
+    print(f"cnc-emu drives: {spec} stopped", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point for ``python -m cnc_emu.commands.drives`` (same options as the subcommand).
+
+    The serial-pty link starts the drives this way so that the process does not depend on
+    every other subcommand importing cleanly.
+    """
+    parser = argparse.ArgumentParser(prog="cnc-emu drives")
+    sub = parser.add_subparsers(dest="command")
+    register(sub)
+    args = parser.parse_args(["drives", *(sys.argv[1:] if argv is None else argv)])
+    try:
+        return args.func(args)
+    except LinkError as exc:
+        print(f"cnc-emu drives: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

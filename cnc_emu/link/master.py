@@ -1,0 +1,750 @@
+"""CspMaster: streams axis setpoints to CiA 402 drives in cyclic synchronous position mode.
+
+API (the controller calls only this)::
+
+    master = CspMaster(machine, link="virtual", realtime=False, inject=parse_inject("drop=0.01"),
+                       log_path="run.csv", nodes=(1, 2, 3))
+    master.start(initial_position_mm=np.array([x, y, z]))
+    fb = master.step(target_mm)        # one period -> PeriodFeedback
+    master.fault, master.stats         # FaultKind | None, LinkStats
+    master.close()                     # always flushes the run log (also a context manager)
+
+start(): waits for the drives (boot-up or heartbeat), NMT enter pre-operational, SDO
+configuration (0x6060 = 8 CSP, 0x60C2 interpolation period, 0x6065 following-error window,
+0x6066 timeout, 0x1017 heartbeat, RPDO1/TPDO1 communication and mapping), places an
+emulated axis at the start position (0x2000) or checks a real one (0x6064), NMT start, then
+controlword 0x06, 0x07, 0x0F in cyclic periods until every drive reports OPERATION ENABLED.
+
+step(target): validates the target (NaN or a jump above vmax·T is clamped and latched as
+BAD_SETPOINT), sends RPDO1 (controlword 0x0F + 0x607A counts) to every node, then SYNC, and
+collects TPDO1 (0x6041 + 0x6064). The actual position of period k is the drives' answer to
+SYNC k, i.e. where they are when target k arrives: it follows target k-1 (one period of CSP
+pipeline delay), so `following_error_mm` = |actual_k - target_(k-1)|.
+
+Clocks: lockstep (default) uses simulated time; with in-process drives (`virtual`) they are
+polled in this thread right after each SYNC, so runs are deterministic bit for bit. With a
+separate drives process (`serial-pty`) lockstep waits for the TPDOs of the period (a timeout
+becomes TPDO_LOST). Real time paces each SYNC by the wall clock (sleep, then a short busy wait),
+records the start latency of every period (jitter) and deadline misses; a late period is
+absorbed by re-anchoring the schedule, never compensated by a burst or a jump.
+
+Faults (detected within 3 periods, latched in `master.fault`, reported in every later
+PeriodFeedback): TPDOs missing for `max_missed` consecutive periods (TPDO_LOST; all nodes:
+BUS_SILENT), statusword FAULT or EMCY (DRIVE_FAULT; with bit 13: FOLLOWING_ERROR), heartbeat
+older than the consumer time (HEARTBEAT_TIMEOUT), a drive rebooting or leaving NMT
+operational (NMT_STATE). After a fault the master keeps sending exactly what the caller asks
+(for the controlled stop), nothing of its own.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import can
+import numpy as np
+from canopen.emcy import EmcyError
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.errors import LinkError
+from cnc_emu.link.cia402 import SW_CSP_FOLLOWING_ERROR, DriveState, decode_state
+from cnc_emu.link.faults import FaultInjector, FaultKind
+from cnc_emu.link.runlog import RunLog
+from cnc_emu.link.sdo import PumpedSdoClient, i8, i32, u8, u16, u32
+from cnc_emu.link.spec import InjectSpec, LinkKind, LinkSpec, parse_inject, parse_link_spec
+from cnc_emu.link.transport import Link, open_link
+
+AXES = ("x", "y", "z")
+EMULATOR_NAME = "cnc-emu CiA402 drive"
+EMULATOR_POSITION = 0x2000
+_PDO = struct.Struct("<Hi")
+_SYNC = b""
+_SW_ENABLED_OK = 0x1237  # operation enabled, voltage, quick stop off, remote, CSP following
+
+
+@dataclass(frozen=True, slots=True)
+class PeriodFeedback:
+    """What one period sent and received."""
+
+    k: int  # period index from the first step()
+    t: float  # [s] k·T
+    target_mm: np.ndarray  # (3,) target sent this period (after validation)
+    actual_mm: np.ndarray  # (3,) position actual at this SYNC (follows target k-1)
+    statusword: tuple[int, ...]  # per node, last received
+    following_error_mm: float  # |actual_k - target_(k-1)|
+    fault: FaultKind | None  # latched fault, None while healthy
+    message: str = ""  # what the fault is
+    latency_us: float = 0.0  # real time: SYNC sent this late after its schedule
+
+
+@dataclass(frozen=True, slots=True)
+class LinkStats:
+    """Link statistics of a run (DESIGN.md summary keys plus detail)."""
+
+    link: str
+    periods: int
+    frames_sent: int
+    frames_received: int
+    frames_lost: int  # TPDOs not received before their period's deadline
+    frames_late: int  # TPDOs that arrived after their period
+    deadline_misses: int
+    period_jitter_p50_us: float
+    period_jitter_p99_us: float
+    period_jitter_max_us: float
+    max_following_error_mm: float
+    fault: str | None
+    wall_time_s: float
+
+    def as_dict(self) -> dict[str, object]:
+        """Plain dict for the summary JSON."""
+        return asdict(self)
+
+
+class CspMaster:
+    """CANopen CiA 402 CSP master for up to three axes (node ids in x, y, z order)."""
+
+    def __init__(
+        self,
+        machine: MachineConfig,
+        link: str | LinkSpec = "virtual",
+        realtime: bool = False,
+        inject: InjectSpec | str | None = None,
+        log_path: str | Path | None = None,
+        nodes: Sequence[int] = (1, 2, 3),
+        *,
+        max_missed: int = 2,
+        lockstep_timeout_s: float = 1.0,
+        boot_timeout_s: float | None = None,
+        log_flush_every: int = 50,
+        rt_priority: int = 20,
+    ) -> None:
+        self.machine = machine
+        self.spec = parse_link_spec(link)
+        self.realtime = bool(realtime)
+        self.inject = inject if isinstance(inject, InjectSpec) else parse_inject(inject)
+        self.nodes = tuple(int(n) for n in nodes)
+        if not 1 <= len(self.nodes) <= 3 or len(set(self.nodes)) != len(self.nodes):
+            raise LinkError(f"nodes must be 1 to 3 distinct ids (x, y, z), got {self.nodes}")
+        self.max_missed = int(max_missed)
+        self.lockstep_timeout_s = float(lockstep_timeout_s)
+        self.boot_timeout_s = boot_timeout_s
+        self.T = float(machine.period)
+        self.cpm = float(machine.drives.counts_per_mm)
+        self._vmax_T_list = [v * self.T for v in machine.axis_array("max_velocity")]
+        self._log = RunLog(log_path, self.nodes, log_flush_every) if log_path else None
+        self._link: Link | None = None
+        self._injector = FaultInjector(self.inject) if self.inject.active else None
+        n = len(self.nodes)
+        self._tpdo_index = {0x180 + node: i for i, node in enumerate(self.nodes)}
+        self._rpdo_ids = [0x200 + node for node in self.nodes]
+        self._sw = [0] * n
+        self._pos = [0] * n
+        self._got = [False] * n
+        self._missed = [0] * n
+        self._hb_last = [0.0] * n
+        self._hb_state = [-1] * n
+        self._heard = [False] * n
+        self._emcy: list[str] = []
+        self._nmt_events: list[str] = []
+        self._sdo: dict[int, PumpedSdoClient] = {}
+        self.fault: FaultKind | None = None
+        self.fault_message = ""
+        self.fault_period: int | None = None
+        self._k = 0
+        self._sim_t = 0.0
+        self._cyclic = False
+        self._synchronous = False
+        self._last_target = np.zeros(3)
+        self._prev_target = np.zeros(3)
+        self._frames_sent = 0
+        self._frames_received = 0
+        self._frames_lost = 0
+        self._frames_late = 0
+        self._misses = 0
+        self._latency_us: list[float] = []
+        self._max_fe = 0.0
+        self._wall0 = 0.0
+        self._t0 = 0.0
+        self._switch_interval: float | None = None
+        self.rt_priority = int(rt_priority)
+        self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
+        self._saved_sched: tuple[int, int] | None = None
+        self._closed = False
+        self._hb_timeout = max(2.5 * machine.drives.heartbeat_ms / 1000.0, 3.0 * self.T)
+
+    # -- life cycle ---------------------------------------------------------------------------
+    def __enter__(self) -> CspMaster:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def start(self, initial_position_mm: Sequence[float] | np.ndarray | None = None) -> None:
+        """Open the link, configure and enable every drive at `initial_position_mm`."""
+        pos = np.zeros(3) if initial_position_mm is None else np.asarray(initial_position_mm)
+        pos = np.array(pos, dtype=float).reshape(3)
+        if not np.all(np.isfinite(pos)):
+            raise LinkError(f"initial position must be finite, got {pos}")
+        self._last_target = pos.copy()
+        self._prev_target = pos.copy()
+        self._wall0 = time.perf_counter()
+        try:
+            self._link = open_link(self.spec, self.machine, self.nodes, pos[: len(self.nodes)])
+            self._synchronous = self._link.host is not None
+            if self._synchronous:
+                self._set_bus_synchronous(True)
+            if self.spec.kind is not LinkKind.NONE:
+                self._wait_for_drives()
+                for i, node in enumerate(self.nodes):
+                    self._configure(node, i, pos[i])
+                for node in self.nodes:
+                    self._nmt(0x01, node)
+                self._enable()
+        except BaseException:
+            self.close()
+            raise
+        if self._injector is not None:
+            if self.inject.fault_node is not None and (
+                self._link.host is None or self.inject.fault_node.node not in self._link.host.drives
+            ):
+                self.close()
+                raise LinkError("--inject fault_node needs in-process drives (link virtual)")
+            self._injector.armed = True
+        if self.realtime:
+            self._switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(1e-4)
+            if self.rt_priority > 0:
+                self._enter_fifo()
+            if self._link.host is not None:
+                self._synchronous = False
+                self._set_bus_synchronous(False)
+                self._link.host.start_thread(self.rt_priority)
+            self._t0 = time.perf_counter() + 2 * self.T
+        self._cyclic = True
+
+    def close(self) -> None:
+        """Disable the drives, stop what the link started, flush and close the run log."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            link = self._link
+            if link is not None and link.bus is not None:
+                try:
+                    if self._cyclic:
+                        self._send_targets(0x06, self._last_target)  # shutdown: power off
+                    if link.process is not None:
+                        self._nmt(0x81, 0)  # reset node: the drives process exits
+                    else:
+                        self._nmt(0x80, 0)
+                except LinkError:
+                    pass
+                time.sleep(0.0)
+            if link is not None:
+                link.close()
+        finally:
+            if self._switch_interval is not None:
+                sys.setswitchinterval(self._switch_interval)
+                self._switch_interval = None
+            if self._saved_sched is not None:
+                try:
+                    policy, prio = self._saved_sched
+                    os.sched_setscheduler(0, policy, os.sched_param(prio))
+                except OSError:
+                    pass
+                self._saved_sched = None
+            if self._log is not None:
+                self._log.close()
+
+    # -- the cyclic period --------------------------------------------------------------------
+    def step(self, target_mm: Sequence[float] | np.ndarray) -> PeriodFeedback:
+        """One period: validate, RPDO1 to each node, SYNC, collect TPDO1 -> PeriodFeedback."""
+        if not self._cyclic:
+            raise LinkError("CspMaster.step() before start() (or after close())")
+        k = self._k
+        t = k * self.T
+        target, problem = self._validate(np.asarray(target_mm, dtype=float))
+        if problem:
+            self._latch(FaultKind.BAD_SETPOINT, problem, k)
+        latency_us = 0.0
+        link = self._link
+        assert link is not None
+        if self.spec.kind is LinkKind.NONE:
+            actual = self._last_target.copy()
+        else:
+            try:
+                if self.realtime:
+                    latency_us = self._wait_schedule(k)
+                self._drain_late(t)
+                self._send_targets(0x0F, target)
+                self._collect(t)
+            except LinkError as exc:
+                self._latch(FaultKind.LINK_ERROR, str(exc), k)
+            actual = self._last_target.copy()
+            for i in range(len(self.nodes)):
+                actual[i] = self._pos[i] / self.cpm
+            self._detect(k, t)
+        a0, a1, a2 = actual.tolist()
+        l0, l1, l2 = self._last_target.tolist()
+        fe = math.sqrt((a0 - l0) ** 2 + (a1 - l1) ** 2 + (a2 - l2) ** 2)
+        if fe > self._max_fe:
+            self._max_fe = fe
+        self._prev_target = self._last_target
+        self._last_target = target
+        self._k = k + 1
+        self._sim_t += self.T
+        sws = tuple(self._sw)
+        fb = PeriodFeedback(
+            k, t, target, actual, sws, fe, self.fault, self.fault_message, latency_us
+        )
+        if self._log is not None:
+            fault = self.fault.value if self.fault is not None else ""
+            self._log.record(k, t, target, actual, fe, sws, fault)
+        return fb
+
+    def _validate(self, target: np.ndarray) -> tuple[np.ndarray, str]:
+        last = self._last_target
+        if target.shape != (3,):
+            target = np.resize(target, 3) if target.size else last.copy()
+        problem = ""
+        vals = target.tolist()
+        prev = last.tolist()
+        lim = self._vmax_T_list
+        nodes = len(self.nodes)
+        bound = 2**31 - 2
+        for i in range(3):
+            v = vals[i]
+            if not math.isfinite(v):
+                vals[i] = prev[i]
+                problem = problem or f"non-finite setpoint on axis {AXES[i]}: held"
+                continue
+            d = v - prev[i]
+            if abs(d) > lim[i] * (1.0 + 1e-9) + 1e-9:
+                vals[i] = prev[i] + math.copysign(lim[i], d)
+                problem = problem or (
+                    f"setpoint jump {abs(d):.6g} mm > vmax·T = {lim[i]:.6g} mm on axis "
+                    f"{AXES[i]}: clamped"
+                )
+            if i < nodes and abs(vals[i]) * self.cpm >= bound:
+                vals[i] = prev[i]
+                problem = problem or "setpoint outside the INTEGER32 count range: held"
+        if problem:
+            return np.array(vals), problem
+        return target.copy(), ""
+
+    def _send_targets(self, controlword: int, target_mm: np.ndarray) -> None:
+        cpm = self.cpm
+        send = self._tx
+        for i, cob in enumerate(self._rpdo_ids):
+            counts = math.floor(float(target_mm[i]) * cpm + 0.5)
+            send(cob, _PDO.pack(controlword, counts))
+        send(0x080, _SYNC)
+
+    def _tx(self, cob_id: int, data: bytes) -> None:
+        msg = can.Message(arbitration_id=cob_id, data=data, is_extended_id=False, check=False)
+        inj = self._injector
+        if inj is not None and not inj.outgoing(msg, self._now_inject()):
+            return
+        assert self._link is not None
+        self._link.send(msg)
+        self._frames_sent += 1
+
+    def _now_inject(self) -> float:
+        if self.realtime and self._cyclic:
+            return time.perf_counter() - self._t0
+        return self._k * self.T
+
+    def _hb_now(self) -> float:
+        if self._synchronous:
+            return self._sim_t
+        return time.perf_counter() - self._wall0
+
+    def _drain_late(self, t: float) -> None:
+        """Frames that arrived after the last collection: TPDOs among them are late."""
+        link = self._link
+        assert link is not None
+        self._got = [False] * len(self.nodes)
+        msg = link.recv_nowait()
+        while msg is not None:
+            self._rx(msg, late=True)
+            msg = link.recv_nowait()
+
+    def _collect(self, t: float) -> None:
+        link = self._link
+        assert link is not None
+        inj = self._injector
+        if self._synchronous:
+            link.host.poll(self._sim_t)
+            if inj is not None and not self.realtime:
+                self._apply_node_fault(t)
+            msg = link.recv_nowait()
+            while msg is not None:
+                self._rx(msg)
+                msg = link.recv_nowait()
+            if inj is not None:
+                for held in inj.release(t + 0.999 * self.T):
+                    self._dispatch(held, late=False)
+            return
+        paced = self.realtime and self._cyclic
+        if inj is not None and paced:
+            self._apply_node_fault(t)
+        if paced:
+            deadline = self._t0 + (self._k + 0.9) * self.T
+        else:
+            deadline = time.perf_counter() + self.lockstep_timeout_s
+        n = len(self.nodes)
+        while True:
+            if sum(self._got) == n:
+                break
+            left = deadline - time.perf_counter()
+            if inj is not None:
+                now = self._now_inject() if paced else t + self.T - max(left, 0.0)
+                for held in inj.release(now):
+                    self._dispatch(held, late=False)
+                if sum(self._got) == n:
+                    break
+                left = min(left, 0.001)
+            if left <= 0 and deadline - time.perf_counter() <= 0:
+                break
+            msg = link.recv(max(left, 0.0))
+            if msg is not None:
+                self._rx(msg)
+        msg = link.recv_nowait()
+        while msg is not None:
+            self._rx(msg)
+            msg = link.recv_nowait()
+        if paced and time.perf_counter() > self._t0 + (self._k + 1) * self.T:
+            self._misses += 1
+
+    def _apply_node_fault(self, t: float) -> None:
+        fn = self.inject.fault_node
+        if fn is None or t < fn.at_s or self._link is None or self._link.host is None:
+            return
+        drive = self._link.host.drives[fn.node]
+        if drive.servo.external_force == 0.0:
+            drive.servo.external_force = 3.0 * self.machine.drives.max_force
+
+    def _rx(self, msg: can.Message, late: bool = False) -> None:
+        inj = self._injector
+        if inj is not None:
+            passed = inj.incoming(msg, self._now_inject())
+            if passed is None:
+                return
+        self._dispatch(msg, late)
+
+    def _dispatch(self, msg: can.Message, late: bool = False) -> None:
+        cid = msg.arbitration_id
+        i = self._tpdo_index.get(cid)
+        if i is not None:
+            if late or not self._cyclic_or_enabling():
+                self._frames_late += 1
+                return
+            if len(msg.data) >= 6:
+                self._sw[i], self._pos[i] = _PDO.unpack_from(msg.data)
+                if self._got[i]:
+                    self._frames_late += 1
+                self._got[i] = True
+                self._frames_received += 1
+            return
+        node = cid & 0x7F
+        base = cid & 0x780
+        if node not in self.nodes:
+            return
+        idx = self.nodes.index(node)
+        if base == 0x700 and msg.data:
+            state = msg.data[0]
+            self._heard[idx] = True
+            self._hb_last[idx] = self._hb_now()
+            if self._cyclic and self._hb_state[idx] == 0x05 and state != 0x05:
+                what = "rebooted" if state == 0 else f"left NMT operational (state 0x{state:02X})"
+                self._nmt_events.append(f"node {node} ({AXES[idx]}) {what}")
+            self._hb_state[idx] = state
+        elif base == 0x080 and cid != 0x080 and len(msg.data) >= 3:
+            code, register = struct.unpack_from("<HB", msg.data)
+            if code != 0:
+                desc = EmcyError(code, register, bytes(msg.data[3:]), 0.0).get_desc()
+                self._emcy.append(f"EMCY 0x{code:04X} {desc} from node {node} ({AXES[idx]})")
+        elif base == 0x580:
+            client = self._sdo.get(node)
+            if client is not None:
+                client.on_response(cid, msg.data, msg.timestamp)
+
+    def _cyclic_or_enabling(self) -> bool:
+        return True
+
+    # -- fault detection ----------------------------------------------------------------------
+    def _latch(self, kind: FaultKind, message: str, k: int) -> None:
+        if self.fault is None:
+            self.fault = kind
+            self.fault_message = message
+            self.fault_period = k
+
+    def _detect(self, k: int, t: float) -> None:
+        n = len(self.nodes)
+        for i in range(n):
+            if self._got[i]:
+                self._missed[i] = 0
+            else:
+                self._missed[i] += 1
+                self._frames_lost += 1
+        if self.fault is not None:
+            return
+        missing = [i for i in range(n) if self._missed[i] >= self.max_missed]
+        if missing and len(missing) == n:
+            self._latch(
+                FaultKind.BUS_SILENT,
+                f"no drive answered for {self.max_missed} periods (bus silent)",
+                k,
+            )
+            return
+        if missing:
+            who = ", ".join(f"node {self.nodes[i]} ({AXES[i]})" for i in missing)
+            self._latch(FaultKind.TPDO_LOST, f"TPDO lost for {self.max_missed} periods: {who}", k)
+            return
+        for i in range(n):
+            sw = self._sw[i]
+            if sw == _SW_ENABLED_OK:
+                continue
+            state = decode_state(sw)
+            if state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
+                kind = (
+                    FaultKind.FOLLOWING_ERROR
+                    if sw & SW_CSP_FOLLOWING_ERROR
+                    else (FaultKind.DRIVE_FAULT)
+                )
+                extra = f"; {self._emcy[0]}" if self._emcy else ""
+                self._latch(
+                    kind,
+                    f"node {self.nodes[i]} ({AXES[i]}) in FAULT, statusword 0x{sw:04X}{extra}",
+                    k,
+                )
+                return
+            if state is not DriveState.OPERATION_ENABLED and self._got[i]:
+                self._latch(
+                    FaultKind.DRIVE_FAULT,
+                    f"node {self.nodes[i]} ({AXES[i]}) left OPERATION ENABLED: {state.name}",
+                    k,
+                )
+                return
+        if self._emcy:
+            self._latch(FaultKind.DRIVE_FAULT, self._emcy[0], k)
+            return
+        if self._nmt_events:
+            self._latch(FaultKind.NMT_STATE, self._nmt_events[0], k)
+            return
+        now = self._hb_now()
+        if self.machine.drives.heartbeat_ms > 0:
+            for i in range(n):
+                if now - self._hb_last[i] > self._hb_timeout:
+                    self._latch(
+                        FaultKind.HEARTBEAT_TIMEOUT,
+                        f"no heartbeat from node {self.nodes[i]} ({AXES[i]}) for "
+                        f"{now - self._hb_last[i]:.3f} s",
+                        k,
+                    )
+                    return
+
+    # -- real-time pacing ---------------------------------------------------------------------
+    def _wait_schedule(self, k: int) -> float:
+        sched = self._t0 + k * self.T
+        now = time.perf_counter()
+        if sched - now > 0.0004:
+            time.sleep(sched - now - 0.0003)
+        while time.perf_counter() < sched:
+            pass
+        late = time.perf_counter() - sched
+        if late > 0.5 * self.T:
+            self._misses += 1
+        if late > self.T:
+            self._t0 += late  # absorb: the schedule restarts from now, no catch-up burst
+        latency_us = late * 1e6
+        self._latency_us.append(latency_us)
+        return latency_us
+
+    # -- start-up -----------------------------------------------------------------------------
+    def _enter_fifo(self) -> None:
+        try:
+            saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
+        except (AttributeError, OSError):
+            return
+        self._saved_sched = saved
+        self.rt_scheduling = True
+
+    def _set_bus_synchronous(self, on: bool) -> None:
+        link = self._link
+        assert link is not None and link.host is not None
+        for bus in (link.bus, link.host.bus):
+            bus.synchronous = on
+
+    def _nmt(self, cs: int, node: int) -> None:
+        assert self._link is not None
+        self._link.send(can.Message(arbitration_id=0, data=bytes([cs, node]), is_extended_id=False))
+        self._frames_sent += 1
+
+    def _pump(self, timeout: float) -> None:
+        link = self._link
+        assert link is not None
+        if self._synchronous:
+            link.host.poll(self._sim_t)
+        else:
+            msg = link.recv(timeout)
+            if msg is not None:
+                self._dispatch(msg)
+        msg = link.recv_nowait()
+        while msg is not None:
+            self._dispatch(msg)
+            msg = link.recv_nowait()
+
+    def _wait_for_drives(self) -> None:
+        boot = self.boot_timeout_s
+        if boot is None:
+            boot = 30.0 if self.spec.kind is LinkKind.SERIAL_PTY else 2.0
+        t_end = time.monotonic() + boot
+        reset_sent = self.spec.kind is LinkKind.SERIAL_PTY or self._synchronous
+        t_reset = time.monotonic() + 0.5
+        while not all(self._heard):
+            if time.monotonic() > t_end:
+                missing = [n for n, h in zip(self.nodes, self._heard) if not h]
+                child = self._link.child_stderr() if self._link else ""
+                raise LinkError(
+                    f"{self.spec}: no boot-up or heartbeat from node(s) {missing}{child}"
+                )
+            if self._link is not None and self._link.process is not None:
+                if self._link.process.poll() is not None:
+                    raise LinkError(
+                        f"{self.spec}: drives process exited{self._link.child_stderr()}"
+                    )
+            if not reset_sent and time.monotonic() > t_reset:
+                self._nmt(0x82, 0)  # reset communication: drives answer with boot-up
+                reset_sent = True
+            self._pump(0.05)
+            if self._synchronous and not all(self._heard):
+                raise LinkError(f"{self.spec}: in-process drives did not boot")
+
+    def _configure(self, node: int, i: int, start_mm: float) -> None:
+        timeout = 2.0 if self.spec.kind in (LinkKind.SERIAL_PTY, LinkKind.SLCAN) else 0.5
+        sdo = PumpedSdoClient(node, self._pump, timeout)
+        sdo.network = _LinkNetwork(self)
+        self._sdo[node] = sdo
+        self._nmt(0x80, node)
+        try:
+            dtype = struct.unpack("<I", sdo.upload(0x1000, 0))[0]
+            if dtype & 0xFFFF != 402:
+                raise LinkError(f"node {node}: device type 0x{dtype:08X} is not a CiA 402 drive")
+            name = sdo.upload(0x1008, 0).decode("latin-1", "replace").strip("\x00 ")
+            d = self.machine.drives
+            value, index = _period_encoding(self.T)
+            writes = [
+                (0x6060, 0, i8(8)),
+                (0x60C2, 1, u8(value)),
+                (0x60C2, 2, i8(index)),
+                (0x6065, 0, u32(int(round(d.following_error_window * self.cpm)))),
+                (0x6066, 0, u16(int(round(d.following_error_timeout * 1000)))),
+                (0x1017, 0, u16(int(d.heartbeat_ms))),
+                (0x1400, 1, u32(0x80000000 | (0x200 + node))),
+                (0x1400, 2, u8(1)),
+                (0x1600, 0, u8(0)),
+                (0x1600, 1, u32(0x60400010)),
+                (0x1600, 2, u32(0x607A0020)),
+                (0x1600, 0, u8(2)),
+                (0x1400, 1, u32(0x200 + node)),
+                (0x1800, 1, u32(0x80000000 | (0x180 + node))),
+                (0x1800, 2, u8(1)),
+                (0x1A00, 0, u8(0)),
+                (0x1A00, 1, u32(0x60410010)),
+                (0x1A00, 2, u32(0x60640020)),
+                (0x1A00, 0, u8(2)),
+                (0x1800, 1, u32(0x180 + node)),
+            ]
+            counts = math.floor(start_mm * self.cpm + 0.5)
+            if name == EMULATOR_NAME:
+                writes.append((EMULATOR_POSITION, 0, i32(counts)))
+            for index_, sub, data in writes:
+                sdo.download(index_, sub, data)
+            actual = struct.unpack("<i", sdo.upload(0x6064, 0))[0]
+        except LinkError:
+            raise
+        except Exception as exc:  # canopen SdoAbortedError / SdoCommunicationError
+            raise LinkError(f"{self.spec}: SDO configuration of node {node} failed: {exc}") from exc
+        if abs(actual - counts) > d.following_error_window * self.cpm:
+            raise LinkError(
+                f"node {node} ({AXES[i]}) is at {actual / self.cpm:.4f} mm, the program starts "
+                f"at {start_mm:.4f} mm: move the axis there first"
+            )
+        self._pos[i] = actual
+        self._last_target[i] = actual / self.cpm
+        self._prev_target[i] = self._last_target[i]
+
+    def _enable(self) -> None:
+        """Controlword 0x06, 0x07, 0x0F (fault reset first if needed) until all enabled."""
+        steps = (
+            (0x06, DriveState.READY_TO_SWITCH_ON),
+            (0x07, DriveState.SWITCHED_ON),
+            (0x0F, DriveState.OPERATION_ENABLED),
+        )
+        target = self._last_target
+        for cw, wanted in steps:
+            for _attempt in range(20):
+                self._got = [False] * len(self.nodes)
+                self._send_targets(cw, target)
+                self._collect(-self.T)
+                self._sim_t += self.T
+                states = [decode_state(sw) for sw in self._sw]
+                if all(g for g in self._got) and all(s is wanted for s in states):
+                    break
+                if any(s is DriveState.FAULT for s in states):
+                    self._send_targets(0x80, target)
+                    self._collect(-self.T)
+                    self._sim_t += self.T
+            else:
+                raise LinkError(
+                    f"{self.spec}: drives did not reach {wanted.name} (statuswords "
+                    + ", ".join(f"0x{sw:04X}" for sw in self._sw)
+                    + ")"
+                )
+        self._emcy.clear()
+
+    @property
+    def stats(self) -> LinkStats:
+        """Statistics so far."""
+        lat = np.asarray(self._latency_us) if self._latency_us else np.zeros(1)
+        return LinkStats(
+            link=str(self.spec),
+            periods=self._k,
+            frames_sent=self._frames_sent,
+            frames_received=self._frames_received,
+            frames_lost=self._frames_lost,
+            frames_late=self._frames_late,
+            deadline_misses=self._misses,
+            period_jitter_p50_us=float(np.percentile(lat, 50)),
+            period_jitter_p99_us=float(np.percentile(lat, 99)),
+            period_jitter_max_us=float(np.max(lat)),
+            max_following_error_mm=self._max_fe,
+            fault=self.fault.value if self.fault is not None else None,
+            wall_time_s=time.perf_counter() - self._wall0,
+        )
+
+
+class _LinkNetwork:
+    """The part of canopen.Network an SdoClient uses, sending through the master."""
+
+    def __init__(self, master: CspMaster) -> None:
+        self._master = master
+
+    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
+        self._master._tx(can_id, bytes(data))
+
+
+def _period_encoding(period_s: float) -> tuple[int, int]:
+    for index in range(-3, -10, -1):
+        value = period_s / 10.0**index
+        if abs(value - round(value)) < 1e-6 and round(value) <= 255:
+            return int(round(value)), index
+    raise LinkError(f"period {period_s} s cannot be encoded in 0x60C2")
