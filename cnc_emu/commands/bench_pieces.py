@@ -128,7 +128,15 @@ def piece_parser(quick: bool) -> list[Figure]:
     n = 5_000 if quick else 50_000
     parse_speed = _helper("cnc_emu.gcode.bench", "parse_speed")
     full = _as_dict(parse_speed(n, SEED, 1 if quick else 3))
-    figs = [Figure(group, f"lines/s, CAM program {n} lines (G0–G3 + G6.2)", full["lines_per_s"])]
+    cpu = full.get("lines_per_cpu_s")
+    figs = [
+        Figure(
+            group,
+            f"lines/s, CAM program {n} lines (G0–G3 + G6.2)",
+            full["lines_per_s"],
+            note=f"{cpu:.4g} lines per CPU-second" if cpu else "",
+        )
+    ]
     from cnc_emu.config import load_machine
     from cnc_emu.gcode import parse_string
 
@@ -198,15 +206,27 @@ def piece_scurve(quick: bool) -> list[Figure]:
 
 
 def piece_interpolation(quick: bool) -> list[Figure]:
-    """Offline interpolation throughput."""
+    """Offline interpolation throughput (plan precomputed, mapper preparation timed)."""
     fn = _helper("cnc_emu.interpolation.bench", "setpoints_per_second")
-    d = fn() if not quick else _call_quick(fn)
     group = "offline interpolation"
-    if isinstance(d, int | float):
-        return [Figure(group, "setpoints/s", float(d))]
-    dd = _as_dict(d)
-    v = _num(dd, "setpoints_per_s", "setpoints_per_second")
-    return [Figure(group, "setpoints/s", v)] if v is not None else generic_figures(group, dd)
+    figs = []
+    for mapper in ("exact", "fcp"):
+        try:
+            d = fn(quick=quick, mapper=mapper)
+        except TypeError:  # a helper without the keywords
+            if mapper != "exact":
+                break
+            d = fn()
+        if isinstance(d, int | float):
+            figs.append(Figure(group, f"setpoints/s ({mapper})", float(d)))
+            continue
+        dd = _as_dict(d)
+        v = _num(dd, "setpoints_per_second", "setpoints_per_s")
+        if v is None:
+            return generic_figures(group, dd)
+        note = f"{int(dd['setpoints'])} setpoints" if "setpoints" in dd else ""
+        figs.append(Figure(group, f"setpoints/s ({mapper} mapper)", v, note=note))
+    return figs
 
 
 def _call_quick(fn: Callable[..., Any]) -> Any:

@@ -41,7 +41,11 @@ def main(args: argparse.Namespace) -> int:
     for path in args.scenarios:
         res = run_scenario(Path(path))
         results.append(res)
-        console.print(result_table(res, failures_only=args.quiet))
+        if args.quiet and res.passed:
+            n = sum(len(c.outcomes) for c in res.cases)
+            console.print(f"[green]PASS[/] {res.scenario.name}: {n} checks")
+        else:
+            console.print(result_table(res, failures_only=args.quiet))
     if args.junit:
         write_junit(results, Path(args.junit))
     passed = sum(r.passed for r in results)
