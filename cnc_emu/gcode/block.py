@@ -43,7 +43,7 @@ _PLANE_LETTERS = {Plane.XY: ("I", "J", "K"), Plane.XZ: ("K", "I", "J"), Plane.YZ
 _PLANE_NAMES = {Plane.XY: "XY", Plane.XZ: "XZ", Plane.YZ: "YZ"}
 _FAST_OK = frozenset("XYZFN")
 _NURBS_OK = frozenset("KXYZRN")
-ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")
+ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")  # D, H: rejected as unused below
 
 
 def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple:
@@ -295,6 +295,8 @@ class BlockExecutor:
             if letter not in ALLOWED_LETTERS:
                 if letter in "ABCUVW":
                     raise BlockError(f"Axis {letter} is not supported (only X, Y, Z)", letter)
+                if letter == "E":
+                    raise BlockError("E word with no G70, G76, M66, M67 or M68 to use it", "E")
                 raise BlockError(f"Bad character '{letter.lower()}' used", letter)
         groups: dict[int, int] = {}
         for v in gs:
@@ -319,15 +321,18 @@ class BlockExecutor:
             mgroups[grp] = code
             if grp == 8:
                 coolant.add(code)
-        for msg in messages:
-            self._event(line, EventKind.MESSAGE, {"text": msg})
         self.check_machine_axes(w)
         nurbs = self.nurbs
         if nurbs.active and nurbs.consumes(w, groups, mgroups):
+            for msg in messages:
+                self._event(line, EventKind.MESSAGE, {"text": msg})
             nurbs.continue_block(w, groups, line)
             return
         if "K" in w and self.motion == 62 and 1 not in groups and self.plane is Plane.XY:
             raise BlockError("G6.2 NURBS: K word after the curve is complete (too many knots)", "K")
+        self._check_word_use(w, groups, mgroups, self._motion_to_be(w, groups))
+        for msg in messages:
+            self._event(line, EventKind.MESSAGE, {"text": msg})
         # feed mode, F, S, T
         fm = groups.get(5)
         if fm is not None:
@@ -367,10 +372,8 @@ class BlockExecutor:
             self._event(line, EventKind.COOLANT, {"mist": self.mist, "flood": self.flood})
         g0 = groups.get(0)
         if g0 == 40:
-            if "P" not in w:
+            if "P" not in w or w["P"] < 0:  # LinuxCNC reads a negative P as missing
                 raise BlockError("Dwell time missing with G4", "G", 4.0)
-            if w["P"] < 0:
-                raise BlockError("Negative dwell time", "P")
             self.items.append(Dwell(line=line, seconds=w["P"]))
         plane = groups.get(2)
         if plane is not None:
@@ -390,23 +393,9 @@ class BlockExecutor:
         am = groups.get(4)
         if am is not None:
             self.ijk_incremental = am == 911
-        motion_code = groups.get(1)
-        has_axes = not AXIS_SET.isdisjoint(w)
-        if motion_code == 800 and has_axes:
-            raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
-        g0_uses_axes = g0 in (100, 280, 300, 920)
-        if g0_uses_axes and motion_code is not None and has_axes:
-            raise BlockError("Cannot use two g codes that both use axis values", "G")
+        motion_code = self._motion_to_be(w, groups)
         if g0 is not None and g0 != 40 and g0 != 530:
             self._nonmodal(g0, w, line)
-        if motion_code is None and has_axes and not g0_uses_axes:
-            if self.motion is None:
-                raise BlockError("Cannot use axis values without a g code that uses them", "X")
-            if self.motion == 800:
-                raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
-            motion_code = self.motion
-        if g0 == 530 and motion_code not in (0, 10):
-            raise BlockError("Must use G0 or G1 with G53", "G", 53.0)
         if motion_code is not None:
             self._motion(motion_code, w, line, g0 == 530, groups.get(1) is not None)
         stop = mgroups.get(4)
@@ -419,6 +408,69 @@ class BlockExecutor:
                 self.nurbs.check_closed(line)
                 self._event(line, EventKind.PROGRAM_END, {"code": f"M{stop}"})
                 self.ended = True
+
+    def _motion_to_be(self, w: dict[str, float], groups: dict[int, int]) -> int | None:
+        """The motion code this block runs (explicit or modal), with LinuxCNC's axis checks."""
+        motion_code = groups.get(1)
+        has_axes = not AXIS_SET.isdisjoint(w)
+        g0 = groups.get(0)
+        if motion_code == 800 and has_axes:
+            raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
+        g0_uses_axes = g0 in (100, 280, 300, 920)
+        if g0_uses_axes and motion_code is not None and has_axes:
+            raise BlockError("Cannot use two g codes that both use axis values", "G")
+        if motion_code is None and has_axes and not g0_uses_axes:
+            if self.motion is None:
+                raise BlockError("Cannot use axis values without a g code that uses them", "X")
+            if self.motion == 800:
+                raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
+            motion_code = self.motion
+        if g0 == 530 and motion_code not in (0, 10):
+            raise BlockError("Must use G0 or G1 with G53", "G", 53.0)
+        return motion_code
+
+    @staticmethod
+    def _check_word_use(
+        w: dict[str, float], groups: dict[int, int], mgroups: dict[int, int], motion: int | None
+    ) -> None:
+        """LinuxCNC rejects words that no code of the block uses (its wording)."""
+        g0 = groups.get(0)
+        arc = motion in (20, 30)
+        blend = groups.get(13) == 640
+        if "P" in w and not (arc or motion in (52, 62) or g0 in (40, 100) or blend):
+            raise BlockError(
+                "P word with no G2 G3 G4 G10 G64 G5 G5.2 G76 G82 G86 G88 G89 or M50 M51 M52 M53 "
+                "M62 M63 M64 M65 M66 M98 or user M code to use it",
+                "P",
+            )
+        if "R" in w and not (arc or motion == 62 or g0 == 100):
+            raise BlockError("R word with no g code that uses it", "R")
+        if "I" in w and not (arc or g0 == 100):
+            raise BlockError(
+                "I word with no G2, G3, G5, G5.1, G10, G33.1, G76, or G87 to use it", "I"
+            )
+        if "J" in w and not (arc or g0 == 100):
+            raise BlockError("J word with no G2, G3, G5, G5.1, G10, G76 or G87 to use it", "J")
+        if "K" in w and not (arc or motion == 62):
+            raise BlockError("K word with no G2, G3, G33, G33.1, G76, or G87 to use it", "K")
+        if "L" in w and not (g0 == 100 or motion == 52):
+            raise BlockError(
+                "L word with no G10, cutter compensation, canned cycle, digital/analog input, "
+                "M98 or NURBS code",
+                "L",
+            )
+        if "Q" in w and not (g0 == 100 or blend):
+            raise BlockError(
+                "Q word with no G5, G10, G64, G73, G76, G83, M19, M66, M67, M68 or user M code "
+                "that uses it",
+                "Q",
+            )
+        if "H" in w and groups.get(8) != 430:
+            raise BlockError("H word with no G43 or G76 to use it", "H")
+        if "D" in w:
+            raise BlockError(
+                "D word with no G41, G41.1, G42, G42.1, G71, G71.1, G71.2 or G96 to use it", "D"
+            )
 
     def check_machine_axes(self, w: dict[str, float]) -> None:
         """An axis that the machine config does not have cannot be programmed."""
@@ -441,14 +493,9 @@ class BlockExecutor:
             self.path_mode, self.blend_tol = PathMode.EXACT_STOP, None
         else:
             self.path_mode = PathMode.BLEND
-            if "P" in w:
-                if w["P"] < 0:
-                    raise BlockError("G64 P tolerance must not be negative", "P")
-                self.blend_tol = w["P"] * self.unit
-            else:
-                self.blend_tol = None
-            if "Q" in w and w["Q"] < 0:
-                raise BlockError("G64 Q tolerance must not be negative", "Q")
+            # G64 without P, or with a negative P as LinuxCNC allows: blend without a tolerance
+            p = w.get("P", -1.0)
+            self.blend_tol = p * self.unit if p >= 0 else None
 
     def _select_coord_system(self, n: int) -> None:
         base = 5221 + 20 * (n - 1)

@@ -18,6 +18,22 @@ from cnc_emu.gcode.lexer import OWord
 MAX_CALL_DEPTH = 50
 MAX_LOOP_ITERATIONS = 1_000_000
 MAX_EXECUTED_BLOCKS = 50_000_000
+READ_ONLY = frozenset(
+    {
+        "_x",
+        "_y",
+        "_z",
+        "_feed",
+        "_rpm",
+        "_metric",
+        "_imperial",
+        "_absolute",
+        "_incremental",
+        "_coord_system",
+        "_current_tool",
+        "_selected_tool",
+    }
+)
 
 
 @dataclass(slots=True)
@@ -67,6 +83,8 @@ class Params:
         raise ExprError(f"Named parameter #<{name}> not defined")
 
     def set_named(self, name: str, value: float) -> None:
+        if name in READ_ONLY:
+            raise ExprError(f"Cannot assign to read-only parameter #<{name}>")
         if name.startswith("_"):
             self.globals[name] = value
         else:
