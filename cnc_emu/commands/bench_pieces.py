@@ -173,19 +173,27 @@ def _timed(fn: Callable[[], Any]) -> float:
 
 
 def piece_mttp(quick: bool) -> list[Figure]:
-    """MTTP solve time and traversal time against toppra on the same grid."""
+    """MTTP (reachability solver and LP) solve and traversal time against toppra, same grid."""
     fn = _helper("cnc_emu.planning.bench", "mttp_vs_toppra")
     figs = []
     for n in (252, 1000):
-        d = _as_dict(fn(n))
-        group = f"MTTP vs toppra, {n} grid points"
-        solve, peer_solve = _num(d, "solve_s", "ours_solve_s"), _num(d, "toppra_solve_s")
-        trav, peer_trav = _num(d, "traversal_s", "ours_traversal_s"), _num(d, "toppra_traversal_s")
-        if solve is None or trav is None:
+        d = _as_dict(fn(n, repeat=1 if quick else 3))
+        group = f"MTTP vs toppra, star, {n} grid points"
+        peer_solve, peer_trav = _num(d, "toppra_solve_s"), _num(d, "toppra_traversal_s")
+        note = d.get("toppra_error", "")
+        rows = (("reach", "reachability"), ("lp", "LP (RBF)"), ("lp_fd", "LP (FD)"))
+        for key, label in rows:
+            solve, trav = _num(d, f"{key}_solve_s"), _num(d, f"{key}_traversal_s")
+            if solve is None:
+                continue
+            figs.append(
+                Figure(group, f"{label} solve time", solve, "s", peer_solve, "toppra", note)
+            )
+            figs.append(
+                Figure(group, f"{label} traversal time", trav, "s", peer_trav, "toppra", note)
+            )
+        if not figs or figs[-1].group != group:
             figs.extend(generic_figures(group, d))
-            continue
-        figs.append(Figure(group, "solve time", solve, "s", peer_solve, "toppra"))
-        figs.append(Figure(group, "traversal time", trav, "s", peer_trav, "toppra"))
     return figs
 
 
@@ -195,12 +203,14 @@ def piece_scurve(quick: bool) -> list[Figure]:
     n = 2_000 if quick else 20_000
     d = _as_dict(fn(n, SEED))
     group = f"7-phase segment vs ruckig, {n} random cases"
-    diff = _num(d, "max_duration_diff_s", "max_abs_duration_diff_s")
+    diff = _num(d, "max_abs_duration_diff_s", "max_duration_diff_s")
     ours, peer = _num(d, "ours_per_s", "segments_per_s"), _num(d, "ruckig_per_s")
     if diff is None or ours is None:
         return generic_figures(group, d)
+    rel = _num(d, "max_rel_duration_diff")
+    note = f"max relative difference {rel:.2g}" if rel is not None else ""
     return [
-        Figure(group, "max |duration − ruckig|", diff, "s"),
+        Figure(group, "max |duration − ruckig duration|", diff, "s", note=note),
         Figure(group, "segments/s", ours, "", peer, "ruckig"),
     ]
 

@@ -96,3 +96,21 @@ def test_quick_pieces_json(monkeypatch, capsys) -> None:
     assert ttfs[1]["ratio"] == pytest.approx(ttfs[1]["ours"] / ttfs[0]["ours"])
     parser = [f for (g, _), f in figs.items() if g == "G-code interpreter"]
     assert parser and all(f["ours"] > 100 for f in parser)  # lines/s
+
+
+def test_planning_pieces_have_their_peers() -> None:
+    pytest.importorskip("ruckig")
+    pytest.importorskip("toppra")
+    pytest.importorskip("cnc_emu.planning.bench")
+    sc = bench_pieces.piece_scurve(True)
+    assert [f.name for f in sc] == ["max |duration − ruckig duration|", "segments/s"]
+    assert sc[1].peer_name == "ruckig" and sc[1].ratio > 0
+    assert sc[0].ours < 1e-6  # same durations as ruckig on the same cases
+    mt = bench_pieces.piece_mttp(True)
+    assert {f.group for f in mt} == {
+        "MTTP vs toppra, star, 252 grid points",
+        "MTTP vs toppra, star, 1000 grid points",
+    }
+    trav = [f for f in mt if f.name == "reachability traversal time"]
+    assert len(trav) == 2 and all(f.peer_name == "toppra" for f in trav)
+    assert all(abs(f.ratio - 1.0) < 0.05 for f in trav)  # same problem, same optimum
