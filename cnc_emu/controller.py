@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import collections
 import enum
+import queue
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -162,13 +164,13 @@ class Controller:
         self.path: Path | None = None
         self.state = RunState.IDLE
         self.override = 1.0
-        self.planning_time_s = 0.0
         self.fault: FaultRecord | None = None
         self._commands: collections.deque[tuple[str, float]] = collections.deque()
         self._parts: list[Setpoints] = []
         self._actual: list[np.ndarray] = []
         self._fe: list[np.ndarray] = []
-        self._chunks: Iterator[Any] | None = None
+        self._chunks: _ChunkFeed | None = None
+        self._window = 10 if realtime else None  # real time: short windows between periods
         self._master: Any = None
         self._events: list[EventRecord] = []
         self._next_event = 0
@@ -186,12 +188,16 @@ class Controller:
             raise RuntimeError("Controller.start() before load()")
         m = self.machine
         self._planner = _get_planner(self.planner_name)
-        self._chunks = iter(self._planner.plan_iter(self.path, m))
+        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
         self.interp = Interpolator(self.path, m, self.mapper_name)
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
         j_lim = min([m.max_jerk] + [ax.max_jerk for ax in m.axes.values()])
         v_ref = max(seg.feed for seg in self.path.segments)
         self.timeline = Timeline(m.period, self.path.length, a_lim, j_lim, min(v_ref, m.max_feed))
+        # the first chunk before the drives start their clock; in real time the whole plan, so
+        # that no planning (which holds the GIL for long stretches) runs between periods
+        while self._plan_more() and self.realtime:
+            pass
         if self.link != "none":
             from cnc_emu.link.master import CspMaster
 
@@ -249,16 +255,19 @@ class Controller:
     def _plan_more(self) -> bool:
         """Load the next planned chunk; False when planning is finished."""
         assert self._chunks is not None
-        t0 = time.perf_counter()
-        try:
-            chunk = next(self._chunks)
-        except StopIteration:
+        if self.timeline.finished:
+            return False
+        chunk = self._chunks.next()
+        if chunk is None:
             self.timeline.finished = True
             return False
-        finally:
-            self.planning_time_s += time.perf_counter() - t0
         self.timeline.add_chunk(chunk)
         return True
+
+    @property
+    def planning_time_s(self) -> float:
+        """[s] wall time spent inside the planner so far."""
+        return self._chunks.planning_time_s if self._chunks is not None else 0.0
 
     @property
     def finished(self) -> bool:
@@ -271,6 +280,7 @@ class Controller:
         if self.state is RunState.IDLE:
             self.start()
         self._apply_commands()
+        max_ticks = max_ticks or self._window
         tl = self.timeline
         ticks = tl.next_ticks(max_ticks)
         while ticks is None and tl.phase is not Phase.DONE:
@@ -402,6 +412,45 @@ class Controller:
             link_stats=stats,
             extra=extra,
         )
+
+
+_END = object()
+
+
+class _ChunkFeed:
+    """Planned chunks in order; in real time planned ahead by a worker thread."""
+
+    def __init__(self, chunks: Iterator[Any], ahead: bool, depth: int = 8) -> None:
+        self.planning_time_s = 0.0
+        self._it = chunks
+        self._q: queue.Queue[Any] | None = queue.Queue(maxsize=depth) if ahead else None
+        if self._q is not None:
+            threading.Thread(target=self._worker, name="planner", daemon=True).start()
+
+    def _take(self) -> Any:
+        t0 = time.perf_counter()
+        try:
+            return next(self._it)
+        except StopIteration:
+            return _END
+        finally:
+            self.planning_time_s += time.perf_counter() - t0
+
+    def _worker(self) -> None:
+        assert self._q is not None
+        try:
+            while (item := self._take()) is not _END:
+                self._q.put(item)
+            self._q.put(_END)
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
+            self._q.put(exc)
+
+    def next(self) -> Any:
+        """The next chunk, or None at the end (a planner error is raised here)."""
+        item = self._take() if self._q is None else self._q.get()
+        if isinstance(item, BaseException):
+            raise item
+        return None if item is _END else item
 
 
 def _get_planner(name: str) -> Any:
