@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import math
 from dataclasses import dataclass
 
@@ -56,7 +57,16 @@ class Dro(Static):
         elapsed = smp.t if smp else 0.0
         tab.add_row("T", _fmt_time(elapsed), f"left {_fmt_time(view.remaining_s)}")
         tab.add_row("", Text(f"{view.planner} / {view.mapper}", style="cyan"), "")
+        self._table = tab
         self.update(tab)
+
+    def plain(self) -> str:
+        """The read-out as plain text (for tests and logs)."""
+        from rich.console import Console
+
+        con = Console(width=max(20, self.content_size.width), record=True, file=io.StringIO())
+        con.print(getattr(self, "_table", ""))
+        return con.export_text()
 
 
 SHORT_STATE = {
@@ -87,11 +97,12 @@ class StatusPanel(Static):
         }.get(state, "bold")
         out = Text()
         out.append(f" {state.value.upper()} ", style=state_style + " reverse")
-        jit = "--" if link.jitter_p99_us is None else f"{link.jitter_p99_us:.0f}µs"
-        out.append(f" {link.kind} ", style="bold")
+        jit = "--" if link.jitter_p99_us is None else f"{link.jitter_p99_us:.0f} µs"
+        out.append(f"  link {link.kind}  ", style="bold")
+        out.append(f"{link.frames_per_s:,.0f} frames/s  jitter p99 {jit}\n")
         out.append(
-            f"{link.frames_per_s:,.0f} fr/s · sent {link.frames_sent:,} · lost {link.frames_lost}"
-            f" · misses {link.deadline_misses} · p99 {jit}\n"
+            f" frames sent {link.frames_sent:,}  lost {link.frames_lost}"
+            f"  deadline misses {link.deadline_misses}\n"
         )
         if link.drives:
             out.append(" 402:", style="dim")
@@ -125,7 +136,7 @@ class LivePlot(PlotextPlot):
 
     @property
     def _bins(self) -> int:
-        return max(20, 2 * self.size.width)
+        return max(20, self.size.width - 6)
 
 
 class FeedPlot(LivePlot):
@@ -141,11 +152,13 @@ class FeedPlot(LivePlot):
         self._axes("feed [mm/s] vs t [s]")
         plt = self.plt
         if bound is not None and bound[0]:
-            plt.plot(bound[0], bound[1], label="MTTP bound", color="red", marker="braille")
+            bt, bv = decimate(bound[0], bound[1], self._bins, peak=True)
+            plt.plot(bt, bv, label="MTTP bound", color="red", marker="braille")
         if planned is not None and planned[0]:
-            plt.plot(planned[0], planned[1], label="planned", color="blue", marker="braille")
+            pt, pv = decimate(planned[0], planned[1], self._bins, peak=True)
+            plt.plot(pt, pv, label="planned", color="blue", marker="braille")
         if len(hist):
-            t, v = decimate(hist.t, hist.feed, self._bins)
+            t, v = decimate(hist.t, hist.feed, self._bins, peak=True)
             plt.plot(t, v, label="commanded", color="green", marker="braille")
         self.refresh()
 
@@ -173,7 +186,7 @@ class FollowPlot(LivePlot):
         """Replace the data and refresh (µm)."""
         self._axes("following error [µm]")
         plt = self.plt
-        cols = {"x": hist.fx, "y": hist.fy, "z": hist.fz}
+        cols = {ax: hist.column(f"f{ax}") for ax in ("x", "y", "z")}
         colors = {"x": "red", "y": "green", "z": "blue"}
         if len(hist):
             for ax in axes:

@@ -15,14 +15,9 @@ from textual.reactive import reactive
 from textual.scroll_view import ScrollView
 from textual.strip import Strip
 
+from cnc_emu.tui.telemetry_ring import SourceError
 
-@dataclass(frozen=True, slots=True)
-class SourceError:
-    """A located problem to show in the program pane."""
-
-    line: int  # 1-based
-    col: int  # 1-based, 0 = unknown
-    message: str
+__all__ = ["ProgramView", "SourceError"]
 
 
 @dataclass(frozen=True, slots=True)

@@ -9,7 +9,7 @@ from typing import Any
 from textual import on
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Vertical
+from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen
 from textual.widgets import DataTable, DirectoryTree, Label, OptionList, Static
 from textual.widgets.option_list import Option
@@ -139,6 +139,37 @@ class TableScreen(ModalScreen[None]):
 
     def action_close(self) -> None:
         self.dismiss(None)
+
+
+class SummaryScreen(ModalScreen[None]):
+    """The end-of-run summary: the same table `cnc-emu run` prints."""
+
+    BINDINGS = [
+        Binding("escape", "close", "Close"),
+        Binding("enter", "close", "Close", show=False),
+        Binding("s", "then('start')", "Run again"),
+        Binding("c", "then('compare')", "Compare"),
+    ]
+
+    def __init__(self, title: str, renderable: Any) -> None:
+        super().__init__()
+        self.title_text = title
+        self.renderable = renderable
+
+    def compose(self) -> ComposeResult:
+        with Vertical(classes="modal summary-modal"):
+            yield Label(self.title_text, classes="modal-title")
+            with VerticalScroll():
+                yield Static(self.renderable, id="summary")
+            yield Static("Esc / Enter: close   s: run again   c: compare planners", classes="hint")
+
+    def action_close(self) -> None:
+        self.dismiss(None)
+
+    async def action_then(self, action: str) -> None:
+        """Close, then run an app action (start again, compare)."""
+        self.dismiss(None)
+        await self.app.run_action(action)
 
 
 def summary_rows(summary: dict[str, Any]) -> list[list[str]]:

@@ -10,6 +10,8 @@ import enum
 import threading
 from collections import deque
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,6 +78,64 @@ class LinkStatus:
     faults: tuple[str, ...] = ()
 
 
+@dataclass(frozen=True, slots=True)
+class SourceError:
+    """A located problem to show in the program pane."""
+
+    line: int  # 1-based, 0 = not tied to a line
+    col: int  # 1-based, 0 = unknown
+    message: str
+
+
+@dataclass(frozen=True, slots=True)
+class LoadResult:
+    """A program file as read: its source lines and, if it does not validate, the error."""
+
+    path: Path
+    lines: list[str]
+    error: SourceError | None = None
+    program: Any = None
+
+    @property
+    def error_text(self) -> str:
+        """`FILE:LINE:COL: message`, or '' when the program is valid."""
+        if self.error is None:
+            return ""
+        return f"{self.path.name}:{self.error.line}:{self.error.col}: {self.error.message}"
+
+
+@dataclass(frozen=True, slots=True)
+class PlanView:
+    """The planned feed profile, sampled for plotting and for the remaining-time estimate."""
+
+    planner: str
+    mapper: str
+    duration_s: float
+    length_mm: float
+    planning_time_s: float
+    planned_t: list[float]
+    planned_v: list[float]
+    bound_t: list[float] = field(default_factory=list)  # MTTP bound mapped onto planned time
+    bound_v: list[float] = field(default_factory=list)
+    grid_s: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    grid_t: np.ndarray = field(default_factory=lambda: np.zeros(1))
+
+    def remaining_s(self, s_done: float) -> float:
+        """Planned time left at 100 % once `s_done` mm of the path are done."""
+        t_at = float(np.interp(s_done, self.grid_s, self.grid_t))
+        return max(0.0, self.duration_s - t_at)
+
+
+@dataclass(frozen=True, slots=True)
+class RunOutcome:
+    """How a run ended, with the `cnc-emu run` summary figures."""
+
+    state: RunState
+    summary: dict[str, Any]
+    message: str = ""
+    table: Any = None  # the rich table `cnc-emu run` prints for this summary
+
+
 class TelemetryRing:
     """Thread-safe bounded buffer of samples plus the latest link status.
 
@@ -119,34 +179,58 @@ class TelemetryRing:
         return self._pushed
 
 
-@dataclass(slots=True)
 class History:
-    """Growing columns of the samples seen so far, for the plots (UI thread only)."""
+    """Growing columns of the samples seen so far, for the plots (UI thread only).
 
-    t: list[float] = field(default_factory=list)
-    feed: list[float] = field(default_factory=list)
-    chord: list[float] = field(default_factory=list)
-    fx: list[float] = field(default_factory=list)
-    fy: list[float] = field(default_factory=list)
-    fz: list[float] = field(default_factory=list)
+    Columns are numpy buffers that double when full, so a long program costs amortized O(1)
+    per sample and the plots slice views instead of converting lists.
+    """
+
+    COLUMNS = ("t", "feed", "chord", "fx", "fy", "fz")
+
+    def __init__(self, capacity: int = 4096) -> None:
+        self._buf = np.zeros((len(self.COLUMNS), capacity))
+        self._n = 0
 
     def clear(self) -> None:
         """Forget everything (a new run)."""
-        for col in (self.t, self.feed, self.chord, self.fx, self.fy, self.fz):
-            col.clear()
+        self._n = 0
 
     def extend(self, samples: list[Sample]) -> None:
         """Append the columns of `samples`."""
-        for smp in samples:
-            self.t.append(smp.t)
-            self.feed.append(smp.feed)
-            self.chord.append(smp.chord_error)
-            self.fx.append(smp.following[0])
-            self.fy.append(smp.following[1])
-            self.fz.append(smp.following[2])
+        m = len(samples)
+        if m == 0:
+            return
+        need = self._n + m
+        if need > self._buf.shape[1]:
+            cap = max(need, 2 * self._buf.shape[1])
+            grown = np.zeros((len(self.COLUMNS), cap))
+            grown[:, : self._n] = self._buf[:, : self._n]
+            self._buf = grown
+        rows = np.array([(x.t, x.feed, x.chord_error, *x.following) for x in samples], dtype=float)
+        self._buf[:, self._n : need] = rows.T
+        self._n = need
+
+    def column(self, name: str) -> np.ndarray:
+        """A read-only view of one column."""
+        view = self._buf[self.COLUMNS.index(name), : self._n]
+        view.flags.writeable = False
+        return view
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.column("t")
+
+    @property
+    def feed(self) -> np.ndarray:
+        return self.column("feed")
+
+    @property
+    def chord(self) -> np.ndarray:
+        return self.column("chord")
 
     def __len__(self) -> int:
-        return len(self.t)
+        return self._n
 
 
 def decimate(
@@ -158,11 +242,15 @@ def decimate(
     n = len(tt)
     if n <= bins or bins <= 0:
         return tt.tolist(), yy.tolist()
-    edges = np.linspace(0, n, bins + 1).astype(int)
-    idx = []
-    for a, b in zip(edges[:-1], edges[1:]):
-        if b <= a:
-            continue
-        idx.append(a + int(np.argmax(np.abs(yy[a:b]))) if peak else b - 1)
-    sel = np.asarray(idx)
+    starts = np.unique(np.linspace(0, n, bins + 1).astype(int)[:-1])
+    ends = np.append(starts[1:], n)
+    if peak:
+        hi = np.maximum.reduceat(yy, starts)
+        lo = np.minimum.reduceat(yy, starts)
+        val = np.where(np.abs(hi) >= np.abs(lo), hi, lo)
+        # the time of the kept extreme: first index in its bin where y equals it
+        hit = yy == np.repeat(val, ends - starts)
+        first = np.maximum.reduceat(np.where(hit, np.arange(n), -1), starts)
+        return tt[first].tolist(), val.tolist()
+    sel = ends - 1
     return tt[sel].tolist(), yy[sel].tolist()

@@ -1,0 +1,373 @@
+"""The cnc-emu Textual app: program pane, live plots, DRO, status and the footer controls.
+
+The controller runs in a thread worker through `Session` (the only module that touches it); the
+worker pushes samples into a `TelemetryRing` which a timer drains ≥ 10 times a second.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from textual import work
+from textual.app import App, ComposeResult
+from textual.binding import Binding
+from textual.containers import Horizontal, Vertical
+from textual.reactive import reactive
+from textual.widgets import Footer, Static
+
+from cnc_emu.errors import CncEmuError
+from cnc_emu.tui.panels import ChordPlot, Dro, DroView, FeedPlot, FollowPlot, StatusPanel
+from cnc_emu.tui.program_view import ProgramView
+from cnc_emu.tui.screens import ChoiceScreen, FilePicker, SummaryScreen, TableScreen, picker_root
+from cnc_emu.tui.session import Session
+from cnc_emu.tui.telemetry_ring import (
+    History,
+    LinkStatus,
+    LoadResult,
+    PlanView,
+    RunOutcome,
+    RunState,
+    Sample,
+    TelemetryRing,
+)
+
+OVERRIDE_MIN = 0.1
+OVERRIDE_MAX = 1.5
+OVERRIDE_STEP = 0.1
+
+
+class CncEmuApp(App[int]):
+    """Load a program, pick a planner and mapper, run it on the emulated machine and watch it."""
+
+    CSS_PATH = "app.tcss"
+    TITLE = "cnc-emu"
+    ENABLE_COMMAND_PALETTE = False
+    BINDINGS = [
+        Binding("o", "open", "Open"),
+        Binding("p", "choose_planner", "Planner"),
+        Binding("m", "choose_mapper", "Mapper"),
+        Binding("s", "start", "Start"),
+        Binding("space", "hold", "Hold"),
+        Binding("x", "stop", "Stop"),
+        Binding("plus,equals_sign,=", "override(1)", "Feed+"),
+        Binding("minus", "override(-1)", "Feed-"),
+        Binding("c", "compare", "Compare"),
+        Binding("r", "rerun", "Re-run", show=False),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    state: reactive[RunState] = reactive(RunState.EMPTY)
+
+    def __init__(
+        self,
+        session: Session,
+        program: Path | None = None,
+        *,
+        refresh_hz: float = 12.0,
+        show_summary: bool = True,
+    ) -> None:
+        super().__init__()
+        self.session = session
+        self.initial_program = program
+        self.refresh_hz = refresh_hz
+        self.show_summary = show_summary
+        self.history = History()
+        self.ring = TelemetryRing(link=LinkStatus(kind=session.link_kind))
+        self.plan: PlanView | None = None
+        self.loaded: LoadResult | None = None
+        self.last_sample: Sample | None = None
+        self.link = LinkStatus(kind=session.link_kind)
+        self.outcome: RunOutcome | None = None
+        self.override = 1.0
+        self.message = ""
+        self.redraws = 0  # plot refreshes, for tests and the refresh-rate check
+        self._start_after_plan = False
+
+    # ----------------------------------------------------------------- layout
+    def compose(self) -> ComposeResult:
+        yield Static(id="titlebar")
+        with Horizontal(id="main"):
+            with Vertical(id="left"):
+                yield ProgramView(id="program")
+                yield Dro(id="dro")
+            with Vertical(id="right"):
+                yield FeedPlot(id="feed")
+                with Horizontal(id="lower"):
+                    yield ChordPlot(id="chord")
+                    yield FollowPlot(id="follow")
+                yield StatusPanel(id="status")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        self.query_one("#program").border_title = "program"
+        self.query_one("#dro").border_title = "DRO"
+        self.query_one("#status").border_title = "status"
+        self.session.warm_up()
+        self._redraw_all()
+        self.set_interval(1.0 / self.refresh_hz, self._poll)
+        if self.initial_program is not None:
+            self.open_program(self.initial_program)
+        else:
+            self.message = "o: open a program"
+            self._redraw_text()
+
+    # ----------------------------------------------------------------- loading and planning
+    def open_program(self, path: Path) -> None:
+        """Load `path`: show its source, and its parse error if any; plan it if it is valid."""
+        if self.state.active:
+            self.notify("stop the run before opening another program", severity="warning")
+            return
+        result = self.session.load(Path(path))
+        self.loaded = result
+        self.plan = None
+        self.last_sample = None
+        self.history.clear()
+        self.query_one(ProgramView).set_source(result.lines, result.error)
+        if result.error is not None:
+            self.state = RunState.ERROR
+            self.message = f"{result.error_text} — run refused"
+        else:
+            self.message = f"{len(result.lines)} lines"
+            self.replan()
+        self._redraw_all()
+
+    def replan(self) -> None:
+        """Plan the loaded program again with the current planner and mapper (in a worker)."""
+        if self.loaded is None or self.loaded.error is not None:
+            return
+        self.state = RunState.PLANNING
+        self.plan = None
+        self._redraw_text()
+        self._plan_worker()
+
+    @work(thread=True, exclusive=True, group="plan")
+    def _plan_worker(self) -> None:
+        try:
+            plan = self.session.plan()
+        except CncEmuError as exc:
+            self.call_from_thread(self._plan_failed, str(exc))
+            return
+        self.call_from_thread(self._planned, plan)
+
+    def _planned(self, plan: PlanView) -> None:
+        self.plan = plan
+        self.state = RunState.READY
+        self.message = (
+            f"{plan.planner}: {plan.length_mm:.2f} mm in {plan.duration_s:.3f} s — s: start"
+        )
+        self._redraw_all()
+        if self._start_after_plan:
+            self._start_after_plan = False
+            self.action_start()
+
+    def _plan_failed(self, text: str) -> None:
+        self.state = RunState.ERROR
+        self.message = f"planning failed: {text}"
+        self._start_after_plan = False
+        self._redraw_all()
+
+    # ----------------------------------------------------------------- running
+    def action_start(self) -> None:
+        """Cycle start; after a run, start the same program again (re-planned if needed)."""
+        if self.state.active:
+            if self.state in (RunState.HOLDING, RunState.HELD):
+                self.action_hold()
+            return
+        if self.loaded is None:
+            self.action_open()
+            return
+        if self.state is RunState.ERROR:
+            self.notify("the program has errors: the run is refused", severity="error")
+            self.bell()
+            return
+        if self.state is RunState.PLANNING or self.plan is None:
+            self._start_after_plan = True
+            if self.state is not RunState.PLANNING:
+                self.replan()
+            return
+        self.history.clear()
+        self.last_sample = None
+        self.outcome = None
+        self.ring = TelemetryRing(link=LinkStatus(kind=self.session.link_kind))
+        self.state = RunState.RUNNING
+        self.message = ""
+        self._run_worker(self.ring)
+        self._redraw_all()
+
+    def action_rerun(self) -> None:
+        """Reload the file from disk and run it again."""
+        if self.state.active or self.loaded is None:
+            return
+        self.open_program(self.loaded.path)
+        if self.state is not RunState.ERROR:
+            self._start_after_plan = True
+
+    @work(thread=True, exclusive=True, group="run")
+    def _run_worker(self, ring: TelemetryRing) -> None:
+        try:
+            outcome = self.session.run(ring, override=self.override)
+        except CncEmuError as exc:
+            outcome = RunOutcome(state=RunState.FAULT, summary={}, message=str(exc))
+        self.call_from_thread(self._run_finished, outcome)
+
+    def _run_finished(self, outcome: RunOutcome) -> None:
+        self._poll()
+        self.outcome = outcome
+        self.state = outcome.state
+        self.message = outcome.message
+        self._redraw_all()
+        if outcome.summary and self.show_summary:
+            self.push_screen(SummaryScreen(f"run summary — {outcome.state.value}", outcome.table))
+
+    def action_hold(self) -> None:
+        """Feed hold (decelerate along the path) or resume."""
+        if self.state is RunState.RUNNING:
+            self.session.feed_hold()
+            self.state = RunState.HOLDING
+        elif self.state in (RunState.HOLDING, RunState.HELD):
+            self.session.resume()
+            self.state = RunState.RUNNING
+        self._redraw_text()
+
+    def action_stop(self) -> None:
+        """Controlled stop along the path, then end the run."""
+        if self.state.active and self.state is not RunState.STOPPING:
+            self.session.abort()
+            self.state = RunState.STOPPING
+            self._redraw_text()
+
+    def action_override(self, steps: int) -> None:
+        """Feed override in 10 % steps between 10 % and 150 %."""
+        new = round(min(OVERRIDE_MAX, max(OVERRIDE_MIN, self.override + steps * OVERRIDE_STEP)), 2)
+        if new != self.override:
+            self.override = new
+            self.session.set_feed_override(new)
+        self._redraw_text()
+
+    # ----------------------------------------------------------------- choices
+    def action_open(self) -> None:
+        """File picker rooted at gcode_samples/ (or the current directory)."""
+        if self.state.active:
+            self.notify("stop the run first", severity="warning")
+            return
+
+        def picked(path: Path | None) -> None:
+            if path is not None:
+                self.open_program(path)
+
+        self.push_screen(FilePicker(picker_root()), picked)
+
+    def action_choose_planner(self) -> None:
+        """Pick a planner from the registry; the loaded program is re-planned."""
+        self._choose("planner", self.session.planner_choices(), self.session.planner)
+
+    def action_choose_mapper(self) -> None:
+        """Pick a parameter mapper from the registry; the loaded program is re-planned."""
+        self._choose("mapper", self.session.mapper_choices(), self.session.mapper)
+
+    def _choose(self, what: str, choices: list[tuple[str, str]], current: str) -> None:
+        if self.state.active:
+            self.notify(f"stop the run before changing the {what}", severity="warning")
+            return
+
+        def chosen(name: str | None) -> None:
+            if name is None or name == current:
+                return
+            self.select(what, name)
+
+        self.push_screen(ChoiceScreen(f"Choose {what}", choices, current), chosen)
+
+    def select(self, what: str, name: str) -> None:
+        """Set the planner or mapper by name and re-plan."""
+        if what == "planner":
+            self.session.planner = name
+        else:
+            self.session.mapper = name
+        self.replan()
+        self._redraw_all()
+
+    def action_compare(self) -> None:
+        """Compare every registered planner on the loaded program (in a worker)."""
+        if self.loaded is None or self.loaded.error is not None or self.state.active:
+            self.notify("load a valid program (and stop any run) to compare", severity="warning")
+            return
+        self.message = "comparing planners…"
+        self._redraw_text()
+        self._compare_worker()
+
+    @work(thread=True, exclusive=True, group="compare")
+    def _compare_worker(self) -> None:
+        try:
+            table = self.session.compare()
+        except CncEmuError as exc:
+            self.call_from_thread(self.notify, f"compare failed: {exc}", severity="error")
+            return
+        self.call_from_thread(self._show_compare, table)
+
+    def _show_compare(self, table: tuple[list[str], list[list[str]]]) -> None:
+        self.message = ""
+        self._redraw_text()
+        cols, rows = table
+        self.push_screen(TableScreen("compare planners", cols, rows))
+
+    # ----------------------------------------------------------------- refresh
+    def _poll(self) -> None:
+        samples, link = self.ring.drain()
+        self.link = link
+        if samples:
+            self.history.extend(samples)
+            self.last_sample = samples[-1]
+            self.query_one(ProgramView).current_line = samples[-1].line
+            if self.state is RunState.HOLDING and samples[-1].feed <= 1e-9:
+                self.state = RunState.HELD
+        if samples or self.state.active:
+            self._redraw_all()
+
+    def _redraw_text(self) -> None:
+        sess = self.session
+        name = self.loaded.path.name if self.loaded else "(no program)"
+        clock = "lockstep" if sess.lockstep else "real time"
+        self.query_one("#titlebar", Static).update(
+            f" cnc-emu │ {name} │ machine {sess.machine_name} │ {sess.planner}/{sess.mapper}"
+            f" │ link {sess.link_kind} ({clock}) │ {self.state.value}"
+        )
+        plan = self.plan
+        smp = self.last_sample
+        remaining = float("nan")
+        if plan is not None:
+            s_done = smp.s if smp is not None else 0.0
+            remaining = plan.remaining_s(s_done) / max(self.override, 1e-9)
+        self.query_one(Dro).show(
+            DroView(
+                sample=smp,
+                override=self.override,
+                length_mm=plan.length_mm if plan else 0.0,
+                duration_s=plan.duration_s if plan else 0.0,
+                remaining_s=remaining,
+                planner=sess.planner,
+                mapper=sess.mapper,
+                state=self.state,
+            )
+        )
+        self.query_one(StatusPanel).show(self.state, self.link, self.message)
+
+    def _redraw_all(self) -> None:
+        self._redraw_text()
+        plan = self.plan
+        planned = (plan.planned_t, plan.planned_v) if plan else None
+        bound = (plan.bound_t, plan.bound_v) if plan and plan.bound_t else None
+        self.query_one(FeedPlot).draw_feed(self.history, planned, bound)
+        tol = self.session.chord_tolerance_mm
+        self.query_one(ChordPlot).draw_chord(self.history, tol)
+        self.query_one(FollowPlot).draw_following(self.history, self.session.axis_names)
+        self.redraws += 1
+
+    def on_unmount(self) -> None:
+        """Never leave a worker behind: stop any run, then the controller process."""
+        self.session.close()
+
+    def action_quit(self) -> None:  # type: ignore[override]
+        """Abort any run, then leave."""
+        if self.state.active:
+            self.session.abort()
+        self.exit(0)

@@ -1,0 +1,539 @@
+"""The TUI's only door to the controller: load, plan, run, hold, override, abort, compare.
+
+The controller runs in a child process (``spawn``), so neither the plots nor the widgets of the
+UI compete with the control loop for the GIL: in real time the link gets a core of its own, and
+in lockstep the UI stays responsive. The parent `Session` sends commands over a pipe; the child
+answers with windows of telemetry (numpy arrays), which `Session.run` turns into `Sample`
+records in the ring buffer the UI polls. A change in the controller's API is absorbed here.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import sys
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cnc_emu import errors
+from cnc_emu.errors import CncEmuError, GcodeError
+from cnc_emu.tui.telemetry_ring import (
+    DriveStatus,
+    LinkStatus,
+    LoadResult,
+    PlanView,
+    RunOutcome,
+    RunState,
+    Sample,
+    SourceError,
+    TelemetryRing,
+)
+
+_STATES = {"done": RunState.DONE, "aborted": RunState.ABORTED, "fault": RunState.FAULT}
+_SP_FIELDS = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
+
+
+def plan_view(profile: Any, planner: str, mapper: str, planning_time_s: float) -> PlanView:
+    """Sample a FeedProfile (and its stage-one bound, if any) for the feed plot."""
+    duration = float(profile.duration)
+    n = 400
+    t = np.linspace(0.0, duration, n) if duration > 0 else np.zeros(1)
+    s, v, _, _ = profile.sample(t)
+    bound_t: list[float] = []
+    bound_v: list[float] = []
+    if profile.bound_s is not None and profile.bound_v is not None and len(profile.bound_s):
+        bs = np.asarray(profile.bound_s, dtype=float)
+        bv = np.asarray(profile.bound_v, dtype=float)
+        keep = np.linspace(0, len(bs) - 1, min(len(bs), n)).astype(int)
+        bound_t = np.interp(bs[keep], s, t).tolist()
+        bound_v = bv[keep].tolist()
+    return PlanView(
+        planner=planner,
+        mapper=mapper,
+        duration_s=duration,
+        length_mm=float(profile.length),
+        planning_time_s=planning_time_s,
+        planned_t=t.tolist(),
+        planned_v=np.asarray(v).tolist(),
+        bound_t=bound_t,
+        bound_v=bound_v,
+        grid_s=np.asarray(s, dtype=float),
+        grid_t=t,
+    )
+
+
+# =============================================================================== child process
+class _Engine:
+    """Child side: owns the controller; answers the parent's requests on `conn`."""
+
+    def __init__(self, conn: Any) -> None:
+        self.conn = conn
+        self.ctl: Any = None
+        self.pause_at: float | None = None
+        self.frozen = False
+
+    def plan(self, program: Any, machine: str, planner: str, mapper: str) -> PlanView:
+        from cnc_emu.config import load_machine
+        from cnc_emu.controller import load_path
+        from cnc_emu.planning import get_planner
+
+        m = load_machine(machine)
+        path = load_path(program, m)
+        t0 = time.perf_counter()
+        profile = get_planner(planner).plan(path, m)
+        return plan_view(profile, planner, mapper, time.perf_counter() - t0)
+
+    def compare(self, program: Any, machine: str, planners: list[str], mapper: str, link: str):
+        from cnc_emu.commands.compare import compare_table
+        from cnc_emu.controller import run_program
+
+        summaries = {}
+        for name in planners:
+            summaries[name] = run_program(program, machine, planner=name, mapper=mapper, link=link)
+            summaries[name] = summaries[name].summary
+        return compare_table(summaries)
+
+    def _command(self, msg: tuple) -> None:
+        kind = msg[0]
+        ctl = self.ctl
+        if kind == "hold":
+            ctl.feed_hold()
+        elif kind == "resume":
+            ctl.resume()
+        elif kind == "override":
+            ctl.set_feed_override(float(msg[1]))
+        elif kind == "abort":
+            self.pause_at = None
+            self.frozen = False
+            ctl.abort()
+        elif kind == "release":
+            self.pause_at = msg[1]
+            self.frozen = False
+
+    def run(self, program: Any, opts: dict[str, Any]) -> None:
+        """Run to the end, sending ('win', arrays, link) messages, then ('end', ...)."""
+        from cnc_emu.controller import Controller
+
+        lockstep = bool(opts["lockstep"])
+        ctl = Controller(
+            opts["machine"], opts["planner"], opts["mapper"], opts["link"], realtime=not lockstep
+        )
+        ctl.load(program)
+        self.ctl = ctl
+        self.pause_at = opts.get("pause_at")
+        feed = _Feed(ctl, opts["link"], lockstep)
+        try:
+            if opts.get("override", 1.0) != 1.0:
+                ctl.set_feed_override(opts["override"])
+            ctl.start()
+            feed.begin()
+            self.conn.send(("link", feed.link_status(force=True)))
+            while (win := ctl.step_window(opts["window_ticks"])) is not None:
+                while self.conn.poll():
+                    self._command(self.conn.recv())
+                if not len(win.setpoints):
+                    continue
+                arrays = feed.arrays(win)
+                self.conn.send(("win", arrays, feed.link_status(force=ctl.finished)))
+                t_end = float(arrays["t"][-1])
+                if self.pause_at is not None and t_end >= self.pause_at:
+                    self.conn.send(("paused", t_end))
+                    self.frozen = True
+                    while self.frozen:
+                        self._command(self.conn.recv())
+                if lockstep and ctl.state.value == "held":  # held: idle at the pace of time
+                    time.sleep(len(win.setpoints) * ctl.machine.period)
+            link = feed.link_status(force=True)
+            result = ctl.result()
+        finally:
+            ctl.close()
+            self.ctl = None
+        message = f"{ctl.state.value}: {result.summary.get('machining_time_s', 0.0):.3f} s"
+        if result.fault is not None:
+            message = str(result.fault.error())
+        self.conn.send(("end", ctl.state.value, dict(result.summary), message, link))
+
+
+def _serve(conn: Any) -> None:
+    """Entry point of the child process: serve requests until 'quit' or the pipe closes."""
+    engine = _Engine(conn)
+    import cnc_emu.controller  # noqa: F401  (warm up: the first request need not wait for it)
+    import cnc_emu.telemetry.metrics  # noqa: F401
+
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        kind = msg[0]
+        try:
+            if kind == "quit":
+                return
+            if kind == "plan":
+                conn.send(("plan", engine.plan(*msg[1:])))
+            elif kind == "compare":
+                conn.send(("compare", engine.compare(*msg[1:])))
+            elif kind == "run":
+                engine.run(msg[1], msg[2])
+            # live commands that arrive after a run ended are stale: ignore them
+        except CncEmuError as exc:
+            conn.send(("error", type(exc).__name__, str(exc)))
+        except Exception:  # report the crash to the UI instead of dying silently
+            conn.send(("error", "CncEmuError", traceback.format_exc(limit=8)))
+
+
+class _Feed:
+    """Turns controller windows into telemetry arrays: chord error, per-axis following error."""
+
+    def __init__(self, ctl: Any, link_kind: str, lockstep: bool) -> None:
+        self.ctl = ctl
+        self.link_kind = link_kind
+        self.lockstep = lockstep
+        self._prev: Any = None  # last setpoint of the previous window (for its chord)
+        self._prev_xyz = np.zeros(3)
+        self._t_end = 0.0
+        self._stats_wall = 0.0
+        self._link = LinkStatus(kind=link_kind)
+
+    def begin(self) -> None:
+        """Start of the run: the path start is the 'previous target' of the first period."""
+        self._prev_xyz = np.asarray(self.ctl.path.segments[0].curve.start, dtype=float)
+
+    def arrays(self, win: Any) -> dict[str, np.ndarray]:
+        """Columns of one window (one row per period)."""
+        from cnc_emu.interpolation.interpolator import Setpoints
+        from cnc_emu.telemetry.metrics import chord_errors
+
+        sp = win.setpoints
+        both = Setpoints.concatenate([self._prev, sp]) if self._prev is not None else sp
+        chord = chord_errors(self.ctl.path, both)
+        if self._prev is None:
+            chord = np.concatenate([[0.0], chord])
+        self._prev = Setpoints(*(getattr(sp, a)[-1:] for a in _SP_FIELDS))
+        out = {
+            "t": sp.t,
+            "s": sp.s,
+            "xyz": sp.xyz,
+            "feed": sp.feed,
+            "chord": chord,
+            "line": np.asarray(win.line),
+            "override": np.full(len(sp), float(win.override)),
+        }
+        if win.actual is not None:
+            targets = np.vstack([self._prev_xyz[None, :], sp.xyz[:-1]])
+            out["act"] = win.actual
+            out["follow"] = targets - win.actual
+        self._prev_xyz = sp.xyz[-1].copy()
+        self._t_end = float(sp.t[-1])
+        return out
+
+    def link_status(self, force: bool = False) -> LinkStatus:
+        """Link statistics; in real time refreshed at most 5 times a second of wall time."""
+        master = getattr(self.ctl, "_master", None)
+        if master is None:
+            return self._link
+        now = time.perf_counter()
+        if not (force or self.lockstep) and now - self._stats_wall < 0.2:
+            return self._link
+        self._stats_wall = now
+        from cnc_emu.link.cia402 import decode_state
+
+        st = master.stats
+        words = getattr(master, "statuswords", None) or getattr(master, "_sw", ())
+        drives = tuple(
+            DriveStatus(axis=ax, node=node, state=decode_state(sw).name)
+            for ax, node, sw in zip(("x", "y", "z"), master.nodes, words)
+        )
+        faults: list[str] = []
+        fault = getattr(self.ctl, "fault", None)
+        if fault is not None:
+            faults.append(f"{getattr(fault.kind, 'name', fault.kind)}: {fault.message}")
+        elif getattr(master, "fault_message", ""):
+            faults.append(master.fault_message)
+        self._link = LinkStatus(
+            kind=self.link_kind,
+            frames_sent=int(st.frames_sent),
+            frames_lost=int(st.frames_lost),
+            deadline_misses=int(st.deadline_misses),
+            jitter_p99_us=None if self.lockstep else float(st.period_jitter_p99_us),
+            frames_per_s=st.frames_sent / self._t_end if self._t_end > 0 else 0.0,
+            drives=drives,
+            faults=tuple(faults),
+        )
+        return self._link
+
+
+def _samples(a: dict[str, np.ndarray]) -> list[Sample]:
+    """Sample records from one window's columns (parent side)."""
+    n = len(a["t"])
+    xyz = a["xyz"].tolist()
+    act = a["act"].tolist() if "act" in a else None
+    fol = a["follow"].tolist() if "follow" in a else [(0.0, 0.0, 0.0)] * n
+    t, s, feed, chord = a["t"].tolist(), a["s"].tolist(), a["feed"].tolist(), a["chord"].tolist()
+    line, ovr = a["line"].tolist(), a["override"].tolist()
+    return [
+        Sample(
+            t[i],
+            s[i],
+            tuple(xyz[i]),
+            None if act is None else tuple(act[i]),
+            feed[i],
+            chord[i],
+            tuple(fol[i]),
+            int(line[i]),
+            ovr[i],
+        )
+        for i in range(n)
+    ]
+
+
+# =============================================================================== parent side
+class Session:
+    """Machine, planner, mapper and link choices, and the program they apply to.
+
+    `plan`, `run` and `compare` block and are meant for worker threads (one at a time);
+    `feed_hold`, `resume`, `set_feed_override` and `abort` may be called from the UI thread
+    while `run` is in progress. `pause_at` (simulated seconds) freezes the run at the end of the
+    window that reaches it until `release()` (for reproducible screenshots); `paused` is set
+    while frozen.
+    """
+
+    def __init__(
+        self,
+        machine: str = "default",
+        planner: str = "tfss",
+        mapper: str = "exact",
+        link: str = "virtual",
+        lockstep: bool = False,
+    ) -> None:
+        from cnc_emu.config import load_machine
+
+        self.machine_name = machine
+        self.machine = load_machine(machine)
+        self.planner = planner
+        self.mapper = mapper
+        self.link_kind = link
+        self.lockstep = lockstep
+        self.window_ticks = 50  # periods per controller window (50 ms at T = 1 ms)
+        self.path: Path | None = None
+        self.program: Any = None
+        self.pause_at: float | None = None
+        self.paused = threading.Event()
+        self._proc: Any = None
+        self._conn: Any = None
+        self._request = threading.Lock()  # one request (plan, run, compare) at a time
+        self._send_lock = threading.Lock()
+        self._spawn_lock = threading.Lock()
+        self._running = False
+
+    # ----------------------------------------------------------------- machine facts
+    @property
+    def chord_tolerance_mm(self) -> float:
+        """δ of the machine, for the tolerance line."""
+        return float(self.machine.chord_tolerance)
+
+    @property
+    def axis_names(self) -> tuple[str, ...]:
+        """Programmable axes, lower case."""
+        return tuple(a.lower() for a in self.machine.axis_names)
+
+    def planner_choices(self) -> list[tuple[str, str]]:
+        """(name, description) of every registered planner."""
+        from cnc_emu.registry import PLANNER_GROUP, describe
+
+        return [(p.name, p.description) for p in describe(PLANNER_GROUP)]
+
+    def mapper_choices(self) -> list[tuple[str, str]]:
+        """(name, description) of every registered mapper."""
+        from cnc_emu.registry import MAPPER_GROUP, describe
+
+        return [(p.name, p.description) for p in describe(MAPPER_GROUP)]
+
+    # ----------------------------------------------------------------- the child process
+    def warm_up(self) -> None:
+        """Start the controller process now, so that it has imported everything by the time
+        the first plan is asked for (does not block)."""
+        self._ensure_engine()
+
+    def _ensure_engine(self) -> None:
+        with self._spawn_lock:
+            if self._proc is None or not self._proc.is_alive():
+                self._spawn()
+
+    def _spawn(self) -> None:
+        ctx = mp.get_context("spawn")
+        parent, child = ctx.Pipe(duplex=True)
+        proc = ctx.Process(target=_serve, args=(child,), name="cnc-emu-controller", daemon=True)
+        # Textual replaces sys.stdout/stderr with objects without a file descriptor, which
+        # multiprocessing would hand to its helper process: start with the real ones.
+        saved = sys.stdout, sys.stderr
+        try:
+            sys.stdout = sys.__stdout__ or saved[0]
+            sys.stderr = sys.__stderr__ or saved[1]
+            proc.start()
+        finally:
+            sys.stdout, sys.stderr = saved
+        child.close()
+        self._proc, self._conn = proc, parent
+
+    def _send(self, msg: tuple) -> None:
+        with self._send_lock:
+            self._conn.send(msg)
+
+    def _recv(self) -> tuple:
+        try:
+            msg = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            self._proc = None
+            raise CncEmuError("the controller process died") from exc
+        if msg[0] == "error":
+            cls = getattr(errors, msg[1], CncEmuError)
+            if not (isinstance(cls, type) and issubclass(cls, CncEmuError)):
+                cls = CncEmuError
+            raise cls(msg[2]) if cls is not GcodeError else CncEmuError(msg[2])
+        return msg
+
+    def _ask(self, msg: tuple, reply: str) -> Any:
+        if self.program is None:
+            raise CncEmuError("no valid program loaded")
+        with self._request:
+            self._ensure_engine()
+            self._send(msg)
+            while True:
+                got = self._recv()
+                if got[0] == reply:
+                    return got[1]
+
+    def close(self) -> None:
+        """Stop the controller process (safe to call twice)."""
+        proc, conn = self._proc, self._conn
+        self._proc = None
+        if proc is None:
+            return
+        try:
+            self.abort()
+            self._send(("quit",))
+        except (OSError, ValueError):
+            pass
+        proc.join(timeout=2.0)
+        if proc.is_alive():
+            proc.terminate()
+            proc.join(timeout=1.0)
+        conn.close()
+
+    # ----------------------------------------------------------------- program
+    def load(self, path: Path) -> LoadResult:
+        """Read and validate `path`; a GcodeError becomes a located SourceError."""
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8", errors="replace")
+        except OSError as exc:
+            return LoadResult(path, [], SourceError(0, 0, f"cannot read {path}: {exc.strerror}"))
+        lines = text.splitlines()
+        self.path = path
+        self.program = None
+        try:
+            from cnc_emu.gcode import parse_file
+
+            program = parse_file(path, self.machine)
+        except GcodeError as exc:
+            return LoadResult(path, lines, SourceError(exc.line, exc.col, exc.message))
+        except CncEmuError as exc:
+            return LoadResult(path, lines, SourceError(0, 0, str(exc)))
+        self.program = program
+        return LoadResult(path, lines, None, program)
+
+    def plan(self) -> PlanView:
+        """Plan the whole loaded program with the current planner (the feed-plot preview).
+
+        The controller plans again, window by window, as it runs, so the first setpoint does
+        not wait for the whole plan.
+        """
+        msg = ("plan", self.program, self.machine_name, self.planner, self.mapper)
+        return self._ask(msg, "plan")
+
+    def compare(self, planners: list[str] | None = None) -> tuple[list[str], list[list[str]]]:
+        """The `cnc-emu compare` table (default planners tfss, scd, cte), in lockstep."""
+        from cnc_emu.registry import PLANNER_GROUP, names
+
+        known = names(PLANNER_GROUP)
+        chosen = planners or [p for p in ("tfss", "scd", "cte") if p in known] or known
+        msg = ("compare", self.program, self.machine_name, chosen, self.mapper, self.link_kind)
+        return self._ask(msg, "compare")
+
+    def run(self, ring: TelemetryRing, override: float = 1.0) -> RunOutcome:
+        """Run the loaded program to its end, pushing samples into `ring` (worker thread)."""
+        if self.program is None:
+            raise CncEmuError("no valid program loaded")
+        opts = {
+            "machine": self.machine_name,
+            "planner": self.planner,
+            "mapper": self.mapper,
+            "link": self.link_kind,
+            "lockstep": self.lockstep,
+            "override": override,
+            "pause_at": self.pause_at,
+            "window_ticks": self.window_ticks,
+        }
+        with self._request:
+            self._ensure_engine()
+            try:
+                self._send(("run", self.program, opts))
+                self._running = True
+                while True:
+                    msg = self._recv()
+                    if msg[0] == "win":
+                        ring.push_many(_samples(msg[1]), msg[2])
+                    elif msg[0] == "link":
+                        ring.set_link(msg[1])
+                    elif msg[0] == "paused":
+                        self.paused.set()
+                    elif msg[0] == "resumed":
+                        self.paused.clear()
+                    elif msg[0] == "end":
+                        break
+            finally:
+                self._running = False
+                self.paused.clear()
+                self.pause_at = None
+        _, state, summary, message, link = msg
+        ring.set_link(link)
+        from cnc_emu.commands.run import summary_table
+
+        table = summary_table(summary, self.machine)
+        return RunOutcome(_STATES.get(state, RunState.DONE), summary, message, table)
+
+    # ----------------------------------------------------------------- live controls
+    def _live(self, msg: tuple) -> None:
+        if self._running and self._proc is not None:
+            self._send(msg)
+
+    def feed_hold(self) -> None:
+        """Decelerate to a stop along the path (jerk-limited ramp)."""
+        self._live(("hold",))
+
+    def resume(self) -> None:
+        """Continue after a feed hold."""
+        self._live(("resume",))
+
+    def set_feed_override(self, ratio: float) -> None:
+        """Feed override ratio, 0.1 to 1.5, reached by a smooth ramp (re-planned ahead)."""
+        self._live(("override", float(ratio)))
+
+    def abort(self) -> None:
+        """Controlled stop along the path, then end the run; also releases a frozen run."""
+        self.pause_at = None
+        self._live(("abort",))
+
+    def release(self, next_pause: float | None = None) -> None:
+        """Let a run frozen at `pause_at` continue (to freeze again at `next_pause`, if given)."""
+        self.pause_at = next_pause
+        self.paused.clear()
+        self._live(("release", next_pause))
+
+
+__all__ = ["LoadResult", "PlanView", "RunOutcome", "Session", "plan_view"]

@@ -1,0 +1,31 @@
+"""Shared helpers for the TUI tests: a real Session in lockstep on the virtual link."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from textual.pilot import Pilot
+
+REPO = Path(__file__).resolve().parents[2]
+SAMPLES = REPO / "gcode_samples"
+BAD_PROGRAM = "G21 G90\nG1 X10 F600\nG1 X20 Y5 G999\nG1 X0\nM2\n"
+
+
+async def wait_until(pilot: Pilot, cond: Callable[[], bool], timeout: float = 20.0) -> None:
+    """Let the app run until `cond()` holds (fails the test after `timeout` seconds)."""
+    t0 = time.monotonic()
+    while not cond():
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"condition not met within {timeout} s")
+        await pilot.pause(0.02)
+
+
+@pytest.fixture
+def bad_program(tmp_path: Path) -> Path:
+    """A program with an unknown G code on line 3."""
+    p = tmp_path / "bad.ngc"
+    p.write_text(BAD_PROGRAM)
+    return p

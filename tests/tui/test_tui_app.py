@@ -1,0 +1,173 @@
+"""Pilot tests of the TUI driving the real controller (lockstep, virtual CAN link, 3 drives)."""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SAMPLES, wait_until
+
+from cnc_emu.tui.app import CncEmuApp
+from cnc_emu.tui.panels import Dro
+from cnc_emu.tui.program_view import ProgramView
+from cnc_emu.tui.screens import FilePicker, GcodeTree, SummaryScreen, TableScreen
+from cnc_emu.tui.session import Session
+from cnc_emu.tui.telemetry_ring import RunState
+
+SIZE = (100, 30)
+
+
+def _session(**kw: object) -> Session:
+    return Session(machine="paper-star", link="virtual", lockstep=True, **kw)  # type: ignore[arg-type]
+
+
+def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Open star.ngc through the file picker, start, see progress advance, end on the summary."""
+    monkeypatch.chdir(SAMPLES.parent)
+
+    async def go() -> None:
+        sess = _session()
+        app = CncEmuApp(sess)
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.press("o")
+            await wait_until(pilot, lambda: isinstance(app.screen, FilePicker))
+            tree = app.screen.query_one(GcodeTree)
+            await wait_until(pilot, lambda: any(n.label.plain == "star.ngc" for n in _nodes(tree)))
+            node = next(n for n in _nodes(tree) if n.label.plain == "star.ngc")
+            tree.select_node(node)
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            assert app.loaded is not None and app.loaded.path.name == "star.ngc"
+            assert app.plan is not None and app.plan.length_mm > 300
+            sess.pause_at = 0.5
+            await pilot.press("s")
+            marks = []
+            for t_mark, t_next in ((0.5, 1.5), (1.5, None)):
+                await wait_until(pilot, sess.paused.is_set)
+                await wait_until(pilot, lambda m=t_mark: app.last_sample.t >= m)
+                marks.append(app.last_sample.s)
+                assert app.state is RunState.RUNNING
+                dro = app.query_one(Dro).plain()
+                assert f"{app.last_sample.s:.2f}" in dro and f"{app.plan.length_mm:.2f}" in dro
+                sess.release(t_next)
+            await wait_until(pilot, lambda: app.state is RunState.DONE)
+            assert 0 < marks[0] < marks[1] < app.plan.length_mm  # progress advanced
+            assert app.last_sample.s == pytest.approx(app.plan.length_mm, rel=1e-6)
+            assert app.outcome is not None and app.outcome.state is RunState.DONE
+            assert app.outcome.summary["frames_lost"] == 0
+            assert app.outcome.summary["max_chord_error_mm"] <= 1e-4
+            await wait_until(pilot, lambda: isinstance(app.screen, SummaryScreen))
+            assert app.link.drives and {d.state for d in app.link.drives} == {"OPERATION_ENABLED"}
+            assert app.redraws >= 3
+
+    asyncio.run(go())
+
+
+def _nodes(tree: GcodeTree) -> list:
+    out, todo = [], [tree.root]
+    while todo:
+        n = todo.pop()
+        out.append(n)
+        todo.extend(n.children)
+    return out
+
+
+def test_error_program_is_shown_and_refused(bad_program: Path) -> None:
+    async def go() -> None:
+        sess = _session()
+        app = CncEmuApp(sess, bad_program)
+        async with app.run_test(size=SIZE) as pilot:
+            await pilot.pause(0.1)
+            assert app.state is RunState.ERROR
+            view = app.query_one(ProgramView)
+            assert view.error is not None and view.error.line == 3
+            assert "Unknown g code" in view.error.message
+            assert "bad.ngc:3:" in app.message and "refused" in app.message
+            await pilot.press("s")
+            await pilot.pause(0.3)
+            assert app.state is RunState.ERROR
+            assert app.ring.pushed == 0 and app.last_sample is None
+            assert not [w for w in app.workers if w.group == "run"]
+
+    asyncio.run(go())
+
+
+def test_feed_hold_stops_and_resume_finishes() -> None:
+    async def go() -> None:
+        sess = _session()
+        app = CncEmuApp(sess, SAMPLES / "star.ngc", show_summary=False)
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            sess.pause_at = 0.6
+            await pilot.press("s")
+            await wait_until(pilot, sess.paused.is_set)
+            await pilot.press("space")  # feed hold, queued for the next window
+            assert app.state is RunState.HOLDING
+            sess.release()
+            await wait_until(pilot, lambda: app.state is RunState.HELD)
+            held_s = app.last_sample.s
+            assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)
+            await pilot.pause(0.3)  # held: time passes, the tool does not move
+            assert app.last_sample.s == pytest.approx(held_s, abs=1e-9)
+            hist_t = np.array(app.history.t)
+            hist_v = np.array(app.history.feed)
+            i0 = int(np.searchsorted(hist_t, 0.6))
+            decel = np.diff(hist_v[i0:]) / sess.machine.period
+            assert decel.min() >= -sess.machine.max_accel * 1.02  # a ramp, not a jump
+            await pilot.press("space")  # resume
+            assert app.state in (RunState.RUNNING, RunState.DONE)
+            await wait_until(pilot, lambda: app.state is RunState.DONE)
+            assert app.last_sample.s == pytest.approx(app.plan.length_mm, rel=1e-6)
+            assert app.last_sample.t > app.plan.duration_s + 0.3  # the hold took time
+            assert app.outcome.summary["frames_lost"] == 0
+
+    asyncio.run(go())
+
+
+def test_planner_switch_replans() -> None:
+    async def go() -> None:
+        app = CncEmuApp(_session(), SAMPLES / "star.ngc")
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            tfss = app.plan
+            assert tfss is not None and tfss.planner == "tfss"
+            await pilot.press("p")
+            await pilot.pause(0.1)
+            names = [name for name, _ in app.screen.choices]
+            assert {"tfss", "scd", "cte"} <= set(names)
+            delta = names.index("scd") - names.index("tfss")
+            for _ in range(abs(delta)):
+                await pilot.press("down" if delta > 0 else "up")
+            await pilot.press("enter")
+            await wait_until(
+                pilot, lambda: app.state is RunState.READY and app.plan.planner == "scd"
+            )
+            assert app.session.planner == "scd" and app.plan.planner == "scd"
+            assert app.plan.length_mm == pytest.approx(tfss.length_mm, rel=1e-9)
+            assert app.plan.planned_v != tfss.planned_v
+            # the preview is the SCD plan itself (planned here directly, as an oracle)
+            from cnc_emu.controller import load_path
+            from cnc_emu.planning import get_planner
+
+            machine = app.session.machine
+            direct = get_planner("scd").plan(load_path(app.session.program, machine), machine)
+            assert app.plan.duration_s == pytest.approx(direct.duration, rel=1e-12)
+
+    asyncio.run(go())
+
+
+def test_compare_modal_lists_planners() -> None:
+    async def go() -> None:
+        app = CncEmuApp(_session(), SAMPLES / "star.ngc")
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await pilot.press("c")
+            await wait_until(pilot, lambda: isinstance(app.screen, TableScreen), timeout=60)
+            assert app.screen.columns[:4] == ["figure", "tfss", "scd", "cte"]
+            rows = {r[0]: r[1:] for r in app.screen.rows}
+            t = [float(x) for x in rows["machining time (s)"]]
+            assert all(x > 0 for x in t)
+            assert t[0] == pytest.approx(app.plan.duration_s, rel=1e-3)  # tfss: its own plan
+
+    asyncio.run(go())
