@@ -11,7 +11,6 @@ before the whole program has been planned; planners with a look-ahead window ove
 from __future__ import annotations
 
 import math
-import time
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 
@@ -46,22 +45,23 @@ def _check_machine(machine: MachineConfig) -> None:
         raise InfeasibleError("the machine has no axes")
 
 
-def _check_path(path: Path) -> None:
+def _check_path(path: Path) -> np.ndarray:
+    """Validate the path; returns the programmed feed of every segment."""
     if len(path.segments) == 0 or not path.length > 0:
         raise PlanningError("cannot plan an empty path")
     if not np.all(np.isfinite(path.s_start)):
         raise PlanningError("path arc lengths contain NaN or inf")
-    for i, seg in enumerate(path.segments):
-        if not (math.isfinite(seg.feed) and seg.feed > 0):
-            raise InfeasibleError(
-                f"segment {i} (line {seg.line}) has feed {seg.feed!r}: it must be positive"
-            )
-        for p in (seg.curve.start, seg.curve.end):
-            if not np.all(np.isfinite(p)):
-                raise PlanningError(f"segment {i} (line {seg.line}) has a non-finite point")
+    feeds = np.fromiter((seg.feed for seg in path.segments), float, len(path.segments))
+    bad = ~(np.isfinite(feeds) & (feeds > 0))
+    if np.any(bad):
+        i = int(np.argmax(bad))
+        raise InfeasibleError(
+            f"segment {i} (line {path.segments[i].line}) has feed {feeds[i]!r}: it must be positive"
+        )
+    return feeds
 
 
-def check_profile(profile: FeedProfile, path: Path, *, s_offset: float = 0.0) -> None:
+def check_profile(profile: FeedProfile, path: Path, feeds: np.ndarray | None = None) -> None:
     """Raise PlanningError unless ``profile`` is a valid plan for (a chunk of) ``path``."""
     profile.validate()
     if profile.pieces == 0:
@@ -73,7 +73,8 @@ def check_profile(profile: FeedProfile, path: Path, *, s_offset: float = 0.0) ->
     tt = np.unique(np.concatenate((np.linspace(profile.t[0], profile.t[-1], n), profile.t)))
     s, v, _, _ = profile.sample(tt)
     idx, _ = path.locate(s)
-    feeds = np.array([seg.feed for seg in path.segments])
+    if feeds is None:
+        feeds = _check_path(path)
     # at a junction the slower side's feed applies (within one ulp of s either side)
     idx2, _ = path.locate(np.maximum(s - 1e-9, 0.0))
     cap = np.maximum(feeds[idx], np.minimum(feeds[idx], feeds[idx2]))
@@ -85,7 +86,10 @@ def check_profile(profile: FeedProfile, path: Path, *, s_offset: float = 0.0) ->
             f"(segment {idx[k]}, line {path.segments[idx[k]].line})"
         )
     # at rest at every stop junction inside the chunk
-    for i, j in enumerate(path.junctions):
+    first = int(np.searchsorted(path.s_start, profile.s[0] - 1e-9))
+    last = int(np.searchsorted(path.s_start, profile.s[-1] + 1e-9))
+    for i in range(max(0, first - 1), min(len(path.junctions), last)):
+        j = path.junctions[i]
         if not j.stop:
             continue
         sj = float(path.s_start[i + 1])
@@ -107,9 +111,9 @@ class Planner(ABC):
     def plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
         """The validated FeedProfile for the whole path (at rest at both ends and at stops)."""
         _check_machine(machine)
-        _check_path(path)
+        feeds = _check_path(path)
         prof = self._plan(path, machine)
-        check_profile(prof, path)
+        check_profile(prof, path, feeds)
         if abs(prof.s[-1] - path.length) > 1e-6 * max(1.0, path.length):
             raise PlanningError(
                 f"profile ends at s={prof.s[-1]:.9g} mm, path length is {path.length:.9g} mm"
@@ -123,12 +127,12 @@ class Planner(ABC):
     def plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
         """Consecutive validated chunks (global s and t) whose concatenation is the plan."""
         _check_machine(machine)
-        _check_path(path)
+        feeds = _check_path(path)
         s_end = 0.0
         for chunk in self._plan_iter(path, machine):
             if abs(chunk.s[0] - s_end) > 1e-6 * max(1.0, path.length):
                 raise PlanningError(f"chunk starts at s={chunk.s[0]:.9g}, expected {s_end:.9g}")
-            check_profile(_local(chunk), path, s_offset=chunk.s[0])
+            check_profile(_local(chunk), path, feeds)
             s_end = float(chunk.s[-1])
             yield chunk
 
@@ -153,10 +157,3 @@ def join_chunks(chunks: list[FeedProfile]) -> FeedProfile:
     local = [_local(c) for c in chunks]
     prof = concatenate(local)
     return prof
-
-
-def timed(fn):
-    """Decorator-free helper: (result, wall seconds) of fn()."""
-    t0 = time.perf_counter()
-    out = fn()
-    return out, time.perf_counter() - t0

@@ -248,3 +248,66 @@ def build_grid(
         first_segment=first,
         last_segment=last,
     )
+
+
+def refine_grid(path: Path, machine: MachineConfig, grid: PathGrid, split: np.ndarray) -> PathGrid:
+    """Split interval i into ``split[i]`` equal parameter steps (bounds re-evaluated).
+
+    The new points are interior points of one segment (an interval ending at a junction point
+    belongs to the segment before it), so they carry no junction cap.
+    """
+    counts = np.asarray(split, dtype=int)
+    idx = np.flatnonzero(counts > 1)
+    if len(idx) == 0:
+        return grid
+    seg_i = grid.seg[idx]
+    seg_r = grid.seg[idx + 1]
+    u_li = grid.u[idx]
+    u_ri = np.where(
+        seg_i == seg_r,
+        grid.u[idx + 1],
+        np.array([path.segments[k].curve.interval[1] for k in seg_i]),
+    )
+    reps = counts[idx] - 1
+    frac = np.concatenate([np.arange(1, r + 1) / (r + 1) for r in reps])
+    seg_l = np.repeat(seg_i, reps)
+    u_l = np.repeat(u_li, reps)
+    u_m = u_l + frac * (np.repeat(u_ri, reps) - u_l)
+    new = {k: [] for k in ("s", "seg", "u", "t1", "t2", "t3", "vmax", "v_feed")}
+    for k in np.unique(seg_l):
+        sel = seg_l == k
+        seg = path.segments[int(k)]
+        c = seg.curve
+        um = u_m[sel]
+        c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
+        s_loc = c.arc_length_between(np.full(len(um), c.interval[0]), um)
+        new["s"].append(path.s_start[int(k)] + s_loc)
+        new["seg"].append(np.full(len(um), int(k)))
+        new["u"].append(um)
+        new["t1"].append(c1)
+        new["t2"].append(c2)
+        new["t3"].append(c3)
+        new["vmax"].append(_point_bound(c2, c3, seg.feed, machine, True))
+        new["v_feed"].append(np.full(len(um), seg.feed))
+    cat = {k: np.concatenate(v) for k, v in new.items()}
+    s = np.concatenate((grid.s, cat["s"]))
+    order = np.argsort(s, kind="stable")
+    s = s[order]
+    keep = np.concatenate(([True], np.diff(s) > 1e-12))
+    order = order[keep]
+
+    def merge(old: np.ndarray, add: np.ndarray) -> np.ndarray:
+        return np.concatenate((old, add))[order]
+
+    return PathGrid(
+        s=s[keep],
+        seg=merge(grid.seg, cat["seg"]),
+        u=merge(grid.u, cat["u"]),
+        t1=merge(grid.t1, cat["t1"]),
+        t2=merge(grid.t2, cat["t2"]),
+        t3=merge(grid.t3, cat["t3"]),
+        vmax=merge(grid.vmax, cat["vmax"]),
+        v_feed=merge(grid.v_feed, cat["v_feed"]),
+        first_segment=grid.first_segment,
+        last_segment=grid.last_segment,
+    )

@@ -26,11 +26,13 @@ from cnc_emu.planning.scurve import (
     bell_pieces,
     integrate_pieces,
     reachable_peak,
+    reachable_speed,
     transition_distance,
+    transition_distance_1,
     transition_pieces,
 )
 
-CROSS_TOL = 1e-6  # relative tolerance of the bound-crossing test
+CROSS_TOL = 1e-7  # relative tolerance of the bound-crossing test
 MAX_CROSS_ITER = 40
 CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to be a corner
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
@@ -95,7 +97,7 @@ def merge_severe(
         guard += 1
         if guard > 50 * len(v) + 100:
             break
-        d = float(transition_distance(v[j], v[j + 1], am, jm))
+        d = transition_distance_1(v[j], v[j + 1], am, jm)
         if d > dist[j] * (1.0 + 1e-12):
             lo_idx = j if v[j] < v[j + 1] else j + 1
             hi_idx = j + 1 if lo_idx == j else j
@@ -121,26 +123,17 @@ def scan_reachable(
     v = vc.astype(float).copy()
     before = v.copy()
     for k in range(len(v) - 1):  # forward: can we accelerate from k to k+1?
-        if v[k + 1] > v[k] and float(transition_distance(v[k], v[k + 1], am, jm)) > dist[k]:
+        if v[k + 1] > v[k] and transition_distance_1(v[k], v[k + 1], am, jm) > dist[k]:
             v[k + 1] = _reachable(v[k], dist[k], am, jm)
     for k in range(len(v) - 1, 0, -1):  # backward: can we decelerate from k-1 to k?
-        if v[k - 1] > v[k] and float(transition_distance(v[k], v[k - 1], am, jm)) > dist[k - 1]:
+        if v[k - 1] > v[k] and transition_distance_1(v[k], v[k - 1], am, jm) > dist[k - 1]:
             v[k - 1] = _reachable(v[k], dist[k - 1], am, jm)
     return v, v < before
 
 
 def _reachable(v0: float, dist: float, am: float, jm: float) -> float:
     """Highest speed reachable from v0 (a = 0 at both ends) within ``dist``."""
-    lo, hi = v0, v0 + 1.0
-    while float(transition_distance(v0, hi, am, jm)) < dist and hi < 1e9:
-        hi *= 2.0
-    for _ in range(80):
-        mid = 0.5 * (lo + hi)
-        if float(transition_distance(v0, mid, am, jm)) <= dist:
-            lo = mid
-        else:
-            hi = mid
-    return lo
+    return reachable_speed(float(v0), float(dist), am, jm)
 
 
 def span_pieces(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> Pieces:
@@ -282,7 +275,7 @@ def jmei(
         peaks = reachable_peak(v_c[:-1], v_c[1:], dist, fm, am, jm)
         prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
         last_ci = ci
-        cross = _crossings(prof, gs, gv, period * 0.5)
+        cross = _crossings(prof, gs, gv, period * 0.25)
         if not cross:
             break
         if on_cross == "lower":

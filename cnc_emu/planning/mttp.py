@@ -140,38 +140,41 @@ def solve_reach(prob: MttpProblem) -> MttpSolution:
     act_f = np.isfinite(hf)
     gf = np.where(act_f, gf, 0.0)
     hf = np.where(act_f, hf, np.inf)
-    xs_l = xs.tolist()
-    inv_gb_l, hb_l, act_b_l = inv_gb.tolist(), hb.tolist(), act_b.tolist()
+    # backward candidates c_k = k_{i+1}·A_k + B_k (inactive: A = 0, B = inf)
+    a_b = np.where(act_b, inv_gb, 0.0)
+    b_b = np.where(act_b, -hb * inv_gb, np.inf)
     kb = [0.0] * n
-    kb[-1] = min(prob.alpha_end, xs_l[-1])
-    inf = float("inf")
+    kb[-1] = min(prob.alpha_end, float(xs[-1]))
+    rows = zip(
+        xs[:-1].tolist(),
+        a_b[:, 0].tolist(), b_b[:, 0].tolist(),
+        a_b[:, 1].tolist(), b_b[:, 1].tolist(),
+        a_b[:, 2].tolist(), b_b[:, 2].tolist(),
+    )  # fmt: skip
+    rows = list(rows)
+    nxt = kb[-1]
     for i in range(n - 2, -1, -1):
-        nxt = kb[i + 1]
-        best = xs_l[i]
-        ig, hh, aa = inv_gb_l[i], hb_l[i], act_b_l[i]
-        for k in range(3):
-            if aa[k]:
-                c = (nxt - hh[k]) * ig[k]
-                if c < best:
-                    best = c
-        kb[i] = best if best > 0.0 else 0.0
+        x_s, a0, b0, a1, b1, a2, b2 = rows[i]
+        best = min(x_s, nxt * a0 + b0, nxt * a1 + b1, nxt * a2 + b2)
+        nxt = best if best > 0.0 else 0.0
+        kb[i] = nxt
     if prob.alpha_start > kb[0] * (1 + 1e-9) + 1e-12:
         raise InfeasibleError(
             f"MTTP start state α={prob.alpha_start:.6g} is not controllable (max {kb[0]:.6g})"
         )
-    gf_l, hf_l = gf.tolist(), hf.tolist()
     x = [0.0] * n
-    x[0] = min(prob.alpha_start, kb[0])
-    for i in range(n - 1):
-        xi = x[i]
-        best = kb[i + 1]
-        g, h = gf_l[i], hf_l[i]
-        for m in range(3):
-            if h[m] != inf:
-                c = xi * g[m] + h[m]
-                if c < best:
-                    best = c
-        x[i + 1] = best if best > 0.0 else 0.0
+    xi = min(prob.alpha_start, kb[0])
+    x[0] = xi
+    fwd = zip(
+        kb[1:],
+        gf[:, 0].tolist(), hf[:, 0].tolist(),
+        gf[:, 1].tolist(), hf[:, 1].tolist(),
+        gf[:, 2].tolist(), hf[:, 2].tolist(),
+    )  # fmt: skip
+    for i, (k_n, g0, h0, g1, h1, g2, h2) in enumerate(fwd):
+        best = min(k_n, xi * g0 + h0, xi * g1 + h1, xi * g2 + h2)
+        xi = best if best > 0.0 else 0.0
+        x[i + 1] = xi
     alpha = np.asarray(x)
     dt = time.perf_counter() - t0
     return MttpSolution(prob.p, alpha, traversal_time(prob.p, alpha), dt, "reach")

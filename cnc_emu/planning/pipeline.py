@@ -25,7 +25,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import PlanningError
 from cnc_emu.geometry import Path
-from cnc_emu.planning.grid import PathGrid, build_grid
+from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, jmei
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
@@ -34,6 +34,9 @@ from cnc_emu.planning.scurve import transition_distance
 ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
 TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
 CHECK_ROUNDS = 8
+REFINE_ROUNDS = 4
+RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
+MIN_SPACING = 1e-4  # [mm] refinement stops here
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,7 +101,19 @@ def axis_excess(
     return s, ratio
 
 
+def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> np.ndarray:
+    """Intervals whose stage-one feed changes too much for the piecewise-linear α between points."""
+    dv = np.abs(np.diff(v))
+    n = np.ceil(dv / (RAMP_STEP * max(v_scale, 1e-9))).astype(int)
+    # a ramp from rest goes like sqrt(s): split the first part finer
+    rest = np.minimum(v[:-1], v[1:]) < 0.25 * dv
+    n = np.where(rest, 2 * n, n)
+    n = np.minimum(n, np.maximum(1, (np.diff(grid.s) / MIN_SPACING).astype(int)))
+    return np.clip(n, 1, 64)
+
+
 def plan_window(
+    path: Path,
     grid: PathGrid,
     machine: MachineConfig,
     stage_one: StageOneFn,
@@ -107,18 +122,28 @@ def plan_window(
     alpha_start: float,
     merge: str = "paper",
     on_cross: str = "corner",
-) -> tuple[JmeiResult, StageOne, WindowStats]:
-    """Stage one, stage two and the axis check for one window."""
+) -> tuple[JmeiResult, StageOne, WindowStats, PathGrid]:
+    """Stage one (with a-posteriori grid refinement), stage two and the axis check."""
     am, jm = tangential_limits(machine)
-    vmax = grid.vmax.copy()
-    stats = WindowStats(windows=1, grid_points=grid.size)
-    res: JmeiResult | None = None
-    first: StageOne | None = None
-    for rnd in range(CHECK_ROUNDS):
-        so = stage_one(grid, machine, alpha_start, vmax)
-        if first is None:
-            first = so
+    stats = WindowStats(windows=1)
+    so = stage_one(grid, machine, alpha_start, grid.vmax)
+    stats.stage_one_solve_s += so.solve_time_s
+    v_scale = float(np.max(grid.v_feed))
+    for _ in range(REFINE_ROUNDS):
+        split = _needs_split(grid, so.v, v_scale)
+        if not np.any(split > 1):
+            break
+        grid = refine_grid(path, machine, grid, split)
+        so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
+    stats.grid_points = grid.size
+    first = so
+    vmax = grid.vmax.copy()
+    res: JmeiResult | None = None
+    for rnd in range(CHECK_ROUNDS):
+        if rnd > 0:
+            so = stage_one(grid, machine, alpha_start, vmax)
+            stats.stage_one_solve_s += so.solve_time_s
         res = jmei(
             grid.s,
             so.v,
@@ -152,18 +177,17 @@ def plan_window(
     stats.corners_merged = res.corners_merged
     stats.corners_added = res.corners_added
     stats.mttp_time_s = first.time_s
-    return res, first, stats
+    return res, first, stats, grid
 
 
-def _runs(path: Path) -> list[tuple[int, int]]:
-    """Stop-to-stop runs of segment indices (inclusive)."""
-    out, a = [], 0
+def _runs(path: Path) -> Iterator[tuple[int, int]]:
+    """Stop-to-stop runs of segment indices (inclusive), found lazily."""
+    a = 0
     for i, j in enumerate(path.junctions):
         if j.stop:
-            out.append((a, i))
+            yield a, i
             a = i + 1
-    out.append((a, len(path.segments) - 1))
-    return out
+    yield a, len(path.segments) - 1
 
 
 def _slice_profile(prof: FeedProfile, n_pieces: int) -> FeedProfile:
@@ -198,7 +222,10 @@ def plan_chunks(
     stats_out: WindowStats | None = None,
 ) -> Iterator[FeedProfile]:
     """Yield committed chunks (local time from 0, global s) of the plan of ``path``."""
-    v_top = max(seg.feed for seg in path.segments)
+    # an upper bound of every feed in a multi-segment run (programmed feeds are capped at
+    # max_feed; a rapid is a run of its own, bounded by stops): the window does not depend on
+    # the program
+    v_top = machine.max_feed
     d_stop = stopping_distance(v_top, machine)
     win_len = window_factor * d_stop
     guard = 2.0 * d_stop
@@ -209,17 +236,18 @@ def plan_chunks(
         seg = a
         s_commit = float(path.s_start[a])
         v_c, alpha_c = 0.0, 0.0
+        prev: PathGrid | None = None
         while True:
             # the window: whole segments from `seg` until long enough past the commit point
             e = seg
             while e < b and path.s_start[e + 1] - s_commit < win_len:
                 e += 1
             grid = build_grid(path, machine, seg, e, min_points=min_points)
-            keep = grid.s >= s_commit - 1e-9
-            if not keep[0] or np.sum(~keep) > 0:
-                grid = _trim(grid, keep)
+            if prev is not None:
+                grid = _stitch(prev, grid, s_commit, float(path.s_start[prev.last_segment + 1]))
             t0 = time.perf_counter()
-            res, so, st = plan_window(
+            res, so, st, grid = plan_window(
+                path,
                 grid,
                 machine,
                 stage_one,
@@ -257,24 +285,33 @@ def plan_chunks(
             gi = int(np.searchsorted(grid.s, s_commit - 1e-9))
             alpha_c = float(so.v[gi] ** 2)
             seg = int(grid.seg[gi])
+            prev = grid
             win_len = window_factor * d_stop
         dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
         if dwell > 0:
             yield _dwell(float(path.s_start[b + 1]), dwell)
 
 
-def _trim(grid: PathGrid, keep: np.ndarray) -> PathGrid:
+def _stitch(prev: PathGrid, fresh: PathGrid, s_commit: float, s_split: float) -> PathGrid:
+    """The next window's grid: the previous (refined) points from the commit point up to the end
+    of the previous window's segments, then the fresh points from there on."""
+    a = (prev.s >= s_commit - 1e-9) & (prev.s < s_split - 1e-9)
+    b = fresh.s >= s_split - 1e-9
+
+    def cat(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return np.concatenate((x[a], y[b]))
+
     return PathGrid(
-        s=grid.s[keep],
-        seg=grid.seg[keep],
-        u=grid.u[keep],
-        t1=grid.t1[keep],
-        t2=grid.t2[keep],
-        t3=grid.t3[keep],
-        vmax=grid.vmax[keep],
-        v_feed=grid.v_feed[keep],
-        first_segment=grid.first_segment,
-        last_segment=grid.last_segment,
+        s=cat(prev.s, fresh.s),
+        seg=cat(prev.seg, fresh.seg),
+        u=cat(prev.u, fresh.u),
+        t1=cat(prev.t1, fresh.t1),
+        t2=cat(prev.t2, fresh.t2),
+        t3=cat(prev.t3, fresh.t3),
+        vmax=cat(prev.vmax, fresh.vmax),
+        v_feed=cat(prev.v_feed, fresh.v_feed),
+        first_segment=int(prev.seg[a][0]) if np.any(a) else fresh.first_segment,
+        last_segment=fresh.last_segment,
     )
 
 

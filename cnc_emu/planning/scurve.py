@@ -11,6 +11,7 @@ peak is :func:`reachable_peak` (vectorized bisection). Everything here is plain 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,37 @@ def transition_distance(v1: np.ndarray, v2: np.ndarray, am: float, jm: float) ->
     d3 = 0.5 * (v1 + v2) * (am / jm + dv / np.maximum(am, 1e-300))
     d2 = (v1 + v2) * np.sqrt(dv / jm)
     return np.where(three, d3, d2)
+
+
+def transition_distance_1(v1: float, v2: float, am: float, jm: float) -> float:
+    """Scalar :func:`transition_distance` (plain floats, for the corner loops)."""
+    dv = abs(v2 - v1)
+    if dv > am * am / jm:
+        return 0.5 * (v1 + v2) * (am / jm + dv / am)
+    return (v1 + v2) * math.sqrt(dv / jm)
+
+
+def reachable_speed(v0: float, dist: float, am: float, jm: float) -> float:
+    """Highest V with transition_distance(v0, V) ≤ dist (closed form, inverse of Eq. 26)."""
+    if dist <= 0.0:
+        return v0
+    # two substages: d = (2 v0 + J x²) x with x = sqrt((V − v0)/J), a cubic with one real root
+    p = 2.0 * v0 / jm
+    q = -dist / jm
+    disc = math.sqrt(q * q / 4.0 + p**3 / 27.0)
+    x = math.copysign(abs(-q / 2 + disc) ** (1 / 3), -q / 2 + disc)
+    x += math.copysign(abs(-q / 2 - disc) ** (1 / 3), -q / 2 - disc)
+    x = max(x, 0.0)
+    for _ in range(3):  # Newton polish (Cardano loses digits when v0 dominates)
+        f = jm * x**3 + 2.0 * v0 * x - dist
+        x -= f / (3.0 * jm * x * x + 2.0 * v0 + 1e-300)
+    v = v0 + jm * x * x
+    if v - v0 <= am * am / jm:
+        return v
+    # three substages: V² + (A²/J) V − v0² + v0 A²/J − 2 d A = 0
+    b = am * am / jm
+    c = -(v0 * v0) + v0 * b - 2.0 * dist * am
+    return 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
 
 
 def transition_time(v1: np.ndarray, v2: np.ndarray, am: float, jm: float) -> np.ndarray:

@@ -3,7 +3,8 @@
 Nothing here uses a planner's internals: the profile is sampled in time, tangential acceleration
 and jerk come from finite differences of s(t), the axis velocity, acceleration and jerk from
 finite differences of the exact positions C(s(kT)) at the interpolation period T (as the
-setpoints would show them), and the chord error from the exact path between two setpoints.
+setpoints would show them; the arc length is inverted here, not by the curve's own
+``u_at_length``), and the chord error from the exact path between two setpoints.
 """
 
 from __future__ import annotations
@@ -38,6 +39,33 @@ class ProfileCheck:
         return float(np.max(self.axis_accel / al)), float(np.max(self.axis_jerk / jl))
 
 
+def exact_positions(path: Path, s: np.ndarray, table: int = 4096) -> np.ndarray:
+    """Positions at global arc lengths ``s`` by an own inversion of the arc length.
+
+    A table of u → s from the curve's adaptive quadrature, then Newton steps on
+    s(u) = s_table + ∫ (adaptive) from the table node: converges to round-off even where the
+    parametric speed varies sharply inside a table interval.
+    """
+    idx, local = path.locate(s)
+    out = np.empty((len(s), 3))
+    for i in np.unique(idx):
+        sel = idx == i
+        c = path.segments[int(i)].curve
+        u0, u1 = c.interval
+        ut = np.linspace(u0, u1, table + 1)
+        st = c.arc_length_table(ut)
+        target = local[sel]
+        u = np.interp(target, st, ut)
+        for _ in range(8):
+            k = np.clip(np.searchsorted(ut, u, side="right") - 1, 0, table - 1)
+            f = st[k] + c.arc_length_between(ut[k], u) - target
+            u = np.clip(u - f / np.maximum(c.speed(u), 1e-300), u0, u1)
+            if np.max(np.abs(f)) < 1e-13 * max(1.0, c.length):
+                break
+        out[sel] = c(u)
+    return out
+
+
 def check_profile(
     profile: FeedProfile, path: Path, period: float, fine_dt: float | None = None
 ) -> ProfileCheck:
@@ -55,7 +83,7 @@ def check_profile(
     # setpoints at the period
     tk = np.arange(0.0, dur + period, period)
     sk = profile.sample(tk)[0]
-    x = path.position(sk)
+    x = exact_positions(path, sk)
     vel = np.diff(x, axis=0) / period
     acc = np.diff(x, 2, axis=0) / period**2
     jerk = np.diff(x, 3, axis=0) / period**3
@@ -64,7 +92,7 @@ def check_profile(
         return np.max(np.abs(a), axis=0) if len(a) else np.zeros(3)
 
     sm = 0.5 * (sk[1:] + sk[:-1])
-    xm = path.position(sm)
+    xm = exact_positions(path, sm)
     chord = x[1:] - x[:-1]
     ln = np.linalg.norm(chord, axis=1)
     cr = np.linalg.norm(np.cross(xm - x[:-1], chord), axis=1)

@@ -1,0 +1,172 @@
+"""The built-in planners, checked through the independent verifier (cnc_emu.planning.verify)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from planner_cases import mixed_program, random_nurbs, zigzag
+
+from cnc_emu.config import load_machine
+from cnc_emu.geometry import Path, PathSegment, SegmentKind
+from cnc_emu.planning import get_planner
+from cnc_emu.planning.base import join_chunks
+from cnc_emu.planning.pipeline import tangential_limits
+from cnc_emu.planning.samples import star_path
+from cnc_emu.planning.verify import check_profile
+
+STAR = load_machine("paper-star")
+
+
+@pytest.fixture(scope="module")
+def star_plans():
+    path = star_path()
+    return path, {name: get_planner(name).plan(path, STAR) for name in ("tfss", "scd", "cte")}
+
+
+def _assert_within_limits(prof, path, machine, *, bound: bool) -> None:
+    chk = check_profile(prof, path, machine.period)
+    am, jm = tangential_limits(machine)
+    acc_r, jerk_r = chk.axis_ratios(machine)
+    assert chk.feed_ratio <= 1.0 + 1e-9
+    assert chk.tangential_accel <= am * (1 + 1e-3)
+    assert chk.tangential_jerk <= jm * (1 + 1e-2)
+    assert acc_r <= 1.0, f"axis acceleration {acc_r:.4f} x limit"
+    assert jerk_r <= 1.0, f"axis jerk {jerk_r:.4f} x limit"
+    assert chk.chord_error <= machine.chord_tolerance
+    assert chk.end_feed < 1e-6
+    if bound:
+        assert chk.bound_excess <= 1e-5 * float(np.max(prof.v)), chk.bound_excess
+
+
+def test_star_machining_time_order(star_plans) -> None:
+    """The paper's Table 1 ordering: CTE < TFSS < SCD."""
+    _, plans = star_plans
+    t = {k: p.duration for k, p in plans.items()}
+    assert t["cte"] < t["tfss"] < t["scd"], t
+    # stage one is a lower bound of the jerk-limited result
+    assert plans["tfss"].stats["mttp_time_s"] <= t["tfss"]
+
+
+def test_star_tfss_and_scd_respect_axis_limits(star_plans) -> None:
+    path, plans = star_plans
+    _assert_within_limits(plans["tfss"], path, STAR, bound=True)
+    _assert_within_limits(plans["scd"], path, STAR, bound=True)
+
+
+def test_star_cte_breaks_jerk_and_chord(star_plans) -> None:
+    path, plans = star_plans
+    chk = check_profile(plans["cte"], path, STAR.period)
+    _, jerk_r = chk.axis_ratios(STAR)
+    assert jerk_r > 2.0
+    assert chk.chord_error > STAR.chord_tolerance
+    # but its LP keeps feed and (at the grid points) the axis acceleration
+    assert chk.feed_ratio <= 1.0 + 1e-9
+
+
+def test_tfss_lp_stage_one_agrees_with_reach() -> None:
+    path = star_path()
+    reach = get_planner("tfss").plan(path, STAR)
+    lp = get_planner("tfss", mttp="lp").plan(path, STAR)
+    assert lp.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=5e-3)
+    assert lp.duration == pytest.approx(reach.duration, rel=2e-2)
+
+
+@settings(derandomize=True, max_examples=8, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    degree=st.integers(2, 5),
+    extra=st.integers(1, 6),
+    planar=st.booleans(),
+    feed_share=st.floats(0.1, 1.0),
+    machine=st.sampled_from(["paper-star", "default", "paper-fan"]),
+)
+def test_tfss_random_nurbs_within_limits(seed, degree, extra, planar, feed_share, machine):
+    m = load_machine(machine)
+    curve = random_nurbs(seed, degree, degree + 1 + extra, planar)
+    path = Path.from_segments([PathSegment(curve, SegmentKind.FEED, feed_share * m.max_feed, 1)])
+    prof = get_planner("tfss").plan(path, m)
+    _assert_within_limits(prof, path, m, bound=True)
+    assert prof.stats["mttp_time_s"] <= prof.duration * (1 + 1e-9)
+
+
+@settings(derandomize=True, max_examples=4, deadline=None)
+@given(seed=st.integers(0, 10_000), degree=st.integers(2, 4), extra=st.integers(1, 5))
+def test_scd_random_nurbs_within_limits(seed, degree, extra):
+    m = load_machine("default")
+    curve = random_nurbs(seed, degree, degree + 1 + extra, True)
+    path = Path.from_segments([PathSegment(curve, SegmentKind.FEED, 150.0, 1)])
+    _assert_within_limits(get_planner("scd").plan(path, m), path, m, bound=True)
+
+
+@pytest.mark.parametrize("name", ["tfss", "scd", "constant", "cte"])
+def test_mixed_program_stops_dwells_and_rapids(name: str) -> None:
+    m = load_machine("default")
+    path = mixed_program(dwell=0.25)
+    prof = get_planner(name).plan(path, m)
+    tt = np.linspace(0.0, prof.duration, 200001)
+    s, v, _, _ = prof.sample(tt)
+    for i, j in enumerate(path.junctions):
+        sj = path.s_start[i + 1]
+        if j.stop:
+            # a piece boundary sits on the stop, at rest
+            k = np.flatnonzero(np.abs(prof.s - sj) < 1e-9)
+            assert len(k) and np.min(prof.v[k]) < 1e-9, (i, sj)
+    # the dwell is a stretch at rest of its duration at the end of segment 2
+    s_d = path.s_start[3]
+    at_rest = tt[(np.abs(s - s_d) < 1e-12) & (v < 1e-9)]
+    assert at_rest.max() - at_rest.min() >= 0.25 - 1e-3
+    # the long rapid reaches its feed (150 mm/s) and never exceeds it
+    on_rapid = (s > path.s_start[5]) & (s < path.s_start[6])
+    assert np.max(v[on_rapid]) == pytest.approx(150.0, rel=1e-6)
+    if name in ("tfss", "scd"):
+        _assert_within_limits(prof, path, m, bound=False)
+        # the tangent line-arc join keeps speed
+        k = np.argmin(np.abs(s - path.s_start[1]))
+        assert v[k] > 1.0
+
+
+def test_windowed_plan_equals_whole_program() -> None:
+    m = load_machine("default")
+    path = zigzag(120)
+    windowed = get_planner("tfss").plan(path, m)
+    assert windowed.stats["windows"] > 3
+    whole = get_planner("tfss", window_factor=1e9).plan(path, m)
+    assert whole.stats["windows"] == 1
+    assert windowed.duration == pytest.approx(whole.duration, rel=1e-9)
+    grid = np.linspace(0.0, path.length, 4000)
+    sw, vw = windowed.sample(np.linspace(0, windowed.duration, 100000))[:2]
+    sh, vh = whole.sample(np.linspace(0, whole.duration, 100000))[:2]
+    assert np.max(np.abs(np.interp(grid, sw, vw) - np.interp(grid, sh, vh))) < 1e-6
+
+
+def test_plan_iter_chunks_join_to_the_plan() -> None:
+    m = load_machine("default")
+    path = zigzag(100)
+    planner = get_planner("tfss")
+    chunks = list(planner.plan_iter(path, m))
+    assert len(chunks) > 2
+    for a, b in zip(chunks, chunks[1:]):
+        assert b.t[0] == pytest.approx(a.t[-1], abs=1e-12)
+        assert b.s[0] == pytest.approx(a.s[-1], abs=1e-9)
+        assert b.v[0] == pytest.approx(a.v[-1], abs=1e-9)
+    joined = join_chunks(chunks)
+    whole = planner.plan(path, m)
+    assert joined.duration == pytest.approx(whole.duration, rel=1e-12)
+    assert chunks[-1].s[-1] == pytest.approx(path.length)
+
+
+def test_time_to_first_chunk_independent_of_program_length() -> None:
+    m = load_machine("default")
+    short, long = zigzag(200), zigzag(20000)
+    times = []
+    for path in (short, long, short, long):
+        t0 = time.perf_counter()
+        first = next(get_planner("tfss").plan_iter(path, m))
+        times.append(time.perf_counter() - t0)
+        assert first.s[-1] < 100.0
+    t_short, t_long = min(times[0], times[2]), min(times[1], times[3])
+    assert t_long < 3.0 * t_short + 0.05, (t_short, t_long)
