@@ -1,9 +1,9 @@
 """Motor-and-axis model with the drive's position loop (pure numerics, no CAN).
 
-Physics per axis (mm, s, N, kg): ``m·a = F + F_ext - b·v - F_c·v/(|v| + v_ε)``
-(viscous and regularized Coulomb friction; v_ε is chosen so that the explicit step stays
-stable), with the force F saturated at ``max_force``. The encoder quantizes the position to
-``1/counts_per_mm``.
+Physics per axis (mm, s, N, kg): ``m·a = F + F_ext - b·v - F_c·sgn(v)`` (viscous and
+Coulomb friction, the latter integrated implicitly so that the axis sticks instead of
+chattering through zero speed), with the force F saturated at ``max_force``. The encoder
+quantizes the position to ``1/counts_per_mm``.
 
 Control, at ``inner_steps`` per SYNC period: the target of SYNC k is reached at SYNC k+1 by
 linear interpolation of the demand (one period of pipeline delay, as in any CSP drive), and
@@ -76,8 +76,6 @@ class AxisServo:
         self.period = float(period_s)
         self.n_inner = int(self.cfg.inner_steps)
         self.h = self.period / self.n_inner
-        inv_m = 1000.0 / self.cfg.mass
-        self.v_eps = max(1e-3, 4.0 * self.cfg.coulomb_friction * inv_m * self.h)
 
     def set_position(self, x_mm: float) -> None:
         """Place the axis at rest at `x_mm` (emulator only: power-up position)."""
@@ -117,7 +115,7 @@ class AxisServo:
         fc = cfg.coulomb_friction
         fmax = cfg.max_force
         inv_m = 1000.0 / cfg.mass
-        v_eps = self.v_eps
+        fric_dv = fc * inv_m * h  # [mm/s] velocity Coulomb friction removes per step
         kvff = cfg.velocity_feedforward
         kaff = cfg.accel_feedforward
         p0 = self.demand
@@ -160,8 +158,14 @@ class AxisServo:
                     integ -= e_mm * h
             else:
                 force = 0.0
-            acc = (force + f_ext - b_mm * v - fc * v / (abs(v) + v_eps)) * inv_m
-            v_new = v + acc * h
+            v_new = v + (force + f_ext - b_mm * v) * inv_m * h
+            # Coulomb friction, implicit: it stops the axis within the step or slows it
+            if v_new > fric_dv:
+                v_new -= fric_dv
+            elif v_new < -fric_dv:
+                v_new += fric_dv
+            else:
+                v_new = 0.0
             x += 0.5 * (v + v_new) * h
             v = v_new
             new_counts = math.floor(x * cpm + 0.5)

@@ -33,7 +33,7 @@ class FaultInjector:
     def __init__(self, spec: InjectSpec) -> None:
         self.spec = spec
         self._rng = random.Random(spec.seed)
-        self._held: deque[tuple[float, can.Message]] = deque()
+        self._held: deque[tuple[float, float, can.Message]] = deque()
         self.armed = False  # only the cyclic phase is affected
         self.dropped = 0
         self.delayed = 0
@@ -68,15 +68,16 @@ class FaultInjector:
             self.dropped += 1
             return None
         if spec.delay_ms > 0.0 and now >= spec.delay_at_s:
-            self._held.append((now + spec.delay_ms / 1000.0, msg))
+            self._held.append((now + spec.delay_ms / 1000.0, now, msg))
             self.delayed += 1
             return None
         return msg
 
-    def release(self, deadline: float) -> list[can.Message]:
-        """Held frames whose delivery time is not after `deadline`."""
+    def release(self, deadline: float) -> list[tuple[float, can.Message]]:
+        """(time it reached the link, frame) of held frames due by `deadline`."""
         out = []
         held = self._held
         while held and held[0][0] <= deadline + 1e-12:
-            out.append(held.popleft()[1])
+            _, origin, msg = held.popleft()
+            out.append((origin, msg))
         return out

@@ -63,6 +63,7 @@ from cnc_emu.link.transport import Link, open_link
 AXES = ("x", "y", "z")
 EMULATOR_NAME = "cnc-emu CiA402 drive"
 EMULATOR_POSITION = 0x2000
+EMCY_FOLLOWING_ERROR = 0x8611
 _PDO = struct.Struct("<Hi")
 _SYNC = b""
 _SW_ENABLED_OK = 0x1237  # operation enabled, voltage, quick stop off, remote, CSP following
@@ -89,8 +90,8 @@ class LinkStats:
 
     link: str
     periods: int
-    frames_sent: int
-    frames_received: int
+    frames_sent: int  # every frame the master sent (NMT, SDO, RPDO, SYNC)
+    frames_received: int  # TPDOs received in time during the cyclic phase
     frames_lost: int  # TPDOs not received before their period's deadline
     frames_late: int  # TPDOs that arrived after their period
     deadline_misses: int
@@ -151,6 +152,7 @@ class CspMaster:
         self._hb_state = [-1] * n
         self._heard = [False] * n
         self._emcy: list[str] = []
+        self._emcy_codes: list[int] = []
         self._nmt_events: list[str] = []
         self._sdo: dict[int, PumpedSdoClient] = {}
         self.fault: FaultKind | None = None
@@ -388,8 +390,8 @@ class CspMaster:
                 self._rx(msg)
                 msg = link.recv_nowait()
             if inj is not None:
-                for held in inj.release(t + 0.999 * self.T):
-                    self._dispatch(held, late=False)
+                for origin, held in inj.release(t + 0.999 * self.T):
+                    self._dispatch(held, late=origin < t - 1e-9)
             return
         paced = self.realtime and self._cyclic
         if inj is not None and paced:
@@ -405,8 +407,8 @@ class CspMaster:
             left = deadline - time.perf_counter()
             if inj is not None:
                 now = self._now_inject() if paced else t + self.T - max(left, 0.0)
-                for held in inj.release(now):
-                    self._dispatch(held, late=False)
+                for origin, held in inj.release(now):
+                    self._dispatch(held, late=origin < t - 1e-9)
                 if sum(self._got) == n:
                     break
                 left = min(left, 0.001)
@@ -450,7 +452,8 @@ class CspMaster:
                 if self._got[i]:
                     self._frames_late += 1
                 self._got[i] = True
-                self._frames_received += 1
+                if self._cyclic:
+                    self._frames_received += 1
             return
         node = cid & 0x7F
         base = cid & 0x780
@@ -470,6 +473,7 @@ class CspMaster:
             if code != 0:
                 desc = EmcyError(code, register, bytes(msg.data[3:]), 0.0).get_desc()
                 self._emcy.append(f"EMCY 0x{code:04X} {desc} from node {node} ({AXES[idx]})")
+                self._emcy_codes.append(code)
         elif base == 0x580:
             client = self._sdo.get(node)
             if client is not None:
@@ -533,7 +537,10 @@ class CspMaster:
                 )
                 return
         if self._emcy:
-            self._latch(FaultKind.DRIVE_FAULT, self._emcy[0], k)
+            kind = FaultKind.DRIVE_FAULT
+            if self._emcy_codes[0] == EMCY_FOLLOWING_ERROR:
+                kind = FaultKind.FOLLOWING_ERROR
+            self._latch(kind, self._emcy[0], k)
             return
         if self._nmt_events:
             self._latch(FaultKind.NMT_STATE, self._nmt_events[0], k)
@@ -710,6 +717,7 @@ class CspMaster:
                     + ")"
                 )
         self._emcy.clear()
+        self._emcy_codes.clear()
 
     @property
     def stats(self) -> LinkStats:

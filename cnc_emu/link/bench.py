@@ -1,0 +1,131 @@
+"""Link benchmarks: lockstep real-time factor and real-time period jitter (3 drives, virtual).
+
+Both stream a synthetic, smooth, star-like setpoint trajectory (`star_setpoints`: five rounded
+lobes, speed scaled so that every axis stays within vmax, A and J of the machine) through a
+`CspMaster` with three in-process drives on the virtual bus.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.link.master import CspMaster
+from cnc_emu.telemetry.contour import polyline_distances
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u**3 * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def _shape(phi: np.ndarray, radius: float, lobe: float) -> np.ndarray:
+    x = radius * (np.cos(phi) + lobe * np.cos(4.0 * phi))
+    y = radius * (np.sin(phi) - lobe * np.sin(4.0 * phi))
+    z = 0.05 * radius * np.sin(phi)
+    return np.stack([x, y, z], axis=1)
+
+
+def axis_limits_used(xyz: np.ndarray, period_s: float) -> tuple[float, float, float]:
+    """Max |v|, |a|, |j| over the axes of a setpoint array, by finite differences."""
+    v = np.diff(xyz, axis=0) / period_s
+    a = np.diff(v, axis=0) / period_s
+    j = np.diff(a, axis=0) / period_s
+    return float(np.abs(v).max()), float(np.abs(a).max()), float(np.abs(j).max())
+
+
+def star_setpoints(
+    seconds: float,
+    machine: MachineConfig | None = None,
+    radius: float = 150.0,
+    lobe: float = 0.2,
+    ramp_s: float = 0.4,
+    margin: float = 1.0,
+) -> np.ndarray:
+    """(n, 3) setpoints at the machine period: a star-like curve started and ended at rest.
+
+    The phase rate is scaled (bisection) so that every axis keeps `margin` of its velocity,
+    acceleration and jerk limits.
+    """
+    m = machine or load_machine("paper-star")
+    T = m.period
+    t = np.arange(0.0, seconds, T)
+    ramp = _smoothstep(t / ramp_s) * _smoothstep((seconds - t) / ramp_s)
+    vmax = min(m.axis_array("max_velocity")) * margin
+    amax = min(m.axis_array("max_accel")) * margin
+    jmax = min(m.axis_array("max_jerk")) * margin
+
+    def build(w: float) -> np.ndarray:
+        phi = np.cumsum(ramp * w) * T
+        return _shape(phi, radius, lobe)
+
+    lo, hi = 0.0, 100.0
+    for _ in range(40):
+        w = 0.5 * (lo + hi)
+        v, a, j = axis_limits_used(build(w), T)
+        if v <= vmax and a <= amax and j <= jmax:
+            lo = w
+        else:
+            hi = w
+    return build(lo)
+
+
+def _run(machine: MachineConfig, xyz: np.ndarray, realtime: bool) -> dict[str, float]:
+    master = CspMaster(machine, link="virtual", realtime=realtime)
+    try:
+        master.start(xyz[0])
+        actual = np.empty_like(xyz)
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        for k in range(len(xyz)):
+            actual[k] = master.step(xyz[k]).actual_mm
+        wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
+    finally:
+        master.close()
+    st = master.stats
+    contour = polyline_distances(xyz, actual)
+    speed = np.linalg.norm(np.diff(xyz, axis=0), axis=1) / machine.period
+    return {
+        "periods": float(len(xyz)),
+        "simulated_s": len(xyz) * machine.period,
+        "wall_s": wall,
+        "rtf": len(xyz) * machine.period / wall,
+        "us_per_period": wall / len(xyz) * 1e6,
+        "cpu_s": cpu,
+        "rtf_cpu": len(xyz) * machine.period / max(cpu, 1e-9),
+        "frames_sent": float(st.frames_sent),
+        "frames_lost": float(st.frames_lost),
+        "deadline_misses": float(st.deadline_misses),
+        "period_jitter_p50_us": st.period_jitter_p50_us,
+        "period_jitter_p99_us": st.period_jitter_p99_us,
+        "period_jitter_max_us": st.period_jitter_max_us,
+        "max_following_error_mm": st.max_following_error_mm,
+        "max_contour_error_mm": float(contour.max()),
+        "mean_contour_error_mm": float(contour.mean()),
+        "peak_speed_mm_s": float(speed.max()),
+        "rt_scheduling": float(master.rt_scheduling),
+        "fault": 0.0 if st.fault is None else 1.0,
+    }
+
+
+def lockstep_rtf(seconds: float, machine: MachineConfig | None = None) -> dict[str, float]:
+    """Lockstep, 3 drives, virtual bus: real-time factor and link figures for `seconds`."""
+    m = machine or load_machine("paper-star")
+    return _run(m, star_setpoints(seconds, m), realtime=False)
+
+
+def realtime_jitter(seconds: float, machine: MachineConfig | None = None) -> dict[str, float]:
+    """Real time at the machine period, 3 drives, virtual bus: jitter, misses, lost frames."""
+    m = machine or load_machine("paper-star")
+    return _run(m, star_setpoints(seconds, m), realtime=True)
+
+
+if __name__ == "__main__":  # pragma: no cover - manual measurement
+    import json
+    import sys
+
+    secs = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
+    print(json.dumps({"lockstep": lockstep_rtf(secs), "realtime": realtime_jitter(secs)}, indent=1))
