@@ -4,7 +4,8 @@
   to their chord (dense sampling of the curve piece, then safeguarded parabolic refinement of the
   best sample); a period that crosses segment junctions includes every curve piece it spans;
 - feed fluctuation: |arc length between consecutive setpoints − commanded Δs| / commanded Δs, over
-  the periods that move (commanded Δs > ``MOVING_DS``), arc length by each curve's quadrature;
+  the periods that move (commanded Δs > ``MOVING_DS`` and > 1e6 ulps of s), arc length by each
+  curve's quadrature;
 - axis velocity, acceleration and jerk by 1st, 2nd and 3rd finite differences of the setpoints;
 - tangential jerk: 3rd finite difference of the realized arc length.
 """
@@ -21,6 +22,9 @@ from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.interpolator import Setpoints
 
 MOVING_DS = 1e-6  # [mm] a period moving less than this (1 nm) is "at rest" for the fluctuation
+# ... and so is one moving less than 1e6 ulps of s: a double holds s = 50 m only to ~7e-12 mm, so
+# a 1e-6 fluctuation cannot even be represented on a shorter step there.
+ULP_FACTOR = 1e6 * np.finfo(float).eps
 _SAMPLES = 9  # samples per curve piece before refinement
 _REFINE = 8  # parabolic refinement steps
 
@@ -195,7 +199,7 @@ def compute_metrics(path: Path, sp: Setpoints, machine: MachineConfig) -> Motion
     ce = chord_errors(path, sp)
     arc = arc_lengths(path, sp)
     ds = np.diff(sp.s)
-    moving = ds > MOVING_DS
+    moving = ds > np.maximum(MOVING_DS, ULP_FACTOR * np.abs(sp.s[1:]))
     fl = np.full(len(ds), np.nan)
     fl[moving] = np.abs(arc[moving] - ds[moving]) / ds[moving]
     x = sp.xyz

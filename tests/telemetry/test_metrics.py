@@ -123,3 +123,10 @@ def test_finite_differences_of_a_cubic(machine):
     assert met.max_axis_jerk == pytest.approx(6e4 * 0.8, rel=1e-6)
     assert met.axis_jerk_ratio == pytest.approx(6e4 * 0.8 / 50000.0, rel=1e-6)
     np.testing.assert_allclose(met.axis_accel[:, 0], 0.6 * 6e4 * t[1:-1], rtol=1e-6, atol=1e-3)
+
+
+def test_steps_below_the_resolution_of_s_are_at_rest(machine):
+    path = path_of(Line([0, 0, 0], [60000, 0, 0]))
+    s = np.array([50000.0, 50000.0 + 2e-6, 50000.0 + 1.0])
+    met = compute_metrics(path, setpoints(path, s), machine)
+    assert np.isnan(met.feed_fluctuation[0]) and not np.isnan(met.feed_fluctuation[1])
