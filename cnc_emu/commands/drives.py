@@ -12,6 +12,7 @@ import argparse
 import json
 import signal
 import sys
+import threading
 from typing import Any
 
 from cnc_emu.commands.common import add_machine_arg
@@ -70,7 +71,8 @@ def run(args: argparse.Namespace) -> int:
     def _stop(signum: int, frame: object) -> None:
         host.stop()
 
-    signal.signal(signal.SIGTERM, _stop)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _stop)
     try:
         host.serve_forever(exit_on_reset=True)
     except KeyboardInterrupt:

@@ -1,0 +1,174 @@
+"""Transports: serial-pty end to end (separate drives process), socketcan, real time, SDO."""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+
+import can
+import canopen
+import numpy as np
+import pytest
+
+from cnc_emu.config import load_machine
+from cnc_emu.drives.host import DriveHost
+from cnc_emu.drives.od import build_object_dictionary
+from cnc_emu.link.bench import star_setpoints
+from cnc_emu.link.bus import FastVirtualBus, socketcan_supported
+from cnc_emu.link.master import CspMaster
+from cnc_emu.telemetry.contour import polyline_distances
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return load_machine("paper-star")
+
+
+@pytest.fixture(scope="module")
+def short_star(machine):
+    return star_setpoints(1.0, machine)
+
+
+def _lockstep(machine, xyz, link):
+    with CspMaster(machine, link=link) as m:
+        m.start(xyz[0])
+        actual = np.array([m.step(p).actual_mm for p in xyz])
+    return m, actual
+
+
+@pytest.mark.timeout(120)
+def test_serial_pty_end_to_end_matches_virtual(machine, short_star):
+    m, actual = _lockstep(machine, short_star, "serial-pty")
+    st = m.stats
+    assert st.fault is None and st.frames_lost == 0 and st.frames_late == 0
+    assert st.frames_received == 3 * len(short_star)
+    assert m._link is not None and m._link.process is None  # the drives process was reaped
+    assert polyline_distances(short_star, actual).max() <= 0.020
+    # same frames, same drives: the serial line gives exactly the virtual-bus result
+    _, actual_virtual = _lockstep(machine, short_star, "virtual")
+    assert np.array_equal(actual, actual_virtual)
+
+
+@pytest.mark.skipif(not socketcan_supported(), reason="this kernel has no SocketCAN (AF_CAN)")
+def test_socketcan_vcan0(machine, short_star):  # pragma: no cover - needs vcan0
+    chan = "vcan0"
+    host = DriveHost(can.Bus(interface="socketcan", channel=chan), machine)
+    host.start_thread()
+    try:
+        m, actual = _lockstep(machine, short_star[:300], f"socketcan:{chan}")
+        assert m.stats.frames_lost == 0
+    finally:
+        host.stop()
+        host.bus.shutdown()
+
+
+def test_socketcan_unsupported_is_a_clear_error(machine):
+    if socketcan_supported():
+        pytest.skip("SocketCAN present")
+    from cnc_emu.errors import LinkError
+
+    with pytest.raises(LinkError, match="SocketCAN"):
+        CspMaster(machine, link="socketcan:vcan0").start([0, 0, 0])
+
+
+@pytest.mark.timeout(60)
+def test_realtime_short_run(machine):
+    xyz = star_setpoints(1.5, machine)
+    with CspMaster(machine, link="virtual", realtime=True) as m:
+        m.start(xyz[0])
+        fbs = [m.step(p) for p in xyz]
+    st = m.stats
+    assert st.periods == len(xyz)
+    assert st.wall_time_s >= 1.4  # paced by the wall clock
+    assert st.frames_lost <= 0.01 * 3 * len(xyz)  # generous: shared 2-core machine
+    assert st.period_jitter_p50_us < 500.0
+    assert st.deadline_misses <= 0.05 * len(xyz)
+    assert all(fb.latency_us >= 0.0 for fb in fbs)
+    if st.fault is None:
+        actual = np.array([fb.actual_mm for fb in fbs])
+        assert polyline_distances(xyz, actual).max() <= 0.020
+
+
+def test_sdo_configuration_read_back_with_canopen_client(machine):
+    """After start(), a stock canopen client reads back what the master configured."""
+    channel = "sdo-readback"
+    host = DriveHost(FastVirtualBus(channel=channel), machine, (1, 2, 3), [10.0, -5.0, 1.0])
+    host.start_thread()
+    network = canopen.Network()
+    try:
+        with CspMaster(machine, link=f"virtual:{channel}") as m:
+            m.start([10.0, -5.0, 1.0])
+            for _ in range(5):
+                m.step([10.0, -5.0, 1.0])
+        network.connect(interface="virtual", channel=channel)
+        for node_id, pos in ((1, 10.0), (2, -5.0), (3, 1.0)):
+            node = network.add_node(node_id, build_object_dictionary(node_id))
+            sdo = node.sdo
+            assert sdo[0x6060].raw == 8
+            assert sdo[0x6061].raw == 8
+            assert sdo[0x60C2][1].raw == 1 and sdo[0x60C2][2].raw == -3
+            assert sdo[0x6065].raw == round(machine.drives.following_error_window * 10000)
+            assert sdo[0x6066].raw == round(machine.drives.following_error_timeout * 1000)
+            assert sdo[0x1017].raw == machine.drives.heartbeat_ms
+            assert sdo[0x1400][1].raw == 0x200 + node_id and sdo[0x1400][2].raw == 1
+            assert sdo[0x1800][1].raw == 0x180 + node_id and sdo[0x1800][2].raw == 1
+            assert [sdo[0x1600][i].raw for i in range(3)] == [2, 0x60400010, 0x607A0020]
+            assert [sdo[0x1A00][i].raw for i in range(3)] == [2, 0x60410010, 0x60640020]
+            assert abs(sdo[0x6064].raw - pos * 10000) <= 2
+            assert sdo[0x1000].raw & 0xFFFF == 402
+            # the master switched the drives off on close: shutdown -> READY TO SWITCH ON
+            assert sdo[0x6041].raw & 0x6F == 0x21
+            with pytest.raises(canopen.SdoAbortedError):
+                sdo[0x6060].raw = 1  # only CSP is supported
+    finally:
+        network.disconnect()
+        host.stop()
+        host.bus.shutdown()
+
+
+@pytest.mark.timeout(60)
+def test_drives_command_exits_on_nmt_reset(tmp_path):
+    channel = "drives-cmd"
+    bus = can.Bus(interface="virtual", channel=channel)
+    # the virtual channel is per process: start the command in-process via its main()
+    import threading
+
+    from cnc_emu.commands import drives as drives_cmd
+
+    rc: list[int] = []
+    th = threading.Thread(
+        target=lambda: rc.append(drives_cmd.main(["--link", f"virtual:{channel}", "--nodes", "4"]))
+    )
+    th.start()
+    try:
+        boot = None
+        for _ in range(200):
+            msg = bus.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x704:
+                boot = msg
+                break
+        assert boot is not None
+        bus.send(can.Message(arbitration_id=0x604, data=struct.pack("<BHB4x", 0x40, 0x1000, 0)))
+        resp = None
+        for _ in range(100):
+            msg = bus.recv(timeout=0.05)
+            if msg is not None and msg.arbitration_id == 0x584:
+                resp = msg
+                break
+        assert resp is not None and struct.unpack_from("<I", resp.data, 4)[0] & 0xFFFF == 402
+        bus.send(can.Message(arbitration_id=0, data=bytes([0x81, 0])))
+        th.join(timeout=10)
+        assert not th.is_alive() and rc == [0]
+    finally:
+        bus.shutdown()
+
+
+def test_drives_command_rejects_bad_link():
+    out = subprocess.run(
+        [sys.executable, "-m", "cnc_emu.commands.drives", "--link", "serial-pty"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert out.returncode == 2 and "drives need" in out.stderr

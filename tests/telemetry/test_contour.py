@@ -1,0 +1,60 @@
+"""Contour error: exact distance to the setpoint polyline, against a brute-force oracle."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cnc_emu.telemetry.contour import contour_errors, polyline_distances
+
+
+def _brute(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    a, b = poly[:-1], poly[1:]
+    out = []
+    for p in pts:
+        ab = b - a
+        den = np.einsum("ij,ij->i", ab, ab)
+        t = np.where(den > 0, np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1), 0)
+        t = np.clip(t, 0, 1)
+        out.append(np.min(np.linalg.norm(p - (a + t[:, None] * ab), axis=1)))
+    return np.array(out)
+
+
+def test_square_known_distances():
+    sq = np.array([[0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 10, 0], [0, 0, 0]], dtype=float)
+    pts = np.array([[5, 1, 0], [11, 5, 0], [5, 5, 3], [12, 12, 0], [5, -2, 0]], dtype=float)
+    d = polyline_distances(sq, pts)
+    assert np.allclose(d, [1, 1, np.hypot(5, 3), np.hypot(2, 2), 2])
+
+
+@settings(derandomize=True, max_examples=30, deadline=None)
+@given(
+    n=st.integers(2, 60),
+    m=st.integers(1, 80),
+    seed=st.integers(0, 2**31 - 1),
+    repeat=st.booleans(),
+)
+def test_matches_brute_force(n, m, seed, repeat):
+    rng = np.random.default_rng(seed)
+    poly = np.cumsum(rng.normal(0, 1, (n, 3)), axis=0)
+    if repeat:  # dwell: repeated vertices (zero-length segments)
+        poly = np.repeat(poly, 3, axis=0)
+    pts = poly[rng.integers(0, len(poly), m)] + rng.normal(0, 0.5, (m, 3))
+    assert np.allclose(polyline_distances(poly, pts), _brute(poly, pts), atol=1e-12)
+
+
+def test_far_from_its_own_period_is_still_exact():
+    t = np.linspace(0, 2 * np.pi, 4000)
+    poly = np.stack([50 * np.cos(t), 30 * np.sin(3 * t), 0 * t], axis=1)
+    pts = poly[::-7] + 0.01  # reversed order: the period window gives no useful bound
+    d = polyline_distances(poly, pts)
+    assert np.allclose(d, _brute(poly, pts[: len(d)]), atol=1e-12)
+
+
+def test_contour_errors_accepts_setpoints_object():
+    class Sp:
+        xyz = np.array([[0.0, 0, 0], [1.0, 0, 0]])
+
+    d = contour_errors(None, Sp(), np.array([[0.5, 0.2, 0.0]]))
+    assert np.allclose(d, [0.2])
