@@ -246,19 +246,38 @@ def _call_quick(fn: Callable[..., Any]) -> Any:
         return fn()
 
 
+def full_pipeline_rtf(program: str, machine: str = "paper-star") -> dict[str, float]:
+    """Plan, interpolate and stream `program` in lockstep to 3 drives on the virtual bus:
+    simulated machining time over wall time (metrics after the run not timed)."""
+    from cnc_emu.controller import run_program
+
+    t0 = time.perf_counter()
+    r = run_program(program, machine, planner="tfss", link="virtual", metrics=False)
+    wall = time.perf_counter() - t0
+    sim = float(r.summary["machining_time_s"])
+    return {"rtf": sim / wall, "simulated_s": sim, "wall_s": wall}
+
+
 def piece_lockstep(quick: bool) -> list[Figure]:
-    """Full pipeline in lockstep with three drives on the virtual bus: real-time factor."""
+    """Lockstep with three drives on the virtual bus: real-time factors."""
+    group = "lockstep, 3 drives, virtual bus"
+    figs = []
+    star = Path(__file__).resolve().parents[2] / "gcode_samples" / "star.ngc"
+    if star.is_file():
+        d = full_pipeline_rtf(str(star))
+        name = "real-time factor, full pipeline (star, tfss)"
+        note = f"{d['simulated_s']:.3g} s simulated in {d['wall_s']:.3g} s, incl. planning"
+        figs.append(Figure(group, name, d["rtf"], "×", note=note))
     fn = _helper("cnc_emu.link.bench", "lockstep_rtf")
     seconds = 2.0 if quick else 20.0
-    d = fn(seconds)
-    group = "lockstep, 3 drives, virtual bus"
-    if isinstance(d, int | float):
-        return [Figure(group, f"real-time factor ({seconds:g} s simulated)", float(d), "×")]
-    dd = _as_dict(d)
+    dd = _as_dict(fn(seconds))
     v = _num(dd, "rtf", "real_time_factor")
     if v is None:
-        return generic_figures(group, dd)
-    return [Figure(group, f"real-time factor ({seconds:g} s simulated)", v, "×")]
+        return figs + generic_figures(group, dd)
+    lost = _num(dd, "frames_lost")
+    note = f"{int(lost)} frames lost" if lost is not None else ""
+    figs.append(Figure(group, f"real-time factor, link only ({seconds:g} s)", v, "×", note=note))
+    return figs
 
 
 def piece_realtime(quick: bool) -> list[Figure]:
@@ -268,16 +287,25 @@ def piece_realtime(quick: bool) -> list[Figure]:
     dd = _as_dict(fn(seconds))
     group = f"real time 1 kHz, 3 drives, {seconds:g} s"
     keys = (
-        ("jitter p50", ("p50_us", "jitter_p50_us"), "µs"),
-        ("jitter p99", ("p99_us", "jitter_p99_us"), "µs"),
-        ("jitter max", ("max_us", "jitter_max_us"), "µs"),
+        ("jitter p50", ("period_jitter_p50_us", "p50_us"), "µs"),
+        ("jitter p99", ("period_jitter_p99_us", "p99_us"), "µs"),
+        ("jitter max", ("period_jitter_max_us", "max_us"), "µs"),
         ("deadline misses", ("deadline_misses", "misses"), "count"),
         ("frames lost", ("frames_lost",), "count"),
     )
     figs = [Figure(group, label, _num(dd, *names), unit) for label, names, unit in keys]
     if all(f.ours is None for f in figs):
         return generic_figures(group, dd)
-    return [f for f in figs if f.ours is not None]
+    periods = _num(dd, "periods")
+    rt = _num(dd, "rt_scheduling")
+    note = f"of {int(periods)} periods" if periods else ""
+    if rt is not None:
+        note += "; SCHED_FIFO" if rt else "; normal scheduling"
+    return [
+        dataclasses.replace(f, note=note) if f.name == "deadline misses" else f
+        for f in figs
+        if f.ours is not None
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
