@@ -1,10 +1,10 @@
 """`cnc-emu check SCENARIO.toml... [--junit report.xml]`: run acceptance scenarios.
 
-Each scenario (format: :mod:`cnc_emu.scenario`, examples in ``scenarios/``) runs its program with
-every planner × mapper it lists, in lockstep, and checks its expectations. Prints a table of
-expected against measured; exit 0 when every expectation of every scenario holds, 1 otherwise.
-``--junit`` writes a JUnit XML report (one testsuite per scenario, one testcase per expectation
-and case) for CI systems.
+Each scenario (TOML; schema in scenarios/README.md and the cnc_emu.scenario docstring) runs its
+program with every planner × mapper it lists, in lockstep, and checks its expectations. Prints a
+table of expected against measured; exit 0 when every expectation of every scenario holds, 1
+otherwise, 2 for an invalid scenario file. --junit writes a JUnit XML report (one testsuite per
+scenario, one testcase per expectation and case) for CI systems.
 """
 
 from __future__ import annotations

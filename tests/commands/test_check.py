@@ -43,6 +43,10 @@ def test_exit_codes(scenario_files, capsys) -> None:
     assert main(["check", str(good), str(bad)]) == 1
     out = capsys.readouterr().out
     assert "FAIL" in out and "0.0002" in out and "1/2" in out
+    assert main(["check", "--quiet", str(good), str(bad)]) == 1
+    out = capsys.readouterr().out
+    assert "PASS good: 2 checks" in out
+    assert "scd/exact" in out and "tfss/exact" not in out  # only the failing rows of bad
 
 
 def test_invalid_scenario_exits_2(tmp_path: Path, capsys) -> None:
