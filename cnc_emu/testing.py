@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import enum
 import time
+import traceback
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,6 +49,7 @@ class CaseResult:
     events: tuple[Any, ...] = ()
     fault: Mapping[str, Any] | None = None  # kind, node, latency_periods, message
     error: str | None = None  # an exception that prevented the run from producing a result
+    traceback: str | None = None  # for an unexpected exception (not a CncEmuError)
     wall_time_s: float = 0.0
     run: Any = None  # the RunResult itself
 
@@ -93,6 +95,8 @@ class ScenarioResult:
             head = f"  {c.planner}/{c.mapper}"
             if c.error:
                 lines.append(f"{head}: ERROR {c.error}")
+            if c.traceback:
+                lines.append(c.traceback)
             for o in c.outcomes:
                 mark = "ok  " if o.passed else "FAIL"
                 lines.append(f"{head}: {mark} {o.label} {o.expected} (measured {o.measured})")
@@ -155,6 +159,18 @@ def _run_case(
             return CaseResult(planner, mapper, {}, outcomes, fault=fault, wall_time_s=wall)
         return CaseResult(
             planner, mapper, {}, (), error=f"{type(exc).__name__}: {exc}", wall_time_s=wall
+        )
+    except Exception as exc:  # a crash is an error of this case, with its traceback
+        wall = time.perf_counter() - t0
+        tb = traceback.format_exc()
+        return CaseResult(
+            planner,
+            mapper,
+            {},
+            (),
+            error=f"{type(exc).__name__}: {exc}",
+            traceback=tb,
+            wall_time_s=wall,
         )
     wall = time.perf_counter() - t0
     summary = dict(getattr(result, "summary", None) or {})

@@ -156,3 +156,13 @@ def test_missing_program_is_config_error(tmp_path: Path) -> None:
     sc["program"] = str(tmp_path / "nope.ngc")
     with pytest.raises(ConfigError, match="no such program"):
         run_scenario(sc, runner=FakeRunner())
+
+
+def test_crash_is_a_case_error_with_traceback(tmp_path: Path) -> None:
+    res = run_scenario(
+        _scenario(tmp_path, planners=["tfss"], mappers=["exact"]),
+        runner=FakeRunner(raises=ZeroDivisionError("oops")),
+    )
+    c = res.case("tfss")
+    assert not c.passed and c.error == "ZeroDivisionError: oops"
+    assert "Traceback" in c.traceback and "ZeroDivisionError" in res.report()
