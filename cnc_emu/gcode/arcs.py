@@ -47,15 +47,17 @@ def check_center(
     c2: float,
     abs_tol: float,
     rel_tol: float = 0.001,
+    zero_tol: float = 0.00005 * 25.4,
 ) -> tuple[str, str] | None:
     """LinuxCNC's radius consistency check for the IJK form.
 
+    A radius below ``zero_tol`` (LinuxCNC: 0.00005 inch) is a zero-radius arc.
     Returns None when the arc is acceptable, else (message head, radius details) so that the
     caller can put the start/center/end coordinates between them as LinuxCNC does.
     """
     r1 = math.hypot(s1 - c1, s2 - c2)
     r2 = math.hypot(e1 - c1, e2 - c2)
-    if r1 == 0.0 or r2 == 0.0:
+    if r1 < zero_tol or r2 < zero_tol:
         return "Zero-radius arc:", f" r1={r1:.4f} r2={r2:.4f}"
     abs_err = abs(r1 - r2)
     rel_err = abs_err / max(r1, r2)

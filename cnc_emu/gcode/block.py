@@ -43,6 +43,12 @@ _PLANE_LETTERS = {Plane.XY: ("I", "J", "K"), Plane.XZ: ("K", "I", "J"), Plane.YZ
 _PLANE_NAMES = {Plane.XY: "XY", Plane.XZ: "XZ", Plane.YZ: "YZ"}
 _FAST_OK = frozenset("XYZFN")
 _NURBS_OK = frozenset("KXYZRN")
+# Checked by LinuxCNC while reading the line, before later words are looked at.
+_READ_CHECKED = {
+    "F": "Negative f word used",
+    "S": "Negative spindle speed used",
+    "T": "Negative tool id (tool not found)",
+}
 ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")  # D, H: rejected as unused below
 
 
@@ -200,7 +206,9 @@ class BlockExecutor:
             elif letter in w:
                 raise BlockError(f"Multiple {letter} words on one line", letter, nth=2)
             else:
-                w[letter] = float(num)
+                v = w[letter] = float(num)
+                if v < 0.0 and letter in _READ_CHECKED:
+                    raise BlockError(_READ_CHECKED[letter], letter)
             first = False
         if not g and not m and self.nurbs.active and "K" in w and self._nurbs_ok.issuperset(w):
             self.nurbs.continue_block(w, {}, line)
@@ -235,6 +243,8 @@ class BlockExecutor:
                 raise BlockError(f"Multiple {letter} words on one line", col=col)
             else:
                 w[letter] = v
+                if v < 0.0 and letter in _READ_CHECKED:
+                    raise BlockError(_READ_CHECKED[letter], col=col)
         settings = []
         for target, value, col in pl.assigns:
             try:
@@ -273,13 +283,13 @@ class BlockExecutor:
             if "Z" in w:
                 z += w["Z"] * u
         else:
-            off = self._off
+            ox, oy, oz = self._off
             if "X" in w:
-                x = w["X"] * u + off[0]
+                x = w["X"] * u + ox if ox else w["X"] * u
             if "Y" in w:
-                y = w["Y"] * u + off[1]
+                y = w["Y"] * u + oy if oy else w["Y"] * u
             if "Z" in w:
-                z = w["Z"] * u + off[2]
+                z = w["Z"] * u + oz if oz else w["Z"] * u
         self._feed_move([x, y, z], w, line)
 
     # -- the general block -------------------------------------------------------------------------
@@ -293,7 +303,7 @@ class BlockExecutor:
     ) -> None:
         for letter in w:
             if letter not in ALLOWED_LETTERS:
-                if letter in "ABCUVW":
+                if letter in "ABC":
                     raise BlockError(f"Axis {letter} is not supported (only X, Y, Z)", letter)
                 if letter == "E":
                     raise BlockError("E word with no G70, G76, M66, M67 or M68 to use it", "E")
@@ -579,7 +589,8 @@ class BlockExecutor:
             elif self.incremental:
                 end[i] = pos[i] + v * u
             else:
-                end[i] = v * u + self.g5x[i] + self.g92[i]
+                off = self.g5x[i] + self.g92[i]
+                end[i] = v * u + off if off else v * u  # keeps -0.0 as LinuxCNC prints it
         return end
 
     def _motion(self, code: int, w: dict[str, float], line: int, g53: bool, explicit: bool) -> None:
@@ -611,6 +622,7 @@ class BlockExecutor:
     def _rapid(self, end: list[float], line: int) -> None:
         start = self.pos
         if end == start:
+            self.pos = end  # same point; keeps a -0.0 as LinuxCNC does
             return
         self.limits.check_line(start, end, line, "Rapid")
         self.items.append(RapidMove(line=line, start=tuple(start), end=tuple(end)))
@@ -637,6 +649,7 @@ class BlockExecutor:
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         feed = self.feed_for_length(length, w, "G1")
         if length == 0.0:
+            self.pos = end
             return
         if self.limits.enabled:
             self.limits.check_line(start, end, line, "Linear")
@@ -649,6 +662,14 @@ class BlockExecutor:
         plane = self.plane
         i1, i2, i3 = plane.value
         l1, l2, l3 = _PLANE_LETTERS[plane]
+        turns = 1
+        if "P" in w:
+            p = w["P"]
+            if p < 1:
+                raise BlockError("P value should be 1 or greater with G2 or G3", "P")
+            if p != round(p):
+                raise BlockError("P value not an integer with M19 G2 or G3", "P")
+            turns = int(p)
         has_r = "R" in w
         has_ijk = "I" in w or "J" in w or "K" in w
         if not has_r and not has_ijk:
@@ -662,14 +683,6 @@ class BlockExecutor:
         a1, a2 = AXES[i1], AXES[i2]
         if has_r and a1 not in w and a2 not in w:
             raise BlockError(f"{a1} and {a2} words missing for arc in {pname} plane", "G")
-        turns = 1
-        if "P" in w:
-            p = w["P"]
-            if p != round(p):
-                raise BlockError("P value not an integer with M19 G2 or G3", "P")
-            if p < 1:
-                raise BlockError("P value should be 1 or greater with G2 or G3", "P")
-            turns = int(p)
         turns = turns if ccw else -turns
         start = self.pos
         end = self._target(w, False)
@@ -731,7 +744,10 @@ class BlockExecutor:
         u = self.unit
         a1, a2 = AXES[i1], AXES[i2]
 
+        def prog(v: float, k: int) -> float:
+            return (v - off[k]) / u if off[k] else v / u
+
         def pt(p1: float, p2: float) -> str:
-            return f"({a1}{(p1 - off[i1]) / u:.4f},{a2}{(p2 - off[i2]) / u:.4f})"
+            return f"({a1}{prog(p1, i1):.4f},{a2}{prog(p2, i2):.4f})"
 
         return f" start={pt(start[i1], start[i2])} center={pt(c1, c2)} end={pt(end[i1], end[i2])}"

@@ -107,10 +107,21 @@ class ControlIndex:
         self.dowhile_end: set[int] = set()  # 'while' lines that close a 'do'
         self.errors: dict[int, str] = {}
         stacks: dict[str, list[tuple[str, int, list[int]]]] = {}
+        first_start: dict[str, int] = {}
         for idx in sorted(owords):
             ow = owords[idx]
             st = stacks.setdefault(ow.label, [])
             kw = ow.keyword
+            if kw in ("if", "while", "do", "repeat") and not (
+                kw == "while" and st and st[-1][0] == "do"
+            ):
+                first = first_start.setdefault(ow.label, idx)
+                if first != idx:  # LinuxCNC: one control structure per label
+                    text = lines[idx] if lines is not None else f"o{ow.label} {kw}"
+                    self.errors[idx] = (
+                        f"{idx + 1}: duplicate O-word label - already defined in line "
+                        f"{first + 1}: '{text}'"
+                    )
             if kw == "sub":
                 if ow.label in self.subs:
                     self.errors[idx] = f"Duplicate definition of subroutine o<{ow.label}>"

@@ -135,8 +135,7 @@ class Interpreter:
                     continue
                 if percent_open:
                     break
-                pc += 1
-                continue
+                raise self._error(pc, "Bad character '%' used", raw.find("%") + 1)
             if pl.deleted and self.block_delete:
                 pc += 1
                 continue

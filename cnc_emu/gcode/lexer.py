@@ -89,7 +89,8 @@ _KEYWORDS = (
     "break",
     "continue",
 )
-WORD_LETTERS = frozenset("abcdfghijklmpqrstuvwxyz")
+WORD_LETTERS = frozenset("abcdefghijklmpqrstxyz")  # u, v, w: no such axes (bad character)
+_FUNCTION_INITIALS = frozenset(name[0] for name in FUNCTIONS)
 
 
 def lex_fast(text: str) -> list[tuple[str, str]] | None:
@@ -220,10 +221,14 @@ class _Reader:
             if s.startswith(name, i):
                 break
         else:
-            raise self.fail(f"Unknown word where unary operation could be: '{s[i : i + 8]}'")
+            # LinuxCNC's read_operation_unary: a letter that starts some function name but
+            # not this one is an unknown word; any other letter cannot start an operation.
+            if s[i] in _FUNCTION_INITIALS:
+                raise self.fail(f"Unknown word starting with {s[i]}")
+            raise self.fail("Unknown word where unary operation could be")
         self.i += len(name)
         if self.peek() != "[":
-            raise self.fail(f"Left bracket missing after unary operation name '{name}'")
+            raise self.fail("Left bracket missing after unary operation name")
         if name == "exists":
             self.i += 1
             if not self.s.startswith("#<", self.i):
@@ -355,21 +360,12 @@ def lex_line(text: str) -> ParsedLine:
         if c in WORD_LETTERS:
             col = r.col()
             r.i += 1
-            if r.i >= len(s) or (s[r.i].isalpha() and not _starts_function(s, r.i)):
-                raise LexError(
-                    f"Unknown word starting with {s[r.i]}"
-                    if r.i < len(s)
-                    else "No characters found in reading real value",
-                    r.col(),
-                )
+            if r.i >= len(s):
+                raise LexError("No characters found in reading real value", r.col())
             out.words.append((c.upper(), r.real_value(), col))
             continue
         raise r.fail(f"Bad character '{c}' used")
     return out
-
-
-def _starts_function(s: str, i: int) -> bool:
-    return any(s.startswith(name + "[", i) for name in FUNCTIONS)
 
 
 def _oword(r: _Reader) -> OWord:
@@ -396,7 +392,7 @@ def _oword(r: _Reader) -> OWord:
             r.i += len(kw)
             break
     else:
-        raise r.fail("Unknown o-word keyword" if r.i < len(s) else "Missing o-word keyword")
+        raise r.fail("Unknown control command in o word")
     args: list[Value] = []
     while r.i < len(s):
         if r.peek() != "[":

@@ -33,6 +33,7 @@ class CanonMove:
     normal: tuple[float, float, float] | None = None
     turns: int | None = None
     n_points: int | None = None
+    scale: float = 1.0  # mm per printed unit (rs274 prints 4 decimals in program units)
 
 
 def run_rs274(program: Path) -> dict:
@@ -40,16 +41,21 @@ def run_rs274(program: Path) -> dict:
     exe = shutil.which("rs274")
     if exe is None:
         raise RuntimeError("rs274 not installed")
-    with tempfile.TemporaryDirectory() as tmp:
-        out = Path(tmp) / "out.txt"
-        proc = subprocess.run(
-            [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), str(program), str(out)],
-            capture_output=True,
-            text=True,
-            timeout=30,
-            cwd=tmp,
-        )
-        canon = out.read_text().splitlines() if out.exists() else []
+    for _attempt in range(4):  # rs274 occasionally dies from a signal on a loaded machine
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "out.txt"
+            proc = subprocess.run(
+                [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), str(program), str(out)],
+                capture_output=True,
+                text=True,
+                timeout=60,
+                cwd=tmp,
+            )
+            canon = out.read_text().splitlines() if out.exists() else []
+        if proc.returncode >= 0:
+            break
+    else:
+        raise RuntimeError(f"rs274 killed by signal {-proc.returncode} on {program}")
     err = [ln for ln in proc.stderr.splitlines() if ln.strip() and ln.strip() != "executing"]
     err += [ln for ln in proc.stdout.splitlines() if ln.strip() and ln.strip() != "executing"]
     return {
@@ -72,8 +78,15 @@ def _isnum(s: str) -> bool:
     return True
 
 
-def canon_moves(canon: list[str]) -> list[CanonMove]:
-    """Moves of an rs274 canonical listing in machine mm and mm/s (zero-length lines dropped)."""
+def canon_moves(
+    canon: list[str], nurbs_ends: list[tuple[float, float, float]] | None = None
+) -> list[CanonMove]:
+    """Moves of an rs274 canonical listing in machine mm and mm/s (zero-length lines dropped).
+
+    rs274 prints NURBS_FEED without its end point; ``nurbs_ends`` (the last control point of
+    each NURBS, in order) lets the zero-length test of the following moves work.
+    """
+    ends = list(nurbs_ends or [])
     scale = 1.0
     g5x = [0.0, 0.0, 0.0]
     g92 = [0.0, 0.0, 0.0]
@@ -105,7 +118,7 @@ def canon_moves(canon: list[str]) -> list[CanonMove]:
                 continue
             kind = "rapid" if name == "STRAIGHT_TRAVERSE" else "line"
             f = None if kind == "rapid" else feed * scale / 60.0
-            moves.append(CanonMove(kind, tuple(end), f))  # type: ignore[arg-type]
+            moves.append(CanonMove(kind, tuple(end), f, scale=scale))  # type: ignore[arg-type]
             pos = end
         elif name == "ARC_FEED":
             v = _floats(args)
@@ -128,13 +141,14 @@ def canon_moves(canon: list[str]) -> list[CanonMove]:
                     tuple(center),  # type: ignore[arg-type]
                     tuple(normal),  # type: ignore[arg-type]
                     int(rot),
+                    scale=scale,
                 )
             )
             pos = end
         elif name == "NURBS_FEED":
             n = int(args.split(",")[0])
             moves.append(CanonMove("nurbs", None, feed * scale / 60.0, n_points=n))
-            pos = [math.nan] * 3  # rs274 does not print the end; the next move tells
+            pos = list(ends.pop(0)) if ends else [math.nan, math.nan, pos[2]]
     return moves
 
 

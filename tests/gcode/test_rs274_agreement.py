@@ -42,10 +42,12 @@ def _ours(program: Path) -> list[CanonMove]:
     return out
 
 
-def _close(a: tuple[float, ...] | None, b: tuple[float, ...] | None) -> bool:
+def _close(a: tuple[float, ...] | None, b: tuple[float, ...] | None, scale: float = 1.0) -> bool:
+    """Equal within 1e-4 mm, or within rs274's print resolution (0.5e-4 program units)."""
     if a is None or b is None:
         return a is b
-    return all(abs(x - y) <= TOL for x, y in zip(a, b, strict=True))
+    tol = max(TOL, 0.5e-4 * scale + 1e-9)
+    return all(abs(x - y) <= tol for x, y in zip(a, b, strict=True))
 
 
 def check_agreement(program: Path, ref: dict) -> None:
@@ -61,15 +63,16 @@ def check_agreement(program: Path, ref: dict) -> None:
             assert err.message.lower() == ref["error"].lower(), (err.message, ref["error"])
         return
     ours = _ours(program)
-    theirs = canon_moves(ref["canon"])
-    assert [m.kind for m in ours] == [m.kind for m in theirs]
+    ends = [it.end for it in parse_file(program).motions if isinstance(it, NurbsMove)]
+    theirs = canon_moves(ref["canon"], ends)
+    assert [m.kind for m in ours] == [m.kind for m in theirs], (ours, theirs)
     for a, b in zip(ours, theirs, strict=True):
-        assert _close(a.end, b.end), (a, b)
+        assert _close(a.end, b.end, b.scale), (a, b)
         if a.kind != "rapid":
             assert b.feed is not None and a.feed is not None
             assert math.isclose(a.feed * 60.0, b.feed * 60.0, abs_tol=TOL), (a, b)
         if a.kind == "arc":
-            assert _close(a.center, b.center), (a, b)
+            assert _close(a.center, b.center, b.scale), (a, b)
             assert a.normal == b.normal and a.turns == b.turns, (a, b)
         if a.kind == "nurbs":
             assert a.n_points == b.n_points, (a, b)
