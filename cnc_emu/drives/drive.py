@@ -61,6 +61,11 @@ class _SendNetwork(canopen.Network):
 
 _FMT = {8: "B", 16: "H", 32: "i"}
 _DEFAULT_TPDO = (0x6041, 0x6064)
+_SW_ENABLED = (
+    cia402.state_bits(DriveState.OPERATION_ENABLED)
+    | cia402.SW_REMOTE
+    | cia402.SW_CSP_FOLLOWS_COMMAND
+)
 _SIGNED = {0x6061: "b", 0x6064: "i", 0x607A: "i", 0x60F4: "i", 0x6040: "H", 0x6041: "H"}
 
 
@@ -278,6 +283,13 @@ class EmulatedDrive:
     @property
     def statusword(self) -> int:
         """0x6041 from the state, the CSP bits and the following-error flag."""
+        servo = self.servo
+        if (
+            self.state is DriveState.OPERATION_ENABLED
+            and not self.fe_flag
+            and -servo.fe_window <= servo.following_error <= servo.fe_window
+        ):
+            return _SW_ENABLED
         sw = cia402.state_bits(self.state) | cia402.SW_REMOTE
         if self.state is DriveState.OPERATION_ENABLED:
             sw |= cia402.SW_CSP_FOLLOWS_COMMAND

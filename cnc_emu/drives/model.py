@@ -116,6 +116,7 @@ class AxisServo:
         fmax = cfg.max_force
         inv_m = 1000.0 / cfg.mass
         fric_dv = fc * inv_m * h  # [mm/s] velocity Coulomb friction removes per step
+        floor = math.floor
         kvff = cfg.velocity_feedforward
         kaff = cfg.accel_feedforward
         p0 = self.demand
@@ -168,10 +169,10 @@ class AxisServo:
                 v_new = 0.0
             x += 0.5 * (v + v_new) * h
             v = v_new
-            new_counts = math.floor(x * cpm + 0.5)
+            new_counts = floor(x * cpm + 0.5)
             v_meas = (new_counts - counts) * inv_cpm / h  # encoder rate (backward difference)
             counts = new_counts
-            if abs(err) > window:
+            if err > window or err < -window:
                 fe_time += h
                 if fe_time > timeout:
                     tripped = True

@@ -38,6 +38,7 @@ operational (NMT_STATE). After a fault the master keeps sending exactly what the
 
 from __future__ import annotations
 
+import gc
 import math
 import os
 import struct
@@ -177,6 +178,7 @@ class CspMaster:
         self.rt_priority = int(rt_priority)
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
         self._saved_sched: tuple[int, int] | None = None
+        self._gc_saved: tuple[int, int, int] | None = None
         self._closed = False
         self._hb_timeout = max(2.5 * machine.drives.heartbeat_ms / 1000.0, 3.0 * self.T)
 
@@ -223,6 +225,11 @@ class CspMaster:
             sys.setswitchinterval(1e-4)
             if self.rt_priority > 0:
                 self._enter_fifo()
+            # no full garbage collection inside the loop: a gen-2 pass can take tens of ms
+            self._gc_saved = gc.get_threshold()
+            gc.collect()
+            gc.freeze()
+            gc.set_threshold(self._gc_saved[0], 1_000_000, 1_000_000)
             if self._link.host is not None:
                 self._synchronous = False
                 self._set_bus_synchronous(False)
@@ -254,6 +261,10 @@ class CspMaster:
             if self._switch_interval is not None:
                 sys.setswitchinterval(self._switch_interval)
                 self._switch_interval = None
+            if self._gc_saved is not None:
+                gc.set_threshold(*self._gc_saved)
+                gc.unfreeze()
+                self._gc_saved = None
             if self._saved_sched is not None:
                 try:
                     policy, prio = self._saved_sched
@@ -295,7 +306,7 @@ class CspMaster:
         a0, a1, a2 = actual.tolist()
         l0, l1, l2 = self._last_target.tolist()
         fe = math.sqrt((a0 - l0) ** 2 + (a1 - l1) ** 2 + (a2 - l2) ** 2)
-        if fe > self._max_fe:
+        if fe > self._max_fe and all(self._got):  # stale feedback is not a following error
             self._max_fe = fe
         self._prev_target = self._last_target
         self._last_target = target
