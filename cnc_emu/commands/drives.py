@@ -15,6 +15,8 @@ import sys
 import threading
 from typing import Any
 
+import can
+
 from cnc_emu.commands.common import add_machine_arg
 from cnc_emu.config import DrivesConfig, load_machine
 from cnc_emu.errors import LinkError
@@ -47,6 +49,13 @@ def register(subparsers: Any) -> None:
     add_machine_arg(p)
     p.add_argument("--nodes", type=_nodes, default=(1, 2, 3), help="node ids (x,y,z order)")
     p.add_argument("--drives-json", default=None, help=argparse.SUPPRESS)
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="serve with SCHED_FIFO priority N (best effort; for real-time runs)",
+    )
     p.set_defaults(func=run)
 
 
@@ -74,11 +83,17 @@ def run(args: argparse.Namespace) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _stop)
     try:
-        host.serve_forever(exit_on_reset=True)
+        host.serve_forever(exit_on_reset=True, rt_priority=args.rt_priority)
     except KeyboardInterrupt:
         pass
+    except (can.CanError, OSError) as exc:  # the master closed the line
+        print(f"cnc-emu drives: {spec}: link closed ({exc})", file=sys.stderr)
+        return 1
     finally:
-        bus.shutdown()
+        try:
+            bus.shutdown()
+        except (can.CanError, OSError):
+            pass
     print(f"cnc-emu drives: {spec} stopped", file=sys.stderr)
     return 0
 

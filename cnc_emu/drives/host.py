@@ -47,6 +47,9 @@ class DriveHost:
         self._sync: list[Callable[[], None]] = []
         self.frames_in = 0
         self.frames_out = 0
+        # serial lines: the answers of one poll go out in one write
+        self._send_many = getattr(bus, "send_many", None)
+        self._batch: list[can.Message] | None = [] if self._send_many is not None else None
         for i, node in enumerate(nodes):
             drive = EmulatedDrive(
                 node, machine.drives, machine.period, self._send, pos[i] if i < len(pos) else 0.0
@@ -54,13 +57,23 @@ class DriveHost:
             drive.routes_changed = self._rebuild_routes
             self.drives[node] = drive
         self._rebuild_routes()
+        self._flush()  # boot-up messages
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._recv_nowait = getattr(bus, "recv_nowait", None)
 
     def _send(self, msg: can.Message) -> None:
         self.frames_out += 1
-        self.bus.send(msg)
+        if self._batch is not None:
+            self._batch.append(msg)
+        else:
+            self.bus.send(msg)
+
+    def _flush(self) -> None:
+        batch = self._batch
+        if batch:
+            self._batch = []
+            self._send_many(batch)
 
     def _rebuild_routes(self) -> None:
         routes: dict[int, list[Callable[[can.Message], None]]] = {}
@@ -112,6 +125,8 @@ class DriveHost:
             if now is not None:
                 for drive in self._nmt:
                     drive.tick(now)
+            if self._batch:
+                self._flush()
         return n
 
     @property

@@ -76,7 +76,16 @@ class FastVirtualBus(VirtualBus):
 
 
 class FastSlcanBus(slcanBus):
-    """python-can slcan bus that reads whatever the serial port holds in one call."""
+    """python-can slcan bus that reads whatever the serial port holds in one call.
+
+    Writes skip pyserial's ``flush()`` (tcdrain), which blocks until the line is drained.
+    """
+
+    def _write(self, string: str) -> None:
+        try:
+            self.serialPortOrig.write(string.encode() + self.LINE_TERMINATOR)
+        except Exception as exc:  # serial.SerialException, OSError
+            raise can.CanOperationError(f"Could not write to serial device: {exc}") from exc
 
     def _read(self, timeout: float | None) -> str | None:
         port = self.serialPortOrig
@@ -98,6 +107,15 @@ class FastSlcanBus(slcanBus):
             if r:
                 chunk = port.read(max(port.in_waiting, 1))
                 self._buffer.extend(chunk)
+
+    def send_many(self, msgs: list[can.Message]) -> None:
+        """Several frames in one write (a pty write costs tens of µs each)."""
+        if msgs:
+            data = b"".join(_encode(m) for m in msgs)
+            try:
+                self.serialPortOrig.write(data)
+            except Exception as exc:  # serial.SerialException, OSError
+                raise can.CanOperationError(f"Could not write to serial device: {exc}") from exc
 
     def recv_nowait(self) -> can.Message | None:
         """The next frame already received, or None; skips acks while data is pending."""
@@ -168,7 +186,15 @@ class PtySlcanBus(can.BusABC):
         super().__init__(channel=channel, **kwargs)
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        data = _encode(msg)
+        self.send_raw_all(_encode(msg))
+
+    def send_many(self, msgs: list[can.Message]) -> None:
+        """Several frames in one write."""
+        if msgs:
+            self.send_raw_all(b"".join(_encode(m) for m in msgs))
+
+    def send_raw_all(self, data: bytes) -> None:
+        """Write all of `data`, waiting for room in the line buffer if needed."""
         view = memoryview(data)
         while view:
             try:

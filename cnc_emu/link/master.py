@@ -199,7 +199,13 @@ class CspMaster:
         self._prev_target = pos.copy()
         self._wall0 = time.perf_counter()
         try:
-            self._link = open_link(self.spec, self.machine, self.nodes, pos[: len(self.nodes)])
+            self._link = open_link(
+                self.spec,
+                self.machine,
+                self.nodes,
+                pos[: len(self.nodes)],
+                rt_priority=self.rt_priority if self.realtime else 0,
+            )
             self._synchronous = self._link.host is not None
             if self._synchronous:
                 self._set_bus_synchronous(True)
@@ -353,11 +359,28 @@ class CspMaster:
 
     def _send_targets(self, controlword: int, target_mm: np.ndarray) -> None:
         cpm = self.cpm
-        send = self._tx
+        inj = self._injector
+        now = self._now_inject() if inj is not None else 0.0
+        msgs = []
+        pack = _PDO.pack
         for i, cob in enumerate(self._rpdo_ids):
             counts = math.floor(float(target_mm[i]) * cpm + 0.5)
-            send(cob, _PDO.pack(controlword, counts))
-        send(0x080, _SYNC)
+            msgs.append(
+                can.Message(
+                    arbitration_id=cob,
+                    data=pack(controlword, counts),
+                    is_extended_id=False,
+                    check=False,
+                )
+            )
+        msgs.append(
+            can.Message(arbitration_id=0x080, data=_SYNC, is_extended_id=False, check=False)
+        )
+        if inj is not None:
+            msgs = [m for m in msgs if inj.outgoing(m, now)]
+        assert self._link is not None
+        self._link.send_many(msgs)
+        self._frames_sent += len(msgs)
 
     def _tx(self, cob_id: int, data: bytes) -> None:
         msg = can.Message(arbitration_id=cob_id, data=data, is_extended_id=False, check=False)

@@ -47,6 +47,7 @@ class Link:
         self._fds = list(keep_fds)
         self._stderr_path = stderr_path
         self.recv_nowait = nowait_receiver(bus) if bus is not None else (lambda: None)
+        self._send_many = getattr(bus, "send_many", None)
 
     def send(self, msg: can.Message) -> None:
         """Transmit one frame (LinkError if the transport failed)."""
@@ -54,6 +55,19 @@ class Link:
             return
         try:
             self.bus.send(msg)
+        except (can.CanError, OSError) as exc:
+            raise LinkError(f"{self.spec}: send failed: {exc}{self.child_stderr()}") from exc
+
+    def send_many(self, msgs: list[can.Message]) -> None:
+        """Transmit frames in order (one write on serial lines)."""
+        if self.bus is None:
+            return
+        try:
+            if self._send_many is not None:
+                self._send_many(msgs)
+            else:
+                for msg in msgs:
+                    self.bus.send(msg)
         except (can.CanError, OSError) as exc:
             raise LinkError(f"{self.spec}: send failed: {exc}{self.child_stderr()}") from exc
 
@@ -121,8 +135,12 @@ def open_link(
     machine: MachineConfig,
     nodes: Sequence[int] = (1, 2, 3),
     initial_position_mm: Sequence[float] | None = None,
+    rt_priority: int = 0,
 ) -> Link:
-    """Open `spec` for a master of `machine`; start in-process or separate drives as needed."""
+    """Open `spec` for a master of `machine`; start in-process or separate drives as needed.
+
+    `rt_priority` > 0 asks a separate drives process for SCHED_FIFO (real-time runs).
+    """
     spec = parse_link_spec(spec)
     kind = spec.kind
     if kind is LinkKind.NONE:
@@ -140,10 +158,12 @@ def open_link(
         return Link(spec, open_bus("socketcan", spec.channel or ""))
     if kind is LinkKind.SLCAN:
         return Link(spec, open_bus("slcan", spec.channel or ""))
-    return _open_serial_pty(spec, machine, nodes)
+    return _open_serial_pty(spec, machine, nodes, rt_priority)
 
 
-def _open_serial_pty(spec: LinkSpec, machine: MachineConfig, nodes: Sequence[int]) -> Link:
+def _open_serial_pty(
+    spec: LinkSpec, machine: MachineConfig, nodes: Sequence[int], rt_priority: int
+) -> Link:
     master_fd, slave_fd = os.openpty()
     tty.setraw(slave_fd)  # no echo, no line editing before the drives open the port
     os.set_blocking(master_fd, False)
@@ -160,6 +180,8 @@ def _open_serial_pty(spec: LinkSpec, machine: MachineConfig, nodes: Sequence[int
         "--drives-json",
         drives_json(machine),
     ]
+    if rt_priority > 0:
+        cmd += ["--rt-priority", str(int(rt_priority))]
     try:
         process = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fd
