@@ -53,7 +53,6 @@ class ScdPlanner(Planner):
             machine,
             pointwise_bound,
             merge="scan",
-            on_cross="corner",
             window_factor=self.window_factor,
             stats_out=stats,
         )

@@ -34,6 +34,8 @@ from cnc_emu.planning.scurve import (
 
 CROSS_TOL = 1e-7  # relative tolerance of the bound-crossing test
 MAX_CROSS_ITER = 40
+RUN_CORNERS = 8  # limiting points added per long crossing run and iteration
+STRIDE_AFTER = 6  # iterations with one limiting point per run before adding several
 CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to be a corner
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
@@ -83,12 +85,16 @@ def find_corners(v: np.ndarray, prominence: float = 0.0) -> np.ndarray:
 
 
 def merge_severe(
-    vc: np.ndarray, dist: np.ndarray, am: float, jm: float, fixed: np.ndarray
+    vc: np.ndarray,
+    dist: np.ndarray,
+    am: float,
+    jm: float,
+    fixed: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Algorithm 1: where D_min(j, j+1) > P(j, j+1) (Eq. 26) both corners take the minimum speed;
     then the earlier pairs are re-evaluated. A corner flagged ``fixed`` (the committed start of a
-    window, an added limiting point) is never raised; a fixed corner that would have to be lowered
-    instead caps its neighbour at the speed reachable from it."""
+    window) keeps its speed; a pair whose higher corner is fixed is left alone (the window guard
+    distance makes that case unreachable)."""
     v = vc.astype(float).copy()
     lowered = np.zeros(len(v), dtype=bool)
     j = 0
@@ -102,11 +108,9 @@ def merge_severe(
             lo_idx = j if v[j] < v[j + 1] else j + 1
             hi_idx = j + 1 if lo_idx == j else j
             if fixed[hi_idx]:
-                # the higher corner cannot move: the lower one cannot go up either, so the higher
-                # is capped at what is reachable (only happens for a fixed lower-speed start)
-                v[hi_idx] = _reachable(v[lo_idx], dist[j], am, jm)
-            else:
-                v[hi_idx] = v[lo_idx]
+                j += 1
+                continue
+            v[hi_idx] = v[lo_idx]
             lowered[hi_idx] = True
             if hi_idx == j and j > 0:
                 j -= 1
@@ -192,8 +196,8 @@ def build_profile(
 
 def _crossings(
     prof: FeedProfile, gs: np.ndarray, gv: np.ndarray, dt_sample: float
-) -> list[tuple[float, float]]:
-    """Runs where the profile's feed exceeds the bound: (s of the worst ratio, ratio)."""
+) -> list[tuple[float, float, float, float]]:
+    """Runs where the feed exceeds the bound: (s of the worst ratio, ratio, s_first, s_last)."""
     if prof.pieces == 0:
         return []
     n = int(min(400000, max(200, np.ceil(prof.duration / dt_sample))))
@@ -214,7 +218,7 @@ def _crossings(
         sel = idx[a : b + 1]
         ratio = v[sel] / np.sqrt(np.maximum(b2[sel], 1e-300))
         k = int(np.argmax(ratio))
-        out.append((float(s[sel[k]]), float(ratio[k])))
+        out.append((float(s[sel[k]]), float(ratio[k]), float(s[sel[0]]), float(s[sel[-1]])))
     return out
 
 
@@ -227,100 +231,131 @@ def jmei(
     period: float = 0.001,
     v_start: float | None = None,
     merge: str = "paper",
-    on_cross: str = "corner",
     extra_corners: np.ndarray | None = None,
 ) -> JmeiResult:
     """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
 
     ``v_start``: the committed feed at gs[0] (fixed; default the bound there). ``merge``:
     "paper" (Algorithm 1: both corners take the minimum) or "scan" (bidirectional scan: only the
-    higher corner is lowered, to the speed reachable from the lower one). ``on_cross``: what to
-    do where a bell crosses the bound: "corner" (add the limiting point as a corner, TFSS) or
-    "lower" (one bell per span: lower its peak, then its corner speeds, until it fits; SCD).
+    higher corner is lowered, to the speed reachable from the lower one).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
         gv[0] = min(gv[0], v_start) if merge == "scan" else v_start
     base = find_corners(gv, prominence=CORNER_PROMINENCE * float(np.max(gv, initial=0.0)))
-    n_found = len(base)
     corner_set = set(base.tolist())
-    added = set()
+    added: set[int] = set()
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
-    merged_total = 0
-    prof = None
-    peak_cap: dict[tuple[int, int], float] = {}
-    for _ in range(MAX_CROSS_ITER * (3 if on_cross == "lower" else 1)):
-        ci = np.asarray(sorted(corner_set), dtype=int)
-        s_c = gs[ci]
-        v_c = gv[ci].copy()
-        fixed = np.zeros(len(ci), dtype=bool)
-        fixed[0] = v_start is not None
-        dist = np.diff(s_c)
-        if merge == "scan":
-            v_c, merged = scan_reachable(v_c, dist, am, jm)
-        else:
-            v_c, merged = merge_severe(v_c, dist, am, jm, fixed)
-        merged_total = int(np.sum(merged))
-        merged_at = s_c[merged]
-        # boundary value F_m: the largest bound at grid points between two corners
-        fm = np.maximum(v_c[:-1], v_c[1:])
-        for k in range(len(ci) - 1):
-            if ci[k + 1] - ci[k] > 1:
-                fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
-        for k in range(len(ci) - 1):
-            cap = peak_cap.get((int(ci[k]), int(ci[k + 1])))
-            if cap is not None:
-                fm[k] = max(min(fm[k], cap), v_c[k], v_c[k + 1])
-        peaks = reachable_peak(v_c[:-1], v_c[1:], dist, fm, am, jm)
-        prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
-        last_ci = ci
-        cross = _crossings(prof, gs, gv, period * 0.25)
+    fixed_start = v_start is not None
+    plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
+    for it in range(MAX_CROSS_ITER):
+        cross = _crossings(plan.profile, gs, gv, period * 0.25)
         if not cross:
             break
-        if on_cross == "lower":
-            for s_star, ratio in cross:
-                k = int(np.clip(np.searchsorted(s_c, s_star, side="right") - 1, 0, len(ci) - 2))
-                top = max(v_c[k], v_c[k + 1])
-                if peaks[k] > top * (1.0 + 1e-9) + 1e-9:
-                    peak_cap[(int(ci[k]), int(ci[k + 1]))] = max(top, peaks[k] / ratio * 0.999)
-                else:
-                    for q in (ci[k], ci[k + 1]):
-                        gv[q] = gv[q] / min(ratio * 1.001, 2.0)
-            continue
-        new = set()
-        for s_star, _ in cross:
-            k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
-            k = k if abs(gs[k] - s_star) < abs(gs[k - 1] - s_star) else k - 1
-            # extend over a flat stretch of the bound
-            lo = hi = k
-            lim = gv[k] * (1.0 + 1e-3)
-            while lo > 0 and gv[lo - 1] <= lim:
-                lo -= 1
-            while hi < len(gv) - 1 and gv[hi + 1] <= lim:
-                hi += 1
-            for q in {k, lo, hi}:
-                if q not in corner_set:
-                    new.add(q)
+        new = _limiting_points(gs, gv, cross, corner_set, stride=it >= STRIDE_AFTER)
         if not new:
             # the crossing sits between grid points already used as corners: lower both ends
-            for s_star, ratio in cross:
+            for s_star, ratio, _, _ in cross:
                 k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
                 for q in (k - 1, k):
                     gv[q] = gv[q] / min(ratio, 2.0)
-            continue
         corner_set |= new
         added |= new
-    ci = last_ci
-    assert prof is not None
+        plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
+    else:
+        cross = _crossings(plan.profile, gs, gv, period * 0.25)
+        if cross:
+            # last resort, safe by construction: every grid point of the crossing runs becomes a
+            # corner at the lowest bound of its neighbours, spans cruise low then transition
+            for _, _, s_a, s_b in cross:
+                ia, ib = np.searchsorted(gs, [s_a, s_b])
+                ia, ib = max(int(ia) - 2, 1), min(int(ib) + 2, len(gs) - 2)
+                ks = np.arange(ia, ib + 1)
+                gv[ks] = np.minimum(np.minimum(gv[ks - 1], gv[ks]), gv[ks + 1])
+                corner_set |= set(ks.tolist())
+                added |= set(ks.tolist())
+            plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
     return JmeiResult(
-        profile=prof,
-        corners=n_found,
-        corners_merged=merged_total,
+        profile=plan.profile,
+        corners=len(base),
+        corners_merged=int(np.sum(plan.merged)),
         corners_added=len(added),
-        corner_s=gs[ci],
-        corner_v=v_c,
-        corner_piece=anchors,
+        corner_s=gs[plan.ci],
+        corner_v=plan.v_c,
+        corner_piece=plan.anchors,
         found_s=gs[base],
-        merged_s=merged_at,
+        merged_s=gs[plan.ci][plan.merged],
     )
+
+
+@dataclass(frozen=True, slots=True)
+class _CornerPlan:
+    profile: FeedProfile
+    anchors: np.ndarray
+    ci: np.ndarray
+    v_c: np.ndarray
+    merged: np.ndarray
+
+
+def _plan_corners(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    corner_set: set[int],
+    added: set[int],
+    am: float,
+    jm: float,
+    merge: str,
+    fixed_start: bool,
+) -> _CornerPlan:
+    """Corner speeds (Algorithm 1 / scan), peaks (Algorithm 2) and the bells for one corner set."""
+    ci = np.asarray(sorted(corner_set), dtype=int)
+    s_c = gs[ci]
+    v_c = gv[ci].copy()
+    dist = np.diff(s_c)
+    if merge == "scan":
+        v_c, merged = scan_reachable(v_c, dist, am, jm)
+    else:
+        # Algorithm 1 on the corners of the bound; added limiting points are then made
+        # consistent by the reachability scan (which also guarantees every pair fits)
+        hard = np.fromiter((int(q) not in added for q in ci), bool, len(ci))
+        hard[0] = hard[-1] = True
+        hk = np.flatnonzero(hard)
+        fixed = np.zeros(len(hk), dtype=bool)
+        fixed[0] = fixed_start
+        v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am, jm, fixed)
+        v_c[hk] = v_h
+        v_c, merged = scan_reachable(v_c, dist, am, jm)
+        merged[hk] |= merged_h
+    # boundary value F_m: the largest bound at grid points between two corners
+    fm = np.maximum(v_c[:-1], v_c[1:])
+    for k in range(len(ci) - 1):
+        if ci[k + 1] - ci[k] > 1:
+            fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
+    peaks = reachable_peak(v_c[:-1], v_c[1:], dist, fm, am, jm)
+    prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
+    return _CornerPlan(prof, anchors, ci, v_c, merged)
+
+
+def _limiting_points(
+    gs: np.ndarray, gv: np.ndarray, cross: list, corner_set: set[int], stride: bool
+) -> set[int]:
+    """Grid points to add as corners for the crossing runs (worst point, flat stretch ends)."""
+    new: set[int] = set()
+    for s_star, _, s_a, s_b in cross:
+        ia, ib = np.searchsorted(gs, [s_a, s_b])
+        if stride and ib - ia > 2:
+            # long runs: also every few grid points inside (a staircase that follows the bound)
+            step = max(1, int(ib - ia) // RUN_CORNERS)
+            new |= {int(q) for q in range(int(ia), int(ib), step)} - corner_set
+        k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
+        k = k if abs(gs[k] - s_star) < abs(gs[k - 1] - s_star) else k - 1
+        # extend over a flat stretch of the bound
+        lo = up = k
+        lim = gv[k] * (1.0 + 1e-3)
+        while lo > 0 and gv[lo - 1] <= lim:
+            lo -= 1
+        while up < len(gv) - 1 and gv[up + 1] <= lim:
+            up += 1
+        new |= {k, lo, up} - corner_set
+    return new

@@ -121,7 +121,6 @@ def plan_window(
     v_start: float,
     alpha_start: float,
     merge: str = "paper",
-    on_cross: str = "corner",
 ) -> tuple[JmeiResult, StageOne, WindowStats, PathGrid]:
     """Stage one (with a-posteriori grid refinement), stage two and the axis check."""
     am, jm = tangential_limits(machine)
@@ -152,7 +151,6 @@ def plan_window(
             period=machine.period,
             v_start=v_start,
             merge=merge,
-            on_cross=on_cross,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
@@ -216,7 +214,6 @@ def plan_chunks(
     stage_one: StageOneFn,
     *,
     merge: str = "paper",
-    on_cross: str = "corner",
     window_factor: float = 4.0,
     min_points: int = 252,
     stats_out: WindowStats | None = None,
@@ -254,7 +251,6 @@ def plan_chunks(
                 v_start=v_c,
                 alpha_start=alpha_c,
                 merge=merge,
-                on_cross=on_cross,
             )
             total.extra["stage_two_s"] = total.extra.get("stage_two_s", 0.0) + (
                 time.perf_counter() - t0 - st.stage_one_solve_s
