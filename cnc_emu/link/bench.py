@@ -72,8 +72,12 @@ def star_setpoints(
     return build(lo)
 
 
-def _run(machine: MachineConfig, xyz: np.ndarray, realtime: bool) -> dict[str, float]:
-    master = CspMaster(machine, link="virtual", realtime=realtime)
+def _run(
+    machine: MachineConfig, xyz: np.ndarray, realtime: bool, drives_in_thread: bool = True
+) -> dict[str, float]:
+    master = CspMaster(
+        machine, link="virtual", realtime=realtime, drives_in_thread=drives_in_thread
+    )
     try:
         master.start(xyz[0])
         actual = np.empty_like(xyz)
@@ -117,10 +121,15 @@ def lockstep_rtf(seconds: float, machine: MachineConfig | None = None) -> dict[s
     return _run(m, star_setpoints(seconds, m), realtime=False)
 
 
-def realtime_jitter(seconds: float, machine: MachineConfig | None = None) -> dict[str, float]:
-    """Real time at the machine period, 3 drives, virtual bus: jitter, misses, lost frames."""
+def realtime_jitter(
+    seconds: float, machine: MachineConfig | None = None, drives_in_thread: bool = True
+) -> dict[str, float]:
+    """Real time at the machine period, 3 drives, virtual bus: jitter, misses, lost frames.
+
+    `drives_in_thread=False`: the drives are polled in the master's thread after each SYNC.
+    """
     m = machine or load_machine("paper-star")
-    return _run(m, star_setpoints(seconds, m), realtime=True)
+    return _run(m, star_setpoints(seconds, m), realtime=True, drives_in_thread=drives_in_thread)
 
 
 if __name__ == "__main__":  # pragma: no cover - manual measurement
@@ -128,4 +137,9 @@ if __name__ == "__main__":  # pragma: no cover - manual measurement
     import sys
 
     secs = float(sys.argv[1]) if len(sys.argv) > 1 else 10.0
-    print(json.dumps({"lockstep": lockstep_rtf(secs), "realtime": realtime_jitter(secs)}, indent=1))
+    out = {
+        "lockstep": lockstep_rtf(secs),
+        "realtime": realtime_jitter(secs),
+        "realtime_one_thread": realtime_jitter(secs, drives_in_thread=False),
+    }
+    print(json.dumps(out, indent=1))

@@ -288,7 +288,11 @@ def socketcan_supported() -> bool:
 
 
 def open_bus(kind: str, channel: str, **kwargs: object) -> can.BusABC:
-    """A python-can bus: kind `virtual` (fast), `socketcan` or `slcan` (fast reads)."""
+    """A python-can bus: kind `virtual` (fast), `socketcan` or `slcan` (fast reads).
+
+    slcan channels are ``PORT[@TTY_BAUD][,bitrate=CAN_BITRATE]``, e.g.
+    ``/dev/ttyACM0@115200,bitrate=1000000`` for a USB adapter on a real bus.
+    """
     try:
         if kind == "virtual":
             return FastVirtualBus(channel=channel, preserve_timestamps=True)
@@ -300,7 +304,14 @@ def open_bus(kind: str, channel: str, **kwargs: object) -> can.BusABC:
                 )
             return can.Bus(interface="socketcan", channel=channel, **kwargs)
         if kind == "slcan":
-            return FastSlcanBus(channel=channel, sleep_after_open=0, **kwargs)
+            port, _, opts = channel.partition(",")
+            extra: dict[str, object] = dict(kwargs)
+            for item in filter(None, opts.split(",")):
+                key, _, value = item.partition("=")
+                if key != "bitrate":
+                    raise LinkError(f"slcan option {key!r} unknown (known: bitrate)")
+                extra["bitrate"] = int(value)
+            return FastSlcanBus(channel=port, sleep_after_open=0, **extra)
     except (can.CanError, OSError, ValueError) as exc:
         raise LinkError(f"cannot open {kind}:{channel}: {exc}") from exc
     raise LinkError(f"no bus for link kind {kind!r}")

@@ -21,6 +21,11 @@ collects TPDO1 (0x6041 + 0x6064). The actual position of period k is the drives'
 SYNC k, i.e. where they are when target k arrives: it follows target k-1 (one period of CSP
 pipeline delay), so `following_error_mm` = |actual_k - target_(k-1)|.
 
+Options: `rt_priority` (SCHED_FIFO priority of the real-time loop and of the drives it
+starts, best effort, 0 = off); `drives_in_thread=False` keeps in-process drives polled in the
+master's thread in real time too (then a stall of one CPU delays both ends alike instead of
+starving the drives); `max_missed` periods without a TPDO make a fault.
+
 Clocks: lockstep (default) uses simulated time; with in-process drives (`virtual`) they are
 polled in this thread right after each SYNC, so runs are deterministic bit for bit. With a
 separate drives process (`serial-pty`) lockstep waits for the TPDOs of the period (a timeout
@@ -44,6 +49,7 @@ import os
 import struct
 import sys
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -125,6 +131,7 @@ class CspMaster:
         boot_timeout_s: float | None = None,
         log_flush_every: int = 50,
         rt_priority: int = 20,
+        drives_in_thread: bool = True,
     ) -> None:
         self.machine = machine
         self.spec = parse_link_spec(link)
@@ -140,6 +147,8 @@ class CspMaster:
         self.cpm = float(machine.drives.counts_per_mm)
         self._vmax_T_list = [v * self.T for v in machine.axis_array("max_velocity")]
         self._log = RunLog(log_path, self.nodes, log_flush_every) if log_path else None
+        if self._log is not None:  # flushed even if the caller never closes the master
+            weakref.finalize(self, self._log.close)
         self._link: Link | None = None
         self._injector = FaultInjector(self.inject) if self.inject.active else None
         n = len(self.nodes)
@@ -176,6 +185,7 @@ class CspMaster:
         self._t0 = 0.0
         self._switch_interval: float | None = None
         self.rt_priority = int(rt_priority)
+        self.drives_in_thread = bool(drives_in_thread)
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
         self._saved_sched: tuple[int, int] | None = None
         self._gc_saved: tuple[int, int, int] | None = None
@@ -236,7 +246,7 @@ class CspMaster:
             gc.collect()
             gc.freeze()
             gc.set_threshold(self._gc_saved[0], 1_000_000, 1_000_000)
-            if self._link.host is not None:
+            if self._link.host is not None and self.drives_in_thread:
                 self._synchronous = False
                 self._set_bus_synchronous(False)
                 self._link.host.start_thread(self.rt_priority)
@@ -392,7 +402,7 @@ class CspMaster:
         self._frames_sent += 1
 
     def _now_inject(self) -> float:
-        if self.realtime and self._cyclic:
+        if self.realtime and self._cyclic and not self._synchronous:
             return time.perf_counter() - self._t0
         return self._k * self.T
 
@@ -417,12 +427,15 @@ class CspMaster:
         inj = self._injector
         if self._synchronous:
             link.host.poll(self._sim_t)
-            if inj is not None and not self.realtime:
+            if inj is not None:
                 self._apply_node_fault(t)
             msg = link.recv_nowait()
             while msg is not None:
                 self._rx(msg)
                 msg = link.recv_nowait()
+            if self.realtime and self._cyclic:
+                if time.perf_counter() > self._t0 + (self._k + 1) * self.T:
+                    self._misses += 1
             if inj is not None:
                 for origin, held in inj.release(t + 0.999 * self.T):
                     self._dispatch(held, late=origin < t - 1e-9)

@@ -172,3 +172,33 @@ def test_drives_command_rejects_bad_link():
         timeout=60,
     )
     assert out.returncode == 2 and "drives need" in out.stderr
+
+
+@pytest.mark.timeout(120)
+def test_serial_pty_drives_process_killed_is_detected(machine, short_star):
+    with CspMaster(machine, link="serial-pty", lockstep_timeout_s=0.2) as m:
+        m.start(short_star[0])
+        for p in short_star[:100]:
+            assert m.step(p).fault is None
+        m._link.process.kill()  # the drives process this master started
+        m._link.process.wait()
+        fbs = []
+        for p in short_star[100:110]:
+            fbs.append(m.step(p))
+            if fbs[-1].fault is not None:
+                break
+    assert m.fault is not None and m.fault_period - 100 <= 2
+    assert all(np.all(np.isfinite(fb.target_mm)) for fb in fbs)
+
+
+def test_realtime_drives_in_the_master_thread(machine):
+    xyz = star_setpoints(1.0, machine)
+    with CspMaster(machine, link="virtual", realtime=True, drives_in_thread=False) as m:
+        m.start(xyz[0])
+        actual = np.array([m.step(p).actual_mm for p in xyz])
+    assert m.stats.wall_time_s >= 0.95 and m.stats.frames_lost == 0
+    # physics advance per SYNC: the same numbers as lockstep
+    with CspMaster(machine, link="virtual") as m2:
+        m2.start(xyz[0])
+        lock = np.array([m2.step(p).actual_mm for p in xyz])
+    assert np.array_equal(actual, lock)
