@@ -355,18 +355,32 @@ from cnc_emu.config import load_machine
 from cnc_emu.controller import run_program
 from cnc_emu.gcode import parse_string
 from cnc_emu.gcode.bench import generate_cam_program
+
+
+def peak_kib():
+    # VmHWM: this process' own peak RSS; ru_maxrss would keep the parent's peak across exec
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1])
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
 m = load_machine("default")
 program = parse_string(generate_cam_program(int(sys.argv[1]), 0), "<cam>", m)
-base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+base = peak_kib()
 r = run_program(program, m, planner="tfss", link="none")
-peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+peak = peak_kib()
 print(json.dumps({"base_kib": base, "peak_kib": peak, "setpoints": r.summary["setpoints"]}))
 """
 
 
 def peak_memory(n_blocks: int) -> dict[str, float]:
-    """Peak RSS [MiB] of a fresh process that runs an `n_blocks` program (tfss, link none),
-    and its RSS after imports and parsing."""
+    """Peak RSS [MiB] (VmHWM) of a fresh process that runs an `n_blocks` program (tfss, link
+    none), and its peak after imports and parsing."""
     proc = subprocess.run(
         [sys.executable, "-c", _MEMORY_SCRIPT, str(n_blocks)],
         capture_output=True,

@@ -114,3 +114,9 @@ def test_planning_pieces_have_their_peers() -> None:
     trav = [f for f in mt if f.name == "reachability traversal time"]
     assert len(trav) == 2 and all(f.peer_name == "toppra" for f in trav)
     assert all(abs(f.ratio - 1.0) < 0.05 for f in trav)  # same problem, same optimum
+
+
+def test_peak_memory_in_a_fresh_process() -> None:
+    d = bench_pieces.peak_memory(250)
+    assert d["setpoints"] > 1000
+    assert 10 < d["base_mib"] <= d["peak_mib"] < 4096
