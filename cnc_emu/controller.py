@@ -190,6 +190,7 @@ class Controller:
         self._planner = _get_planner(self.planner_name)
         self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
         self.interp = Interpolator(self.path, m, self.mapper_name)
+        self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
         j_lim = min([m.max_jerk] + [ax.max_jerk for ax in m.axes.values()])
         v_ref = max(seg.feed for seg in self.path.segments)
@@ -264,6 +265,19 @@ class Controller:
         self.timeline.add_chunk(chunk)
         return True
 
+    def plan_all(self) -> Any:
+        """Plan the rest of the program now; the whole planned FeedProfile so far (for display).
+
+        Chunks are joined end to start (global time from 0); ``stats`` of the first chunk.
+        """
+        if self._chunks is None:
+            self.start()
+        while self._plan_more():
+            pass
+        from cnc_emu.planning.profile import concatenate
+
+        return concatenate(self.timeline.chunks)
+
     @property
     def planning_time_s(self) -> float:
         """[s] wall time spent inside the planner so far."""
@@ -304,7 +318,7 @@ class Controller:
             self.state = RunState.HELD
         if tl.phase is Phase.DONE:
             self._finish()
-        lines = np.array([s.line for s in self.path.segments])[sp.segment]
+        lines = self._lines[sp.segment]
         frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
         return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac)
 

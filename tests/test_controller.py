@@ -171,3 +171,18 @@ def test_drive_fault_stops_along_the_path(program, machine, tmp_path):
     # the setpoints stay on the path: positions equal the exact path points at s
     np.testing.assert_allclose(sp.xyz, res.path.position(sp.s), atol=1e-8)
     assert log.exists() and len(log.read_text().splitlines()) >= len(sp)
+
+
+def test_plan_all_matches_the_run(program, machine):
+    ctl = Controller(machine, "tfss")
+    ctl.load(program)
+    ctl.start()
+    prof = ctl.plan_all()
+    prof.validate()
+    assert prof.s[-1] == pytest.approx(ctl.path.length, rel=1e-9)
+    for _ in ctl.windows():
+        pass
+    res = ctl.result()
+    assert res.summary["machining_time_s"] == pytest.approx(prof.duration, rel=1e-12)
+    s, v, _, _ = prof.sample(res.setpoints.t)
+    np.testing.assert_allclose(res.setpoints.s, s, atol=1e-9)

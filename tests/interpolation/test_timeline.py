@@ -1,0 +1,77 @@
+"""Timeline: plain sampling at rate 1, smooth override and hold ramps, stops, chunk joins."""
+
+import numpy as np
+import pytest
+
+from cnc_emu.interpolation.motion import rest_to_rest
+from cnc_emu.interpolation.timeline import Phase, Timeline
+from cnc_emu.planning.profile import FeedProfile
+
+T, A, J = 1e-3, 2500.0, 50000.0
+
+
+def timeline(prof, **kw):
+    tl = Timeline(T, prof.s[-1], A, J, 100.0, **kw)
+    tl.add_chunk(prof)
+    tl.finished = True
+    return tl
+
+
+def drain(tl, n=97, actions=None, limit=400):
+    out, i = [], 0
+    while i < limit and (tk := tl.next_ticks(n)) is not None:
+        out.append(tk)
+        if actions and i in actions:
+            actions[i](tl)
+        i += 1
+    return {f: np.concatenate([getattr(t, f) for t in out]) for f in ("k", "t", "s", "v", "a", "j")}
+
+
+def test_rate_one_is_plain_sampling():
+    prof = rest_to_rest(100.0, 100.0, A, J)
+    got = drain(timeline(prof))
+    s, v, a, _ = prof.sample(got["t"])
+    np.testing.assert_allclose(got["s"], s, atol=1e-12)
+    np.testing.assert_allclose(got["v"][:-1], v[:-1], atol=1e-12)
+    assert got["t"][-1] >= prof.duration > got["t"][-2]
+    assert got["v"][-1] == 0.0
+
+
+def test_chunks_join_without_a_seam():
+    prof = rest_to_rest(100.0, 100.0, A, J)
+    k = 4
+    a = FeedProfile(prof.t[: k + 1], prof.s[: k + 1], prof.v[: k + 1], prof.a[:k], prof.j[:k])
+    b = FeedProfile(prof.t[k:], prof.s[k:], prof.v[k:], prof.a[k:], prof.j[k:])  # global time
+    tl = Timeline(T, 100.0, A, J, 100.0)
+    tl.add_chunk(a)
+    first = tl.next_ticks()
+    assert tl.next_ticks() is None  # needs the next chunk
+    tl.add_chunk(b)
+    tl.finished = True
+    rest = drain(tl)
+    whole = drain(timeline(prof))
+    np.testing.assert_allclose(np.concatenate([first.s, rest["s"]]), whole["s"], atol=1e-12)
+
+
+def test_hold_ramp_is_smooth_and_reaches_rest():
+    prof = rest_to_rest(300.0, 100.0, A, J)
+    tl = timeline(prof)
+    got = drain(tl, actions={10: lambda tl: tl.set_rate(0.0)})
+    assert tl.phase is Phase.HELD
+    assert got["v"][-1] == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.diff(got["s"]) >= -1e-12)
+    assert np.max(np.abs(np.diff(got["v"]))) <= A * T
+    dur = tl.ramp_duration(1.0)
+    assert dur >= 1.5 * 100 / (0.5 * A)
+
+
+def test_stop_from_motion_and_from_rest():
+    prof = rest_to_rest(300.0, 100.0, A, J)
+    tl = timeline(prof)
+    got = drain(tl, actions={10: lambda tl: tl.stop()})
+    assert tl.phase is Phase.DONE and got["v"][-1] == 0.0
+    assert np.max(np.abs(got["a"])) <= A * (1 + 1e-9)
+    tl2 = timeline(prof)
+    tl2.next_ticks(1)  # at rest at s = 0
+    tl2.stop()
+    assert tl2.phase is Phase.DONE and tl2.next_ticks(5) is None
