@@ -71,6 +71,15 @@ AXES = ("x", "y", "z")
 EMULATOR_NAME = "cnc-emu CiA402 drive"
 EMULATOR_POSITION = 0x2000
 EMCY_FOLLOWING_ERROR = 0x8611
+_EMCY_TEXT = {
+    0x8611: "following error",
+    0x8612: "reference limit",
+    0x2310: "continuous over current",
+    0x3210: "DC link over voltage",
+    0x4310: "drive temperature",
+    0x5441: "safety: STO active",
+    0x7305: "position encoder",
+}
 _PDO = struct.Struct("<Hi")
 _SYNC = b""
 _SW_ENABLED_OK = 0x1237  # operation enabled, voltage, quick stop off, remote, CSP following
@@ -518,8 +527,11 @@ class CspMaster:
         elif base == 0x080 and cid != 0x080 and len(msg.data) >= 3:
             code, register = struct.unpack_from("<HB", msg.data)
             if code != 0:
-                desc = EmcyError(code, register, bytes(msg.data[3:]), 0.0).get_desc()
-                self._emcy.append(f"EMCY 0x{code:04X} {desc} from node {node} ({AXES[idx]})")
+                desc = _EMCY_TEXT.get(code) or EmcyError(code, register, b"", 0.0).get_desc()
+                self._emcy.append(
+                    f"node {node} ({AXES[idx]}) FAULT: {desc} (EMCY 0x{code:04X}, "
+                    f"error register 0x{register:02X})"
+                )
                 self._emcy_codes.append(code)
         elif base == 0x580:
             client = self._sdo.get(node)

@@ -51,7 +51,8 @@ def test_jammed_axis_following_error_fault(machine, star):
         assert m.fault is FaultKind.FOLLOWING_ERROR
         assert m.fault_period - fault_k <= 3
         assert fault_k * T >= 0.8  # only after the jam
-        assert "EMCY 0x8611" in fbs[-1].message and "node 2" in fbs[-1].message
+        msg = fbs[-1].message
+        assert "EMCY 0x8611" in msg and "node 2 (y) FAULT: following error" in msg
         fb = m.step(fbs[-1].target_mm)  # the TPDO after the trip shows FAULT + bit 13
         sw = fb.statusword[1]
         assert decode_state(sw) is DriveState.FAULT and sw & SW_CSP_FOLLOWING_ERROR
