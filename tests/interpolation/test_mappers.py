@@ -176,3 +176,13 @@ def test_exact_on_random_nurbs(seed, p):
     u = ExactMapper().map(c, s, s * 0, s * 0, 1e-3)
     err = np.abs(c.arc_length_table(u) - s)
     assert err.max() < 1e-9 * max(1.0, c.length), (seed, p, err.max())
+
+
+def test_fcp_pieces_meet_eq39_or_are_minimal(star):
+    m = FcpMapper(tolerance=1e-9)
+    tab = m.prepared(star)
+    assert tab.nodes >= 32 * (len(star.breakpoints()) + 1)
+    for p in tab.pieces:
+        assert p.test_error <= 1e-9 or p.S1 - p.S0 < star.length / 8
+    # a looser tolerance needs fewer polynomials
+    assert len(FcpMapper(tolerance=1e-6).prepared(star).pieces) < len(tab.pieces)
