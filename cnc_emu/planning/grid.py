@@ -250,8 +250,17 @@ def build_grid(
     )
 
 
-def refine_grid(path: Path, machine: MachineConfig, grid: PathGrid, split: np.ndarray) -> PathGrid:
-    """Split interval i into ``split[i]`` equal parameter steps (bounds re-evaluated).
+def refine_grid(
+    path: Path,
+    machine: MachineConfig,
+    grid: PathGrid,
+    split: np.ndarray,
+    grading: np.ndarray | None = None,
+) -> PathGrid:
+    """Split interval i into ``split[i]`` parameter steps (bounds re-evaluated).
+
+    ``grading[i]``: 0 equal steps, +1 steps growing quadratically away from the left end, −1
+    away from the right end (a feed ramp from rest goes like sqrt(s): equal feed steps).
 
     The new points are interior points of one segment (an interval ending at a junction point
     belongs to the segment before it), so they carry no junction cap.
@@ -269,7 +278,12 @@ def refine_grid(path: Path, machine: MachineConfig, grid: PathGrid, split: np.nd
         np.array([path.segments[k].curve.interval[1] for k in seg_i]),
     )
     reps = counts[idx] - 1
-    frac = np.concatenate([np.arange(1, r + 1) / (r + 1) for r in reps])
+    grade = np.zeros(len(counts), dtype=int) if grading is None else np.asarray(grading)
+    parts = []
+    for r, g in zip(reps, grade[idx]):
+        f = np.arange(1, r + 1) / (r + 1)
+        parts.append(f * f if g > 0 else (1.0 - (1.0 - f) ** 2 if g < 0 else f))
+    frac = np.concatenate(parts)
     seg_l = np.repeat(seg_i, reps)
     u_l = np.repeat(u_li, reps)
     u_m = u_l + frac * (np.repeat(u_ri, reps) - u_l)

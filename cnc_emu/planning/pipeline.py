@@ -34,7 +34,7 @@ from cnc_emu.planning.scurve import transition_distance
 ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
 TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
 CHECK_ROUNDS = 8
-REFINE_ROUNDS = 4
+REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
 
@@ -101,15 +101,16 @@ def axis_excess(
     return s, ratio
 
 
-def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> np.ndarray:
-    """Intervals whose stage-one feed changes too much for the piecewise-linear α between points."""
+def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(sub-interval count, grading) per interval whose stage-one feed changes too much for the
+    piecewise-linear α between points; ramps from rest are graded (equal feed steps)."""
     dv = np.abs(np.diff(v))
     n = np.ceil(dv / (RAMP_STEP * max(v_scale, 1e-9))).astype(int)
-    # a ramp from rest goes like sqrt(s): split the first part finer
-    rest = np.minimum(v[:-1], v[1:]) < 0.25 * dv
-    n = np.where(rest, 2 * n, n)
+    lo = np.minimum(v[:-1], v[1:])
+    rest = lo < 0.25 * dv
+    grading = np.where(rest, np.where(v[:-1] <= v[1:], 1, -1), 0)
     n = np.minimum(n, np.maximum(1, (np.diff(grid.s) / MIN_SPACING).astype(int)))
-    return np.clip(n, 1, 64)
+    return np.clip(n, 1, 64), grading
 
 
 def plan_window(
@@ -129,10 +130,10 @@ def plan_window(
     stats.stage_one_solve_s += so.solve_time_s
     v_scale = float(np.max(grid.v_feed))
     for _ in range(REFINE_ROUNDS):
-        split = _needs_split(grid, so.v, v_scale)
+        split, grading = _needs_split(grid, so.v, v_scale)
         if not np.any(split > 1):
             break
-        grid = refine_grid(path, machine, grid, split)
+        grid = refine_grid(path, machine, grid, split, grading)
         so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
     stats.grid_points = grid.size
