@@ -82,6 +82,7 @@ class CncEmuApp(App[int]):
         self.message = ""
         self.redraws = 0  # plot refreshes, for tests and the refresh-rate check
         self._start_after_plan = False
+        self._shown_link = self.link
 
     # ----------------------------------------------------------------- layout
     def compose(self) -> ComposeResult:
@@ -320,8 +321,11 @@ class CncEmuApp(App[int]):
             self.query_one(ProgramView).current_line = samples[-1].line
             if self.state is RunState.HOLDING and samples[-1].feed <= 1e-9:
                 self.state = RunState.HELD
-        if samples or self.state.active:
+        if samples:
             self._redraw_all()
+        elif link != self._shown_link:
+            self._redraw_text()
+        self._shown_link = link
 
     def _redraw_text(self) -> None:
         sess = self.session

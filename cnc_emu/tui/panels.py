@@ -112,8 +112,10 @@ class StatusPanel(Static):
                     style = "green"
                 out.append(f" {d.axis.upper()}#{d.node} ", style="bold")
                 out.append(SHORT_STATE.get(d.state, d.state.lower()), style=style)
-        else:
+        elif link.kind == "none":
             out.append(" drives: none (setpoints only)", style="dim")
+        else:
+            out.append(" drives: start a run to bring them up", style="dim")
         out.append("\n")
         for f in link.faults:
             out.append(f" fault: {f}\n", style="bold red")

@@ -6,6 +6,7 @@ to show than a 20-line one. The error message is shown as an extra row under its
 
 from __future__ import annotations
 
+import textwrap
 from dataclasses import dataclass
 
 from rich.segment import Segment
@@ -42,6 +43,7 @@ class ProgramView(ScrollView, can_focus=True):
     ProgramView > .program--current { background: $accent 40%; text-style: bold; }
     ProgramView > .program--error { background: $error 35%; }
     ProgramView > .program--message { color: $error; text-style: bold; }
+    ProgramView { scrollbar-size-horizontal: 0; }
     """
 
     current_line: reactive[int] = reactive(0, always_update=True)
@@ -51,6 +53,8 @@ class ProgramView(ScrollView, can_focus=True):
         self._rows: list[_Row] = []
         self._row_of_line: dict[int, int] = {}
         self._gutter = 4
+        self._lines: list[str] = []
+        self._wrap = 60
         self.error: SourceError | None = None
 
     @property
@@ -59,27 +63,50 @@ class ProgramView(ScrollView, can_focus=True):
         return sum(1 for r in self._rows if not r.is_message)
 
     def set_source(self, lines: list[str], error: SourceError | None = None) -> None:
-        """Show `lines` (without newlines); `error`, if any, gets a message row under its line."""
+        """Show `lines` (without newlines); `error`, if any, gets message rows under its line."""
         self.error = error
+        self._lines = lines
+        self._wrap = self._wrap_width()
+        self._build()
+        self.scroll_to(0, 0, animate=False)
+        self.current_line = error.line if error is not None else 0
+        self.refresh()
+
+    def _wrap_width(self) -> int:
+        width = self.size.width or 60
+        return max(16, width - len(str(len(self._lines))) - 3)
+
+    def _build(self) -> None:
+        lines, error = self._lines, self.error
+        self._gutter = max(4, len(str(len(lines))))
         rows: list[_Row] = []
+        notes: list[str] = []
+        if error is not None:
+            col = max(0, error.col - 1)
+            head = " " * col + "^ " if error.col > 0 and col < self._wrap - 12 else ""
+            notes = textwrap.wrap(
+                head + error.message,
+                self._wrap,
+                subsequent_indent=" " * len(head),
+                drop_whitespace=False,
+            ) or [head]
         for n, text in enumerate(lines, start=1):
             rows.append(_Row(n, text.expandtabs(4)))
             if error is not None and n == error.line:
-                pointer = " " * max(0, error.col - 1) + "^ " if error.col > 0 else ""
-                rows.append(_Row(0, f"{pointer}{error.message}", is_message=True))
+                rows.extend(_Row(0, note, is_message=True) for note in notes)
         if error is not None and not 1 <= error.line <= len(lines):
-            rows.append(_Row(0, f"line {error.line}: {error.message}", is_message=True))
+            rows.extend(_Row(0, note, is_message=True) for note in notes)
         self._rows = rows
         self._row_of_line = {r.line: i for i, r in enumerate(rows) if not r.is_message}
-        self._gutter = max(4, len(str(len(lines))))
         width = self._gutter + 1 + max((len(r.text) for r in rows), default=0)
         self.virtual_size = Size(width, len(rows))
-        self.scroll_to(0, 0, animate=False)
-        if error is not None:
-            self.current_line = error.line
-        else:
-            self.current_line = 0
-        self.refresh()
+
+    def on_resize(self) -> None:
+        """Re-wrap the error message to the new width."""
+        if self.error is not None and self._wrap != self._wrap_width():
+            self._wrap = self._wrap_width()
+            self._build()
+            self.refresh()
 
     def watch_current_line(self, line: int) -> None:
         """Keep the highlighted line in view, a third of the way down the pane."""

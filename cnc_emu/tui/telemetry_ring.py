@@ -173,6 +173,11 @@ class TelemetryRing:
             self._buf.clear()
             return out, self._link
 
+    def drain_pending(self) -> bool:
+        """True while samples wait to be drained."""
+        with self._lock:
+            return bool(self._buf)
+
     @property
     def pushed(self) -> int:
         """Samples pushed since creation."""

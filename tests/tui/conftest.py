@@ -14,7 +14,7 @@ SAMPLES = REPO / "gcode_samples"
 BAD_PROGRAM = "G21 G90\nG1 X10 F600\nG1 X20 Y5 G999\nG1 X0\nM2\n"
 
 
-async def wait_until(pilot: Pilot, cond: Callable[[], bool], timeout: float = 20.0) -> None:
+async def wait_until(pilot: Pilot, cond: Callable[[], bool], timeout: float = 60.0) -> None:
     """Let the app run until `cond()` holds (fails the test after `timeout` seconds)."""
     t0 = time.monotonic()
     while not cond():

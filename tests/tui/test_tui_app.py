@@ -171,3 +171,40 @@ def test_compare_modal_lists_planners() -> None:
             assert t[0] == pytest.approx(app.plan.duration_s, rel=1e-3)  # tfss: its own plan
 
     asyncio.run(go())
+
+
+def test_override_speeds_up_and_stop_aborts() -> None:
+    async def go() -> None:
+        sess = _session()
+        app = CncEmuApp(sess, SAMPLES / "star.ngc", show_summary=False)
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            for _ in range(20):
+                await app.run_action("override(-1)")
+            assert app.override == pytest.approx(0.1)  # clamped at 10 %
+            for _ in range(20):
+                await app.run_action("override(1)")
+            assert app.override == pytest.approx(1.5)  # clamped at 150 %
+            await pilot.press("minus", "minus", "minus", "minus", "minus")
+            assert app.override == pytest.approx(1.0)
+            sess.pause_at = 0.3
+            await pilot.press("s")
+            await wait_until(pilot, sess.paused.is_set)
+            await pilot.press("plus", "plus", "plus")
+            assert app.override == pytest.approx(1.3)
+            sess.release(1.2)
+            await wait_until(pilot, sess.paused.is_set)
+            await wait_until(pilot, lambda: app.last_sample.t >= 1.2)
+            assert app.last_sample.override == pytest.approx(1.3)  # ramped, then held at 130 %
+            ovr = [smp for smp in np.diff(app.history.t)]
+            assert max(ovr) == pytest.approx(sess.machine.period)  # no gap in the stream
+            s_before_stop = app.last_sample.s
+            await app.run_action("stop")
+            assert app.state is RunState.STOPPING
+            await wait_until(pilot, lambda: app.state is RunState.ABORTED)
+            assert s_before_stop < app.last_sample.s < app.plan.length_mm
+            assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)
+            # 130 % from 0.3 s: the path point reached at 1.2 s is ahead of the 100 % plan
+            assert s_before_stop > float(np.interp(1.2, app.plan.grid_t, app.plan.grid_s))
+
+    asyncio.run(go())

@@ -85,7 +85,7 @@ def test_program_view_error_row_and_follow_current_line() -> None:
             top = int(view.scroll_offset.y)
             assert top <= 150 <= top + view.size.height  # the error row is in view
             rendered = "".join(seg.text for seg in view.render_line(150 - top))
-            assert "^ bad word" in rendered
+            assert "   ^ bad word" in rendered  # under column 4 of the line
             view.set_source(lines)
             view.current_line = 180
             await pilot.pause()

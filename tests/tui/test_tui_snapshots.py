@@ -1,0 +1,68 @@
+"""SVG snapshots at 100×30: idle, running (lockstep, frozen at a fixed simulated time), error.
+
+Regenerate with `pytest tests/tui --snapshot-update` after a deliberate change to the screen,
+and look at the SVGs in tests/tui/__snapshots__/ before committing them. The screens use the
+`constant` planner (the executable specification of the planner contract), so that work on the
+real planners does not show up as a TUI regression.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from conftest import SAMPLES, wait_until
+from textual.pilot import Pilot
+
+from cnc_emu.tui.app import CncEmuApp
+from cnc_emu.tui.session import Session
+from cnc_emu.tui.telemetry_ring import RunState
+
+SIZE = (100, 30)
+FREEZE_T = 0.4  # [s] simulated time of the running screenshot (before the drives fault)
+
+
+def _app(program: Path) -> CncEmuApp:
+    sess = Session(machine="paper-star", planner="constant", link="virtual", lockstep=True)
+    return CncEmuApp(sess, program, show_summary=False)
+
+
+async def _settle(pilot: Pilot, app: CncEmuApp) -> None:
+    """A few refresh periods more: the frozen data has been drawn, and nothing changes."""
+    await wait_until(pilot, lambda: app.ring.pushed > 0 and not app.ring.drain_pending())
+    await pilot.pause(3.0 / app.refresh_hz)
+
+
+def test_idle_screen(snap_compare) -> None:
+    app = _app(SAMPLES / "star.ngc")
+
+    async def ready(pilot: Pilot) -> None:
+        await wait_until(pilot, lambda: app.state is RunState.READY)
+        await pilot.pause(0.2)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=ready)
+
+
+def test_running_screen(snap_compare) -> None:
+    app = _app(SAMPLES / "star.ngc")
+
+    async def running(pilot: Pilot) -> None:
+        await wait_until(pilot, lambda: app.state is RunState.READY)
+        app.session.pause_at = FREEZE_T
+        await pilot.press("s")
+        await wait_until(pilot, app.session.paused.is_set)
+        await wait_until(
+            pilot, lambda: app.last_sample is not None and app.last_sample.t >= FREEZE_T
+        )
+        await _settle(pilot, app)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=running)
+
+
+def test_error_screen(snap_compare, bad_program: Path) -> None:
+    app = _app(bad_program)
+
+    async def error(pilot: Pilot) -> None:
+        await wait_until(pilot, lambda: app.state is RunState.ERROR)
+        await pilot.pause(0.2)
+
+    assert snap_compare(app, terminal_size=SIZE, run_before=error)
