@@ -135,7 +135,7 @@ class DriveHost:
         return all(d.reset_requested for d in self.drives.values())
 
     def serve_forever(
-        self, *, exit_on_reset: bool = False, poll_s: float = 0.0002, rt_priority: int = 0
+        self, *, exit_on_reset: bool = False, poll_s: float = 0.005, rt_priority: int = 0
     ) -> None:
         """Serve frames paced by the wall clock until `stop()` (or an NMT reset of all).
 

@@ -166,6 +166,7 @@ class CspMaster:
         self._sw = [0] * n
         self._pos = [0] * n
         self._got = [False] * n
+        self._burst = False
         self._missed = [0] * n
         self._hb_last = [0.0] * n
         self._hb_state = [-1] * n
@@ -331,8 +332,8 @@ class CspMaster:
         a0, a1, a2 = actual.tolist()
         l0, l1, l2 = self._last_target.tolist()
         fe = math.sqrt((a0 - l0) ** 2 + (a1 - l1) ** 2 + (a2 - l2) ** 2)
-        if fe > self._max_fe and all(self._got):  # stale feedback is not a following error
-            self._max_fe = fe
+        if fe > self._max_fe and all(self._got) and not self._burst:
+            self._max_fe = fe  # stale feedback (missing, or a burst after a stall) excluded
         self._prev_target = self._last_target
         self._last_target = target
         self._k = k + 1
@@ -425,6 +426,7 @@ class CspMaster:
         link = self._link
         assert link is not None
         self._got = [False] * len(self.nodes)
+        self._burst = False
         msg = link.recv_nowait()
         while msg is not None:
             self._rx(msg, late=True)
@@ -500,13 +502,15 @@ class CspMaster:
         cid = msg.arbitration_id
         i = self._tpdo_index.get(cid)
         if i is not None:
-            if late or not self._cyclic_or_enabling():
+            if late:
                 self._frames_late += 1
+                self._burst = True
                 return
             if len(msg.data) >= 6:
                 self._sw[i], self._pos[i] = _PDO.unpack_from(msg.data)
                 if self._got[i]:
                     self._frames_late += 1
+                    self._burst = True
                 self._got[i] = True
                 if self._cyclic:
                     self._frames_received += 1
@@ -537,9 +541,6 @@ class CspMaster:
             client = self._sdo.get(node)
             if client is not None:
                 client.on_response(cid, msg.data, msg.timestamp)
-
-    def _cyclic_or_enabling(self) -> bool:
-        return True
 
     # -- fault detection ----------------------------------------------------------------------
     def _latch(self, kind: FaultKind, message: str, k: int) -> None:
