@@ -186,3 +186,12 @@ def test_plan_all_matches_the_run(program, machine):
     assert res.summary["machining_time_s"] == pytest.approx(prof.duration, rel=1e-12)
     s, v, _, _ = prof.sample(res.setpoints.t)
     np.testing.assert_allclose(res.setpoints.s, s, atol=1e-9)
+
+
+def test_fault_record_latency(program, machine):
+    pytest.importorskip("cnc_emu.link.master")
+    res = run_program(program, machine, planner="tfss", link="virtual", inject="fault_node=1@0.25s")
+    f = res.fault
+    assert f is not None and f.node == 1 and f.injected_t == 0.25
+    assert f.latency_periods == pytest.approx((f.detected_t - 0.25) / machine.period)
+    assert 0 <= f.latency_periods <= 20
