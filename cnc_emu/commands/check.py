@@ -37,6 +37,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     """Run the scenarios named in `args`; 0 if all pass, 1 otherwise."""
     console = Console(highlight=False)
+    if not console.is_terminal:
+        console.width = 140  # logs and pipes get readable rows, not 80 columns
     results = []
     for path in args.scenarios:
         res = run_scenario(Path(path))
