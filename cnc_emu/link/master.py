@@ -48,6 +48,7 @@ import math
 import os
 import struct
 import sys
+import threading
 import time
 import weakref
 from collections.abc import Sequence
@@ -193,12 +194,10 @@ class CspMaster:
         self._max_fe = 0.0
         self._wall0 = 0.0
         self._t0 = 0.0
-        self._switch_interval: float | None = None
+        self._runtime: _RealtimeRuntime | None = None
         self.rt_priority = int(rt_priority)
         self.drives_in_thread = bool(drives_in_thread)
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
-        self._saved_sched: tuple[int, int] | None = None
-        self._gc_saved: tuple[int, int, int] | None = None
         self._closed = False
         self._hb_timeout = max(2.5 * machine.drives.heartbeat_ms / 1000.0, 3.0 * self.T)
 
@@ -247,15 +246,9 @@ class CspMaster:
                 raise LinkError("--inject fault_node needs in-process drives (link virtual)")
             self._injector.armed = True
         if self.realtime:
-            self._switch_interval = sys.getswitchinterval()
-            sys.setswitchinterval(1e-4)
-            if self.rt_priority > 0:
-                self._enter_fifo()
-            # no full garbage collection inside the loop: a gen-2 pass can take tens of ms
-            self._gc_saved = gc.get_threshold()
-            gc.collect()
-            gc.freeze()
-            gc.set_threshold(self._gc_saved[0], 1_000_000, 1_000_000)
+            self._runtime = _RealtimeRuntime(self.rt_priority)
+            self.rt_scheduling = self._runtime.fifo
+            weakref.finalize(self, self._runtime.restore)  # even if close() is never called
             if self._link.host is not None and self.drives_in_thread:
                 self._synchronous = False
                 self._set_bus_synchronous(False)
@@ -280,24 +273,11 @@ class CspMaster:
                         self._nmt(0x80, 0)
                 except LinkError:
                     pass
-                time.sleep(0.0)
             if link is not None:
                 link.close()
         finally:
-            if self._switch_interval is not None:
-                sys.setswitchinterval(self._switch_interval)
-                self._switch_interval = None
-            if self._gc_saved is not None:
-                gc.set_threshold(*self._gc_saved)
-                gc.unfreeze()
-                self._gc_saved = None
-            if self._saved_sched is not None:
-                try:
-                    policy, prio = self._saved_sched
-                    os.sched_setscheduler(0, policy, os.sched_param(prio))
-                except OSError:
-                    pass
-                self._saved_sched = None
+            if self._runtime is not None:
+                self._runtime.restore()
             if self._log is not None:
                 self._log.close()
 
@@ -635,15 +615,6 @@ class CspMaster:
         return latency_us
 
     # -- start-up -----------------------------------------------------------------------------
-    def _enter_fifo(self) -> None:
-        try:
-            saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.rt_priority))
-        except (AttributeError, OSError):
-            return
-        self._saved_sched = saved
-        self.rt_scheduling = True
-
     def _set_bus_synchronous(self, on: bool) -> None:
         link = self._link
         assert link is not None and link.host is not None
@@ -798,6 +769,50 @@ class CspMaster:
             fault=self.fault.value if self.fault is not None else None,
             wall_time_s=time.perf_counter() - self._wall0,
         )
+
+
+class _RealtimeRuntime:
+    """Interpreter and scheduler settings of the real-time loop, and their restoration.
+
+    GIL switch interval 0.1 ms (the drives thread gets the interpreter quickly), no full
+    garbage collection (a gen-2 pass can take tens of ms; objects alive at start are frozen),
+    SCHED_FIFO at `priority` for the calling thread (best effort).
+    """
+
+    def __init__(self, priority: int) -> None:
+        self._switch = sys.getswitchinterval()
+        sys.setswitchinterval(1e-4)
+        self._gc = gc.get_threshold()
+        gc.collect()
+        gc.freeze()
+        gc.set_threshold(self._gc[0], 1_000_000, 1_000_000)
+        self._tid = threading.get_native_id()
+        self._sched: tuple[int, int] | None = None
+        self.fifo = False
+        if priority > 0:
+            try:
+                saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            except (AttributeError, OSError):
+                pass
+            else:
+                self._sched = saved
+                self.fifo = True
+        self._done = False
+
+    def restore(self) -> None:
+        """Put everything back (idempotent)."""
+        if self._done:
+            return
+        self._done = True
+        sys.setswitchinterval(self._switch)
+        gc.set_threshold(*self._gc)
+        gc.unfreeze()
+        if self._sched is not None:
+            try:
+                os.sched_setscheduler(self._tid, self._sched[0], os.sched_param(self._sched[1]))
+            except OSError:
+                pass
 
 
 class _LinkNetwork:

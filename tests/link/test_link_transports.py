@@ -74,10 +74,20 @@ def test_socketcan_unsupported_is_a_clear_error(machine):
 
 @pytest.mark.timeout(60)
 def test_realtime_short_run(machine):
+    import gc
+    import os
+
     xyz = star_setpoints(1.5, machine)
+    policy, thresholds, switch = (
+        os.sched_getscheduler(0),
+        gc.get_threshold(),
+        sys.getswitchinterval(),
+    )
     with CspMaster(machine, link="virtual", realtime=True) as m:
         m.start(xyz[0])
         fbs = [m.step(p) for p in xyz]
+    assert os.sched_getscheduler(0) == policy and gc.get_threshold() == thresholds
+    assert sys.getswitchinterval() == switch
     st = m.stats
     assert st.periods == len(xyz)
     assert st.wall_time_s >= 1.4  # paced by the wall clock
@@ -202,3 +212,33 @@ def test_realtime_drives_in_the_master_thread(machine):
         m2.start(xyz[0])
         lock = np.array([m2.step(p).actual_mm for p in xyz])
     assert np.array_equal(actual, lock)
+
+
+@pytest.mark.timeout(60)
+def test_master_on_slcan_port_with_an_adapter_emulated_on_a_pty(machine, short_star):
+    """`slcan:PORT`: python-can's slcan on the master side, a drives host on the adapter end."""
+    import os
+    import tty
+
+    from cnc_emu.link.bus import PtySlcanBus
+
+    mfd, sfd = os.openpty()
+    tty.setraw(sfd)
+    os.set_blocking(mfd, False)
+    host = DriveHost(PtySlcanBus(mfd), machine, (1, 2), [0.0, 0.0])
+    host.start_thread()
+    try:
+        xyz = short_star[:400]
+        with CspMaster(machine, link=f"slcan:{os.ttyname(sfd)}", nodes=(1, 2)) as m:
+            m.start(xyz[0])
+            fbs = [m.step(p) for p in xyz]
+        assert m.stats.fault is None and m.stats.frames_lost == 0
+        assert len(fbs[-1].statusword) == 2
+        # z has no drive: its actual value is the previous target
+        assert fbs[-1].actual_mm[2] == pytest.approx(xyz[-2][2])
+        act = np.array([fb.actual_mm for fb in fbs])
+        assert polyline_distances(xyz, act).max() <= 0.020
+    finally:
+        host.stop()
+        os.close(mfd)
+        os.close(sfd)
