@@ -34,6 +34,8 @@ from cnc_emu.planning.scurve import transition_distance
 ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
 TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
 CHECK_ROUNDS = 8
+CHECK_TARGET = 0.97  # axis accel and jerk may use this share of their limits (margin for the
+# interpolator: the setpoints follow the profile only to the mapper's accuracy)
 REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
@@ -155,7 +157,7 @@ def plan_window(
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
-        over = ratio > 1.0 + 1e-9
+        over = ratio > CHECK_TARGET
         if not np.any(over):
             break
         # lower the bound around each offending sample (grid points within a period's travel)
@@ -166,7 +168,7 @@ def plan_window(
         factor = np.full(grid.size, 1.0)
         for off in (-1, 0, 1, 2):
             k = np.clip(lo + off, 0, grid.size - 1)
-            np.minimum.at(factor, k, np.maximum(0.5, 0.97 / np.sqrt(bad_r)))
+            np.minimum.at(factor, k, np.maximum(0.5, 0.99 * np.sqrt(CHECK_TARGET / bad_r)))
         v_here = np.interp(grid.s, prof_s, prof_v)
         new_cap = np.where(factor < 1.0, v_here * factor, np.inf)
         vmax = np.minimum(vmax, new_cap)

@@ -170,3 +170,12 @@ def test_time_to_first_chunk_independent_of_program_length() -> None:
         assert first.s[-1] < 100.0
     t_short, t_long = min(times[0], times[2]), min(times[1], times[3])
     assert t_long < 3.0 * t_short + 0.05, (t_short, t_long)
+
+
+@pytest.mark.parametrize("name", ["tfss", "scd", "cte"])
+def test_planners_are_deterministic(name: str) -> None:
+    path = star_path()
+    a = get_planner(name).plan(path, STAR)
+    b = get_planner(name).plan(path, STAR)
+    for field in ("t", "s", "v", "a", "j"):
+        assert np.array_equal(getattr(a, field), getattr(b, field)), field
