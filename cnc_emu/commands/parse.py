@@ -43,7 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from cnc_emu.gcode import parse_file
 
     machine = load_machine(args.machine)
-    program = parse_file(args.file, machine)
+    program = parse_file(args.file, machine, require_end=args.strict)
     write = sys.stdout.write
     for item in program.items:
         write(json.dumps(item_to_dict(item)) + "\n")
@@ -63,4 +63,9 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("file", metavar="FILE", help="G-code program (.ngc)")
     add_machine_arg(p)
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="require M2/M30 or a closing %% at the end, as LinuxCNC does",
+    )
     p.set_defaults(func=run)

@@ -44,11 +44,14 @@ def parse_string(
     *,
     max_loop_iterations: int | None = None,
     block_delete: bool = False,
+    require_end: bool = False,
 ) -> Program:
     """Interpret G-code text; soft limits are checked when a machine config is given.
 
     ``block_delete`` is the operator's block-delete switch: when on, lines starting with ``/``
-    are skipped (off by default, as in LinuxCNC and rs274).
+    are skipped (off by default, as in LinuxCNC and rs274). ``require_end`` applies LinuxCNC's
+    rule that a program ends with M2/M30 or a closing ``%`` ("File ended with no percent sign
+    or program end"); by default the end of the text also ends the program.
     """
     from cnc_emu.gcode.interpreter import Interpreter
 
@@ -58,6 +61,7 @@ def parse_string(
         machine,
         max_loop_iterations=max_loop_iterations,
         block_delete=block_delete,
+        require_end=require_end,
     ).run()
 
 

@@ -96,6 +96,14 @@ class Params:
         return name in self.frames[-1].named
 
 
+def skipped_duplicate(index: ControlIndex, label: str, start: int, stop: int) -> str | None:
+    """LinuxCNC's error when skipping from ``start`` to ``stop`` passes a repeated label."""
+    for idx, first, text in index.duplicates.get(label, ()):
+        if start < idx < stop:
+            return f"{idx + 1}: duplicate O-word label: '{text}' - defined in line {first + 1}"
+    return None
+
+
 class ControlIndex:
     """Matching partners of O-word lines, built once from the lexed O-word lines of a file."""
 
@@ -106,22 +114,29 @@ class ControlIndex:
         self.loop_of: dict[int, int] = {}  # break/continue -> loop start index
         self.dowhile_end: set[int] = set()  # 'while' lines that close a 'do'
         self.errors: dict[int, str] = {}
+        # label -> [(index, index of the first start, line text)] of repeated control starts
+        self.duplicates: dict[str, list[tuple[int, int, str]]] = {}
         stacks: dict[str, list[tuple[str, int, list[int]]]] = {}
         first_start: dict[str, int] = {}
         for idx in sorted(owords):
             ow = owords[idx]
             st = stacks.setdefault(ow.label, [])
             kw = ow.keyword
-            if kw in ("if", "while", "do", "repeat") and not (
-                kw == "while" and st and st[-1][0] == "do"
-            ):
+            if kw in ("if", "while", "repeat") and not (kw == "while" and st and st[-1][0] == "do"):
                 first = first_start.setdefault(ow.label, idx)
                 if first != idx:  # LinuxCNC: one control structure per label
                     text = lines[idx] if lines is not None else f"o{ow.label} {kw}"
-                    self.errors[idx] = (
-                        f"{idx + 1}: duplicate O-word label - already defined in line "
-                        f"{first + 1}: '{text}'"
-                    )
+                    self.duplicates.setdefault(ow.label, []).append((idx, first, text))
+                    if kw == "if":  # LinuxCNC words the two cases differently
+                        self.errors[idx] = (
+                            f"{idx + 1}: duplicate O-word label - already defined in line "
+                            f"{first + 1}: '{text}'"
+                        )
+                    else:
+                        self.errors[idx] = (
+                            f"{idx + 1}: duplicate O-word label: '{text}' - defined in line "
+                            f"{first + 1}"
+                        )
             if kw == "sub":
                 if ow.label in self.subs:
                     self.errors[idx] = f"Duplicate definition of subroutine o<{ow.label}>"

@@ -14,7 +14,7 @@ from cnc_emu.config import MachineConfig
 from cnc_emu.errors import GcodeError
 from cnc_emu.gcode import control
 from cnc_emu.gcode.block import BlockError, BlockExecutor
-from cnc_emu.gcode.control import ControlIndex, Frame, Params
+from cnc_emu.gcode.control import ControlIndex, Frame, Params, skipped_duplicate
 from cnc_emu.gcode.expr import ExprError
 from cnc_emu.gcode.lexer import LexError, OWord, ParsedLine, evaluate, lex_fast, lex_line
 from cnc_emu.gcode.program import Program
@@ -34,9 +34,11 @@ class Interpreter:
         max_loop_iterations: int | None = None,
         max_call_depth: int | None = None,
         block_delete: bool = False,
+        require_end: bool = False,
     ) -> None:
         self.file = file
         self.block_delete = block_delete
+        self.require_end = require_end
         self.lines = text.splitlines()
         self.max_loops = max_loop_iterations or control.MAX_LOOP_ITERATIONS
         self.max_depth = max_call_depth or control.MAX_CALL_DEPTH
@@ -96,7 +98,7 @@ class Interpreter:
         cache = self._cache
         executed = 0
         loops = 0
-        percent_open = False
+        percent_open = percent_closed = False
         first_content = True
         blk = self.block
         while pc < n:
@@ -134,6 +136,7 @@ class Interpreter:
                     pc += 1
                     continue
                 if percent_open:
+                    percent_closed = True
                     break
                 raise self._error(pc, "Bad character '%' used", raw.find("%") + 1)
             if pl.deleted and self.block_delete:
@@ -150,6 +153,10 @@ class Interpreter:
                     raise self._error(pc, exc.message, pl.oword.col) from None
                 except ExprError as exc:
                     raise self._error(pc, str(exc), pl.oword.col) from None
+                if new_pc > pc + 1 and self.index.duplicates:
+                    msg = skipped_duplicate(self.index, pl.oword.label, pc, new_pc)
+                    if msg is not None:
+                        raise self._error(int(msg.split(":", 1)[0]) - 1, msg)
                 if new_pc <= pc:
                     loops += 1
                     if loops > self.max_loops:
@@ -168,6 +175,10 @@ class Interpreter:
                 break
             pc += 1
         last = min(pc, n - 1) if n else 0
+        if self.require_end and not blk.ended and not percent_closed:
+            if percent_open or not any(line.strip() for line in self.lines):
+                raise self._error(max(n - 1, 0), "File ended with no percent sign")
+            raise self._error(max(n - 1, 0), "File ended with no percent sign or program end")
         if len(self.params.frames) > 1 and not blk.ended:
             fr = self.params.frames[-1]
             raise self._error(

@@ -93,3 +93,17 @@ def test_lex_error_reported_with_file_line_col() -> None:
     with pytest.raises(GcodeError) as info:
         parse_string("G0 X1\nG1 X1 (oops\n", file="part.ngc")
     assert str(info.value) == "part.ngc:2:7: Unclosed comment found"
+
+
+def test_program_end_rule_is_opt_in() -> None:
+    assert len(parse_string("G0 X1\n").motions) == 1
+    with pytest.raises(GcodeError) as info:
+        parse_string("G0 X1\n", require_end=True)
+    assert info.value.message == "File ended with no percent sign or program end"
+    assert info.value.line == 1
+    parse_string("G0 X1\nM30\n", require_end=True)
+    parse_string("%\nG0 X1\n%\n", require_end=True)
+    with pytest.raises(GcodeError, match="File ended with no percent sign$"):
+        parse_string("%\nG0 X1\n", require_end=True)
+    with pytest.raises(GcodeError, match="Bad character '%' used"):
+        parse_string("G0 X1\n%\n")

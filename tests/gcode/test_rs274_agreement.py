@@ -30,7 +30,7 @@ FIXTURES = sorted(PROGRAMS.glob("*.ngc"))
 
 def _ours(program: Path) -> list[CanonMove]:
     out: list[CanonMove] = []
-    for it in parse_file(program).items:
+    for it in parse_file(program, require_end=True).items:
         if isinstance(it, RapidMove):
             out.append(CanonMove("rapid", it.end, None))
         elif isinstance(it, LineMove):
@@ -54,7 +54,7 @@ def check_agreement(program: Path, ref: dict) -> None:
     """Assert that our interpretation of ``program`` agrees with rs274's result ``ref``."""
     if ref["rc"] != 0:
         with pytest.raises(GcodeError) as info:
-            parse_file(program)
+            parse_file(program, require_end=True)
         err = info.value
         assert err.line >= 1 and err.col >= 1
         lines = program.read_text().splitlines()
@@ -63,7 +63,9 @@ def check_agreement(program: Path, ref: dict) -> None:
             assert err.message.lower() == ref["error"].lower(), (err.message, ref["error"])
         return
     ours = _ours(program)
-    ends = [it.end for it in parse_file(program).motions if isinstance(it, NurbsMove)]
+    ends = [
+        it.end for it in parse_file(program, require_end=True).motions if isinstance(it, NurbsMove)
+    ]
     theirs = canon_moves(ref["canon"], ends)
     assert [m.kind for m in ours] == [m.kind for m in theirs], (ours, theirs)
     for a, b in zip(ours, theirs, strict=True):
