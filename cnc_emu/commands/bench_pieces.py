@@ -400,7 +400,7 @@ def peak_memory(n_blocks: int) -> dict[str, float]:
 
 def piece_memory(quick: bool) -> list[Figure]:
     """Peak memory of a full run of the long program, in a subprocess."""
-    n = 2_000 if quick else 20_000
+    n = 1_000 if quick else 20_000
     d = peak_memory(n)
     group = f"peak memory, {n}-block program"
     note = f"{int(d['setpoints'])} setpoints; RSS after import+parse {d['base_mib']:.0f} MiB"

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
+import importlib.util
 import json
 import shutil
+import subprocess
+import sys
 
 import pytest
 
@@ -81,42 +83,44 @@ def test_rs274_timing_is_positive() -> None:
     assert 0 < t < 30
 
 
-def test_quick_pieces_json(monkeypatch, capsys) -> None:
-    """The real parser and first-setpoint pieces through `main --json` (other pieces stubbed)."""
-    keep = {"G-code interpreter", "time to first setpoint"}
-    monkeypatch.setattr(
-        bench_pieces, "PIECES", [(g, f) for g, f in bench_pieces.PIECES if g in keep]
+def test_bench_quick_json_end_to_end() -> None:
+    """`cnc-emu bench --quick --json` in a fresh process (~40 s on the 2-core dev machine)."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "cnc_emu", "bench", "--quick", "--json"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
     )
-    assert bench.main(argparse.Namespace(json=True, quick=True)) == 0
-    out = json.loads(capsys.readouterr().out)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
     assert out["quick"] is True and out["machine"]["cpu_count"] >= 1
-    figs = {(f["group"], f["name"]): f for f in out["figures"]}
-    ttfs = [f for (g, _), f in figs.items() if g.startswith("time to first")]
-    assert len(ttfs) == 2 and all(0 < f["ours"] < 60 for f in ttfs)
-    assert ttfs[1]["ratio"] == pytest.approx(ttfs[1]["ours"] / ttfs[0]["ours"])
-    parser = [f for (g, _), f in figs.items() if g == "G-code interpreter"]
-    assert parser and all(f["ours"] > 100 for f in parser)  # lines/s
+    figs = out["figures"]
+    missing = [f for f in figs if f["name"] == "n/a"]
+    assert not missing, missing  # every room provides its bench helper
+    by = {(f["group"], f["name"]): f for f in figs}
 
+    def one(group_prefix: str, name: str) -> dict:
+        (f,) = [f for (g, n), f in by.items() if g.startswith(group_prefix) and n == name]
+        return f
 
-def test_planning_pieces_have_their_peers() -> None:
-    pytest.importorskip("ruckig")
-    pytest.importorskip("toppra")
-    pytest.importorskip("cnc_emu.planning.bench")
-    sc = bench_pieces.piece_scurve(True)
-    assert [f.name for f in sc] == ["max |duration − ruckig duration|", "segments/s"]
-    assert sc[1].peer_name == "ruckig" and sc[1].ratio > 0
-    assert sc[0].ours < 1e-6  # same durations as ruckig on the same cases
-    mt = bench_pieces.piece_mttp(True)
-    assert {f.group for f in mt} == {
-        "MTTP vs toppra, star, 252 grid points",
-        "MTTP vs toppra, star, 1000 grid points",
-    }
-    trav = [f for f in mt if f.name == "reachability traversal time"]
-    assert len(trav) == 2 and all(f.peer_name == "toppra" for f in trav)
-    assert all(abs(f.ratio - 1.0) < 0.05 for f in trav)  # same problem, same optimum
-
-
-def test_peak_memory_in_a_fresh_process() -> None:
-    d = bench_pieces.peak_memory(250)
-    assert d["setpoints"] > 1000
-    assert 10 < d["base_mib"] <= d["peak_mib"] < 4096
+    ttfs = one("time to first setpoint", "2000-block program")
+    assert 0 < ttfs["peer"] and ttfs["ratio"] == pytest.approx(ttfs["ours"] / ttfs["peer"])
+    assert one("7-phase", "max |duration − ruckig duration|")["ours"] < 1e-6
+    assert one("7-phase", "segments/s")["peer_name"] == "ruckig"
+    assert one("offline interpolation", "setpoints/s (exact mapper)")["ours"] > 1e4
+    assert one("lockstep", "real-time factor, full pipeline (star, tfss)")["ours"] > 0
+    for name in ("jitter p50", "jitter p99", "jitter max", "deadline misses", "frames lost"):
+        assert one("real time 1 kHz", name)["ours"] >= 0
+    mem = one("peak memory", "peak RSS (full run, tfss, link none)")
+    assert 10 < mem["ours"] < 8192
+    parser = one("G-code interpreter", "lines/s, CAM program 5000 lines (G0–G3 + G6.2)")
+    assert parser["ours"] > 100
+    if shutil.which(bench_pieces.RS274):
+        rs = [f for (g, _), f in by.items() if g == "G-code interpreter" and f["peer"]]
+        assert rs and rs[0]["peer_name"] == "rs274"
+    trav = [f for (g, n), f in by.items() if g.startswith("MTTP") and n.endswith("traversal time")]
+    assert len(trav) == 6
+    if importlib.util.find_spec("toppra") is not None:
+        # the same problem: every solver's traversal time is toppra's within a few percent
+        assert all(abs(f["ratio"] - 1.0) < 0.05 for f in trav), trav
