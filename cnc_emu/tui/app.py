@@ -123,6 +123,9 @@ class CncEmuApp(App[int]):
         self.plan = None
         self.last_sample = None
         self.history.clear()
+        self.outcome = None
+        self.ring = TelemetryRing(link=LinkStatus(kind=self.session.link_kind))
+        self.link = self._shown_link = LinkStatus(kind=self.session.link_kind)
         self.query_one(ProgramView).set_source(result.lines, result.error)
         if result.error is not None:
             self.state = RunState.ERROR
@@ -138,6 +141,7 @@ class CncEmuApp(App[int]):
             return
         self.state = RunState.PLANNING
         self.plan = None
+        self.message = f"planning {self.loaded.path.name} with {self.session.planner}…"
         self._redraw_text()
         self._plan_worker()
 
