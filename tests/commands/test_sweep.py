@@ -201,3 +201,18 @@ def test_cli_sweep(program: Path, tmp_path: Path) -> None:
     assert float(rows[0]["machining_time_s"]) > float(rows[1]["machining_time_s"])
     argv[3] = "tfss"
     assert main(argv) == 0
+
+
+def test_write_results_parquet(tmp_path: Path) -> None:
+    pq = pytest.importorskip("pyarrow.parquet")
+    cases = build_cases(["a.ngc"], ["tfss", "boom"], "default", [("machine.max_feed", (50, 100))])
+    with cf.ThreadPoolExecutor(2) as ex:
+        rows = run_sweep(cases, ex, fn=fake_fn)
+    for r in rows:  # as run_case does: per-axis lists become KEY + KEY_x/y/z cells
+        r.update(flatten_summary({"max_axis_jerk": r.pop("max_axis_jerk", [])}))
+    paths = write_results(rows, tmp_path / "r.csv", ["machine.max_feed"])
+    assert paths[1] == tmp_path / "r.parquet"
+    table = pq.read_table(paths[1]).to_pylist()
+    assert [r["status"] for r in table] == ["ok", "ok", "error", "error"]
+    assert table[0]["machining_time_s"] == 20.0 and table[2]["machining_time_s"] is None
+    assert table[0]["max_axis_jerk_z"] == 3.0
