@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.errors import ConfigError
 from cnc_emu.gcode.program import Program
 from cnc_emu.geometry.path import Path, PathEvent
 from cnc_emu.interpolation.interpolator import Interpolator, Setpoints
@@ -116,6 +117,8 @@ class Controller:
         """Start planning and, with a link, bring the drives up at the path start."""
         if self.path is None:
             raise RuntimeError("Controller.start() before load()")
+        if self.inject and self.link == "none":
+            raise ConfigError("fault injection needs a link (--inject with --link none)")
         m = self.machine
         self._planner = _get_planner(self.planner_name)
         self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)

@@ -195,3 +195,10 @@ def test_fault_record_latency(program, machine):
     assert f is not None and f.node == 1 and f.injected_t == 0.25
     assert f.latency_periods == pytest.approx((f.detected_t - 0.25) / machine.period)
     assert 0 <= f.latency_periods <= 20
+
+
+def test_inject_without_a_link_is_an_error(machine):
+    from cnc_emu.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="needs a link"):
+        run_program(line_path(), machine, planner="rest-to-rest", link="none", inject="drop=0.1")
