@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any
 
@@ -45,8 +46,13 @@ def run(args: argparse.Namespace) -> int:
     machine = load_machine(args.machine)
     program = parse_file(args.file, machine, require_end=args.strict)
     write = sys.stdout.write
-    for item in program.items:
-        write(json.dumps(item_to_dict(item)) + "\n")
+    try:
+        for item in program.items:
+            write(json.dumps(item_to_dict(item)) + "\n")
+        sys.stdout.flush()
+    except BrokenPipeError:  # e.g. `cnc-emu parse big.ngc | head`
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
     return 0
 
 

@@ -43,6 +43,7 @@ _PLANE_LETTERS = {Plane.XY: ("I", "J", "K"), Plane.XZ: ("K", "I", "J"), Plane.YZ
 _PLANE_NAMES = {Plane.XY: "XY", Plane.XZ: "XZ", Plane.YZ: "YZ"}
 _FAST_OK = frozenset("XYZFN")
 _NURBS_OK = frozenset("KXYZRN")
+_PLAIN = frozenset("XYZKRIJ")  # value words without a read-time check
 # Checked by LinuxCNC while reading the line, before later words are looked at.
 _READ_CHECKED = {
     "F": "Negative f word used",
@@ -131,6 +132,7 @@ class BlockExecutor:
         absent = set(self.limits.absent_axes)  # words for these take the checked slow path
         self._fast_ok = _FAST_OK - absent
         self._nurbs_ok = _NURBS_OK - absent
+        self._cam_ok = not absent
         self.pos = [0.0, 0.0, 0.0]  # [mm] machine coordinates
         self.g5x = [0.0, 0.0, 0.0]  # [mm] active G54.. offset
         self.g92 = [0.0, 0.0, 0.0]  # [mm]
@@ -194,14 +196,17 @@ class BlockExecutor:
         w: dict[str, float] = {}
         g: list[float] = []
         m: list[float] = []
-        first = True
-        for letter, num in words:
-            if letter == "G":
+        for k, (letter, num) in enumerate(words):
+            if letter in _PLAIN:  # the common case first: axis and value words
+                if letter in w:
+                    raise BlockError(f"Multiple {letter} words on one line", letter, nth=2)
+                w[letter] = float(num)
+            elif letter == "G":
                 g.append(float(num))
             elif letter == "M":
                 m.append(float(num))
             elif letter == "N":
-                if not first:
+                if k:
                     raise BlockError("Bad character 'n' used", "N")
             elif letter in w:
                 raise BlockError(f"Multiple {letter} words on one line", letter, nth=2)
@@ -209,7 +214,6 @@ class BlockExecutor:
                 v = w[letter] = float(num)
                 if v < 0.0 and letter in _READ_CHECKED:
                     raise BlockError(_READ_CHECKED[letter], letter)
-            first = False
         if not g and not m and self.nurbs.active and "K" in w and self._nurbs_ok.issuperset(w):
             self.nurbs.continue_block(w, {}, line)
             return
@@ -223,6 +227,47 @@ class BlockExecutor:
                 self._fast_line(w, line)
                 return
         self._block(w, g, m, line, ())
+
+    def execute_cam(self, groups: tuple[str | None, ...], line: int) -> bool:
+        """Run a ``[G1] [X] [Y] [Z] [F]`` line straight from its regex groups.
+
+        Returns False (nothing done) when the line needs the general path: a NURBS definition
+        is open, the machine lacks an axis, or no G1 is active.
+        """
+        g1, xs, ys, zs, fs = groups
+        if not self._cam_ok or not self.nurbs.idle:
+            return False
+        if g1 is None and self.motion != 10:
+            return False
+        if xs is None and ys is None and zs is None:
+            return False
+        self.motion = 10
+        w: dict[str, float] = {}
+        if fs is not None:
+            f = float(fs)
+            if f < 0.0:
+                raise BlockError("Negative f word used", "F")
+            self.feed = f
+            w["F"] = f
+        u = self.unit
+        x, y, z = self.pos
+        if self.incremental:
+            if xs is not None:
+                x += float(xs) * u
+            if ys is not None:
+                y += float(ys) * u
+            if zs is not None:
+                z += float(zs) * u
+        else:
+            ox, oy, oz = self._off
+            if xs is not None:
+                x = float(xs) * u + ox if ox else float(xs) * u
+            if ys is not None:
+                y = float(ys) * u + oy if oy else float(ys) * u
+            if zs is not None:
+                z = float(zs) * u + oz if oz else float(zs) * u
+        self._feed_move([x, y, z], w, line)
+        return True
 
     def execute(self, pl: ParsedLine, line: int) -> None:
         """Run one lexed line."""
@@ -647,7 +692,10 @@ class BlockExecutor:
         start = self.pos
         dx, dy, dz = end[0] - start[0], end[1] - start[1], end[2] - start[2]
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        feed = self.feed_for_length(length, w, "G1")
+        if self.inverse_time or self.feed == 0.0:
+            feed = self.feed_for_length(length, w, "G1")  # raises on a zero feed
+        else:
+            feed = self.feed * self.unit / 60.0
         if length == 0.0:
             self.pos = end
             return

@@ -16,9 +16,18 @@ from cnc_emu.gcode import control
 from cnc_emu.gcode.block import BlockError, BlockExecutor
 from cnc_emu.gcode.control import ControlIndex, Frame, Params, skipped_duplicate
 from cnc_emu.gcode.expr import ExprError
-from cnc_emu.gcode.lexer import LexError, OWord, ParsedLine, evaluate, lex_fast, lex_line
+from cnc_emu.gcode.lexer import (
+    CAM_LINE,
+    LexError,
+    OWord,
+    ParsedLine,
+    evaluate,
+    lex_fast,
+    lex_line,
+)
 from cnc_emu.gcode.program import Program
 
+cam_match = CAM_LINE.fullmatch
 _OLINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:[nN][ \t\d.]*)?[oO]")
 
 
@@ -108,6 +117,16 @@ class Interpreter:
             raw = lines[pc]
             pl = cache.get(pc)
             if pl is None:
+                cam = cam_match(raw.upper())
+                if cam is not None and cam.lastindex and cam.lastindex >= 2:
+                    try:
+                        done = blk.execute_cam(cam.groups(), pc + 1)
+                    except BlockError as exc:
+                        raise self._located(pc, exc) from None
+                    if done:
+                        first_content = False
+                        pc += 1
+                        continue
                 fast = lex_fast(raw)
                 if fast is not None:
                     if not fast:

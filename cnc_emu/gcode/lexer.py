@@ -93,6 +93,13 @@ WORD_LETTERS = frozenset("abcdefghijklmpqrstxyz")  # u, v, w: no such axes (bad 
 _FUNCTION_INITIALS = frozenset(name[0] for name in FUNCTIONS)
 
 
+_NUM = r"([-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+))"
+# The commonest CAM line, matched in one call: [N..] [G1|G01] [X..] [Y..] [Z..] [F..]
+CAM_LINE = re.compile(
+    rf"(?:N[0-9]+ ?)?(G0?1 ?)?(?:X{_NUM} ?)?(?:Y{_NUM} ?)?(?:Z{_NUM} ?)?(?:F{_NUM} ?)?"
+)
+
+
 def lex_fast(text: str) -> list[tuple[str, str]] | None:
     """Words of a plain line (letters and numbers only) or None if the slow path is needed."""
     up = text.upper()

@@ -107,3 +107,21 @@ def test_program_end_rule_is_opt_in() -> None:
         parse_string("%\nG0 X1\n", require_end=True)
     with pytest.raises(GcodeError, match="Bad character '%' used"):
         parse_string("G0 X1\n%\n")
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "G1 X1 Y2 Z3 F600\nX2\nY-1.5 Z.5\nG01 X3\nN10 X4 F1200\nx5 y6\nG91 X1\nG90 Z0\n",
+        "G20 G1 X1 F10\nX2\nG21 X3\n",
+        "G10 L2 P1 X5\nG92 Y1\nG1 X1 F100\nX2 Y2\n",
+        "G93 G1 X1 F2\nX2 F3\nY3 F1\n",
+        "G1 F100\nG1X1Y2\nX1.5\n",
+    ],
+)
+def test_cam_fast_path_agrees_with_the_general_path(text: str) -> None:
+    fast = parse_string(text).items
+    # A trailing comment on every line sends each line through the full lexer.
+    slow = parse_string("\n".join(line + " (c)" for line in text.splitlines()) + "\n").items
+    assert fast == slow
+    assert len(fast) >= 2
