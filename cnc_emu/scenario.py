@@ -21,7 +21,7 @@ Schema (every key not listed here is an error naming the key and the file)::
     "axes.*.max_accel" = 500.0
 
     [[expect]]                              # zero or more; each names one summary key
-    key = "max_chord_error_mm"              # any key of the summary JSON
+    key = "max_chord_error_mm"              # any key of the summary JSON, or events.KIND
     le = "machine.chord_tolerance"          # exactly one of le, ge, eq, between
     planners = ["tfss"]                     # optional: only for these planners
     mappers = ["exact"]                     # optional: only for these mappers
@@ -52,6 +52,10 @@ to the machine after overrides: ``"REF"``, ``"FACTOR * REF"`` or ``"REF * FACTOR
 A summary value that is a list (one value per configured axis, x y z order) or a mapping by axis
 name is checked axis by axis; a scalar summary value against a per-axis bound uses the strictest
 axis bound (the smallest for ``le``, the largest for ``ge``).
+
+Program events count as keys ``events.KIND`` (``events.end``, ``events.tool``,
+``events.spindle``, ``events.coolant``, ``events.pause``, ``events.message``): how many of them
+the run passed, e.g. ``key = "events.end"`` with ``eq = 1`` for a run that reached M2/M30.
 
 Without an ``[outcome]`` table a run that ends in a fault fails the scenario.
 """

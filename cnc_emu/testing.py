@@ -175,8 +175,10 @@ def _run_case(
     wall = time.perf_counter() - t0
     summary = dict(getattr(result, "summary", None) or {})
     fault = fault_info(getattr(result, "fault", None), machine.period)
+    events = tuple(getattr(result, "events", None) or ())
+    measured = {**summary, **event_counts(events)}
     outcomes = [
-        evaluate(e, summary, machine) for e in scenario.expectations if e.applies(planner, mapper)
+        evaluate(e, measured, machine) for e in scenario.expectations if e.applies(planner, mapper)
     ]
     outcomes += evaluate_outcome(scenario.outcome, fault)
     return CaseResult(
@@ -185,11 +187,36 @@ def _run_case(
         summary=summary,
         outcomes=tuple(outcomes),
         setpoints=getattr(result, "setpoints", None),
-        events=tuple(getattr(result, "events", None) or ()),
+        events=events,
         fault=fault,
         wall_time_s=wall,
         run=result,
     )
+
+
+def event_counts(events: Any) -> dict[str, int]:
+    """``{"events.KIND": n}`` for every program event kind (0 when none was passed).
+
+    `events` are the run's event records (``.event`` is a :class:`cnc_emu.gcode.program.Event`)
+    or the events themselves; KIND is the event's ``kind`` (``end``, ``tool``, ``spindle``, ...).
+    """
+    counts: dict[str, int] = {}
+    try:
+        from cnc_emu.gcode.program import EventKind
+
+        counts = {f"events.{k.value}": 0 for k in EventKind}
+    except ImportError:
+        pass
+    for rec in events:
+        ev = getattr(rec, "event", rec)
+        kind = getattr(ev, "kind", None)
+        if isinstance(kind, enum.Enum):
+            kind = kind.value
+        if kind is None:
+            continue
+        key = f"events.{kind}"
+        counts[key] = counts.get(key, 0) + 1
+    return counts
 
 
 def fault_info(fault: Any, period_s: float) -> dict[str, Any] | None:

@@ -166,3 +166,39 @@ def test_crash_is_a_case_error_with_traceback(tmp_path: Path) -> None:
     c = res.case("tfss")
     assert not c.passed and c.error == "ZeroDivisionError: oops"
     assert "Traceback" in c.traceback and "ZeroDivisionError" in res.report()
+
+
+def test_event_counts_are_expectation_keys(tmp_path: Path) -> None:
+    from cnc_emu.gcode.program import Event, EventKind
+
+    @dataclasses.dataclass
+    class Rec:
+        t: float
+        s: float
+        event: Event
+
+    events = (
+        Rec(0.0, 0.0, Event(1, EventKind.TOOL)),
+        Rec(1.0, 5.0, Event(9, EventKind.PROGRAM_END)),
+    )
+
+    class Runner(FakeRunner):
+        def __call__(self, program, machine, **kw):
+            run = super().__call__(program, machine, **kw)
+            run.events = events
+            return run
+
+    sc = _scenario(
+        tmp_path,
+        planners=["tfss"],
+        mappers=["exact"],
+        expect=[
+            {"key": "events.end", "eq": 1},
+            {"key": "events.tool", "eq": 1},
+            {"key": "events.pause", "eq": 0},
+            {"key": "events.spindle", "ge": 1},
+        ],
+    )
+    res = run_scenario(sc, runner=Runner())
+    assert [o.passed for o in res.case("tfss").outcomes] == [True, True, True, False, True]
+    assert "events.end" not in res.case("tfss").summary  # the summary stays the run's own
