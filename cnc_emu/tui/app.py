@@ -65,9 +65,11 @@ class CncEmuApp(App[int]):
         *,
         refresh_hz: float = 12.0,
         show_summary: bool = True,
+        close_session: bool = True,
     ) -> None:
         super().__init__()
         self.session = session
+        self.close_session = close_session
         self.initial_program = program
         self.refresh_hz = refresh_hz
         self.show_summary = show_summary
@@ -371,8 +373,11 @@ class CncEmuApp(App[int]):
         self.redraws += 1
 
     def on_unmount(self) -> None:
-        """Never leave a worker behind: stop any run, then the controller process."""
-        self.session.close()
+        """Never leave a worker behind: stop any run, then (if owned) the controller process."""
+        if self.close_session:
+            self.session.close()
+        else:
+            self.session.abort()
 
     def action_quit(self) -> None:  # type: ignore[override]
         """Abort any run, then leave."""

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 from textual.pilot import Pilot
+
+from cnc_emu.tui.session import Session
 
 REPO = Path(__file__).resolve().parents[2]
 SAMPLES = REPO / "gcode_samples"
@@ -21,6 +23,25 @@ async def wait_until(pilot: Pilot, cond: Callable[[], bool], timeout: float = 60
         if time.monotonic() - t0 > timeout:
             raise AssertionError(f"condition not met within {timeout} s")
         await pilot.pause(0.02)
+
+
+@pytest.fixture(scope="session")
+def _engine_session() -> Iterator[Session]:
+    """One Session (and so one controller process) for the whole TUI test run."""
+    sess = Session(machine="paper-star", link="virtual", lockstep=True)
+    yield sess
+    sess.close()
+
+
+@pytest.fixture
+def session(_engine_session: Session) -> Session:
+    """The shared Session, reset to tfss/exact with nothing loaded and no freeze point."""
+    sess = _engine_session
+    sess.planner, sess.mapper = "tfss", "exact"
+    sess.pause_at = None
+    sess.paused.clear()
+    sess.program = sess.path = None
+    return sess
 
 
 @pytest.fixture

@@ -19,17 +19,17 @@ from cnc_emu.tui.telemetry_ring import RunState
 SIZE = (100, 30)
 
 
-def _session(**kw: object) -> Session:
-    return Session(machine="paper-star", link="virtual", lockstep=True, **kw)  # type: ignore[arg-type]
+def _app(session: Session, program: Path | None = None, **kw: object) -> CncEmuApp:
+    return CncEmuApp(session, program, close_session=False, **kw)  # type: ignore[arg-type]
 
 
-def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: Session) -> None:
     """Open star.ngc through the file picker, start, see progress advance, end on the summary."""
     monkeypatch.chdir(SAMPLES.parent)
 
     async def go() -> None:
-        sess = _session()
-        app = CncEmuApp(sess)
+        sess = session
+        app = _app(sess)
         async with app.run_test(size=SIZE) as pilot:
             await pilot.press("o")
             await wait_until(pilot, lambda: isinstance(app.screen, FilePicker))
@@ -73,10 +73,9 @@ def _nodes(tree: GcodeTree) -> list:
     return out
 
 
-def test_error_program_is_shown_and_refused(bad_program: Path) -> None:
+def test_error_program_is_shown_and_refused(bad_program: Path, session: Session) -> None:
     async def go() -> None:
-        sess = _session()
-        app = CncEmuApp(sess, bad_program)
+        app = _app(session, bad_program)
         async with app.run_test(size=SIZE) as pilot:
             await pilot.pause(0.1)
             assert app.state is RunState.ERROR
@@ -93,10 +92,10 @@ def test_error_program_is_shown_and_refused(bad_program: Path) -> None:
     asyncio.run(go())
 
 
-def test_feed_hold_stops_and_resume_finishes() -> None:
+def test_feed_hold_stops_and_resume_finishes(session: Session) -> None:
     async def go() -> None:
-        sess = _session()
-        app = CncEmuApp(sess, SAMPLES / "star.ngc", show_summary=False)
+        sess = session
+        app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
             await wait_until(pilot, lambda: app.state is RunState.READY)
             sess.pause_at = 0.6
@@ -125,9 +124,9 @@ def test_feed_hold_stops_and_resume_finishes() -> None:
     asyncio.run(go())
 
 
-def test_planner_switch_replans() -> None:
+def test_planner_switch_replans(session: Session) -> None:
     async def go() -> None:
-        app = CncEmuApp(_session(), SAMPLES / "star.ngc")
+        app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
             await wait_until(pilot, lambda: app.state is RunState.READY)
             tfss = app.plan
@@ -157,9 +156,9 @@ def test_planner_switch_replans() -> None:
     asyncio.run(go())
 
 
-def test_compare_modal_lists_planners() -> None:
+def test_compare_modal_lists_planners(session: Session) -> None:
     async def go() -> None:
-        app = CncEmuApp(_session(), SAMPLES / "star.ngc")
+        app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
             await wait_until(pilot, lambda: app.state is RunState.READY)
             await pilot.press("c")
@@ -173,10 +172,10 @@ def test_compare_modal_lists_planners() -> None:
     asyncio.run(go())
 
 
-def test_override_speeds_up_and_stop_aborts() -> None:
+def test_override_speeds_up_and_stop_aborts(session: Session) -> None:
     async def go() -> None:
-        sess = _session()
-        app = CncEmuApp(sess, SAMPLES / "star.ngc", show_summary=False)
+        sess = session
+        app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
             await wait_until(pilot, lambda: app.state is RunState.READY)
             for _ in range(20):

@@ -21,9 +21,9 @@ SIZE = (100, 30)
 FREEZE_T = 0.4  # [s] simulated time of the running screenshot (before the drives fault)
 
 
-def _app(program: Path) -> CncEmuApp:
-    sess = Session(machine="paper-star", planner="constant", link="virtual", lockstep=True)
-    return CncEmuApp(sess, program, show_summary=False)
+def _app(session: Session, program: Path) -> CncEmuApp:
+    session.planner = "constant"
+    return CncEmuApp(session, program, show_summary=False, close_session=False)
 
 
 async def _settle(pilot: Pilot, app: CncEmuApp) -> None:
@@ -32,8 +32,8 @@ async def _settle(pilot: Pilot, app: CncEmuApp) -> None:
     await pilot.pause(3.0 / app.refresh_hz)
 
 
-def test_idle_screen(snap_compare) -> None:
-    app = _app(SAMPLES / "star.ngc")
+def test_idle_screen(snap_compare, session: Session) -> None:
+    app = _app(session, SAMPLES / "star.ngc")
 
     async def ready(pilot: Pilot) -> None:
         await wait_until(pilot, lambda: app.state is RunState.READY)
@@ -42,8 +42,8 @@ def test_idle_screen(snap_compare) -> None:
     assert snap_compare(app, terminal_size=SIZE, run_before=ready)
 
 
-def test_running_screen(snap_compare) -> None:
-    app = _app(SAMPLES / "star.ngc")
+def test_running_screen(snap_compare, session: Session) -> None:
+    app = _app(session, SAMPLES / "star.ngc")
 
     async def running(pilot: Pilot) -> None:
         await wait_until(pilot, lambda: app.state is RunState.READY)
@@ -58,8 +58,8 @@ def test_running_screen(snap_compare) -> None:
     assert snap_compare(app, terminal_size=SIZE, run_before=running)
 
 
-def test_error_screen(snap_compare, bad_program: Path) -> None:
-    app = _app(bad_program)
+def test_error_screen(snap_compare, bad_program: Path, session: Session) -> None:
+    app = _app(session, bad_program)
 
     async def error(pilot: Pilot) -> None:
         await wait_until(pilot, lambda: app.state is RunState.ERROR)
