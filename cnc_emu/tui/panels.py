@@ -127,9 +127,6 @@ class StatusPanel(Static):
 class LivePlot(PlotextPlot):
     """A plotext plot whose data the app replaces on each refresh."""
 
-    def draw(self) -> None:  # pragma: no cover - overridden
-        raise NotImplementedError
-
     def _axes(self, title: str) -> None:
         plt = self.plt
         plt.clear_data()

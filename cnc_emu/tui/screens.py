@@ -170,17 +170,3 @@ class SummaryScreen(ModalScreen[None]):
         """Close, then run an app action (start again, compare)."""
         self.dismiss(None)
         await self.app.run_action(action)
-
-
-def summary_rows(summary: dict[str, Any]) -> list[list[str]]:
-    """`cnc-emu run` summary JSON as (key, value) rows, numbers formatted for reading."""
-    rows = []
-    for key, value in summary.items():
-        if isinstance(value, float):
-            text = f"{value:.6g}"
-        elif isinstance(value, dict):
-            text = ", ".join(f"{k}={v}" for k, v in value.items())
-        else:
-            text = str(value)
-        rows.append([key, text])
-    return rows

@@ -28,42 +28,14 @@ from cnc_emu.tui.telemetry_ring import (
     PlanView,
     RunOutcome,
     RunState,
-    Sample,
     SourceError,
     TelemetryRing,
+    plan_view,
+    samples_from_arrays,
 )
 
 _STATES = {"done": RunState.DONE, "aborted": RunState.ABORTED, "fault": RunState.FAULT}
 _SP_FIELDS = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
-
-
-def plan_view(profile: Any, planner: str, mapper: str, planning_time_s: float) -> PlanView:
-    """Sample a FeedProfile (and its stage-one bound, if any) for the feed plot."""
-    duration = float(profile.duration)
-    n = 400
-    t = np.linspace(0.0, duration, n) if duration > 0 else np.zeros(1)
-    s, v, _, _ = profile.sample(t)
-    bound_t: list[float] = []
-    bound_v: list[float] = []
-    if profile.bound_s is not None and profile.bound_v is not None and len(profile.bound_s):
-        bs = np.asarray(profile.bound_s, dtype=float)
-        bv = np.asarray(profile.bound_v, dtype=float)
-        keep = np.linspace(0, len(bs) - 1, min(len(bs), n)).astype(int)
-        bound_t = np.interp(bs[keep], s, t).tolist()
-        bound_v = bv[keep].tolist()
-    return PlanView(
-        planner=planner,
-        mapper=mapper,
-        duration_s=duration,
-        length_mm=float(profile.length),
-        planning_time_s=planning_time_s,
-        planned_t=t.tolist(),
-        planned_v=np.asarray(v).tolist(),
-        bound_t=bound_t,
-        bound_v=bound_v,
-        grid_s=np.asarray(s, dtype=float),
-        grid_t=t,
-    )
 
 
 # =============================================================================== child process
@@ -267,30 +239,6 @@ class _Feed:
         return self._link
 
 
-def _samples(a: dict[str, np.ndarray]) -> list[Sample]:
-    """Sample records from one window's columns (parent side)."""
-    n = len(a["t"])
-    xyz = a["xyz"].tolist()
-    act = a["act"].tolist() if "act" in a else None
-    fol = a["follow"].tolist() if "follow" in a else [(0.0, 0.0, 0.0)] * n
-    t, s, feed, chord = a["t"].tolist(), a["s"].tolist(), a["feed"].tolist(), a["chord"].tolist()
-    line, ovr = a["line"].tolist(), a["override"].tolist()
-    return [
-        Sample(
-            t[i],
-            s[i],
-            tuple(xyz[i]),
-            None if act is None else tuple(act[i]),
-            feed[i],
-            chord[i],
-            tuple(fol[i]),
-            int(line[i]),
-            ovr[i],
-        )
-        for i in range(n)
-    ]
-
-
 # =============================================================================== parent side
 class Session:
     """Machine, planner, mapper and link choices, and the program they apply to.
@@ -487,7 +435,7 @@ class Session:
                 while True:
                     msg = self._recv()
                     if msg[0] == "win":
-                        ring.push_many(_samples(msg[1]), msg[2])
+                        ring.push_many(samples_from_arrays(msg[1]), msg[2])
                     elif msg[0] == "link":
                         ring.set_link(msg[1])
                     elif msg[0] == "paused":

@@ -136,6 +136,59 @@ class RunOutcome:
     table: Any = None  # the rich table `cnc-emu run` prints for this summary
 
 
+def plan_view(profile: Any, planner: str, mapper: str, planning_time_s: float) -> PlanView:
+    """Sample a FeedProfile (and its stage-one bound, if any) for the feed plot."""
+    duration = float(profile.duration)
+    n = 400
+    t = np.linspace(0.0, duration, n) if duration > 0 else np.zeros(1)
+    s, v, _, _ = profile.sample(t)
+    bound_t: list[float] = []
+    bound_v: list[float] = []
+    if profile.bound_s is not None and profile.bound_v is not None and len(profile.bound_s):
+        bs = np.asarray(profile.bound_s, dtype=float)
+        bv = np.asarray(profile.bound_v, dtype=float)
+        keep = np.linspace(0, len(bs) - 1, min(len(bs), n)).astype(int)
+        bound_t = np.interp(bs[keep], s, t).tolist()
+        bound_v = bv[keep].tolist()
+    return PlanView(
+        planner=planner,
+        mapper=mapper,
+        duration_s=duration,
+        length_mm=float(profile.length),
+        planning_time_s=planning_time_s,
+        planned_t=t.tolist(),
+        planned_v=np.asarray(v).tolist(),
+        bound_t=bound_t,
+        bound_v=bound_v,
+        grid_s=np.asarray(s, dtype=float),
+        grid_t=t,
+    )
+
+
+def samples_from_arrays(a: dict[str, np.ndarray]) -> list[Sample]:
+    """Sample records from one window's columns (parent side)."""
+    n = len(a["t"])
+    xyz = a["xyz"].tolist()
+    act = a["act"].tolist() if "act" in a else None
+    fol = a["follow"].tolist() if "follow" in a else [(0.0, 0.0, 0.0)] * n
+    t, s, feed, chord = a["t"].tolist(), a["s"].tolist(), a["feed"].tolist(), a["chord"].tolist()
+    line, ovr = a["line"].tolist(), a["override"].tolist()
+    return [
+        Sample(
+            t[i],
+            s[i],
+            tuple(xyz[i]),
+            None if act is None else tuple(act[i]),
+            feed[i],
+            chord[i],
+            tuple(fol[i]),
+            int(line[i]),
+            ovr[i],
+        )
+        for i in range(n)
+    ]
+
+
 class TelemetryRing:
     """Thread-safe bounded buffer of samples plus the latest link status.
 

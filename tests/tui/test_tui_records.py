@@ -1,0 +1,74 @@
+"""Records the session hands the UI: the plan preview and the telemetry conversion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cnc_emu.cli import build_parser
+from cnc_emu.planning.profile import FeedProfile
+from cnc_emu.tui.telemetry_ring import plan_view, samples_from_arrays
+
+
+def _profile() -> FeedProfile:
+    # 0–1 s: a = 1 mm/s² from rest (s = t²/2); 1–2 s: cruise at 1 mm/s
+    return FeedProfile(
+        t=np.array([0.0, 1.0, 2.0]),
+        s=np.array([0.0, 0.5, 1.5]),
+        v=np.array([0.0, 1.0, 1.0]),
+        a=np.array([1.0, 0.0]),
+        j=np.array([0.0, 0.0]),
+        bound_s=np.array([0.0, 0.5, 1.5]),
+        bound_v=np.array([3.0, 2.0, 1.0]),
+    )
+
+
+def test_plan_view_samples_profile_and_maps_bound_to_time() -> None:
+    view = plan_view(_profile(), "p", "m", 0.25)
+    assert view.duration_s == 2.0 and view.length_mm == 1.5
+    t = np.array(view.planned_t)
+    v = np.array(view.planned_v)
+    assert np.allclose(v, np.minimum(t, 1.0), atol=1e-12)  # v = t, then 1
+    # the bound is given over arc length; on the time axis it sits where the plan passes s
+    assert view.bound_t == pytest.approx([0.0, 1.0, 2.0], abs=2e-3)
+    assert view.bound_v == [3.0, 2.0, 1.0]
+    assert view.remaining_s(0.0) == pytest.approx(2.0)
+    assert view.remaining_s(0.5) == pytest.approx(1.0, abs=1e-2)
+    assert view.remaining_s(1.5) == 0.0
+
+
+def test_samples_from_arrays_with_and_without_feedback() -> None:
+    n = 3
+    cols = {
+        "t": np.arange(n) * 1e-3,
+        "s": np.arange(n) * 0.1,
+        "xyz": np.arange(3 * n, dtype=float).reshape(n, 3),
+        "feed": np.full(n, 100.0),
+        "chord": np.array([0.0, 1e-5, 2e-5]),
+        "line": np.array([7, 7, 8]),
+        "override": np.full(n, 1.2),
+    }
+    bare = samples_from_arrays(cols)
+    assert [x.line for x in bare] == [7, 7, 8]
+    assert bare[2].cmd == (6.0, 7.0, 8.0) and bare[2].act is None
+    assert bare[1].following == (0.0, 0.0, 0.0)
+    cols["act"] = cols["xyz"] - 0.5
+    cols["follow"] = np.full((n, 3), 0.5)
+    fed = samples_from_arrays(cols)
+    assert fed[0].act == (-0.5, 0.5, 1.5) and fed[0].following == (0.5, 0.5, 0.5)
+    assert fed[2].override == 1.2 and fed[2].chord_error == 2e-5
+
+
+def test_tui_command_arguments() -> None:
+    args = build_parser().parse_args(
+        ["tui", "prog.ngc", "--machine", "paper-star", "--planner", "scd", "--lockstep"]
+    )
+    assert args.command == "tui" and str(args.program) == "prog.ngc"
+    assert (args.planner, args.mapper, args.link, args.lockstep) == (
+        "scd",
+        "exact",
+        "virtual",
+        True,
+    )
+    defaults = build_parser().parse_args(["tui"])
+    assert defaults.program is None and defaults.lockstep is False
