@@ -385,7 +385,7 @@ class BlockExecutor:
             return
         if "K" in w and self.motion == 62 and 1 not in groups and self.plane is Plane.XY:
             raise BlockError("G6.2 NURBS: K word after the curve is complete (too many knots)", "K")
-        self._check_word_use(w, groups, mgroups, self._motion_to_be(w, groups))
+        self._check_word_use(w, groups, mgroups, self._motion_to_be(w, groups, strict=False))
         for msg in messages:
             self._event(line, EventKind.MESSAGE, {"text": msg})
         # feed mode, F, S, T
@@ -464,11 +464,20 @@ class BlockExecutor:
                 self._event(line, EventKind.PROGRAM_END, {"code": f"M{stop}"})
                 self.ended = True
 
-    def _motion_to_be(self, w: dict[str, float], groups: dict[int, int]) -> int | None:
-        """The motion code this block runs (explicit or modal), with LinuxCNC's axis checks."""
+    def _motion_to_be(
+        self, w: dict[str, float], groups: dict[int, int], strict: bool = True
+    ) -> int | None:
+        """The motion code this block runs (explicit or modal), with LinuxCNC's axis checks.
+
+        With ``strict=False`` the checks are skipped (None where strict would raise).
+        """
         motion_code = groups.get(1)
         has_axes = not AXIS_SET.isdisjoint(w)
         g0 = groups.get(0)
+        if not strict:
+            if motion_code is None and has_axes and g0 not in (100, 280, 300, 920):
+                motion_code = self.motion if self.motion != 800 else None
+            return motion_code
         if motion_code == 800 and has_axes:
             raise BlockError("Cannot use axis values with G80", next(a for a in AXES if a in w))
         g0_uses_axes = g0 in (100, 280, 300, 920)
@@ -492,7 +501,7 @@ class BlockExecutor:
         g0 = groups.get(0)
         arc = motion in (20, 30)
         blend = groups.get(13) == 640
-        if "P" in w and not (arc or motion in (52, 62) or g0 in (40, 100) or blend):
+        if "P" in w and not (arc or motion in (50, 52, 62) or g0 in (40, 100) or blend):
             raise BlockError(
                 "P word with no G2 G3 G4 G10 G64 G5 G5.2 G76 G82 G86 G88 G89 or M50 M51 M52 M53 "
                 "M62 M63 M64 M65 M66 M98 or user M code to use it",
@@ -500,11 +509,11 @@ class BlockExecutor:
             )
         if "R" in w and not (arc or motion == 62 or g0 == 100):
             raise BlockError("R word with no g code that uses it", "R")
-        if "I" in w and not (arc or g0 == 100):
+        if "I" in w and not (arc or motion in (50, 51) or g0 == 100):
             raise BlockError(
                 "I word with no G2, G3, G5, G5.1, G10, G33.1, G76, or G87 to use it", "I"
             )
-        if "J" in w and not (arc or g0 == 100):
+        if "J" in w and not (arc or motion in (50, 51) or g0 == 100):
             raise BlockError("J word with no G2, G3, G5, G5.1, G10, G76 or G87 to use it", "J")
         if "K" in w and not (arc or motion == 62):
             raise BlockError("K word with no G2, G3, G33, G33.1, G76, or G87 to use it", "K")
@@ -514,7 +523,7 @@ class BlockExecutor:
                 "M98 or NURBS code",
                 "L",
             )
-        if "Q" in w and not (g0 == 100 or blend):
+        if "Q" in w and not (g0 == 100 or blend or motion == 50):
             raise BlockError(
                 "Q word with no G5, G10, G64, G73, G76, G83, M19, M66, M67, M68 or user M code "
                 "that uses it",
@@ -660,6 +669,9 @@ class BlockExecutor:
             self.motion = code
         elif code in (52, 53):
             nurbs.linuxcnc(code, w, line)
+        elif code in (50, 51):
+            nurbs.spline(code, w, line)
+            self.motion = None  # LinuxCNC: G5 and G5.1 are not modal
         elif code == 62:
             nurbs.fanuc_start(w, line)
             self.motion = 62

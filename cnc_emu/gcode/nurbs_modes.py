@@ -59,6 +59,7 @@ class NurbsModes:
         self.g52: list[tuple[float, float, float]] | None = None  # (x, y, weight)
         self.g52_order = 3
         self.g52_line = 0
+        self.cycle = (0.0, 0.0)  # [mm] G5 first-control-point offset when I, J are omitted
 
     @property
     def active(self) -> bool:
@@ -222,6 +223,52 @@ class NurbsModes:
             [wt for _, _, wt in pts],
             {},
         )
+
+    # -- LinuxCNC G5 (cubic) and G5.1 (quadratic) splines -----------------------------------------
+    def spline(self, code: int, w: dict[str, float], line: int) -> None:
+        """G5 X Y [I J] P Q (cubic Bezier) and G5.1 X Y I J (quadratic), LinuxCNC's rules."""
+        from cnc_emu.gcode.modal import Plane
+
+        ex = self.ex
+        if ex.inverse_time:
+            if "F" not in w:
+                raise _err("F word missing with inverse time arc move", "G")
+        elif ex.feed == 0.0:
+            raise _err("Cannot make arc with zero feed rate", "G")
+        if ex.plane is not Plane.XY:
+            raise _err("Splines must be in the XY plane", "G")
+        if "Z" in w:
+            raise _err("Splines may not have motion in Z, A, B, or C", "Z")
+        u = ex.unit
+        x0, y0, z0 = ex.pos
+        end = ex._target(w, False)
+        if code == 51:
+            if "I" not in w or "J" not in w:
+                raise _err("Must specify both I and J with G5.1", "G")
+            pts = [(x0, y0), (x0 + w["I"] * u, y0 + w["J"] * u), (end[0], end[1])]
+            order = 3
+        else:
+            if ("I" in w) != ("J" in w):
+                raise _err("Must specify both I and J, or neither", "G")
+            if "I" in w:
+                c1 = (x0 + w["I"] * u, y0 + w["J"] * u)
+            else:
+                c1 = (x0 + self.cycle[0], y0 + self.cycle[1])
+            if "P" not in w or "Q" not in w:
+                raise _err("Must specify both P and Q with G5", "G")
+            c2 = (end[0] + w["P"] * u, end[1] + w["Q"] * u)
+            pts = [(x0, y0), c1, c2, (end[0], end[1])]
+            order = 4
+            self.cycle = (-w["P"] * u, -w["Q"] * u)
+        self._emit(
+            line,
+            order - 1,
+            tuple(linuxcnc_knots(len(pts), order)),
+            [[px, py, z0] for px, py in pts],
+            [1.0] * len(pts),
+            w,
+        )
+        ex.pos = [end[0], end[1], z0]
 
     def check_closed(self, line: int, code: int | None = None) -> None:
         """Called before other motion and at program end: nothing may be left open."""

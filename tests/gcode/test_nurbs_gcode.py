@@ -184,3 +184,31 @@ def test_soft_limits_follow_the_curve_not_the_control_polygon() -> None:
     assert info.value.line == 4 and "NURBS move on line 4 would exceed X's positive limit" in (
         info.value.message
     )
+
+
+def test_limit_sampler_agrees_with_the_geometry_nurbs() -> None:
+    from pathlib import Path
+
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry.curves import Nurbs
+
+    star = Path(__file__).resolve().parents[2] / "gcode_samples" / "star.ngc"
+    n = [m for m in parse_file(star).motions if isinstance(m, NurbsMove)][0]
+    curve = Nurbs(n.degree, n.knots, n.points, n.weights)
+    ours = sample_nurbs(n.degree, n.knots, np.asarray(n.points), np.asarray(n.weights), 16)
+    spans = np.unique(np.asarray(n.knots))
+    u = np.concatenate([np.linspace(a, b, 16, endpoint=False) for a, b in zip(spans, spans[1:])])
+    ref = curve(u)
+    assert np.allclose(ours[:-1], ref, atol=1e-9)
+
+
+def test_g5_cubic_and_g5_1_quadratic_splines() -> None:
+    text = PRE + "G5.1 X10 Y0 I5 J5\nG5 X20 Y0 I2 J4 P-2 Q4\nG5 X30 Y0 P-1 Q-1\n"
+    q, c1, c2 = [m for m in parse_string(text).motions if isinstance(m, NurbsMove)]
+    assert q.degree == 2 and q.points == ((0, 0, 0), (5, 5, 0), (10, 0, 0))
+    assert q.knots == (0, 0, 0, 1, 1, 1)
+    assert c1.degree == 3 and c1.points == ((10, 0, 0), (12, 4, 0), (18, 4, 0), (20, 0, 0))
+    # I, J omitted: the first control point mirrors the previous G5's second one.
+    assert c2.points == ((20, 0, 0), (22, -4, 0), (29, -1, 0), (30, 0, 0))
+    with pytest.raises(GcodeError, match="Cannot use axis values without a g code"):
+        parse_string(PRE + "G5.1 X10 Y0 I5 J5\nX20 Y0 I5 J5\n")  # not modal in LinuxCNC
