@@ -35,7 +35,7 @@ from cnc_emu.planning.scurve import (
 CROSS_TOL = 1e-7  # relative tolerance of the bound-crossing test
 MAX_CROSS_ITER = 40
 RUN_CORNERS = 8  # limiting points added per long crossing run and iteration
-STRIDE_AFTER = 6  # iterations with one limiting point per run before adding several
+STRIDE_AFTER = 3  # iterations with one limiting point per run before adding several
 CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to be a corner
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
@@ -194,17 +194,67 @@ def build_profile(
     return prof, np.asarray(anchors, dtype=int)
 
 
+def probe_profile(
+    prof: FeedProfile, gs: np.ndarray, per_interval: int = 3, min_per_piece: int = 4
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(s, v, a, j) at sample times chosen so that every grid interval a piece covers gets about
+    ``per_interval`` samples (and every piece at least ``min_per_piece``): O(grid + pieces)."""
+    n = prof.pieces
+    first = np.searchsorted(gs, prof.s[:-1], side="left")
+    last = np.searchsorted(gs, prof.s[1:], side="right")
+    counts = np.clip(per_interval * (last - first + 1), min_per_piece, 100000)
+    k = np.repeat(np.arange(n), counts)
+    starts = np.cumsum(counts) - counts
+    frac = (np.arange(int(np.sum(counts))) - np.repeat(starts, counts)) / np.repeat(counts, counts)
+    tau = frac * (prof.t[k + 1] - prof.t[k])
+    v0, a0, jj = prof.v[k], prof.a[k], prof.j[k]
+    s = prof.s[k] + tau * (v0 + tau * (a0 / 2.0 + tau * jj / 6.0))
+    v = v0 + tau * (a0 + tau * jj / 2.0)
+    a = a0 + tau * jj
+    s = np.concatenate((s, prof.s[-1:]))
+    v = np.concatenate((v, prof.v[-1:]))
+    a = np.concatenate((a, a[-1:] if len(a) else np.zeros(1)))
+    jj = np.concatenate((jj, jj[-1:] if len(jj) else np.zeros(1)))
+    return s, v, a, jj
+
+
+def velocity_at_s(prof: FeedProfile, s_query: np.ndarray) -> np.ndarray:
+    """Feed where the profile passes the arc lengths ``s_query`` (cubic inverted per piece)."""
+    n = prof.pieces
+    sq = np.clip(np.asarray(s_query, dtype=float), prof.s[0], prof.s[-1])
+    k = np.clip(np.searchsorted(prof.s, sq, side="right") - 1, 0, n - 1)
+    h = prof.t[k + 1] - prof.t[k]
+    s0, v0, a0, jj = prof.s[k], prof.v[k], prof.a[k], prof.j[k]
+    lo = np.zeros_like(sq)
+    hi = h.copy()
+    tau = np.where(v0 > 1e-9, np.clip((sq - s0) / np.maximum(v0, 1e-12), 0.0, h), 0.5 * h)
+    for _ in range(60):
+        f = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * jj / 6.0)) - sq
+        lo = np.where(f < 0, tau, lo)
+        hi = np.where(f > 0, tau, hi)
+        d = v0 + tau * (a0 + tau * jj / 2.0)
+        nt = tau - f / np.maximum(d, 1e-300)
+        nt = np.where((nt <= lo) | (nt >= hi) | (d <= 1e-12), 0.5 * (lo + hi), nt)
+        done = np.abs(nt - tau) <= 1e-14 * np.maximum(h, 1e-300)
+        tau = nt
+        if np.all(done):
+            break
+    return v0 + tau * (a0 + tau * jj / 2.0)
+
+
 def _crossings(
     prof: FeedProfile, gs: np.ndarray, gv: np.ndarray, dt_sample: float
 ) -> list[tuple[float, float, float, float]]:
     """Runs where the feed exceeds the bound: (s of the worst ratio, ratio, s_first, s_last)."""
     if prof.pieces == 0:
         return []
-    n = int(min(400000, max(200, np.ceil(prof.duration / dt_sample))))
-    tt = np.linspace(0.0, prof.duration, n + 1)
-    # include the piece boundaries (the bell's extremes of a are there)
-    tt = np.unique(np.concatenate((tt, prof.t)))
-    s, v, _, _ = prof.sample(tt)
+    s, v, _, _ = probe_profile(prof, gs, per_interval=3, min_per_piece=6)
+    # the bound is concave between grid points, so accelerating bells touch it at grid points:
+    # test those exactly too
+    s = np.concatenate((s, gs))
+    v = np.concatenate((v, velocity_at_s(prof, gs)))
+    order = np.argsort(s, kind="stable")
+    s, v = s[order], v[order]
     b2 = np.interp(s, gs, gv * gv)
     over = v * v > b2 * (1.0 + 2 * CROSS_TOL) + 1e-12
     if not np.any(over):

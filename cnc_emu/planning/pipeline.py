@@ -26,7 +26,7 @@ from cnc_emu.config import MachineConfig
 from cnc_emu.errors import PlanningError
 from cnc_emu.geometry import Path
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
-from cnc_emu.planning.jmei import JmeiResult, jmei
+from cnc_emu.planning.jmei import JmeiResult, jmei, probe_profile
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
 from cnc_emu.planning.scurve import transition_distance
@@ -87,10 +87,7 @@ def axis_excess(
     prof: FeedProfile, grid: PathGrid, machine: MachineConfig
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per sample: (s, worst ratio of axis |accel| or |jerk| to its limit) for the profile."""
-    dt = machine.period * 0.5
-    n = int(min(400000, max(200, np.ceil(prof.duration / dt))))
-    tt = np.unique(np.concatenate((np.linspace(0.0, prof.duration, n + 1), prof.t)))
-    s, v, a, j = prof.sample(tt)
+    s, v, a, j = probe_profile(prof, grid.s, per_interval=4)
     t1 = np.column_stack([np.interp(s, grid.s, grid.t1[:, k]) for k in range(3)])
     t2 = np.column_stack([np.interp(s, grid.s, grid.t2[:, k]) for k in range(3)])
     t3 = np.column_stack([np.interp(s, grid.s, grid.t3[:, k]) for k in range(3)])
