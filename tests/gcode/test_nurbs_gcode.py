@@ -211,4 +211,4 @@ def test_g5_cubic_and_g5_1_quadratic_splines() -> None:
     # I, J omitted: the first control point mirrors the previous G5's second one.
     assert c2.points == ((20, 0, 0), (22, -4, 0), (29, -1, 0), (30, 0, 0))
     with pytest.raises(GcodeError, match="Cannot use axis values without a g code"):
-        parse_string(PRE + "G5.1 X10 Y0 I5 J5\nX20 Y0 I5 J5\n")  # not modal in LinuxCNC
+        parse_string(PRE + "G5.1 X10 Y0 I5 J5\nX20 Y0\n")  # not modal in LinuxCNC
