@@ -16,8 +16,8 @@ Two ways in:
 
 Feed hold, resume and override act by time scaling of the planned profile along the path with
 smooth ramps (see :mod:`cnc_emu.interpolation.timeline`); abort and link or drive faults make a
-jerk-limited controlled stop along the path. The setpoint stream never jumps by more than vmax·T
-and never carries NaN (the link validates it too).
+controlled stop along the path, never faster than the plan at any point of it. The setpoint
+stream never jumps by more than vmax·T and never carries NaN (the link validates it too).
 """
 
 from __future__ import annotations
@@ -161,7 +161,7 @@ class Controller:
         self._commands.append(("override", float(min(max(ratio, 0.1), 1.5))))
 
     def abort(self) -> None:
-        """Controlled jerk-limited stop along the path, then end the run (ABORTED)."""
+        """Controlled stop along the path within the limits, then end the run (ABORTED)."""
         self._commands.append(("abort", 0.0))
 
     def _apply_commands(self) -> None:

@@ -139,18 +139,20 @@ def test_override_is_clamped(machine):
     assert ctl._commands[-1] == ("override", 1.5)
 
 
-def test_abort_is_a_jerk_limited_stop(machine):
+def test_abort_is_a_controlled_stop(machine):
     ctl, res = run_with(machine, {15: ("abort",)})
     sp = res.setpoints
     assert ctl.state is RunState.ABORTED
     assert_stream_ok(sp, machine)
     assert sp.feed[-1] == 0.0 and sp.s[-1] < 200.0
-    assert np.max(np.abs(sp.accel)) <= machine.max_accel * (1 + 1e-9)
-    assert np.max(np.abs(sp.jerk)) <= machine.max_jerk * (1 + 1e-9)
-    # the abort acts from the next window (tick 800): rest after 2·sqrt(v/J) at 100 mm/s
+    # cruising at 100 mm/s on a line: the stop ramp uses 40 % of the tangential limits
+    stop = sp.t >= 0.8
+    assert np.max(np.abs(sp.accel[stop])) <= 0.4 * machine.max_accel * (1 + 1e-9)
+    assert np.max(np.abs(sp.jerk[stop])) <= 0.4 * machine.max_jerk * (1 + 1e-9)
+    # the abort acts from the next window (tick 800); the ramp lasts as long as those limits need
+    ramp = max(1.5 * 100 / (0.4 * machine.max_accel), np.sqrt(6 * 100 / (0.4 * machine.max_jerk)))
     moving = np.flatnonzero(np.diff(sp.s) > 0)
-    t_stop = 2 * np.sqrt(100.0 / machine.max_jerk)
-    assert (moving[-1] + 1 - 800) * machine.period == pytest.approx(t_stop, abs=1.5e-3)
+    assert (moving[-1] + 1 - 800) * machine.period == pytest.approx(ramp, abs=1.5e-3)
 
 
 def test_drive_fault_stops_along_the_path(program, machine, tmp_path):

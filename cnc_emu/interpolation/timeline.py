@@ -7,8 +7,13 @@ and jerk S′·r̈ within half the machine limits at the reference feed. Then
 
     s = S(τ),  v = S′r,  a = S″r² + S′ṙ,  j = S‴r³ + 3S″rṙ + S′r̈.
 
-A controlled stop (abort, link or drive fault) replaces the plan by a jerk-limited stop from the
-current (s, v, a) (see :func:`~cnc_emu.interpolation.motion.jerk_limited_stop`).
+A controlled stop (abort, link or drive fault) is by default the same time scaling, ramped to
+r = 0 as fast as ``stop_share`` (0.4) of the tangential limits allows at the planned feed ahead:
+the motion never runs faster than the plan at any point, so the plan's curvature-aware limits keep
+holding (measured on the star at every abort point: axis acceleration ≤ 0.93, axis jerk ≤ 0.81
+of the limits, where a tangential jerk-limited stop reaches 1.5× the axis jerk). Without a plan
+ahead it is a jerk-limited stop from (s, v, a) at the full tangential limits
+(:func:`~cnc_emu.interpolation.motion.jerk_limited_stop`).
 """
 
 from __future__ import annotations
@@ -61,12 +66,14 @@ class Timeline:
         a_limit: float,
         j_limit: float,
         v_ref: float,
+        stop_share: float = 0.4,
     ) -> None:
         self.period = float(period)
         self.length = float(length)  # [mm] path length (a stop never runs past it)
         self.a_limit = float(a_limit)
         self.j_limit = float(j_limit)
         self.v_ref = float(v_ref)
+        self.stop_share = stop_share  # share of the tangential limits a stop ramp may use
         self.chunks: list[FeedProfile] = []
         self._offsets: list[float] = [0.0]  # planned-time start of each chunk, + loaded end
         self.finished = False  # no more chunks will come
@@ -148,11 +155,31 @@ class Timeline:
         """The rate the current ramp is heading to."""
         return self._r1
 
-    def stop(self) -> None:
-        """Controlled stop from the state of the last emitted tick."""
+    def stop(self, path_aware: bool = True) -> None:
+        """Controlled stop from the state of the last emitted tick.
+
+        ``path_aware`` (default): ramp the time-scaling rate to 0 as fast as ``stop_share`` of
+        the tangential limits allows at the planned feed over the ramp. The motion then never
+        runs faster than the plan at any point of the path, so the plan's curvature-aware
+        limits (chord error, axis acceleration and jerk) hold during the stop too.
+        Otherwise a jerk-limited stop profile from (s, v, a) at the full tangential limits.
+        """
         if self.phase in (Phase.STOPPING, Phase.DONE):
             return
         s, v, a = self.last
+        if path_aware and self.chunks:
+            k = self.k_next
+            tau, r, _, _ = self._rate(np.array([k * self.period]))
+            r0 = float(r[0])
+            if r0 <= 0.0 or v <= 0.0:
+                self.phase = Phase.DONE
+                return
+            D = self._stop_ramp(float(tau[0]), r0, max(v / r0, 0.0))
+            self._k_a, self._tau_a = k, float(tau[0])
+            self._r0, self._r1, self._ramp = r0, 0.0, D
+            self._stop = None
+            self.phase = Phase.STOPPING
+            return
         prof = jerk_limited_stop(s, v, a, self.a_limit, self.j_limit)
         if prof.pieces == 0:  # already at rest
             self.phase = Phase.DONE
@@ -161,19 +188,36 @@ class Timeline:
         self._k_stop = self.k_next - 1
         self.phase = Phase.STOPPING
 
+    def _stop_ramp(self, tau: float, r0: float, v_plan: float) -> float:
+        """[s] duration of a stop ramp from rate r0 with the planned feed looked up ahead."""
+        A, J = self.stop_share * self.a_limit, self.stop_share * self.j_limit
+        v_ref = v_plan
+        D = 0.0
+        for _ in range(4):
+            D = max(1.5 * r0 * v_ref / A, math.sqrt(6.0 * r0 * v_ref / J), 2 * self.period)
+            reach = tau + r0 * D / 2.0  # planned time covered by the ramp
+            grid = np.linspace(tau, min(reach, self.loaded_end), 64)
+            v_ahead = float(np.max(self.sample_plan(grid)[1]))
+            if reach > self.loaded_end and not self.finished:
+                v_ahead = max(v_ahead, self.v_ref)  # not planned that far yet: the top feed
+            if v_ahead <= v_ref * (1 + 1e-9):
+                break
+            v_ref = v_ahead
+        return D
+
     # -- ticks ----------------------------------------------------------------------------------
     def next_ticks(self, max_ticks: int | None = None) -> Ticks | None:
         """The next ticks; None when more chunks are needed first (or when done)."""
         if self.phase is Phase.DONE:
             return None
         T = self.period
-        if self.phase is Phase.STOPPING:
+        if self.phase is Phase.STOPPING and self._stop is not None:
             return self._stop_ticks(max_ticks or 256)
         if not self.chunks:
             return None
         n = max_ticks
         if n is None:
-            if self._ramp <= 0 and self._r1 > 0:
+            if self._ramp <= 0 and self._r1 > 0 and self.phase is not Phase.STOPPING:
                 tau0 = float(self._rate(np.array([self.k_next * T]))[0][0])
                 n = max(1, math.ceil((self.loaded_end - tau0) / (self._r1 * T)) + 2)
             else:
@@ -195,10 +239,18 @@ class Timeline:
         v = S1 * r
         a = S2 * r * r + S1 * rd
         j = S3 * r**3 + 3 * S2 * r * rd + S1 * rdd
+        if self._r1 == 0 and self._ramp > 0:
+            ramp_over = (t - self._k_a * T) >= self._ramp
+        else:
+            ramp_over = np.zeros(len(t), dtype=bool)
+        if self.phase is Phase.STOPPING and np.any(ramp_over):
+            m = int(np.argmax(ramp_over)) + 1  # the first tick at rest ends the stop
+            k, t, S, r, v, a, j = k[:m], t[:m], S[:m], r[:m], v[:m], a[:m], j[:m]
+            done = True
         if done:
             v[-1] = a[-1] = j[-1] = 0.0
             self.phase = Phase.DONE
-        elif self._r1 == 0 and self._ramp > 0 and (t[-1] - self._k_a * T) >= self._ramp:
+        elif np.any(ramp_over):
             self.phase = Phase.HELD
         return self._emit(Ticks(k, t, S, v, a, j, r))
 

@@ -65,12 +65,20 @@ def test_hold_ramp_is_smooth_and_reaches_rest():
     assert dur >= 1.5 * 100 / (0.5 * A)
 
 
-def test_stop_from_motion_and_from_rest():
+@pytest.mark.parametrize("path_aware", [True, False])
+def test_stop_from_motion_and_from_rest(path_aware):
     prof = rest_to_rest(300.0, 100.0, A, J)
     tl = timeline(prof)
-    got = drain(tl, actions={10: lambda tl: tl.stop()})
+    got = drain(tl, actions={10: lambda tl: tl.stop(path_aware)})
     assert tl.phase is Phase.DONE and got["v"][-1] == 0.0
     assert np.max(np.abs(got["a"])) <= A * (1 + 1e-9)
+    assert np.max(np.abs(got["j"])) <= J * (1 + 1e-9)
+    assert np.all(np.diff(got["s"]) >= -1e-12)
+    # never faster than the plan at the same point of the path
+    tt = np.linspace(0, prof.duration, 20001)
+    ps, pv, _, _ = prof.sample(tt)
+    slower = got["v"] <= np.interp(got["s"], ps, pv) * (1 + 1e-6) + 1e-3  # interp. error at start
+    assert np.all(slower) or not path_aware
     tl2 = timeline(prof)
     tl2.next_ticks(1)  # at rest at s = 0
     tl2.stop()
