@@ -43,16 +43,11 @@ operational (NMT_STATE). After a fault the master keeps sending exactly what the
 
 from __future__ import annotations
 
-import gc
 import math
-import os
 import struct
-import sys
-import threading
 import time
 import weakref
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import can
@@ -61,17 +56,19 @@ from canopen.emcy import EmcyError
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import LinkError
-from cnc_emu.link.cia402 import SW_CSP_FOLLOWING_ERROR, DriveState, decode_state
+from cnc_emu.link.detect import FaultDetection
 from cnc_emu.link.faults import FaultInjector, FaultKind
+from cnc_emu.link.records import LinkStats, PeriodFeedback
 from cnc_emu.link.runlog import RunLog
-from cnc_emu.link.sdo import PumpedSdoClient, i8, i32, u8, u16, u32
+from cnc_emu.link.runtime import RealtimeRuntime
+from cnc_emu.link.sdo import PumpedSdoClient
 from cnc_emu.link.spec import InjectSpec, LinkKind, LinkSpec, parse_inject, parse_link_spec
+from cnc_emu.link.startup import StartupSteps
 from cnc_emu.link.transport import Link, open_link
 
+__all__ = ["CspMaster", "FaultKind", "LinkStats", "PeriodFeedback"]
+
 AXES = ("x", "y", "z")
-EMULATOR_NAME = "cnc-emu CiA402 drive"
-EMULATOR_POSITION = 0x2000
-EMCY_FOLLOWING_ERROR = 0x8611
 _EMCY_TEXT = {
     0x8611: "following error",
     0x8612: "reference limit",
@@ -83,48 +80,9 @@ _EMCY_TEXT = {
 }
 _PDO = struct.Struct("<Hi")
 _SYNC = b""
-_SW_ENABLED_OK = 0x1237  # operation enabled, voltage, quick stop off, remote, CSP following
 
 
-@dataclass(frozen=True, slots=True)
-class PeriodFeedback:
-    """What one period sent and received."""
-
-    k: int  # period index from the first step()
-    t: float  # [s] k·T
-    target_mm: np.ndarray  # (3,) target sent this period (after validation)
-    actual_mm: np.ndarray  # (3,) position actual at this SYNC (follows target k-1)
-    statusword: tuple[int, ...]  # per node, last received
-    following_error_mm: float  # |actual_k - target_(k-1)|
-    fault: FaultKind | None  # latched fault, None while healthy
-    message: str = ""  # what the fault is
-    latency_us: float = 0.0  # real time: SYNC sent this late after its schedule
-
-
-@dataclass(frozen=True, slots=True)
-class LinkStats:
-    """Link statistics of a run (DESIGN.md summary keys plus detail)."""
-
-    link: str
-    periods: int
-    frames_sent: int  # every frame the master sent (NMT, SDO, RPDO, SYNC)
-    frames_received: int  # TPDOs received in time during the cyclic phase
-    frames_lost: int  # TPDOs not received before their period's deadline
-    frames_late: int  # TPDOs that arrived after their period
-    deadline_misses: int
-    period_jitter_p50_us: float
-    period_jitter_p99_us: float
-    period_jitter_max_us: float
-    max_following_error_mm: float
-    fault: str | None
-    wall_time_s: float
-
-    def as_dict(self) -> dict[str, object]:
-        """Plain dict for the summary JSON."""
-        return asdict(self)
-
-
-class CspMaster:
+class CspMaster(StartupSteps, FaultDetection):
     """CANopen CiA 402 CSP master for up to three axes (node ids in x, y, z order)."""
 
     def __init__(
@@ -194,7 +152,7 @@ class CspMaster:
         self._max_fe = 0.0
         self._wall0 = 0.0
         self._t0 = 0.0
-        self._runtime: _RealtimeRuntime | None = None
+        self._runtime: RealtimeRuntime | None = None
         self.rt_priority = int(rt_priority)
         self.drives_in_thread = bool(drives_in_thread)
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
@@ -246,7 +204,7 @@ class CspMaster:
                 raise LinkError("--inject fault_node needs in-process drives (link virtual)")
             self._injector.armed = True
         if self.realtime:
-            self._runtime = _RealtimeRuntime(self.rt_priority)
+            self._runtime = RealtimeRuntime(self.rt_priority)
             self.rt_scheduling = self._runtime.fifo
             weakref.finalize(self, self._runtime.restore)  # even if close() is never called
             if self._link.host is not None and self.drives_in_thread:
@@ -522,81 +480,6 @@ class CspMaster:
             if client is not None:
                 client.on_response(cid, msg.data, msg.timestamp)
 
-    # -- fault detection ----------------------------------------------------------------------
-    def _latch(self, kind: FaultKind, message: str, k: int) -> None:
-        if self.fault is None:
-            self.fault = kind
-            self.fault_message = message
-            self.fault_period = k
-
-    def _detect(self, k: int, t: float) -> None:
-        n = len(self.nodes)
-        for i in range(n):
-            if self._got[i]:
-                self._missed[i] = 0
-            else:
-                self._missed[i] += 1
-                self._frames_lost += 1
-        if self.fault is not None:
-            return
-        missing = [i for i in range(n) if self._missed[i] >= self.max_missed]
-        if missing and len(missing) == n:
-            self._latch(
-                FaultKind.BUS_SILENT,
-                f"no drive answered for {self.max_missed} periods (bus silent)",
-                k,
-            )
-            return
-        if missing:
-            who = ", ".join(f"node {self.nodes[i]} ({AXES[i]})" for i in missing)
-            self._latch(FaultKind.TPDO_LOST, f"TPDO lost for {self.max_missed} periods: {who}", k)
-            return
-        for i in range(n):
-            sw = self._sw[i]
-            if sw == _SW_ENABLED_OK:
-                continue
-            state = decode_state(sw)
-            if state in (DriveState.FAULT, DriveState.FAULT_REACTION_ACTIVE):
-                kind = (
-                    FaultKind.FOLLOWING_ERROR
-                    if sw & SW_CSP_FOLLOWING_ERROR
-                    else (FaultKind.DRIVE_FAULT)
-                )
-                extra = f"; {self._emcy[0]}" if self._emcy else ""
-                self._latch(
-                    kind,
-                    f"node {self.nodes[i]} ({AXES[i]}) in FAULT, statusword 0x{sw:04X}{extra}",
-                    k,
-                )
-                return
-            if state is not DriveState.OPERATION_ENABLED and self._got[i]:
-                self._latch(
-                    FaultKind.DRIVE_FAULT,
-                    f"node {self.nodes[i]} ({AXES[i]}) left OPERATION ENABLED: {state.name}",
-                    k,
-                )
-                return
-        if self._emcy:
-            kind = FaultKind.DRIVE_FAULT
-            if self._emcy_codes[0] == EMCY_FOLLOWING_ERROR:
-                kind = FaultKind.FOLLOWING_ERROR
-            self._latch(kind, self._emcy[0], k)
-            return
-        if self._nmt_events:
-            self._latch(FaultKind.NMT_STATE, self._nmt_events[0], k)
-            return
-        now = self._hb_now()
-        if self.machine.drives.heartbeat_ms > 0:
-            for i in range(n):
-                if now - self._hb_last[i] > self._hb_timeout:
-                    self._latch(
-                        FaultKind.HEARTBEAT_TIMEOUT,
-                        f"no heartbeat from node {self.nodes[i]} ({AXES[i]}) for "
-                        f"{now - self._hb_last[i]:.3f} s",
-                        k,
-                    )
-                    return
-
     # -- real-time pacing ---------------------------------------------------------------------
     def _wait_schedule(self, k: int) -> float:
         sched = self._t0 + k * self.T
@@ -640,116 +523,6 @@ class CspMaster:
             self._dispatch(msg)
             msg = link.recv_nowait()
 
-    def _wait_for_drives(self) -> None:
-        boot = self.boot_timeout_s
-        if boot is None:
-            boot = 30.0 if self.spec.kind is LinkKind.SERIAL_PTY else 2.0
-        t_end = time.monotonic() + boot
-        reset_sent = self.spec.kind is LinkKind.SERIAL_PTY or self._synchronous
-        t_reset = time.monotonic() + 0.5
-        while not all(self._heard):
-            if time.monotonic() > t_end:
-                missing = [n for n, h in zip(self.nodes, self._heard) if not h]
-                child = self._link.child_stderr() if self._link else ""
-                raise LinkError(
-                    f"{self.spec}: no boot-up or heartbeat from node(s) {missing}{child}"
-                )
-            if self._link is not None and self._link.process is not None:
-                if self._link.process.poll() is not None:
-                    raise LinkError(
-                        f"{self.spec}: drives process exited{self._link.child_stderr()}"
-                    )
-            if not reset_sent and time.monotonic() > t_reset:
-                self._nmt(0x82, 0)  # reset communication: drives answer with boot-up
-                reset_sent = True
-            self._pump(0.05)
-            if self._synchronous and not all(self._heard):
-                raise LinkError(f"{self.spec}: in-process drives did not boot")
-
-    def _configure(self, node: int, i: int, start_mm: float) -> None:
-        timeout = 2.0 if self.spec.kind in (LinkKind.SERIAL_PTY, LinkKind.SLCAN) else 0.5
-        sdo = PumpedSdoClient(node, self._pump, timeout)
-        sdo.network = _LinkNetwork(self)
-        self._sdo[node] = sdo
-        self._nmt(0x80, node)
-        try:
-            dtype = struct.unpack("<I", sdo.upload(0x1000, 0))[0]
-            if dtype & 0xFFFF != 402:
-                raise LinkError(f"node {node}: device type 0x{dtype:08X} is not a CiA 402 drive")
-            name = sdo.upload(0x1008, 0).decode("latin-1", "replace").strip("\x00 ")
-            d = self.machine.drives
-            value, index = _period_encoding(self.T)
-            writes = [
-                (0x6060, 0, i8(8)),
-                (0x60C2, 1, u8(value)),
-                (0x60C2, 2, i8(index)),
-                (0x6065, 0, u32(int(round(d.following_error_window * self.cpm)))),
-                (0x6066, 0, u16(int(round(d.following_error_timeout * 1000)))),
-                (0x1017, 0, u16(int(d.heartbeat_ms))),
-                (0x1400, 1, u32(0x80000000 | (0x200 + node))),
-                (0x1400, 2, u8(1)),
-                (0x1600, 0, u8(0)),
-                (0x1600, 1, u32(0x60400010)),
-                (0x1600, 2, u32(0x607A0020)),
-                (0x1600, 0, u8(2)),
-                (0x1400, 1, u32(0x200 + node)),
-                (0x1800, 1, u32(0x80000000 | (0x180 + node))),
-                (0x1800, 2, u8(1)),
-                (0x1A00, 0, u8(0)),
-                (0x1A00, 1, u32(0x60410010)),
-                (0x1A00, 2, u32(0x60640020)),
-                (0x1A00, 0, u8(2)),
-                (0x1800, 1, u32(0x180 + node)),
-            ]
-            counts = math.floor(start_mm * self.cpm + 0.5)
-            if name == EMULATOR_NAME:
-                writes.append((EMULATOR_POSITION, 0, i32(counts)))
-            for index_, sub, data in writes:
-                sdo.download(index_, sub, data)
-            actual = struct.unpack("<i", sdo.upload(0x6064, 0))[0]
-        except LinkError:
-            raise
-        except Exception as exc:  # canopen SdoAbortedError / SdoCommunicationError
-            raise LinkError(f"{self.spec}: SDO configuration of node {node} failed: {exc}") from exc
-        if abs(actual - counts) > d.following_error_window * self.cpm:
-            raise LinkError(
-                f"node {node} ({AXES[i]}) is at {actual / self.cpm:.4f} mm, the program starts "
-                f"at {start_mm:.4f} mm: move the axis there first"
-            )
-        self._pos[i] = actual
-        self._last_target[i] = actual / self.cpm
-        self._prev_target[i] = self._last_target[i]
-
-    def _enable(self) -> None:
-        """Controlword 0x06, 0x07, 0x0F (fault reset first if needed) until all enabled."""
-        steps = (
-            (0x06, DriveState.READY_TO_SWITCH_ON),
-            (0x07, DriveState.SWITCHED_ON),
-            (0x0F, DriveState.OPERATION_ENABLED),
-        )
-        target = self._last_target
-        for cw, wanted in steps:
-            for _attempt in range(20):
-                self._got = [False] * len(self.nodes)
-                self._send_targets(cw, target)
-                self._collect(-self.T)
-                self._sim_t += self.T
-                states = [decode_state(sw) for sw in self._sw]
-                if all(g for g in self._got) and all(s is wanted for s in states):
-                    break
-                if any(s is DriveState.FAULT for s in states):
-                    self._send_targets(0x80, target)
-                    self._collect(-self.T)
-                    self._sim_t += self.T
-            else:
-                raise LinkError(
-                    f"{self.spec}: drives did not reach {wanted.name} (statuswords "
-                    + ", ".join(f"0x{sw:04X}" for sw in self._sw)
-                    + ")"
-                )
-        self._emcy.clear()
-        self._emcy_codes.clear()
-
     @property
     def stats(self) -> LinkStats:
         """Statistics so far."""
@@ -769,65 +542,3 @@ class CspMaster:
             fault=self.fault.value if self.fault is not None else None,
             wall_time_s=time.perf_counter() - self._wall0,
         )
-
-
-class _RealtimeRuntime:
-    """Interpreter and scheduler settings of the real-time loop, and their restoration.
-
-    GIL switch interval 0.1 ms (the drives thread gets the interpreter quickly), no full
-    garbage collection (a gen-2 pass can take tens of ms; objects alive at start are frozen),
-    SCHED_FIFO at `priority` for the calling thread (best effort).
-    """
-
-    def __init__(self, priority: int) -> None:
-        self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(1e-4)
-        self._gc = gc.get_threshold()
-        gc.collect()
-        gc.freeze()
-        gc.set_threshold(self._gc[0], 1_000_000, 1_000_000)
-        self._tid = threading.get_native_id()
-        self._sched: tuple[int, int] | None = None
-        self.fifo = False
-        if priority > 0:
-            try:
-                saved = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
-                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            except (AttributeError, OSError):
-                pass
-            else:
-                self._sched = saved
-                self.fifo = True
-        self._done = False
-
-    def restore(self) -> None:
-        """Put everything back (idempotent)."""
-        if self._done:
-            return
-        self._done = True
-        sys.setswitchinterval(self._switch)
-        gc.set_threshold(*self._gc)
-        gc.unfreeze()
-        if self._sched is not None:
-            try:
-                os.sched_setscheduler(self._tid, self._sched[0], os.sched_param(self._sched[1]))
-            except OSError:
-                pass
-
-
-class _LinkNetwork:
-    """The part of canopen.Network an SdoClient uses, sending through the master."""
-
-    def __init__(self, master: CspMaster) -> None:
-        self._master = master
-
-    def send_message(self, can_id: int, data: bytes, remote: bool = False) -> None:
-        self._master._tx(can_id, bytes(data))
-
-
-def _period_encoding(period_s: float) -> tuple[int, int]:
-    for index in range(-3, -10, -1):
-        value = period_s / 10.0**index
-        if abs(value - round(value)) < 1e-6 and round(value) <= 255:
-            return int(round(value)), index
-    raise LinkError(f"period {period_s} s cannot be encoded in 0x60C2")
