@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from cnc_emu.config import MachineConfig, load_machine, with_overrides
-from cnc_emu.errors import CncEmuError
+from cnc_emu.errors import CncEmuError, ConfigError
 from cnc_emu.scenario import (
     Outcome,
     Scenario,
@@ -123,12 +123,8 @@ def run_scenario(
     is a drive or link fault, which then counts as the fault.
     """
     scenario = source if isinstance(source, Scenario) else load_scenario(source, base_dir=base_dir)
-    machine = load_machine(scenario.machine)
-    if scenario.overrides:
-        machine = with_overrides(machine, scenario.overrides)
+    machine = scenario_machine(scenario)
     if not scenario.program.is_file():
-        from cnc_emu.errors import ConfigError
-
         raise ConfigError(
             f"no such program {scenario.program}", file=scenario.source, key="program"
         )
@@ -138,6 +134,21 @@ def run_scenario(
         for mapper in scenario.mappers:
             cases.append(_run_case(scenario, machine, planner, mapper, run))
     return ScenarioResult(scenario=scenario, machine=machine, cases=tuple(cases))
+
+
+def scenario_machine(scenario: Scenario) -> MachineConfig:
+    """The scenario's machine with its overrides; errors name the scenario file and key."""
+    try:
+        machine = load_machine(scenario.machine)
+    except ConfigError as exc:
+        raise ConfigError(str(exc), file=scenario.source, key="machine") from exc
+    if not scenario.overrides:
+        return machine
+    try:
+        return with_overrides(machine, scenario.overrides)
+    except ConfigError as exc:
+        key = f"overrides.{exc.key}" if exc.key else "overrides"
+        raise ConfigError(exc.message, file=scenario.source, key=key) from exc
 
 
 def _run_case(

@@ -202,3 +202,19 @@ def test_event_counts_are_expectation_keys(tmp_path: Path) -> None:
     res = run_scenario(sc, runner=Runner())
     assert [o.passed for o in res.case("tfss").outcomes] == [True, True, True, False, True]
     assert "events.end" not in res.case("tfss").summary  # the summary stays the run's own
+
+
+def test_machine_and_override_errors_name_the_scenario(tmp_path: Path) -> None:
+    from cnc_emu.errors import ConfigError
+
+    sc = _scenario(tmp_path, overrides={"axes.x.max_speed": 1.0})
+    with pytest.raises(ConfigError) as ei:
+        run_scenario(sc, runner=FakeRunner())
+    assert ei.value.key == "overrides.axes.x.max_speed" and ei.value.file == "<memory>"
+    sc = _scenario(tmp_path, overrides={"machine.max_feed": -1.0})
+    with pytest.raises(ConfigError, match="overrides.machine.max_feed: must be positive"):
+        run_scenario(sc, runner=FakeRunner())
+    sc = _scenario(tmp_path, machine="no-such-mill.toml")
+    with pytest.raises(ConfigError) as ei:
+        run_scenario(sc, runner=FakeRunner())
+    assert ei.value.key == "machine" and "no-such-mill.toml" in str(ei.value)
