@@ -12,10 +12,21 @@ from cnc_emu.geometry import Path
 from cnc_emu.planning.base import Planner, join_chunks
 from cnc_emu.planning.grid import PathGrid
 from cnc_emu.planning.mttp import traversal_time
-from cnc_emu.planning.pipeline import StageOne, WindowStats, plan_chunks
+from cnc_emu.planning.pipeline import Shares, StageOne, WindowStats, plan_chunks
 from cnc_emu.planning.profile import FeedProfile
 
 CENTRIPETAL_SHARE = 0.5  # κv² may use this share of the smallest axis acceleration
+MIXED_JERK_SHARE = 0.2  # share of the axis jerk left for the 3κ·v·a_t term (not modelled)
+# SCD has no optimization and no model of the axes along the path: it keeps each term of the
+# axis acceleration and jerk within a fixed share of the limit, a priori. The S-curves keep the
+# tangential acceleration within what is left beside the centripetal cap in the worst direction
+# (a_t² + (κv²)² ≤ A²); the jerk budget is split between the v³ terms (0.3), the tangential
+# jerk (0.5) and the mixed term (0.2). Conservative by construction.
+SCD_SHARES = Shares(
+    accel=(1.0 - CENTRIPETAL_SHARE**2) ** 0.5,
+    tan_jerk=1.0 - 0.3 - MIXED_JERK_SHARE,
+    geo_jerk=0.3,
+)
 
 
 def pointwise_bound(
@@ -23,7 +34,7 @@ def pointwise_bound(
 ) -> StageOne:
     """Feed limit, chord error and centripetal acceleration, point by point (no optimization).
 
-    ``vmax`` already holds the feed, chord-error, axis-jerk and junction caps of the grid; the
+    ``vmax`` already holds the feed, chord-error, v³ axis-jerk and junction caps of the grid; the
     centripetal acceleration κv² ≤ share·A_axis leaves the rest of the axis acceleration to the
     tangential S-curves.
     """
@@ -44,8 +55,9 @@ class ScdPlanner(Planner):
     name = "scd"
     description = "Sharp-corner detection (paper ref. [6]): pointwise bound, S-curves, conservative"
 
-    def __init__(self, window_factor: float = 4.0) -> None:
+    def __init__(self, window_factor: float = 4.0, shares: Shares | None = None) -> None:
         self.window_factor = window_factor
+        self.shares = shares or SCD_SHARES
 
     def _chunks(self, path: Path, machine: MachineConfig, stats: WindowStats):
         return plan_chunks(
@@ -55,6 +67,7 @@ class ScdPlanner(Planner):
             merge="scan",
             window_factor=self.window_factor,
             stats_out=stats,
+            shares=self.shares,
         )
 
     def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:

@@ -14,10 +14,13 @@ from cnc_emu.geometry import Path
 from cnc_emu.planning.base import Planner, join_chunks
 from cnc_emu.planning.grid import PathGrid
 from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach
-from cnc_emu.planning.pipeline import StageOne, StageOneFn, WindowStats, plan_chunks
+from cnc_emu.planning.pipeline import Shares, StageOne, StageOneFn, WindowStats, plan_chunks
 from cnc_emu.planning.profile import FeedProfile
 
 MTTP_SOLVERS = ("reach", "lp")
+# TFSS knows the axis acceleration along the path from stage one and checks the result against
+# the axis limits, so stage two may use the full axis acceleration for a_t
+TFSS_SHARES = Shares(accel=0.9, tan_jerk=0.55, geo_jerk=0.45)
 
 
 def mttp_problem(
@@ -71,11 +74,14 @@ class TfssPlanner(Planner):
         "Two-stage feed scheduling (paper): MTTP minimum-time bound, then JMEI jerk-limited bells"
     )
 
-    def __init__(self, mttp: str = "reach", window_factor: float = 4.0) -> None:
+    def __init__(
+        self, mttp: str = "reach", window_factor: float = 4.0, shares: Shares | None = None
+    ) -> None:
         if mttp not in MTTP_SOLVERS:
             raise PlanningError(f"unknown MTTP solver {mttp!r} (known: {', '.join(MTTP_SOLVERS)})")
         self.mttp = mttp
         self.window_factor = window_factor
+        self.shares = shares or TFSS_SHARES
 
     def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
         t0 = time.perf_counter()
@@ -106,6 +112,7 @@ class TfssPlanner(Planner):
             merge="paper",
             window_factor=self.window_factor,
             stats_out=stats,
+            shares=self.shares,
         )
 
 

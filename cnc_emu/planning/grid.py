@@ -75,7 +75,9 @@ def _axis_limits(machine: MachineConfig, attr: str) -> np.ndarray:
     return np.asarray(machine.axis_array(attr), dtype=float)
 
 
-def _point_bound(c2, c3, feed, machine: MachineConfig, limits: bool = True) -> np.ndarray:
+def _point_bound(
+    c2, c3, feed, machine: MachineConfig, limits: bool = True, geo_jerk: float = JERK_SHARE
+) -> np.ndarray:
     """Pointwise feed bound from feed, chord error and the v³ axis-jerk terms."""
     if not limits:
         return np.full(len(c2), float(feed))
@@ -85,11 +87,13 @@ def _point_bound(c2, c3, feed, machine: MachineConfig, limits: bool = True) -> n
         v_chord = np.where(kap > 1e-300, np.sqrt(mu / kap), np.inf)
         jl = _axis_limits(machine, "max_jerk")
         r = np.max(np.abs(c3) / jl, axis=1)
-        v_jerk = np.where(r > 1e-300, np.cbrt(JERK_SHARE / r), np.inf)
+        v_jerk = np.where(r > 1e-300, np.cbrt(geo_jerk / r), np.inf)
     return np.minimum(np.minimum(feed, v_chord), v_jerk)
 
 
-def _segment_params(curve, feed: float, machine: MachineConfig, min_points: int) -> np.ndarray:
+def _segment_params(
+    curve, feed: float, machine: MachineConfig, min_points: int, geo_jerk: float = JERK_SHARE
+) -> np.ndarray:
     u0, u1 = curve.interval
     if isinstance(curve, Line):
         return np.linspace(u0, u1, LINE_POINTS)
@@ -110,7 +114,7 @@ def _segment_params(curve, feed: float, machine: MachineConfig, min_points: int)
         ds = np.linalg.norm(np.diff(d[0], axis=0), axis=1)
         kap = np.linalg.norm(c2, axis=1)
         turn = 0.5 * (kap[1:] + kap[:-1]) * ds
-        vb = _point_bound(c2, c3, feed, machine)
+        vb = _point_bound(c2, c3, feed, machine, True, geo_jerk)
         rel = np.abs(np.diff(np.log(np.maximum(vb, 1e-9))))
         bad = (turn > TURN_STEP) | (rel > BOUND_STEP)
         if not np.any(bad) or len(u) > MAX_POINTS_PER_SEGMENT:
@@ -171,6 +175,7 @@ def build_grid(
     last: int,
     min_points: int = 252,
     limits: bool = True,
+    geo_jerk: float = JERK_SHARE,
 ) -> PathGrid:
     """The grid over segments ``first..last`` (inclusive) of ``path``.
 
@@ -183,13 +188,13 @@ def build_grid(
     for i in range(first, last + 1):
         seg = path.segments[i]
         c = seg.curve
-        u = _segment_params(c, seg.feed, machine, min_points)
+        u = _segment_params(c, seg.feed, machine, min_points, geo_jerk)
         d = c.derivatives(u, 3)
         c1, c2, c3 = s_derivatives(d)
         s_loc = c.arc_length_table(u)
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
-        vb = _point_bound(c2, c3, seg.feed, machine, limits)
+        vb = _point_bound(c2, c3, seg.feed, machine, limits, geo_jerk)
         # curvature jumps at inner breakpoints
         for ub in c.breakpoints() if limits else ():
             eps = 1e-9
@@ -256,6 +261,7 @@ def refine_grid(
     grid: PathGrid,
     split: np.ndarray,
     grading: np.ndarray | None = None,
+    geo_jerk: float = JERK_SHARE,
 ) -> PathGrid:
     """Split interval i into ``split[i]`` parameter steps (bounds re-evaluated).
 
@@ -301,7 +307,7 @@ def refine_grid(
         new["t1"].append(c1)
         new["t2"].append(c2)
         new["t3"].append(c3)
-        new["vmax"].append(_point_bound(c2, c3, seg.feed, machine, True))
+        new["vmax"].append(_point_bound(c2, c3, seg.feed, machine, True, geo_jerk))
         new["v_feed"].append(np.full(len(um), seg.feed))
     cat = {k: np.concatenate(v) for k, v in new.items()}
     s = np.concatenate((grid.s, cat["s"]))

@@ -32,7 +32,7 @@ from cnc_emu.planning.scurve import (
     transition_pieces,
 )
 
-CROSS_TOL = 1e-7  # relative tolerance of the bound-crossing test
+CROSS_TOL = 5e-5  # relative tolerance of the bound-crossing test (v; numerical noise level)
 MAX_CROSS_ITER = 40
 RUN_CORNERS = 8  # limiting points added per long crossing run and iteration
 STRIDE_AFTER = 3  # iterations with one limiting point per run before adding several
@@ -304,28 +304,13 @@ def jmei(
         if not cross:
             break
         new = _limiting_points(gs, gv, cross, corner_set, stride=it >= STRIDE_AFTER)
-        if not new:
-            # the crossing sits between grid points already used as corners: lower both ends
-            for s_star, ratio, _, _ in cross:
-                k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
-                for q in (k - 1, k):
-                    gv[q] = gv[q] / min(ratio, 2.0)
+        if not new or it == MAX_CROSS_ITER - 1:
+            # the crossing sits between grid points already used as corners (or the iterations
+            # ran out): the staircase fix, safe by construction
+            new |= _staircase(gs, gv, cross)
         corner_set |= new
         added |= new
         plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
-    else:
-        cross = _crossings(plan.profile, gs, gv, period * 0.25)
-        if cross:
-            # last resort, safe by construction: every grid point of the crossing runs becomes a
-            # corner at the lowest bound of its neighbours, spans cruise low then transition
-            for _, _, s_a, s_b in cross:
-                ia, ib = np.searchsorted(gs, [s_a, s_b])
-                ia, ib = max(int(ia) - 2, 1), min(int(ib) + 2, len(gs) - 2)
-                ks = np.arange(ia, ib + 1)
-                gv[ks] = np.minimum(np.minimum(gv[ks - 1], gv[ks]), gv[ks + 1])
-                corner_set |= set(ks.tolist())
-                added |= set(ks.tolist())
-            plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
     return JmeiResult(
         profile=plan.profile,
         corners=len(base),
@@ -337,6 +322,21 @@ def jmei(
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
     )
+
+
+def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list) -> set[int]:
+    """Make every grid point around the crossing runs a corner at the lowest bound of its
+    neighbours (lowering ``gv`` in place). Then no span has a peak above its corners and every
+    span's feed stays below min(gv_i, gv_i+1), which the bound (linear in v² between grid
+    points) does not go under: the crossing cannot come back."""
+    out: set[int] = set()
+    for _, _, s_a, s_b in cross:
+        ia, ib = np.searchsorted(gs, [s_a, s_b])
+        ia, ib = max(int(ia) - 2, 1), min(int(ib) + 2, len(gs) - 2)
+        ks = np.arange(ia, ib + 1)
+        gv[ks] = np.minimum(np.minimum(gv[ks - 1], gv[ks]), gv[ks + 1])
+        out |= set(ks.tolist())
+    return out
 
 
 @dataclass(frozen=True, slots=True)

@@ -33,6 +33,7 @@ from cnc_emu.planning.scurve import transition_distance
 
 ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
 TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
+GEO_JERK_SHARE = 0.45  # the v³ terms of the axis jerk, bounded in stage one
 CHECK_ROUNDS = 8
 CHECK_TARGET = 0.97  # axis accel and jerk may use this share of their limits (margin for the
 # interpolator: the setpoints follow the profile only to the mapper's accuracy)
@@ -66,19 +67,35 @@ class WindowStats:
     extra: dict = field(default_factory=dict)
 
 
-def tangential_limits(machine: MachineConfig) -> tuple[float, float]:
+@dataclass(frozen=True, slots=True)
+class Shares:
+    """How the axis limits are shared between the terms of the axis acceleration and jerk.
+
+    a_axis = κN·v² + T·a_t and j_axis = C_sss·v³ + 3κN·v·a_t + T·j_t: stage two may use
+    ``accel`` × the smallest axis acceleration for a_t and ``tan_jerk`` × the smallest axis jerk
+    for j_t; stage one bounds the v³ term by ``geo_jerk`` × the axis jerk. What is left is the
+    margin for the mixed term, checked along the path by the axis check.
+    """
+
+    accel: float = ACCEL_SHARE
+    tan_jerk: float = TAN_JERK_SHARE
+    geo_jerk: float = GEO_JERK_SHARE
+
+
+def tangential_limits(machine: MachineConfig, shares: Shares | None = None) -> tuple[float, float]:
     """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits."""
+    sh = shares or Shares()
     a_ax = float(np.min(machine.axis_array("max_accel")))
     j_ax = float(np.min(machine.axis_array("max_jerk")))
     return (
-        min(machine.max_accel, ACCEL_SHARE * a_ax),
-        min(machine.max_jerk, TAN_JERK_SHARE * j_ax),
+        min(machine.max_accel, sh.accel * a_ax),
+        min(machine.max_jerk, sh.tan_jerk * j_ax),
     )
 
 
-def stopping_distance(v: float, machine: MachineConfig) -> float:
+def stopping_distance(v: float, machine: MachineConfig, shares: Shares | None = None) -> float:
     """Jerk-limited distance from feed v to rest plus the acceleration-limited one (guard)."""
-    am, jm = tangential_limits(machine)
+    am, jm = tangential_limits(machine, shares)
     a_ax = float(np.min(machine.axis_array("max_accel")))
     return float(transition_distance(v, 0.0, am, jm)) + v * v / (2.0 * a_ax)
 
@@ -121,9 +138,11 @@ def plan_window(
     v_start: float,
     alpha_start: float,
     merge: str = "paper",
+    shares: Shares | None = None,
 ) -> tuple[JmeiResult, StageOne, WindowStats, PathGrid]:
     """Stage one (with a-posteriori grid refinement), stage two and the axis check."""
-    am, jm = tangential_limits(machine)
+    sh = shares or Shares()
+    am, jm = tangential_limits(machine, sh)
     stats = WindowStats(windows=1)
     so = stage_one(grid, machine, alpha_start, grid.vmax)
     stats.stage_one_solve_s += so.solve_time_s
@@ -132,7 +151,7 @@ def plan_window(
         split, grading = _needs_split(grid, so.v, v_scale)
         if not np.any(split > 1):
             break
-        grid = refine_grid(path, machine, grid, split, grading)
+        grid = refine_grid(path, machine, grid, split, grading, geo_jerk=sh.geo_jerk)
         so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
     stats.grid_points = grid.size
@@ -217,13 +236,15 @@ def plan_chunks(
     window_factor: float = 4.0,
     min_points: int = 252,
     stats_out: WindowStats | None = None,
+    shares: Shares | None = None,
 ) -> Iterator[FeedProfile]:
     """Yield committed chunks (local time from 0, global s) of the plan of ``path``."""
     # an upper bound of every feed in a multi-segment run (programmed feeds are capped at
     # max_feed; a rapid is a run of its own, bounded by stops): the window does not depend on
     # the program
     v_top = machine.max_feed
-    d_stop = stopping_distance(v_top, machine)
+    sh = shares or Shares()
+    d_stop = stopping_distance(v_top, machine, sh)
     win_len = window_factor * d_stop
     guard = 2.0 * d_stop
     total = stats_out if stats_out is not None else WindowStats()
@@ -239,7 +260,7 @@ def plan_chunks(
             e = seg
             while e < b and path.s_start[e + 1] - s_commit < win_len:
                 e += 1
-            grid = build_grid(path, machine, seg, e, min_points=min_points)
+            grid = build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=sh.geo_jerk)
             if prev is not None:
                 grid = _stitch(prev, grid, s_commit, float(path.s_start[prev.last_segment + 1]))
             t0 = time.perf_counter()
@@ -251,6 +272,7 @@ def plan_chunks(
                 v_start=v_c,
                 alpha_start=alpha_c,
                 merge=merge,
+                shares=sh,
             )
             total.extra["stage_two_s"] = total.extra.get("stage_two_s", 0.0) + (
                 time.perf_counter() - t0 - st.stage_one_solve_s

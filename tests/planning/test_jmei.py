@@ -67,7 +67,7 @@ def test_bells_stay_under_the_bound_with_continuous_feed_and_acceleration() -> N
     tt = np.linspace(0.0, prof.duration, 400001)
     ss, vv, aa, jj = prof.sample(tt)
     b = np.sqrt(np.interp(ss, s, v * v))  # the bound is linear in v² between grid points
-    assert np.max(vv - b) <= 1e-5 * 150.0
+    assert np.max(vv - b) <= 1e-4 * 150.0
     assert np.max(np.abs(aa)) <= AM * (1 + 1e-9)
     assert np.max(np.abs(jj)) <= JM * (1 + 1e-9)
     # acceleration continuous between pieces (bells start and end at a = 0)

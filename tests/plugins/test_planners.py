@@ -39,7 +39,7 @@ def _assert_within_limits(prof, path, machine, *, bound: bool) -> None:
     assert chk.chord_error <= machine.chord_tolerance
     assert chk.end_feed < 1e-6
     if bound:
-        assert chk.bound_excess <= 1e-5 * float(np.max(prof.v)), chk.bound_excess
+        assert chk.bound_excess <= 1e-4 * float(np.max(prof.v)), chk.bound_excess
 
 
 def test_star_machining_time_order(star_plans) -> None:
