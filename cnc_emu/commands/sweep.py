@@ -288,6 +288,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="ADDRESS",
         help="dask.distributed scheduler address (tcp://host:8786), or 'local' for a LocalCluster",
     )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="seconds to wait for the dask scheduler (default 10)",
+    )
     p.add_argument("--out", required=True, metavar="FILE.csv", help="results table")
     p.set_defaults(func=main)
 
@@ -350,5 +357,10 @@ def _executor(args: argparse.Namespace, stack: ExitStack) -> tuple[cf.Executor, 
         )
         client = stack.enter_context(Client(cluster))
     else:
-        client = stack.enter_context(Client(args.scheduler))
+        try:
+            client = stack.enter_context(Client(args.scheduler, timeout=args.connect_timeout))
+        except (OSError, TimeoutError) as exc:
+            raise ConfigError(
+                f"cannot reach the dask scheduler at {args.scheduler}: {exc}", key="--scheduler"
+            ) from exc
     return client.get_executor(), f"dask {client.scheduler.address}"

@@ -216,3 +216,12 @@ def test_write_results_parquet(tmp_path: Path) -> None:
     assert [r["status"] for r in table] == ["ok", "ok", "error", "error"]
     assert table[0]["machining_time_s"] == 20.0 and table[2]["machining_time_s"] is None
     assert table[0]["max_axis_jerk_z"] == 3.0
+
+
+def test_unreachable_scheduler_is_a_clear_error(program: Path, tmp_path: Path, capsys) -> None:
+    pytest.importorskip("dask.distributed")
+    from cnc_emu.cli import main
+
+    argv = ["sweep", str(program), "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1"]
+    assert main([*argv, "--out", str(tmp_path / "r.csv")]) == 2
+    assert "cannot reach the dask scheduler" in capsys.readouterr().err
