@@ -20,7 +20,7 @@ def profile_from_pieces(
     t, s, v, a_list, j_list = [0.0], [s0], [v0], [], []
     a = a0
     for h, j in zip(durations, jerks, strict=True):
-        if h <= 0:
+        if h <= 1e-12 or t[-1] + h <= t[-1]:  # empty, or below the time resolution
             continue
         a_list.append(a)
         j_list.append(j)
