@@ -103,6 +103,27 @@ def figures_table(figures: list[Figure], info: dict[str, Any]) -> Table:
     return table
 
 
+def figures_markdown(figures: list[Figure], info: dict[str, Any]) -> str:
+    """The figures as a GitHub markdown table, with the machine line under it (for the README)."""
+    rows = [
+        "| benchmark | figure | cnc-emu | peer | ratio | note |",
+        "|---|---|---:|---:|---:|---|",
+    ]
+    last = None
+    for f in figures:
+        group = f.group if f.group != last else ""
+        last = f.group
+        peer = f"{format_value(f.peer, f.unit)} ({f.peer_name})" if f.peer is not None else ""
+        ratio = f"{f.ratio:.3g}" if f.ratio is not None else ""
+        cells = (group, f.name, format_value(f.ours, f.unit), peer, ratio, f.note)
+        rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    machine = (
+        f"Measured on {info.get('cpu', info.get('processor'))}, {info['cpu_count']} CPUs, "
+        f"{info['platform']}, Python {info['python']}, numpy {info['numpy']}."
+    )
+    return "\n".join(rows) + "\n\n" + machine + "\n"
+
+
 def format_value(v: float | None, unit: str) -> str:
     """A value with its unit, 4 significant digits."""
     if v is None:
@@ -121,6 +142,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
     p.add_argument("--quick", action="store_true", help="short durations and sizes")
+    p.add_argument("--markdown", action="store_true", help="print a markdown table (README)")
     p.set_defaults(func=main)
 
 
@@ -128,7 +150,8 @@ def main(args: argparse.Namespace) -> int:
     """Run the benchmark and print the table (or JSON)."""
     err = Console(stderr=True)
     info = machine_info()
-    status = err.status("bench") if not args.json else None
+    interactive = not args.json and not getattr(args, "markdown", False)
+    status = err.status("bench") if interactive else None
 
     def on_piece(group: str) -> None:
         if status is not None:
@@ -139,7 +162,9 @@ def main(args: argparse.Namespace) -> int:
             figures = run_pieces(default_pieces(), args.quick, on_piece)
     else:
         figures = run_pieces(default_pieces(), args.quick, on_piece)
-    if args.json:
+    if getattr(args, "markdown", False):
+        print(figures_markdown(figures, info), end="")
+    elif args.json:
         out = {
             "machine": info,
             "quick": args.quick,

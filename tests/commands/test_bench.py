@@ -124,3 +124,16 @@ def test_bench_quick_json_end_to_end() -> None:
     if importlib.util.find_spec("toppra") is not None:
         # the same problem: every solver's traversal time is toppra's within a few percent
         assert all(abs(f["ratio"] - 1.0) < 0.05 for f in trav), trav
+
+
+def test_markdown_table() -> None:
+    info = bench.machine_info()
+    figs = [
+        Figure("MTTP", "solve time", 0.002, "s", 0.004, "toppra"),
+        Figure("MTTP", "max |a − b|", 1.0, "s"),
+    ]
+    md = bench.figures_markdown(figs, info).splitlines()
+    assert md[0].startswith("| benchmark |") and md[1].startswith("|---")
+    assert md[2] == "| MTTP | solve time | 0.002 s | 0.004 s (toppra) | 0.5 |  |"
+    assert md[3].startswith("|  | max \\|a − b\\| | 1 s |")
+    assert md[-1].startswith("Measured on ") and f"{info['cpu_count']} CPUs" in md[-1]
