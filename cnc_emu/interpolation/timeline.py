@@ -131,13 +131,32 @@ class Timeline:
         rdd = np.where(inside, dr * (6 - 12 * x) / D**2, 0.0)
         return tau, r, rd, rdd
 
-    def ramp_duration(self, dr: float) -> float:
-        """[s] length of a rate ramp of size ``dr`` within half the tangential limits."""
-        dv = abs(dr) * self.v_ref
-        if dv == 0:
-            return 0.0
-        d = max(1.5 * dv / (0.5 * self.a_limit), math.sqrt(6.0 * dv / (0.5 * self.j_limit)))
-        return max(d, 2 * self.period)
+    def ramp_duration(
+        self, dr: float, tau: float | None = None, r_max: float = 1.0, share: float = 0.5
+    ) -> float:
+        """[s] length of a rate ramp of size ``dr`` whose extra tangential acceleration S′·ṙ and
+        jerk S′·r̈ stay within ``share`` of the limits.
+
+        S′ is the planned feed looked up over the planned time the ramp covers from ``tau``
+        (the top feed where the plan is not loaded that far, or without ``tau``).
+        """
+        A, J = share * self.a_limit, share * self.j_limit
+        v_ref = self.v_ref if tau is None else 0.0
+        D = 0.0
+        for _ in range(6):
+            D = max(1.5 * abs(dr) * v_ref / A, math.sqrt(6.0 * abs(dr) * v_ref / J))
+            D = max(D, 2 * self.period)
+            if tau is None or not self.chunks:
+                break
+            reach = tau + max(r_max, 1e-9) * D
+            grid = np.linspace(tau, min(reach, self.loaded_end), 64)
+            v_ahead = float(np.max(self.sample_plan(grid)[1]))
+            if reach > self.loaded_end and not self.finished:
+                v_ahead = max(v_ahead, self.v_ref)  # not planned that far yet: the top feed
+            if v_ahead <= v_ref * (1 + 1e-9):
+                break
+            v_ref = v_ahead
+        return D if dr != 0 else 0.0
 
     def set_rate(self, target: float) -> None:
         """Ramp the planned-time rate (feed override) to ``target`` from the next tick on."""
@@ -147,7 +166,9 @@ class Timeline:
         tau, r, _, _ = self._rate(np.array([k * self.period]))
         self._k_a, self._tau_a = k, float(tau[0])
         self._r0, self._r1 = float(r[0]), float(target)
-        self._ramp = self.ramp_duration(self._r1 - self._r0)
+        self._ramp = self.ramp_duration(
+            self._r1 - self._r0, self._tau_a, max(self._r0, self._r1), share=0.5
+        )
         self.phase = Phase.MOVING
 
     @property
@@ -174,7 +195,7 @@ class Timeline:
             if r0 <= 0.0 or v <= 0.0:
                 self.phase = Phase.DONE
                 return
-            D = self._stop_ramp(float(tau[0]), r0, max(v / r0, 0.0))
+            D = self.ramp_duration(r0, float(tau[0]), r0, share=self.stop_share)
             self._k_a, self._tau_a = k, float(tau[0])
             self._r0, self._r1, self._ramp = r0, 0.0, D
             self._stop = None
@@ -187,23 +208,6 @@ class Timeline:
         self._stop = prof
         self._k_stop = self.k_next - 1
         self.phase = Phase.STOPPING
-
-    def _stop_ramp(self, tau: float, r0: float, v_plan: float) -> float:
-        """[s] duration of a stop ramp from rate r0 with the planned feed looked up ahead."""
-        A, J = self.stop_share * self.a_limit, self.stop_share * self.j_limit
-        v_ref = v_plan
-        D = 0.0
-        for _ in range(4):
-            D = max(1.5 * r0 * v_ref / A, math.sqrt(6.0 * r0 * v_ref / J), 2 * self.period)
-            reach = tau + r0 * D / 2.0  # planned time covered by the ramp
-            grid = np.linspace(tau, min(reach, self.loaded_end), 64)
-            v_ahead = float(np.max(self.sample_plan(grid)[1]))
-            if reach > self.loaded_end and not self.finished:
-                v_ahead = max(v_ahead, self.v_ref)  # not planned that far yet: the top feed
-            if v_ahead <= v_ref * (1 + 1e-9):
-                break
-            v_ref = v_ahead
-        return D
 
     # -- ticks ----------------------------------------------------------------------------------
     def next_ticks(self, max_ticks: int | None = None) -> Ticks | None:
