@@ -28,6 +28,15 @@ def set_fifo_priority(priority: int) -> bool:
     return True
 
 
+def pin_to_cpu(cpu: int) -> bool:
+    """Restrict the calling thread to CPU `cpu` (best effort); True if done."""
+    try:
+        os.sched_setaffinity(0, {cpu})
+    except (AttributeError, OSError, ValueError):
+        return False
+    return True
+
+
 class DriveHost:
     """Emulated drives for `nodes` on `bus` (node ids 1, 2, 3 = axes x, y, z)."""
 
@@ -135,29 +144,36 @@ class DriveHost:
         return all(d.reset_requested for d in self.drives.values())
 
     def serve_forever(
-        self, *, exit_on_reset: bool = False, poll_s: float = 0.005, rt_priority: int = 0
+        self,
+        *,
+        exit_on_reset: bool = False,
+        poll_s: float = 0.005,
+        rt_priority: int = 0,
+        cpu: int | None = None,
     ) -> None:
         """Serve frames paced by the wall clock until `stop()` (or an NMT reset of all).
 
-        `rt_priority` > 0 asks for SCHED_FIFO at that priority for the serving thread
-        (best effort: ignored where not permitted).
+        `rt_priority` > 0 asks for SCHED_FIFO at that priority for the serving thread, `cpu`
+        pins it to one CPU (both best effort: ignored where not permitted).
         """
         if rt_priority > 0:
             set_fifo_priority(rt_priority)
+        if cpu is not None:
+            pin_to_cpu(cpu)
         t0 = time.monotonic()
         while not self._stop.is_set():
             self.poll(time.monotonic() - t0, timeout=poll_s)
             if exit_on_reset and self.all_reset:
                 return
 
-    def start_thread(self, rt_priority: int = 0) -> None:
+    def start_thread(self, rt_priority: int = 0, cpu: int | None = None) -> None:
         """Serve in a daemon thread (real-time runs)."""
         if self._thread is not None:
             return
         self._stop.clear()
         self._thread = threading.Thread(
             target=self.serve_forever,
-            kwargs={"rt_priority": rt_priority},
+            kwargs={"rt_priority": rt_priority, "cpu": cpu},
             name="drives",
             daemon=True,
         )

@@ -22,9 +22,11 @@ SYNC k, i.e. where they are when target k arrives: it follows target k-1 (one pe
 pipeline delay), so `following_error_mm` = |actual_k - target_(k-1)|.
 
 Options: `rt_priority` (SCHED_FIFO priority of the real-time loop and of the drives it
-starts, best effort, 0 = off); `drives_in_thread=False` keeps in-process drives polled in the
-master's thread in real time too (then a stall of one CPU delays both ends alike instead of
-starving the drives); `max_missed` periods without a TPDO make a fault.
+starts, best effort, 0 = off); `cpu` pins the real-time loop and the in-process drives thread
+to one CPU (-1: the highest allowed; None: no pinning) so that a stall of one (virtual) CPU
+delays both ends alike instead of starving the drives; `drives_in_thread=False` polls
+in-process drives in the master's thread in real time too; `max_missed` periods without a
+TPDO make a fault.
 
 Clocks: lockstep (default) uses simulated time; with in-process drives (`virtual`) they are
 polled in this thread right after each SYNC, so runs are deterministic bit for bit. With a
@@ -100,6 +102,7 @@ class CspMaster(StartupSteps, FaultDetection):
         log_flush_every: int = 50,
         rt_priority: int = 20,
         drives_in_thread: bool = True,
+        cpu: int | None = -1,
     ) -> None:
         self.machine = machine
         self.spec = parse_link_spec(link)
@@ -155,6 +158,7 @@ class CspMaster(StartupSteps, FaultDetection):
         self._runtime: RealtimeRuntime | None = None
         self.rt_priority = int(rt_priority)
         self.drives_in_thread = bool(drives_in_thread)
+        self.cpu = cpu
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
         self._closed = False
         self._hb_timeout = max(2.5 * machine.drives.heartbeat_ms / 1000.0, 3.0 * self.T)
@@ -204,13 +208,13 @@ class CspMaster(StartupSteps, FaultDetection):
                 raise LinkError("--inject fault_node needs in-process drives (link virtual)")
             self._injector.armed = True
         if self.realtime:
-            self._runtime = RealtimeRuntime(self.rt_priority)
+            self._runtime = RealtimeRuntime(self.rt_priority, self.cpu)
             self.rt_scheduling = self._runtime.fifo
             weakref.finalize(self, self._runtime.restore)  # even if close() is never called
             if self._link.host is not None and self.drives_in_thread:
                 self._synchronous = False
                 self._set_bus_synchronous(False)
-                self._link.host.start_thread(self.rt_priority)
+                self._link.host.start_thread(self.rt_priority, self._runtime.cpu)
             self._t0 = time.perf_counter() + 2 * self.T
         self._cyclic = True
 

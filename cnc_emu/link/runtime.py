@@ -13,10 +13,11 @@ class RealtimeRuntime:
 
     GIL switch interval 0.1 ms (the drives thread gets the interpreter quickly), no full
     garbage collection (a gen-2 pass can take tens of ms; objects alive at start are frozen),
-    SCHED_FIFO at `priority` for the calling thread (best effort).
+    SCHED_FIFO at `priority` for the calling thread, and the thread pinned to `cpu` (-1: the
+    highest allowed CPU; None: not pinned); all best effort.
     """
 
-    def __init__(self, priority: int) -> None:
+    def __init__(self, priority: int, cpu: int | None = None) -> None:
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(1e-4)
         self._gc = gc.get_threshold()
@@ -35,6 +36,18 @@ class RealtimeRuntime:
             else:
                 self._sched = saved
                 self.fifo = True
+        self._affinity: set[int] | None = None
+        self.cpu: int | None = None
+        if cpu is not None:
+            try:
+                allowed = os.sched_getaffinity(0)
+                chosen = max(allowed) if cpu < 0 else cpu
+                os.sched_setaffinity(0, {chosen})
+            except (AttributeError, OSError, ValueError):
+                pass
+            else:
+                self._affinity = set(allowed)
+                self.cpu = chosen
         self._done = False
 
     def restore(self) -> None:
@@ -48,5 +61,10 @@ class RealtimeRuntime:
         if self._sched is not None:
             try:
                 os.sched_setscheduler(self._tid, self._sched[0], os.sched_param(self._sched[1]))
+            except OSError:
+                pass
+        if self._affinity is not None:
+            try:
+                os.sched_setaffinity(self._tid, self._affinity)
             except OSError:
                 pass
