@@ -157,6 +157,8 @@ class CncEmuApp(App[int]):
         self.call_from_thread(self._planned, plan)
 
     def _planned(self, plan: PlanView) -> None:
+        if plan.planner != self.session.planner or plan.mapper != self.session.mapper:
+            return  # a newer choice is being planned
         self.plan = plan
         self.state = RunState.READY
         self.message = (
@@ -197,7 +199,7 @@ class CncEmuApp(App[int]):
         self.outcome = None
         self.ring = TelemetryRing(link=LinkStatus(kind=self.session.link_kind))
         self.state = RunState.RUNNING
-        self.message = ""
+        self.message = "starting: bringing the drives up…"
         self._run_worker(self.ring)
         self._redraw_all()
 
@@ -315,13 +317,18 @@ class CncEmuApp(App[int]):
         self.message = ""
         self._redraw_text()
         cols, rows = table
-        self.push_screen(TableScreen("compare planners", cols, rows))
+        sess = self.session
+        name = self.loaded.path.name if self.loaded else ""
+        title = f"compare planners — {name} on {sess.machine_name} (mapper {sess.mapper}, lockstep)"
+        self.push_screen(TableScreen(title, cols, rows))
 
     # ----------------------------------------------------------------- refresh
     def _poll(self) -> None:
         samples, link = self.ring.drain()
         self.link = link
         if samples:
+            if not len(self.history):
+                self.message = ""
             self.history.extend(samples)
             self.last_sample = samples[-1]
             self.query_one(ProgramView).current_line = samples[-1].line

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from cnc_emu.cli import build_parser
+import argparse
+
+from cnc_emu.commands import tui as tui_command
 from cnc_emu.planning.profile import FeedProfile
 from cnc_emu.tui.telemetry_ring import plan_view, samples_from_arrays
 
@@ -57,6 +59,13 @@ def test_samples_from_arrays_with_and_without_feedback() -> None:
     fed = samples_from_arrays(cols)
     assert fed[0].act == (-0.5, 0.5, 1.5) and fed[0].following == (0.5, 0.5, 0.5)
     assert fed[2].override == 1.2 and fed[2].chord_error == 2e-5
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Only the tui subcommand (independent of the other command modules)."""
+    parser = argparse.ArgumentParser(prog="cnc-emu")
+    tui_command.register(parser.add_subparsers(dest="command"))
+    return parser
 
 
 def test_tui_command_arguments() -> None:
