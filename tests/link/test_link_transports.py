@@ -78,6 +78,7 @@ def test_realtime_short_run(machine):
     import os
 
     xyz = star_setpoints(1.5, machine)
+    affinity = os.sched_getaffinity(0)
     policy, thresholds, switch = (
         os.sched_getscheduler(0),
         gc.get_threshold(),
@@ -87,7 +88,7 @@ def test_realtime_short_run(machine):
         m.start(xyz[0])
         fbs = [m.step(p) for p in xyz]
     assert os.sched_getscheduler(0) == policy and gc.get_threshold() == thresholds
-    assert sys.getswitchinterval() == switch
+    assert sys.getswitchinterval() == switch and os.sched_getaffinity(0) == affinity
     st = m.stats
     assert st.periods == len(xyz)
     assert st.wall_time_s >= 1.4  # paced by the wall clock
