@@ -26,13 +26,8 @@ from typing import Any
 
 from cnc_emu.config import MachineConfig, load_machine, with_overrides
 from cnc_emu.errors import CncEmuError, ConfigError
-from cnc_emu.scenario import (
-    Outcome,
-    Scenario,
-    evaluate,
-    evaluate_outcome,
-    load_scenario,
-)
+from cnc_emu.expectations import evaluate, evaluate_outcome
+from cnc_emu.scenario import Outcome, Scenario, load_scenario
 
 RunFn = Callable[..., Any]
 

@@ -1,4 +1,4 @@
-"""Scenario TOML loading and expectation evaluation (no controller needed)."""
+"""Scenario TOML loading (cnc_emu.scenario) and expectation evaluation (cnc_emu.expectations)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,8 @@ import pytest
 
 from cnc_emu.config import load_machine, with_overrides
 from cnc_emu.errors import ConfigError
-from cnc_emu.scenario import (
-    Op,
-    OutcomeExpectation,
-    RunStatus,
-    evaluate,
-    evaluate_outcome,
-    load_scenario,
-)
+from cnc_emu.expectations import evaluate, evaluate_outcome
+from cnc_emu.scenario import Op, OutcomeExpectation, RunStatus, load_scenario
 
 BASE = {"program": "p.ngc", "machine": "paper-star", "planners": ["tfss"]}
 
