@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 import pytest
-
-import argparse
 
 from cnc_emu.commands import tui as tui_command
 from cnc_emu.planning.profile import FeedProfile
