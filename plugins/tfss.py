@@ -75,10 +75,19 @@ class TfssPlanner(Planner):
     )
 
     def __init__(
-        self, mttp: str = "reach", window_factor: float = 4.0, shares: Shares | None = None
+        self,
+        mttp: str = "reach",
+        window_factor: float = 4.0,
+        shares: Shares | None = None,
+        merge: str = "paper",
     ) -> None:
+        """``merge``: "paper" (Algorithm 1, severe overlaps merged to the lower speed) or "scan"
+        (only the higher corner is lowered, to the speed reachable from the other)."""
         if mttp not in MTTP_SOLVERS:
             raise PlanningError(f"unknown MTTP solver {mttp!r} (known: {', '.join(MTTP_SOLVERS)})")
+        if merge not in ("paper", "scan"):
+            raise PlanningError(f"unknown corner merge {merge!r} (known: paper, scan)")
+        self.merge = merge
         self.mttp = mttp
         self.window_factor = window_factor
         self.shares = shares or TFSS_SHARES
@@ -109,7 +118,7 @@ class TfssPlanner(Planner):
             path,
             machine,
             mttp_stage_one(self.mttp),
-            merge="paper",
+            merge=self.merge,
             window_factor=self.window_factor,
             stats_out=stats,
             shares=self.shares,

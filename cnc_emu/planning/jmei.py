@@ -363,20 +363,22 @@ def _plan_corners(
     s_c = gs[ci]
     v_c = gv[ci].copy()
     dist = np.diff(s_c)
+    hard = np.fromiter((int(q) not in added for q in ci), bool, len(ci))
     if merge == "scan":
         v_c, merged = scan_reachable(v_c, dist, am, jm)
+        merged &= hard  # count the corners of the bound only, not added limiting points
     else:
         # Algorithm 1 on the corners of the bound; added limiting points are then made
         # consistent by the reachability scan (which also guarantees every pair fits)
-        hard = np.fromiter((int(q) not in added for q in ci), bool, len(ci))
         hard[0] = hard[-1] = True
         hk = np.flatnonzero(hard)
         fixed = np.zeros(len(hk), dtype=bool)
         fixed[0] = fixed_start
         v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am, jm, fixed)
         v_c[hk] = v_h
-        v_c, merged = scan_reachable(v_c, dist, am, jm)
-        merged[hk] |= merged_h
+        v_c, _ = scan_reachable(v_c, dist, am, jm)
+        merged = np.zeros(len(ci), dtype=bool)
+        merged[hk] = merged_h
     # boundary value F_m: the largest bound at grid points between two corners
     fm = np.maximum(v_c[:-1], v_c[1:])
     for k in range(len(ci) - 1):
