@@ -73,7 +73,7 @@ def star_setpoints(
 
 
 def _run(
-    machine: MachineConfig, xyz: np.ndarray, realtime: bool, drives_in_thread: bool = True
+    machine: MachineConfig, xyz: np.ndarray, realtime: bool, drives_in_thread: bool = False
 ) -> dict[str, float]:
     master = CspMaster(
         machine, link="virtual", realtime=realtime, drives_in_thread=drives_in_thread
@@ -122,11 +122,12 @@ def lockstep_rtf(seconds: float, machine: MachineConfig | None = None) -> dict[s
 
 
 def realtime_jitter(
-    seconds: float, machine: MachineConfig | None = None, drives_in_thread: bool = True
+    seconds: float, machine: MachineConfig | None = None, drives_in_thread: bool = False
 ) -> dict[str, float]:
     """Real time at the machine period, 3 drives, virtual bus: jitter, misses, lost frames.
 
-    `drives_in_thread=False`: the drives are polled in the master's thread after each SYNC.
+    `drives_in_thread=False` (default, as CspMaster): the drives are polled in the master's
+    thread after each SYNC; True runs them in a thread of their own.
     """
     m = machine or load_machine("paper-star")
     return _run(m, star_setpoints(seconds, m), realtime=True, drives_in_thread=drives_in_thread)
@@ -140,6 +141,6 @@ if __name__ == "__main__":  # pragma: no cover - manual measurement
     out = {
         "lockstep": lockstep_rtf(secs),
         "realtime": realtime_jitter(secs),
-        "realtime_one_thread": realtime_jitter(secs, drives_in_thread=False),
+        "realtime_drives_thread": realtime_jitter(secs, drives_in_thread=True),
     }
     print(json.dumps(out, indent=1))

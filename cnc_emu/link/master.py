@@ -24,8 +24,9 @@ pipeline delay), so `following_error_mm` = |actual_k - target_(k-1)|.
 Options: `rt_priority` (SCHED_FIFO priority of the real-time loop and of the drives it
 starts, best effort, 0 = off); `cpu` pins the real-time loop and the in-process drives thread
 to one CPU (-1: the highest allowed; None: no pinning) so that a stall of one (virtual) CPU
-delays both ends alike instead of starving the drives; `drives_in_thread=False` polls
-in-process drives in the master's thread in real time too; `max_missed` periods without a
+delays both ends alike instead of starving the drives; `drives_in_thread=False` (default) polls
+in-process drives in the master's thread in real time too (the default: on this VM a stalled
+virtual CPU starves a separate drives thread and loses TPDOs); `max_missed` periods without a
 TPDO make a fault.
 
 Clocks: lockstep (default) uses simulated time; with in-process drives (`virtual`) they are
@@ -101,7 +102,7 @@ class CspMaster(StartupSteps, FaultDetection):
         boot_timeout_s: float | None = None,
         log_flush_every: int = 50,
         rt_priority: int = 20,
-        drives_in_thread: bool = True,
+        drives_in_thread: bool = False,
         cpu: int | None = -1,
     ) -> None:
         self.machine = machine
