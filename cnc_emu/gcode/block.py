@@ -294,7 +294,7 @@ class BlockExecutor:
         for target, value, col in pl.assigns:
             try:
                 v = evaluate(value, params)
-                t = target if isinstance(target, str | float) else target(params)
+                t = target if isinstance(target, str | float) else evaluate(target, params)
             except ExprError as exc:
                 raise BlockError(str(exc), col=col) from None
             settings.append((t, v, col))

@@ -332,6 +332,13 @@ def _unary(name: str, arg: Value, col: int) -> Value:
 
 def lex_line(text: str) -> ParsedLine:
     """Lex one source line (without its line end) into a ParsedLine; raises LexError."""
+    try:
+        return _lex_line(text)
+    except RecursionError:
+        raise LexError("Expression nested too deeply", 1) from None
+
+
+def _lex_line(text: str) -> ParsedLine:
     s, cols, comments = _strip(text)
     out = ParsedLine()
     for com in comments:
@@ -410,7 +417,10 @@ def _oword(r: _Reader) -> OWord:
 
 def evaluate(value: Value, ctx: ParamContext) -> float:
     """Evaluate a word value (float or node) to a finite float."""
-    v = value if isinstance(value, float) else value(ctx)
+    try:
+        v = value if isinstance(value, float) else value(ctx)
+    except RecursionError:
+        raise ExprError("Expression nested too deeply") from None
     if not math.isfinite(v):
         raise ExprError("Value is not a finite number")
     return v

@@ -96,3 +96,23 @@ def test_expression_errors(expr: str, message: str) -> None:
 def test_parameter_number_out_of_range() -> None:
     with pytest.raises(GcodeError, match="Parameter number out of range"):
         parse_string("#6000 = 1\n")
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "G0 X" + "[" * 3000 + "1" + "]" * 3000,
+        "G0 X" + "-" * 3000 + "1",
+        "G0 X" + "#" * 3000 + "1",
+        "#1 = 1\nG0 X[" + "+".join(["#1"] * 5000) + "]",
+    ],
+)
+def test_pathological_nesting_is_a_gcode_error(text: str) -> None:
+    with pytest.raises(GcodeError, match="Expression nested too deeply") as info:
+        parse_string(text)
+    assert info.value.line >= 1
+
+
+def test_long_flat_expression() -> None:
+    assert value("+".join(["1"] * 300)) == 300.0
+    assert value("+".join(["#1"] * 300), "#1 = 2") == 600.0
