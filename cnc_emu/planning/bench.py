@@ -20,7 +20,12 @@ import numpy as np
 from cnc_emu.config import MachineConfig, load_machine
 from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach, traversal_time
 from cnc_emu.planning.samples import star_nurbs
-from cnc_emu.planning.scurve import bell_duration, reachable_peak, transition_distance
+from cnc_emu.planning.scurve import (
+    bell_duration,
+    bell_durations,
+    reachable_peak,
+    transition_distance,
+)
 
 
 def star_problem(grid_points: int, machine: MachineConfig | None = None) -> MttpProblem:
@@ -130,7 +135,11 @@ def mttp_vs_toppra(grid_points: int, repeat: int = 3) -> dict[str, Any]:
 
 
 def scurve_vs_ruckig(n_cases: int, seed: int = 0) -> dict[str, Any]:
-    """Duration agreement and throughput of our 7-phase segment against ruckig (1 DOF)."""
+    """Duration agreement and throughput of our 7-phase segment against ruckig (1 DOF).
+
+    Ours: the Algorithm-2 peak by vectorized bisection and the closed-form bell duration for all
+    cases at once (as the planners use them); ruckig: one ``calculate`` per case.
+    """
     import ruckig
 
     rng = np.random.default_rng(seed)
@@ -141,8 +150,12 @@ def scurve_vs_ruckig(n_cases: int, seed: int = 0) -> dict[str, Any]:
     d = transition_distance(v1, v2, am, jm) + rng.uniform(1e-3, 300.0, n_cases)
     t0 = time.perf_counter()
     vp = reachable_peak(v1, v2, d, vmax, am, jm)
-    ours = np.array([bell_duration(v1[i], v2[i], vp[i], d[i], am, jm) for i in range(n_cases)])
+    ours = bell_durations(v1, v2, vp, d, am, jm)
     t_ours = time.perf_counter() - t0
+    # the piecewise form the planners emit gives the same durations
+    k = np.arange(0, n_cases, max(1, n_cases // 200))
+    pieces = np.array([bell_duration(v1[i], v2[i], vp[i], d[i], am, jm) for i in k])
+    pieces_vs_closed = float(np.max(np.abs(pieces - ours[k])))
     otg = ruckig.Ruckig(1)
     traj = ruckig.Trajectory(1)
     inp = ruckig.InputParameter(1)
@@ -171,4 +184,5 @@ def scurve_vs_ruckig(n_cases: int, seed: int = 0) -> dict[str, Any]:
         "ours_per_s": n_cases / t_ours,
         "ruckig_per_s": n_cases / t_theirs,
         "throughput_ratio": (n_cases / t_ours) / (n_cases / t_theirs),
+        "pieces_vs_closed_form_s": pieces_vs_closed,
     }

@@ -165,3 +165,14 @@ def integrate_pieces(
 def bell_duration(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> float:
     """Total duration of :func:`bell_pieces`."""
     return float(np.sum(bell_pieces(v1, v2, vp, dist, am, jm).dt))
+
+
+def bell_durations(
+    v1: np.ndarray, v2: np.ndarray, vp: np.ndarray, dist: np.ndarray, am: float, jm: float
+) -> np.ndarray:
+    """Vectorized duration of many bells: up to Vp, cruise the rest of ``dist``, down to V2."""
+    v1, v2, vp, dist = (np.asarray(x, dtype=float) for x in (v1, v2, vp, dist))
+    d_tr = transition_distance(v1, vp, am, jm) + transition_distance(vp, v2, am, jm)
+    cruise = np.maximum(dist - d_tr, 0.0)
+    t_cruise = np.where(vp > 0, cruise / np.maximum(vp, 1e-300), 0.0)
+    return transition_time(v1, vp, am, jm) + t_cruise + transition_time(vp, v2, am, jm)

@@ -109,3 +109,15 @@ def test_velocity_to_velocity_duration_matches_ruckig(
     ours = bell_duration(v1, v2, vp, d, AM, JM)
     theirs = _ruckig_duration(d, v1, v2, vmax)
     assert ours == pytest.approx(theirs, rel=1e-5, abs=1e-7), (v1, v2, d, vmax, ours, theirs)
+
+
+def test_vectorized_bell_durations_match_the_pieces() -> None:
+    from cnc_emu.planning.scurve import bell_durations
+
+    rng = np.random.default_rng(5)
+    v1, v2 = rng.uniform(0, 300, 50), rng.uniform(0, 300, 50)
+    d = transition_distance(v1, v2, AM, JM) + rng.uniform(0.01, 100, 50)
+    vp = reachable_peak(v1, v2, d, np.maximum(v1, v2) + 200.0, AM, JM)
+    closed = bell_durations(v1, v2, vp, d, AM, JM)
+    pieces = [bell_duration(v1[i], v2[i], vp[i], d[i], AM, JM) for i in range(50)]
+    assert np.allclose(closed, pieces, rtol=1e-12, atol=1e-12)
