@@ -157,7 +157,12 @@ class Controller:
         self._commands.append(("resume", 0.0))
 
     def set_feed_override(self, ratio: float) -> None:
-        """Feed override 0.1–1.5 (clamped), reached through a smooth ramp, never a jump."""
+        """Feed override 0.1–1.5 (clamped), reached through a smooth ramp, never a jump.
+
+        The override time-scales the planned profile (it is not re-planned): below 1 every limit
+        keeps its margin; above 1 the planned acceleration grows by r² and jerk by r³, so where
+        the plan runs at a limit the limit is exceeded by that factor.
+        """
         self._commands.append(("override", float(min(max(ratio, 0.1), 1.5))))
 
     def abort(self) -> None:

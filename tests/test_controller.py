@@ -1,5 +1,7 @@
 """Controller: whole runs, feed hold / resume / override / abort, and a drive fault's stop."""
 
+from pathlib import Path as FsPath
+
 import numpy as np
 import pytest
 
@@ -204,3 +206,34 @@ def test_inject_without_a_link_is_an_error(machine):
 
     with pytest.raises(ConfigError, match="needs a link"):
         run_program(line_path(), machine, planner="rest-to-rest", link="none", inject="drop=0.1")
+
+
+STAR = FsPath(__file__).resolve().parents[1] / "gcode_samples" / "star.ngc"
+
+
+@pytest.mark.skipif(not STAR.exists(), reason="no star sample")
+def test_hold_resume_override_on_the_star_stay_within_the_axis_limits(machine):
+    star = STAR
+    ctl = Controller(machine, "tfss")
+    ctl.load(star)
+    ctl.start()
+    ctl.plan_all()
+    acts = {
+        7: "feed_hold",
+        15: "resume",
+        19: ("set_feed_override", 0.5),
+        23: ("set_feed_override", 1.0),
+        27: "abort",
+    }
+    for i, _w in enumerate(ctl.windows(max_ticks=100)):
+        act = acts.get(i)
+        if isinstance(act, str):
+            getattr(ctl, act)()
+        elif act:
+            getattr(ctl, act[0])(act[1])
+    res = ctl.result()
+    assert res.summary["state"] == "aborted"
+    assert res.summary["axis_accel_ratio"] <= 1.02
+    assert res.summary["axis_jerk_ratio"] <= 1.05
+    assert res.summary["max_chord_error_mm"] <= machine.chord_tolerance
+    assert_stream_ok(res.setpoints, machine)

@@ -67,6 +67,7 @@ class Timeline:
         j_limit: float,
         v_ref: float,
         stop_share: float = 0.4,
+        rate_share: float = 0.3,
     ) -> None:
         self.period = float(period)
         self.length = float(length)  # [mm] path length (a stop never runs past it)
@@ -74,6 +75,7 @@ class Timeline:
         self.j_limit = float(j_limit)
         self.v_ref = float(v_ref)
         self.stop_share = stop_share  # share of the tangential limits a stop ramp may use
+        self.rate_share = rate_share  # ... and an override, hold or resume ramp
         self.chunks: list[FeedProfile] = []
         self._offsets: list[float] = [0.0]  # planned-time start of each chunk, + loaded end
         self.finished = False  # no more chunks will come
@@ -82,6 +84,7 @@ class Timeline:
         # rate ramp, anchored at tick k_a with planned time tau_a
         self._k_a, self._tau_a = 0, 0.0
         self._r0 = self._r1 = 1.0
+        self._rd0 = 0.0  # [1/s] rate slope at the anchor
         self._ramp = 0.0  # [s] ramp duration
         self._stop: FeedProfile | None = None
         self._k_stop = 0
@@ -114,22 +117,49 @@ class Timeline:
 
     # -- rate -----------------------------------------------------------------------------------
     def _rate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(tau, r, ṙ, r̈) at absolute times t under the current ramp."""
+        """(tau, r, ṙ, r̈) at absolute times t under the current ramp.
+
+        A ramp is the cubic Hermite from (r0, ṙ0) at its anchor to (r1, 0) after D seconds, so
+        a new ramp that starts during another one continues its rate and rate slope smoothly.
+        """
         dt = t - self._k_a * self.period
         dr = self._r1 - self._r0
         D = self._ramp
-        if D <= 0 or dr == 0:
+        g = self._rd0 * D  # ṙ0·D
+        if D <= 0 or (dr == 0 and g == 0):
             tau = self._tau_a + self._r1 * dt
             z = np.zeros_like(dt)
             return tau, np.full_like(dt, self._r1), z, z
         x = np.clip(dt / D, 0.0, 1.0)
-        integ = np.where(dt < D, D * (x**3 - x**4 / 2.0), D / 2.0 + (dt - D))
-        tau = self._tau_a + self._r0 * dt + dr * integ
-        r = self._r0 + dr * (3 * x**2 - 2 * x**3)
         inside = dt < D
-        rd = np.where(inside, dr * 6 * x * (1 - x) / D, 0.0)
-        rdd = np.where(inside, dr * (6 - 12 * x) / D**2, 0.0)
+        x2, x3, x4 = x * x, x**3, x**4
+        integ = self._r0 * x + dr * (x3 - x4 / 2.0) + g * (x4 / 4.0 - 2.0 * x3 / 3.0 + x2 / 2.0)
+        whole = self._r0 + dr / 2.0 + g / 12.0
+        tau = self._tau_a + np.where(inside, D * integ, D * whole + self._r1 * (dt - D))
+        r = np.where(inside, self._r0 + dr * (3 * x2 - 2 * x3) + g * (x3 - 2 * x2 + x), self._r1)
+        rd = np.where(inside, (dr * (6 * x - 6 * x2) + g * (3 * x2 - 4 * x + 1)) / D, 0.0)
+        rdd = np.where(inside, (dr * (6 - 12 * x) + g * (6 * x - 4)) / D**2, 0.0)
         return tau, r, rd, rdd
+
+    def _new_ramp(self, target: float, share: float) -> None:
+        """Anchor a ramp to ``target`` at the next tick, continuing the current r and ṙ."""
+        k = self.k_next
+        tau, r, rd, _ = self._rate(np.array([k * self.period]))
+        r0, rd0, r1 = float(r[0]), float(rd[0]), float(target)
+        D = 0.0
+        for _ in range(4):  # the slope carried over adds to the size of the ramp
+            D = self.ramp_duration(
+                abs(r1 - r0) + abs(rd0) * D / 3.0, float(tau[0]), max(r0, r1), share=share
+            )
+        # keep the Hermite monotone at its end: no undershoot below r1 (nor below 0)
+        if r1 < r0:
+            rd0 = max(rd0, -3.0 * (r0 - r1) / D)
+        elif r1 > r0:
+            rd0 = min(rd0, 3.0 * (r1 - r0) / D)
+        else:
+            rd0 = 0.0
+        self._k_a, self._tau_a = k, float(tau[0])
+        self._r0, self._r1, self._rd0, self._ramp = r0, r1, rd0, D
 
     def ramp_duration(
         self, dr: float, tau: float | None = None, r_max: float = 1.0, share: float = 0.5
@@ -162,13 +192,7 @@ class Timeline:
         """Ramp the planned-time rate (feed override) to ``target`` from the next tick on."""
         if self.phase in (Phase.STOPPING, Phase.DONE):
             return
-        k = self.k_next
-        tau, r, _, _ = self._rate(np.array([k * self.period]))
-        self._k_a, self._tau_a = k, float(tau[0])
-        self._r0, self._r1 = float(r[0]), float(target)
-        self._ramp = self.ramp_duration(
-            self._r1 - self._r0, self._tau_a, max(self._r0, self._r1), share=0.5
-        )
+        self._new_ramp(target, self.rate_share)
         self.phase = Phase.MOVING
 
     @property
@@ -189,15 +213,11 @@ class Timeline:
             return
         s, v, a = self.last
         if path_aware and self.chunks:
-            k = self.k_next
-            tau, r, _, _ = self._rate(np.array([k * self.period]))
-            r0 = float(r[0])
-            if r0 <= 0.0 or v <= 0.0:
+            r_now = float(self._rate(np.array([self.k_next * self.period]))[1][0])
+            if r_now <= 0.0 or v <= 0.0:
                 self.phase = Phase.DONE
                 return
-            D = self.ramp_duration(r0, float(tau[0]), r0, share=self.stop_share)
-            self._k_a, self._tau_a = k, float(tau[0])
-            self._r0, self._r1, self._ramp = r0, 0.0, D
+            self._new_ramp(0.0, self.stop_share)
             self._stop = None
             self.phase = Phase.STOPPING
             return

@@ -83,3 +83,15 @@ def test_stop_from_motion_and_from_rest(path_aware):
     tl2.next_ticks(1)  # at rest at s = 0
     tl2.stop()
     assert tl2.phase is Phase.DONE and tl2.next_ticks(5) is None
+
+
+def test_retargeting_mid_ramp_is_smooth():
+    prof = rest_to_rest(400.0, 100.0, A, J)
+    tl = timeline(prof)
+    acts = {5: lambda tl: tl.set_rate(0.2), 6: lambda tl: tl.set_rate(1.3), 8: lambda tl: tl.stop()}
+    got = drain(tl, n=50, actions=acts)
+    assert tl.phase is Phase.DONE
+    # commanded feed and acceleration continuous: no step larger than the limits allow
+    assert np.max(np.abs(np.diff(got["v"]))) <= A * T * (1 + 1e-9)
+    assert np.max(np.abs(np.diff(got["a"]))) <= J * T * (1 + 1e-9)
+    assert np.all(got["v"] >= -1e-12)
