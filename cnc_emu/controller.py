@@ -84,7 +84,9 @@ class Controller:
         realtime: bool = False,
         inject: Any = None,
         log_path: str | FsPath | None = None,
+        live_metrics: bool = False,
     ) -> None:
+        self.live_metrics = live_metrics  # chord error per window (for a live display)
         self.machine = load_machine(machine) if isinstance(machine, str) else machine
         self.planner_name = planner
         self.mapper_name = mapper
@@ -258,7 +260,18 @@ class Controller:
             self._finish()
         lines = self._lines[sp.segment]
         frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
-        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac)
+        chord = self._live_chord(sp) if self.live_metrics else None
+        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac, chord)
+
+    def _live_chord(self, sp: Setpoints) -> np.ndarray:
+        """Chord error of each setpoint of the window to the one before it (0 for the first)."""
+        from cnc_emu.telemetry.metrics import chord_errors
+
+        prev = self._parts[-2] if len(self._parts) >= 2 else None
+        if prev is None or len(prev) == 0:
+            return np.concatenate(([0.0], chord_errors(self.path, sp))) if len(sp) else sp.s
+        both = Setpoints.concatenate([_tail(prev, 1), sp])
+        return chord_errors(self.path, both)
 
     def windows(self, max_ticks: int | None = None) -> Iterator[TelemetryWindow]:
         """Iterate ``step_window`` until the run is finished."""
@@ -414,6 +427,11 @@ def _get_planner(name: str) -> Any:
 
         return resolve(PLANNER_GROUP, name)()
     return get_planner(name)
+
+
+def _tail(sp: Setpoints, n: int) -> Setpoints:
+    names = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
+    return Setpoints(*(getattr(sp, a)[-n:] for a in names))
 
 
 def _head(sp: Setpoints, n: int) -> Setpoints:

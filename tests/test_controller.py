@@ -237,3 +237,13 @@ def test_hold_resume_override_on_the_star_stay_within_the_axis_limits(machine):
     assert res.summary["axis_jerk_ratio"] <= 1.05
     assert res.summary["max_chord_error_mm"] <= machine.chord_tolerance
     assert_stream_ok(res.setpoints, machine)
+
+
+def test_live_chord_error_matches_the_final_metrics(program, machine):
+    ctl = Controller(machine, "tfss", live_metrics=True)
+    ctl.load(program)
+    ctl.start()
+    live = np.concatenate([w.chord_error for w in ctl.windows(max_ticks=64)])
+    res = ctl.result()
+    assert len(live) == len(res.setpoints)
+    np.testing.assert_allclose(live[1:], res.metrics.chord_error, rtol=1e-12, atol=1e-15)

@@ -73,6 +73,7 @@ class TelemetryWindow:
     override: float
     line: np.ndarray  # (n,) source line of each setpoint's segment
     fraction: float  # of the path length done
+    chord_error: np.ndarray | None = None  # [mm] (n,) to the previous setpoint (live_metrics)
 
 
 @dataclass(frozen=True, slots=True)
