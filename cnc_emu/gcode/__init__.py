@@ -1,7 +1,19 @@
 """G-code interpreter: RS274/NGC as LinuxCNC defines it, plus Fanuc G6.2 and LinuxCNC G5.2 NURBS.
 
 ``parse_file`` / ``parse_string`` return a validated :class:`Program` of canonical items in mm,
-mm/s and machine coordinates, or raise :class:`cnc_emu.errors.GcodeError`.
+mm/s and machine coordinates, or raise :class:`cnc_emu.errors.GcodeError` (FILE:LINE:COL).
+
+Pipeline: :mod:`lexer` (comments, words, ``[ ]`` expressions, parameters, O-words; a one-regex
+path for plain ``[G1] X Y Z F`` lines) -> :mod:`interpreter` (program counter, O-word control
+flow via :mod:`control`) -> :mod:`block` / :mod:`moves` (modal state, offsets, motion in
+LinuxCNC's order of execution) -> :mod:`nurbs_modes` (G6.2, G5.2/G5.3, G5, G5.1) and
+:mod:`limits` (soft limits: lines by end point, arcs by extent, NURBS by the curve).
+
+Deliberate differences from LinuxCNC: zero-length moves are dropped; a program may end at the
+end of the text unless ``require_end=True``; a G5.2 definition left open by another motion is an
+error (LinuxCNC drops it silently); A/B/C/U/V/W axes, cutter compensation, canned cycles and
+G33/G76 are rejected; G43 is accepted with a zero tool length (there is no tool table); offsets
+and stored positions (#5161.., #5181.., #5211.., #5221..) are kept in mm.
 """
 
 from __future__ import annotations
