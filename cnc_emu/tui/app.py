@@ -336,8 +336,8 @@ class CncEmuApp(App[int]):
                 self.state = RunState.HELD
         if samples:
             self._redraw_all()
-        elif link != self._shown_link:
-            self._redraw_text()
+        elif self.state.active or link != self._shown_link:
+            self._redraw_text()  # no new data: the plots stand, the status may move on
         self._shown_link = link
 
     def _redraw_text(self) -> None:

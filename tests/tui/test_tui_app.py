@@ -106,6 +106,8 @@ def test_feed_hold_stops_and_resume_finishes(session: Session) -> None:
             sess.release()
             await wait_until(pilot, lambda: app.state is RunState.HELD)
             held_s = app.last_sample.s
+            view = app.query_one(ProgramView)
+            assert view.current_line == app.last_sample.line == 6  # the star's G6.2 block
             assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)
             await pilot.pause(0.3)  # held: time passes, the tool does not move
             assert app.last_sample.s == pytest.approx(held_s, abs=1e-9)
@@ -152,6 +154,11 @@ def test_planner_switch_replans(session: Session) -> None:
             machine = app.session.machine
             direct = get_planner("scd").plan(load_path(app.session.program, machine), machine)
             assert app.plan.duration_s == pytest.approx(direct.duration, rel=1e-12)
+            app.select("mapper", "fcp")  # a mapper switch re-plans too, and is shown
+            await wait_until(
+                pilot, lambda: app.state is RunState.READY and app.plan.mapper == "fcp"
+            )
+            assert app.session.mapper == "fcp" and "scd / fcp" in app.query_one(Dro).plain()
 
     asyncio.run(go())
 
