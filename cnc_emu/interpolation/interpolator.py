@@ -21,6 +21,7 @@ from cnc_emu.planning.profile import FeedProfile
 
 _KIND_LINE, _KIND_ARC, _KIND_OTHER = 0, 1, 2
 _TICK_EPS = 1e-9  # [periods] a tick this close to a window edge belongs to the edge
+_BLOCK = 16384  # ticks per vectorized block (keeps the working set in cache)
 
 
 @dataclass(frozen=True, slots=True)
@@ -162,6 +163,12 @@ class Interpolator:
 
     def sample(self, profile: FeedProfile, k_first: int, k_stop: int, t_offset: float = 0.0):
         """Setpoints for ticks k_first ≤ k < k_stop of ``profile`` placed at ``t_offset``."""
+        if k_stop - k_first > _BLOCK:  # cache-sized blocks
+            parts = [
+                self.sample(profile, k0, min(k0 + _BLOCK, k_stop), t_offset)
+                for k0 in range(k_first, k_stop, _BLOCK)
+            ]
+            return Setpoints.concatenate(parts)
         k = np.arange(k_first, k_stop, dtype=np.int64)
         t = k * self.period
         s, v, a, j = profile.sample(t - t_offset)
