@@ -72,3 +72,15 @@ def test_at_rest_and_no_nan(machine):
     assert np.all(np.isfinite(sp.xyz))
     step = np.linalg.norm(np.diff(sp.xyz, axis=0), axis=1)
     assert step.max() <= 100 * machine.period * (1 + 1e-3)  # fcp: within its fluctuation
+
+
+def test_blocks_give_the_same_setpoints(machine, monkeypatch):
+    import cnc_emu.interpolation.interpolator as mod
+
+    path = mixed_path()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    whole = interpolate(path, prof, machine)
+    monkeypatch.setattr(mod, "_BLOCK", 97)
+    blocks = interpolate(path, prof, machine)
+    np.testing.assert_array_equal(blocks.k, whole.k)
+    np.testing.assert_allclose(blocks.xyz, whole.xyz, atol=1e-12)
