@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import SAMPLES, wait_until
+from textual.widgets._footer import FooterKey
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.panels import Dro
@@ -31,7 +32,10 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
         sess = session
         app = _app(sess)
         async with app.run_test(size=SIZE) as pilot:
-            await pilot.press("o")
+            await wait_until(
+                pilot, lambda: bool(app.query(FooterKey)) and _footer_key(app, "open").region.area
+            )
+            await pilot.click(_footer_key(app, "open"))  # the mouse works as well as the keys
             await wait_until(pilot, lambda: isinstance(app.screen, FilePicker))
             tree = app.screen.query_one(GcodeTree)
             await wait_until(pilot, lambda: any(n.label.plain == "star.ngc" for n in _nodes(tree)))
@@ -62,6 +66,10 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             assert app.redraws >= 3
 
     asyncio.run(go())
+
+
+def _footer_key(app: CncEmuApp, action: str) -> FooterKey:
+    return next(k for k in app.query(FooterKey) if k.action == action)
 
 
 def _nodes(tree: GcodeTree) -> list:
