@@ -114,8 +114,8 @@ def canon_moves(
         elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED"):
             v = _floats(args)
             end = [v[k] * scale + g5x[k] + g92[k] for k in range(3)]
-            if max(abs(end[k] - pos[k]) for k in range(3)) < 1e-9:
-                continue
+            if max(abs(end[k] - pos[k]) for k in range(3)) <= 0.5e-4 * scale + 1e-9:
+                continue  # zero-length within rs274's print resolution
             kind = "rapid" if name == "STRAIGHT_TRAVERSE" else "line"
             f = None if kind == "rapid" else feed * scale / 60.0
             moves.append(CanonMove(kind, tuple(end), f, scale=scale))  # type: ignore[arg-type]
