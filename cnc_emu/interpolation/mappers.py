@@ -56,6 +56,15 @@ def _speed_and_dot(curve: Curve, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return np.linalg.norm(d1, axis=1), np.einsum("ij,ij->i", d1, d2)
 
 
+def _safe_slope(u: np.ndarray, S: np.ndarray, sp: np.ndarray) -> np.ndarray:
+    """du/dS = 1/‖C′‖ at the nodes; the secant slope where the curve stops (a cusp, ‖C′‖ ≈ 0)."""
+    with np.errstate(divide="ignore"):
+        du = 1.0 / sp
+    sec = np.gradient(u, S) if len(u) > 1 else du
+    bad = ~np.isfinite(du) | (du > 10.0 * np.abs(sec))
+    return np.where(bad, sec, du)
+
+
 class Mapper(ABC):
     """Maps local arc lengths on one curve to curve parameters.
 
@@ -154,9 +163,12 @@ class ExactMapper(Mapper):
         # nodes are close (≤ node_spacing apart, inside one knot span): Gauss–Legendre per gap
         S = np.concatenate(([0.0], np.cumsum(gl_length(curve, u[:-1], u[1:]))))
         sp, dot = _speed_and_dot(curve, u)
-        sp = np.maximum(sp, 1e-300)
-        q = 2.0 * float(np.max(np.abs(dot) / (2 * sp**3)))
-        return _Table(u, S, 1.0 / sp, max(q, 1e-12))
+        du = _safe_slope(u, S, sp)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            qq = np.abs(dot) / (2 * sp**3)
+        qq = qq[np.isfinite(qq)]
+        q = 2.0 * float(np.max(qq)) if len(qq) else 1.0
+        return _Table(u, S, du, float(np.clip(q, 1e-12, 1e15)))
 
     def _map(self, curve, s, v, a, period, prev):
         tab: _Table = self.prepared(curve)
@@ -311,8 +323,10 @@ class FcpMapper(Mapper):
         mt = (m[:-1] + m[1:]) / 2.0  # Eq. 28
         St = S[:-1] + curve.arc_length_between(m[:-1], mt)
         sp, dot = _speed_and_dot(curve, m)
-        ms = 1.0 / sp
-        mss = -dot / sp**4
+        ms = _safe_slope(m, S, sp)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mss = -dot / sp**4
+        mss = np.where(np.isfinite(mss) & (sp > 1e-9 * np.max(sp)), mss, 0.0)
         pieces: list[FcpPiece] = []
         stack = [(0, len(m) - 1)]
         while stack:

@@ -186,3 +186,15 @@ def test_fcp_pieces_meet_eq39_or_are_minimal(star):
         assert p.test_error <= 1e-9 or p.S1 - p.S0 < star.length / 8
     # a looser tolerance needs fewer polynomials
     assert len(FcpMapper(tolerance=1e-6).prepared(star).pieces) < len(tab.pieces)
+
+
+def test_exact_through_a_cusp():
+    # a triple control point: C'(1/3) = 0, u(S) has an infinite slope there
+    pts = [[0, 0, 0], [10, 0, 0], [10, 0, 0], [10, 0, 0], [10, 10, 0], [20, 10, 0]]
+    c = Nurbs(3, [0, 0, 0, 0, 1 / 3, 2 / 3, 1, 1, 1, 1], pts)
+    s = np.linspace(0, c.length, 2001)
+    for name in ("exact", "fcp", "taylor1", "taylor2"):
+        u = get_mapper(name).map(c, s, s * 0 + 100, s * 0, 1e-3)
+        assert np.all(np.isfinite(u)) and np.all(np.diff(u) >= 0), name
+    u = ExactMapper().map(c, s, s * 0, s * 0, 1e-3)
+    assert np.max(np.abs(c.arc_length_table(u) - s)) < 1e-9
