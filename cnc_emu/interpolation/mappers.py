@@ -109,7 +109,11 @@ class Mapper(ABC):
         if is_arc_length_parametrized(curve):
             return s
         u0, u1 = curve.interval
-        return np.clip(self._map(curve, s, np.asarray(v), np.asarray(a), period, prev), u0, u1)
+        u = np.clip(self._map(curve, s, np.asarray(v), np.asarray(a), period, prev), u0, u1)
+        # the motion never runs backwards (an approximate mapper may wiggle where u(S) is stiff)
+        if prev is not None:
+            return np.maximum.accumulate(np.concatenate(([prev.u], u)))[1:]
+        return np.maximum.accumulate(u)
 
     @abstractmethod
     def _map(
