@@ -97,3 +97,32 @@ def test_fixture_set_is_complete() -> None:
     assert sum(1 for p in FIXTURES if p.stem.startswith("err_")) >= 50
     for p in FIXTURES:
         assert (PROGRAMS / f"{p.stem}.rs274.json").exists(), p
+
+
+@pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC rs274 not installed")
+def test_random_programs_agree_with_live_rs274(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Differential test: random well-formed-ish programs, rs274 as the oracle."""
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+    from test_fuzz_gcode import block
+
+    out = tmp_path_factory.mktemp("diff")
+    counter = iter(range(10**6))
+
+    @settings(
+        derandomize=True,
+        max_examples=60,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    @given(st.lists(block(), max_size=10))
+    def check(blocks: list[str]) -> None:
+        # G6.2 is not LinuxCNC; LinuxCNC's G5.2 under G93 and degenerate G5.2 curves are known
+        # differences (documented), so those blocks are left out here.
+        kept = [b for b in blocks if "G6.2" not in b and "G5.2" not in b]
+        path = out / f"p{next(counter)}.ngc"
+        path.write_text("G21 G90 G17 G94\n" + "\n".join(kept) + "\nM2\n")
+        check_agreement(path, run_rs274(path))
+
+    check()
