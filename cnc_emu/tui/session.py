@@ -92,7 +92,12 @@ class _Engine:
 
         lockstep = bool(opts["lockstep"])
         ctl = Controller(
-            opts["machine"], opts["planner"], opts["mapper"], opts["link"], realtime=not lockstep
+            opts["machine"],
+            opts["planner"],
+            opts["mapper"],
+            opts["link"],
+            realtime=not lockstep,
+            live_metrics=True,  # chord error per window, computed by the controller
         )
         ctl.load(program)
         self.ctl = ctl
@@ -181,10 +186,12 @@ class _Feed:
         from cnc_emu.telemetry.metrics import chord_errors
 
         sp = win.setpoints
-        both = Setpoints.concatenate([self._prev, sp]) if self._prev is not None else sp
-        chord = chord_errors(self.ctl.path, both)
-        if self._prev is None:
-            chord = np.concatenate([[0.0], chord])
+        chord = getattr(win, "chord_error", None)  # Controller(live_metrics=True)
+        if chord is None:
+            both = Setpoints.concatenate([self._prev, sp]) if self._prev is not None else sp
+            chord = chord_errors(self.ctl.path, both)
+            if self._prev is None:
+                chord = np.concatenate([[0.0], chord])
         self._prev = Setpoints(*(getattr(sp, a)[-1:] for a in _SP_FIELDS))
         out = {
             "t": sp.t,
