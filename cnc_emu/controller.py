@@ -287,18 +287,22 @@ class Controller:
             fb = master.step(sp.xyz[i])
             actual[i] = fb.actual_mm
             fe[i] = fb.following_error_mm
-            if fb.fault is not None and self.fault is None and self.state is not RunState.STOPPING:
-                self._on_fault(fb, sp, i)
-                keep = i + 1
-                return _head(sp, keep), actual[:keep], fe[:keep]
+            if fb.fault is not None and self.fault is None:
+                stopping = self.state is RunState.STOPPING  # already stopping (abort)
+                self._on_fault(fb, sp, i, replan=not stopping)
+                if not stopping:
+                    keep = i + 1
+                    return _head(sp, keep), actual[:keep], fe[:keep]
         return sp, actual, fe
 
-    def _on_fault(self, fb: Any, sp: Setpoints, i: int) -> None:
-        tl = self.timeline
-        tl.rewind(int(sp.k[i]) + 1, (float(sp.s[i]), float(sp.feed[i]), float(sp.accel[i])))
-        self.interp.reset()
-        tl.stop()
-        self._stop_started = int(sp.k[i]) + 1
+    def _on_fault(self, fb: Any, sp: Setpoints, i: int, replan: bool = True) -> None:
+        """Record the fault; unless a stop is already running, stop from the tick after ``i``."""
+        if replan:
+            tl = self.timeline
+            tl.rewind(int(sp.k[i]) + 1, (float(sp.s[i]), float(sp.feed[i]), float(sp.accel[i])))
+            self.interp.reset()
+            tl.stop()
+            self._stop_started = int(sp.k[i]) + 1
         inj = runinfo.injected_onset(self.inject, fb.fault)
         self.fault = FaultRecord(
             kind=fb.fault,

@@ -247,3 +247,18 @@ def test_live_chord_error_matches_the_final_metrics(program, machine):
     res = ctl.result()
     assert len(live) == len(res.setpoints)
     np.testing.assert_allclose(live[1:], res.metrics.chord_error, rtol=1e-12, atol=1e-15)
+
+
+def test_fault_during_an_abort_is_still_reported(program, machine):
+    pytest.importorskip("cnc_emu.link.master")
+    ctl = Controller(machine, "tfss", link="virtual", inject="fault_node=2@0.12s")
+    ctl.load(program)
+    ctl.start()
+    for i, _w in enumerate(ctl.windows(max_ticks=50)):
+        if i == 1:
+            ctl.abort()  # the stop runs from t = 0.1 s; the drive jams during it
+    res = ctl.result()
+    ctl.close()
+    assert res.fault is not None and res.summary["state"] == "fault"
+    assert_stream_ok(res.setpoints, machine)
+    assert res.setpoints.feed[-1] == 0.0
