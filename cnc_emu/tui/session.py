@@ -97,7 +97,6 @@ class _Engine:
             opts["mapper"],
             opts["link"],
             realtime=not lockstep,
-            live_metrics=True,  # chord error per window, computed by the controller
         )
         ctl.load(program)
         self.ctl = ctl
@@ -170,7 +169,6 @@ class _Feed:
         self.ctl = ctl
         self.link_kind = link_kind
         self.lockstep = lockstep
-        self._prev: Any = None  # last setpoint of the previous window (for its chord)
         self._prev_xyz = np.zeros(3)
         self._t_end = 0.0
         self._stats_wall = 0.0
@@ -181,27 +179,12 @@ class _Feed:
         self._prev_xyz = np.asarray(self.ctl.path.segments[0].curve.start, dtype=float)
 
     def arrays(self, win: Any) -> dict[str, np.ndarray]:
-        """Columns of one window (one row per period)."""
-        from cnc_emu.interpolation.interpolator import Setpoints
-        from cnc_emu.telemetry.metrics import chord_errors
-
+        """Columns of one window (one row per period); the chord error is left to the parent,
+        so that the control loop does no more between windows than it must."""
         sp = win.setpoints
-        chord = getattr(win, "chord_error", None)  # Controller(live_metrics=True)
-        if chord is None:
-            both = Setpoints.concatenate([self._prev, sp]) if self._prev is not None else sp
-            chord = chord_errors(self.ctl.path, both)
-            if self._prev is None:
-                chord = np.concatenate([[0.0], chord])
-        self._prev = Setpoints(*(getattr(sp, a)[-1:] for a in _SP_FIELDS))
-        out = {
-            "t": sp.t,
-            "s": sp.s,
-            "xyz": sp.xyz,
-            "feed": sp.feed,
-            "chord": chord,
-            "line": np.asarray(win.line),
-            "override": np.full(len(sp), float(win.override)),
-        }
+        out = {name: getattr(sp, name) for name in _SP_FIELDS}
+        out["line"] = np.asarray(win.line)
+        out["override"] = np.full(len(sp), float(win.override))
         if win.actual is not None:
             targets = np.vstack([self._prev_xyz[None, :], sp.xyz[:-1]])
             out["act"] = win.actual
@@ -211,12 +194,12 @@ class _Feed:
         return out
 
     def link_status(self, force: bool = False) -> LinkStatus:
-        """Link statistics; in real time refreshed at most 5 times a second of wall time."""
+        """Link statistics; in real time refreshed once a second (the p99 costs a sort)."""
         master = getattr(self.ctl, "_master", None)
         if master is None:
             return self._link
         now = time.perf_counter()
-        if not (force or self.lockstep) and now - self._stats_wall < 0.2:
+        if not (force or self.lockstep) and now - self._stats_wall < 1.0:
             return self._link
         self._stats_wall = now
         from cnc_emu.link.cia402 import decode_state
@@ -244,6 +227,26 @@ class _Feed:
             faults=tuple(faults),
         )
         return self._link
+
+
+class _Chords:
+    """Parent side: exact chord error of each setpoint to the one before it, window by window."""
+
+    def __init__(self, path: Any) -> None:
+        self.path = path
+        self._prev: Any = None
+
+    def add(self, cols: dict[str, np.ndarray]) -> np.ndarray:
+        from cnc_emu.interpolation.interpolator import Setpoints
+        from cnc_emu.telemetry.metrics import chord_errors
+
+        sp = Setpoints(*(cols[name] for name in _SP_FIELDS))
+        if self._prev is None:
+            chord = np.concatenate([[0.0], chord_errors(self.path, sp)])
+        else:
+            chord = chord_errors(self.path, Setpoints.concatenate([self._prev, sp]))
+        self._prev = Setpoints(*(cols[name][-1:] for name in _SP_FIELDS))
+        return chord
 
 
 # =============================================================================== parent side
@@ -434,6 +437,9 @@ class Session:
             "pause_at": self.pause_at,
             "window_ticks": self.window_ticks,
         }
+        from cnc_emu.controller import load_path
+
+        chords = _Chords(load_path(self.program, self.machine))
         with self._request:
             self._ensure_engine()
             try:
@@ -442,6 +448,7 @@ class Session:
                 while True:
                     msg = self._recv()
                     if msg[0] == "win":
+                        msg[1]["chord"] = chords.add(msg[1])
                         ring.push_many(samples_from_arrays(msg[1]), msg[2])
                     elif msg[0] == "link":
                         ring.set_link(msg[1])
