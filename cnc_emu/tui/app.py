@@ -1,7 +1,8 @@
 """The cnc-emu Textual app: program pane, live plots, DRO, status and the footer controls.
 
-The controller runs in a thread worker through `Session` (the only module that touches it); the
-worker pushes samples into a `TelemetryRing` which a timer drains ≥ 10 times a second.
+The controller runs in a child process behind `Session` (the only module that touches it); a
+thread worker waits on it and pushes its telemetry into a `TelemetryRing`, which a timer drains
+12 times a second: the UI never blocks, and the display never delays the control loop.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ class CncEmuApp(App[int]):
         Binding("s", "start", "Start"),
         Binding("space", "hold", "Hold"),
         Binding("x", "stop", "Stop"),
-        Binding("plus,equals_sign,=", "override(1)", "Feed+"),
+        Binding("plus,equals_sign", "override(1)", "Feed+"),
         Binding("minus", "override(-1)", "Feed-"),
         Binding("c", "compare", "Compare"),
         Binding("r", "rerun", "Re-run", show=False),
