@@ -143,41 +143,99 @@ def solve_reach(prob: MttpProblem) -> MttpSolution:
     # backward candidates c_k = k_{i+1}·A_k + B_k (inactive: A = 0, B = inf)
     a_b = np.where(act_b, inv_gb, 0.0)
     b_b = np.where(act_b, -hb * inv_gb, np.inf)
-    kb = [0.0] * n
-    kb[-1] = min(prob.alpha_end, float(xs[-1]))
-    rows = zip(
-        xs[:-1].tolist(),
-        a_b[:, 0].tolist(), b_b[:, 0].tolist(),
-        a_b[:, 1].tolist(), b_b[:, 1].tolist(),
-        a_b[:, 2].tolist(), b_b[:, 2].tolist(),
-    )  # fmt: skip
-    rows = list(rows)
-    nxt = kb[-1]
-    for i in range(n - 2, -1, -1):
-        x_s, a0, b0, a1, b1, a2, b2 = rows[i]
-        best = min(x_s, nxt * a0 + b0, nxt * a1 + b1, nxt * a2 + b2)
-        nxt = best if best > 0.0 else 0.0
-        kb[i] = nxt
+    kb = _backward(xs, a_b, b_b, min(prob.alpha_end, float(xs[-1])))
     if prob.alpha_start > kb[0] * (1 + 1e-9) + 1e-12:
         raise InfeasibleError(
             f"MTTP start state α={prob.alpha_start:.6g} is not controllable (max {kb[0]:.6g})"
         )
-    x = [0.0] * n
-    xi = min(prob.alpha_start, kb[0])
-    x[0] = xi
-    fwd = zip(
-        kb[1:],
-        gf[:, 0].tolist(), hf[:, 0].tolist(),
-        gf[:, 1].tolist(), hf[:, 1].tolist(),
-        gf[:, 2].tolist(), hf[:, 2].tolist(),
-    )  # fmt: skip
-    for i, (k_n, g0, h0, g1, h1, g2, h2) in enumerate(fwd):
-        best = min(k_n, xi * g0 + h0, xi * g1 + h1, xi * g2 + h2)
-        xi = best if best > 0.0 else 0.0
-        x[i + 1] = xi
-    alpha = np.asarray(x)
+    x = _forward(kb, gf, hf, min(prob.alpha_start, float(kb[0])))
+    alpha = x
     dt = time.perf_counter() - t0
     return MttpSolution(prob.p, alpha, traversal_time(prob.p, alpha), dt, "reach")
+
+
+def _runs_of(flag: np.ndarray) -> list[tuple[int, int, bool]]:
+    """Maximal runs [lo, hi] of equal ``flag`` values."""
+    if len(flag) == 0:
+        return []
+    edges = np.flatnonzero(np.diff(flag.astype(np.int8))) + 1
+    lo = np.concatenate(([0], edges))
+    hi = np.concatenate((edges - 1, [len(flag) - 1]))
+    return [(int(a), int(b), bool(flag[a])) for a, b in zip(lo, hi)]
+
+
+def _backward(xs: np.ndarray, a_b: np.ndarray, b_b: np.ndarray, k_end: float) -> np.ndarray:
+    """k_i = max(0, min(xs_i, min_k a_ik·k_{i+1} + b_ik)), from the end.
+
+    Steps whose active maps all have slope 1 (straight lines: no curvature term) are a min-plus
+    recursion k_i = min(xs_i, k_{i+1} + c_i), solved for a whole run with a cumulative minimum;
+    the other steps run point by point.
+    """
+    n = len(xs)
+    active = np.isfinite(b_b)
+    unit = np.all(~active | (a_b == 1.0), axis=1) & np.any(active, axis=1)
+    c = np.min(np.where(active, b_b, np.inf), axis=1)
+    unit &= np.isfinite(c) & (c >= 0.0)
+    kb = np.empty(n)
+    kb[-1] = k_end
+    nxt = k_end
+    for lo, hi, is_unit in reversed(_runs_of(unit)):
+        if is_unit:
+            q = np.concatenate(([0.0], np.cumsum(c[lo : hi + 1])))  # Q_lo..Q_hi+1
+            terms = xs[lo : hi + 1] + q[:-1]
+            suffix = np.minimum.accumulate(terms[::-1])[::-1]
+            k = np.minimum(suffix, nxt + q[-1]) - q[:-1]
+            kb[lo : hi + 1] = np.maximum(k, 0.0)
+            nxt = float(kb[lo])
+            continue
+        rows = zip(
+            xs[lo : hi + 1].tolist(),
+            a_b[lo : hi + 1, 0].tolist(), b_b[lo : hi + 1, 0].tolist(),
+            a_b[lo : hi + 1, 1].tolist(), b_b[lo : hi + 1, 1].tolist(),
+            a_b[lo : hi + 1, 2].tolist(), b_b[lo : hi + 1, 2].tolist(),
+        )  # fmt: skip
+        out = [0.0] * (hi - lo + 1)
+        for m, (x_s, a0, b0, a1, b1, a2, b2) in zip(range(hi - lo, -1, -1), reversed(list(rows))):
+            best = min(x_s, nxt * a0 + b0, nxt * a1 + b1, nxt * a2 + b2)
+            nxt = best if best > 0.0 else 0.0
+            out[m] = nxt
+        kb[lo : hi + 1] = out
+    return kb
+
+
+def _forward(kb: np.ndarray, gf: np.ndarray, hf: np.ndarray, x0: float) -> np.ndarray:
+    """x_{i+1} = max(0, min(kb_{i+1}, min_k g_ik·x_i + h_ik)), from the start (unit-slope runs
+    vectorized as in :func:`_backward`)."""
+    n = len(kb)
+    active = np.isfinite(hf)
+    unit = np.all(~active | (gf == 1.0), axis=1) & np.any(active, axis=1)
+    d = np.min(np.where(active, hf, np.inf), axis=1)
+    unit &= np.isfinite(d) & (d >= 0.0)
+    x = np.empty(n)
+    x[0] = x0
+    xi = x0
+    for lo, hi, is_unit in _runs_of(unit):
+        if is_unit:
+            r = np.concatenate(([0.0], np.cumsum(d[lo : hi + 1])))  # R_lo..R_hi+1
+            cand = kb[lo + 1 : hi + 2] - r[1:]
+            best = np.minimum(np.minimum.accumulate(cand), xi)
+            xs = np.maximum(best + r[1:], 0.0)
+            x[lo + 1 : hi + 2] = xs
+            xi = float(xs[-1])
+            continue
+        fwd = zip(
+            kb[lo + 1 : hi + 2].tolist(),
+            gf[lo : hi + 1, 0].tolist(), hf[lo : hi + 1, 0].tolist(),
+            gf[lo : hi + 1, 1].tolist(), hf[lo : hi + 1, 1].tolist(),
+            gf[lo : hi + 1, 2].tolist(), hf[lo : hi + 1, 2].tolist(),
+        )  # fmt: skip
+        out = []
+        for k_n, g0, h0, g1, h1, g2, h2 in fwd:
+            best = min(k_n, xi * g0 + h0, xi * g1 + h1, xi * g2 + h2)
+            xi = best if best > 0.0 else 0.0
+            out.append(xi)
+        x[lo + 1 : hi + 2] = out
+    return x
 
 
 def _axis_rows(prob: MttpProblem, a_alpha: sp.spmatrix, a_beta: sp.spmatrix, rows: np.ndarray):

@@ -65,3 +65,25 @@ def test_reach_matches_toppra(grid_points: int) -> None:
     out = mttp_vs_toppra(grid_points, repeat=1)
     assert out["reach_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=1e-5)
     assert out["lp_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=5e-3)
+
+
+def test_reach_equals_lp_on_lines_and_arcs() -> None:
+    """The vectorized straight-line runs of the reachability passes against the LP."""
+    import sys
+    from pathlib import Path as FsPath
+
+    sys.path.insert(0, str(FsPath(__file__).parents[1] / "plugins"))
+    from cnc_emu_plugins.tfss import mttp_problem
+    from planner_cases import zigzag
+
+    from cnc_emu.config import load_machine
+    from cnc_emu.planning.grid import build_grid
+
+    m = load_machine("default")
+    path = zigzag(60)
+    grid = build_grid(path, m, 0, len(path.segments) - 1)
+    prob = mttp_problem(grid, m, 0.0, grid.vmax)
+    reach = solve_reach(prob)
+    fd = solve_lp(prob, "fd")
+    assert _constraint_violation(prob, reach.alpha) < 1e-9
+    assert np.allclose(np.sqrt(reach.alpha), np.sqrt(np.maximum(fd.alpha, 0.0)), atol=1e-6)
