@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from cnc_emu.config import MachineConfig
@@ -26,6 +28,7 @@ class ConstantFeedPlanner(Planner):
     description = "Constant programmed feed with jerk-limited start and stop; stops at corners"
 
     def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
+        t0 = time.perf_counter()
         am, jm = tangential_limits(machine)
         chunks: list[FeedProfile] = []
         start = 0
@@ -48,7 +51,17 @@ class ConstantFeedPlanner(Planner):
             start = i + 1
         out = join_chunks(chunks)
         return FeedProfile(
-            t=out.t, s=out.s, v=out.v, a=out.a, j=out.j, stats={"corners": 0, "corners_merged": 0}
+            t=out.t,
+            s=out.s,
+            v=out.v,
+            a=out.a,
+            j=out.j,
+            stats={
+                "corners": 0,
+                "corners_merged": 0,
+                "mttp_time_s": None,
+                "planning_time_s": time.perf_counter() - t0,
+            },
         )
 
 
