@@ -1,28 +1,14 @@
-"""Shared helpers for the TUI tests: a real Session in lockstep on the virtual link."""
+"""Fixtures of the TUI tests: one real Session in lockstep on the virtual link, shared."""
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from textual.pilot import Pilot
+from tui_helpers import BAD_PROGRAM
 
 from cnc_emu.tui.session import Session
-
-REPO = Path(__file__).resolve().parents[2]
-SAMPLES = REPO / "gcode_samples"
-BAD_PROGRAM = "G21 G90\nG1 X10 F600\nG1 X20 Y5 G999\nG1 X0\nM2\n"
-
-
-async def wait_until(pilot: Pilot, cond: Callable[[], bool], timeout: float = 60.0) -> None:
-    """Let the app run until `cond()` holds (fails the test after `timeout` seconds)."""
-    t0 = time.monotonic()
-    while not cond():
-        if time.monotonic() - t0 > timeout:
-            raise AssertionError(f"condition not met within {timeout} s")
-        await pilot.pause(0.02)
 
 
 @pytest.fixture(scope="session")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SAMPLES, wait_until
 from textual.widgets._footer import FooterKey
+from tui_helpers import SAMPLES, wait_until
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.panels import Dro

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conftest import SAMPLES, wait_until
 from textual.pilot import Pilot
+from tui_helpers import SAMPLES, wait_until
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.session import Session
