@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from textual.pilot import Pilot
+from textual.widgets._footer import FooterKey
 from tui_helpers import SAMPLES, wait_until
 
 from cnc_emu.tui.app import CncEmuApp
@@ -29,7 +30,13 @@ def _app(session: Session, program: Path) -> CncEmuApp:
 async def _settle(pilot: Pilot, app: CncEmuApp) -> None:
     """A few refresh periods more: the frozen data has been drawn, and nothing changes."""
     await wait_until(pilot, lambda: app.ring.pushed > 0 and not app.ring.drain_pending())
+    await _footer(pilot, app)
     await pilot.pause(3.0 / app.refresh_hz)
+
+
+async def _footer(pilot: Pilot, app: CncEmuApp) -> None:
+    """The footer composes its keys after mount: wait for them to be laid out."""
+    await wait_until(pilot, lambda: any(k.region.area for k in app.query(FooterKey)))
 
 
 def test_idle_screen(snap_compare, session: Session) -> None:
@@ -37,6 +44,7 @@ def test_idle_screen(snap_compare, session: Session) -> None:
 
     async def ready(pilot: Pilot) -> None:
         await wait_until(pilot, lambda: app.state is RunState.READY)
+        await _footer(pilot, app)
         await pilot.pause(0.2)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=ready)
@@ -63,6 +71,7 @@ def test_error_screen(snap_compare, bad_program: Path, session: Session) -> None
 
     async def error(pilot: Pilot) -> None:
         await wait_until(pilot, lambda: app.state is RunState.ERROR)
+        await _footer(pilot, app)
         await pilot.pause(0.2)
 
     assert snap_compare(app, terminal_size=SIZE, run_before=error)
