@@ -222,3 +222,25 @@ def test_override_speeds_up_and_stop_aborts(session: Session) -> None:
             assert s_before_stop > float(np.interp(1.2, app.plan.grid_t, app.plan.grid_s))
 
     asyncio.run(go())
+
+
+def test_drive_fault_is_shown_with_its_message(session: Session) -> None:
+    """The constant planner drives the star's corners at full feed: the X drive faults on its
+    following-error window, and the UI shows the fault, the 402 state and the summary."""
+
+    async def go() -> None:
+        session.planner = "constant"
+        app = _app(session, SAMPLES / "star.ngc")
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await app.run_action("start")
+            await wait_until(pilot, lambda: not app.state.active)
+            assert app.state is RunState.FAULT
+            assert app.outcome.summary["fault"] == "following_error"
+            assert any("FOLLOWING_ERROR" in f for f in app.link.faults)
+            assert "FAULT" in {d.state for d in app.link.drives}
+            assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)  # stopped on the path
+            assert app.last_sample.s < app.plan.length_mm
+            await wait_until(pilot, lambda: isinstance(app.screen, SummaryScreen))
+
+    asyncio.run(go())
