@@ -61,6 +61,10 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             assert app.outcome is not None and app.outcome.state is RunState.DONE
             assert app.outcome.summary["frames_lost"] == 0
             assert app.outcome.summary["max_chord_error_mm"] <= 1e-4
+            # the live plot data: every setpoint, and the same chord errors as the run metrics
+            assert len(app.history) == app.outcome.summary["setpoints"]
+            live_max = float(np.max(app.history.chord))
+            assert live_max == pytest.approx(app.outcome.summary["max_chord_error_mm"], rel=1e-9)
             await wait_until(pilot, lambda: isinstance(app.screen, SummaryScreen))
             assert app.link.drives and {d.state for d in app.link.drives} == {"OPERATION_ENABLED"}
             assert app.redraws >= 3
