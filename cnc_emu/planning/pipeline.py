@@ -37,7 +37,7 @@ GEO_JERK_SHARE = 0.45  # the v³ terms of the axis jerk, bounded in stage one
 CHECK_ROUNDS = 8
 CHECK_TARGET = 0.97  # axis accel and jerk may use this share of their limits (margin for the
 # interpolator: the setpoints follow the profile only to the mapper's accuracy)
-REFINE_ROUNDS = 1
+REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
 
