@@ -529,6 +529,11 @@ class CspMaster(StartupSteps, FaultDetection):
             msg = link.recv_nowait()
 
     @property
+    def statuswords(self) -> tuple[int, ...]:
+        """The last statusword (0x6041) received from each node, in node order."""
+        return tuple(self._sw)
+
+    @property
     def stats(self) -> LinkStats:
         """Statistics so far."""
         lat = np.asarray(self._latency_us) if self._latency_us else np.zeros(1)

@@ -205,7 +205,7 @@ class _Feed:
         from cnc_emu.link.cia402 import decode_state
 
         st = master.stats
-        words = getattr(master, "statuswords", None) or getattr(master, "_sw", ())
+        words = master.statuswords
         drives = tuple(
             DriveStatus(axis=ax, node=node, state=decode_state(sw).name)
             for ax, node, sw in zip(("x", "y", "z"), master.nodes, words)
