@@ -97,6 +97,7 @@ class Controller:
         self.path: Path | None = None
         self.state = RunState.IDLE
         self.override = 1.0
+        self._time_scaled = False  # a hold or an override changed the planned timing
         self.fault: FaultRecord | None = None
         self._commands: collections.deque[tuple[str, float]] = collections.deque()
         self._parts: list[Setpoints] = []
@@ -177,6 +178,7 @@ class Controller:
             cmd, val = self._commands.popleft()
             if self.state in (RunState.STOPPING, RunState.DONE, RunState.ABORTED, RunState.FAULT):
                 continue
+            self._time_scaled = True
             if cmd == "hold":
                 tl.set_rate(0.0)
                 self.state = RunState.HOLDING
@@ -351,7 +353,7 @@ class Controller:
         stats = self._master.stats if self._master is not None else None
         tl = self.timeline
         machining = float(sum(c.duration for c in tl.chunks))
-        if self.fault is not None or self.state is not RunState.DONE or tl.rate != 1.0:
+        if self.fault is not None or self.state is not RunState.DONE or self._time_scaled:
             machining = float(sp.t[-1] - sp.t[0]) if len(sp) else 0.0
         summary, met, extra = runinfo.summarize(
             self.path,
