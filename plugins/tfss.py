@@ -1,4 +1,12 @@
-"""TFSS: the paper's two-stage feedrate scheduling (MTTP bound, then JMEI bells)."""
+"""TFSS: the paper's two-stage feedrate scheduling (MTTP bound, then JMEI bells).
+
+Stage-one solvers (``mttp=``): "reach" (default) the exact reachability passes; "lp" HiGHS on
+the same discretization (same result, slower); "lp-rbf" HiGHS on the paper's radial-basis
+transcription (Eq. 19–25), projected onto the discretized constraints. On the planner's
+adaptive arc-length grid the RBF solution has ripples that become extra corners, so "lp-rbf"
+plans slower profiles; on the paper's uniform parameter grid it agrees with "reach" within
+0.2 % (see ``cnc_emu.planning.bench``).
+"""
 
 from __future__ import annotations
 
@@ -17,7 +25,7 @@ from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach
 from cnc_emu.planning.pipeline import Shares, StageOne, StageOneFn, WindowStats, plan_chunks
 from cnc_emu.planning.profile import FeedProfile
 
-MTTP_SOLVERS = ("reach", "lp")
+MTTP_SOLVERS = ("reach", "lp", "lp-rbf")
 # TFSS knows the axis acceleration along the path from stage one and checks the result against
 # the axis limits, so stage two may use the full axis acceleration for a_t
 TFSS_SHARES = Shares(accel=0.9, tan_jerk=0.55, geo_jerk=0.45)
@@ -50,6 +58,10 @@ def mttp_stage_one(solver: str = "reach") -> StageOneFn:
         if solver == "reach":
             sol = solve_reach(prob)
             alpha = sol.alpha
+        elif solver == "lp":
+            # HiGHS on the same discretization as the reachability passes (Eq. 14, Eq. 17)
+            sol = solve_lp(prob, "fd")
+            alpha = np.clip(sol.alpha, 0.0, None)
         else:
             sol = solve_lp(prob, "rbf")
             # the RBF solution holds at the grid points only and has ripples where the Gaussian

@@ -27,9 +27,10 @@ def register(subparsers: Any) -> None:
     add_machine_arg(p)
     p.add_argument(
         "--mttp",
-        choices=("reach", "lp"),
+        choices=("reach", "lp", "lp-rbf"),
         default=None,
-        help="TFSS stage-one solver: reach (default, exact reachability) or lp (HiGHS, RBF)",
+        help="TFSS stage-one solver: reach (default, exact reachability passes), lp (HiGHS LP "
+        "on the same grid), lp-rbf (HiGHS, the paper's RBF transcription, projected)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--plot", metavar="PNG", help="plot feed vs arc length with the bound dashed")

@@ -72,7 +72,10 @@ def test_tfss_lp_stage_one_agrees_with_reach() -> None:
     reach = get_planner("tfss").plan(path, STAR)
     lp = get_planner("tfss", mttp="lp").plan(path, STAR)
     assert lp.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=5e-3)
-    assert lp.duration == pytest.approx(reach.duration, rel=2e-2)
+    assert lp.duration == pytest.approx(reach.duration, rel=5e-3)
+    # the paper's RBF transcription on the planner's grid: a valid plan, stage one within 5 %
+    rbf = get_planner("tfss", mttp="lp-rbf").plan(path, STAR)
+    assert rbf.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=5e-2)
 
 
 @settings(derandomize=True, max_examples=8, deadline=None)
