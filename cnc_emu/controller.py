@@ -130,7 +130,21 @@ class Controller:
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
         j_lim = min([m.max_jerk] + [ax.max_jerk for ax in m.axes.values()])
         v_ref = max(seg.feed for seg in self.path.segments)
-        self.timeline = Timeline(m.period, self.path.length, a_lim, j_lim, min(v_ref, m.max_feed))
+        feeds = np.array([seg.feed for seg in self.path.segments])
+        path = self.path
+
+        def feed_at(s: np.ndarray) -> np.ndarray:
+            return feeds[path.locate(s)[0]]
+
+        self.timeline = Timeline(
+            m.period,
+            self.path.length,
+            a_lim,
+            j_lim,
+            min(v_ref, m.max_feed),
+            feed_at=feed_at,
+            max_feed=m.max_feed,
+        )
         # the first chunk before the drives start their clock; in real time the whole plan, so
         # that no planning (which holds the GIL for long stretches) runs between periods
         while self._plan_more() and self.realtime:
@@ -163,8 +177,9 @@ class Controller:
         """Feed override 0.1–1.5 (clamped), reached through a smooth ramp, never a jump.
 
         The override time-scales the planned profile (it is not re-planned): below 1 every limit
-        keeps its margin; above 1 the planned acceleration grows by r² and jerk by r³, so where
-        the plan runs at a limit the limit is exceeded by that factor.
+        keeps its margin; above 1 the rate is capped by the headroom of the plan ahead
+        (:meth:`Timeline.rate_cap`: the stage-one bound, max_feed and the tangential limits),
+        so an override above 100 % speeds up only where the plan has room.
         """
         self._commands.append(("override", float(min(max(ratio, 0.1), 1.5))))
 

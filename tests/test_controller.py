@@ -262,3 +262,41 @@ def test_fault_during_an_abort_is_still_reported(program, machine):
     assert res.fault is not None and res.summary["state"] == "fault"
     assert_stream_ok(res.setpoints, machine)
     assert res.setpoints.feed[-1] == 0.0
+
+
+@pytest.mark.skipif(not STAR.exists(), reason="no star sample")
+def test_override_above_one_stays_within_the_limits_on_the_star(machine):
+    """150 % on a plan that runs at its limits: capped by the plan's headroom, never over."""
+    ctl = Controller(machine, "tfss")
+    ctl.load(STAR)
+    ctl.start()
+    ctl.plan_all()
+    for i, _w in enumerate(ctl.windows(max_ticks=100)):
+        if i == 3:
+            ctl.set_feed_override(1.5)
+    res = ctl.result()
+    assert res.summary["state"] == "done"
+    assert res.summary["axis_accel_ratio"] <= 1.02
+    assert res.summary["axis_jerk_ratio"] <= 1.05
+    assert res.summary["max_chord_error_mm"] <= machine.chord_tolerance * 1.01
+    assert_stream_ok(res.setpoints, machine)
+
+
+def test_override_above_one_speeds_up_a_feed_limited_program(tmp_path, machine):
+    """At F600 the plan is limited by the programmed feed only: 150 % runs faster, within limits."""
+    f = tmp_path / "slow.ngc"
+    f.write_text("G21 G90 G64\nG0 X0 Y0 Z0\nG1 X60 F600\nG1 X60 Y40\nM2\n")
+    base = run_program(f, machine, "tfss", link="none").summary["machining_time_s"]
+    ctl = Controller(machine, "tfss")
+    ctl.load(f)
+    ctl.start()
+    ctl.plan_all()
+    for i, _w in enumerate(ctl.windows(max_ticks=100)):
+        if i == 2:
+            ctl.set_feed_override(1.5)
+    res = ctl.result()
+    # capped by the tightest point of the plan ahead (the corner), so less than 1.5x faster
+    assert res.summary["machining_time_s"] < 0.9 * base
+    assert res.summary["axis_accel_ratio"] <= 1.02
+    assert res.summary["axis_jerk_ratio"] <= 1.05
+    assert_stream_ok(res.setpoints, machine)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import enum
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,6 +69,8 @@ class Timeline:
         v_ref: float,
         stop_share: float = 0.4,
         rate_share: float = 0.3,
+        feed_at: Callable[[np.ndarray], np.ndarray] | None = None,
+        max_feed: float = math.inf,
     ) -> None:
         self.period = float(period)
         self.length = float(length)  # [mm] path length (a stop never runs past it)
@@ -76,6 +79,8 @@ class Timeline:
         self.v_ref = float(v_ref)
         self.stop_share = stop_share  # share of the tangential limits a stop ramp may use
         self.rate_share = rate_share  # ... and an override, hold or resume ramp
+        self.feed_at = feed_at  # programmed feed at global arc lengths (for override caps)
+        self.max_feed = float(max_feed)  # [mm/s] an override never commands more
         self.chunks: list[FeedProfile] = []
         self._offsets: list[float] = [0.0]  # planned-time start of each chunk, + loaded end
         self.finished = False  # no more chunks will come
@@ -101,6 +106,10 @@ class Timeline:
         p = _local(profile)
         self.chunks.append(p)
         self._offsets.append(self._offsets[-1] + p.duration)
+        if self._r1 > 1.0 and self.phase is Phase.MOVING:
+            cap = self.rate_cap()
+            if cap < self._r1:  # the new window is tighter: come down before reaching it
+                self._new_ramp(cap, self.rate_share)
 
     def sample_plan(self, tau: np.ndarray) -> tuple[np.ndarray, ...]:
         """(S, S′, S″, S‴) of the loaded plan at planned times ``tau`` (clamped)."""
@@ -192,8 +201,53 @@ class Timeline:
         """Ramp the planned-time rate (feed override) to ``target`` from the next tick on."""
         if self.phase in (Phase.STOPPING, Phase.DONE):
             return
+        if target > 1.0:
+            target = min(target, self.rate_cap())
         self._new_ramp(target, self.rate_share)
         self.phase = Phase.MOVING
+
+    def rate_cap(self) -> float:
+        """The largest rate (≥ 1) that keeps the loaded plan ahead within the limits.
+
+        Time scaling by r multiplies feed by r, tangential acceleration by r² and jerk by r³.
+        The cap keeps r·S′ under the stage-one (MTTP) bound where the plan is limited by the
+        curve (chord error, axis acceleration and jerk) and under ``max_feed`` where it is
+        limited only by the programmed feed, and r²·S″, r³·S‴ within the tangential limits;
+        with a 2 % margin. An override above 1 therefore speeds up only where there is room.
+        """
+        if not self.chunks:
+            return 1.0
+        tau0 = float(self._rate(np.array([self.k_next * self.period]))[0][0])
+        end = self.loaded_end
+        if end <= tau0:
+            return 1.0
+        n = int(min(20000, max(64, (end - tau0) / self.period)))
+        grid = np.linspace(tau0, end, n)
+        S, S1, S2, S3 = self.sample_plan(grid)
+        caps = [math.inf]
+        moving = S1 > 1e-9 * max(1.0, self.v_ref)
+        if np.any(moving):
+            limit = np.full(len(S), self.max_feed)
+            bs = [c.bound_s for c in self.chunks if c.bound_s is not None and c.bound_v is not None]
+            bv = [c.bound_v for c in self.chunks if c.bound_s is not None and c.bound_v is not None]
+            if bs:
+                b_s = np.concatenate(bs)
+                order = np.argsort(b_s, kind="stable")
+                bound = np.interp(S, b_s[order], np.concatenate(bv)[order])
+                if self.feed_at is not None:
+                    prog = self.feed_at(S)
+                    curve_limited = bound < prog * (1.0 - 1e-6)
+                    limit = np.where(curve_limited, bound, self.max_feed)
+                else:
+                    limit = np.minimum(limit, bound)
+            caps.append(float(np.min(limit[moving] / S1[moving])))
+        a_pk = float(np.max(np.abs(S2)))
+        if a_pk > 0:
+            caps.append(math.sqrt(self.a_limit / a_pk))
+        j_pk = float(np.max(np.abs(S3)))
+        if j_pk > 0:
+            caps.append((self.j_limit / j_pk) ** (1.0 / 3.0))
+        return max(1.0, 0.98 * min(caps))
 
     @property
     def rate(self) -> float:
