@@ -191,7 +191,7 @@ def test_compare_modal_lists_planners(session: Session) -> None:
     asyncio.run(go())
 
 
-def test_override_speeds_up_and_stop_aborts(session: Session) -> None:
+def test_override_slows_down_and_stop_aborts(session: Session) -> None:
     async def go() -> None:
         sess = session
         app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
@@ -208,12 +208,12 @@ def test_override_speeds_up_and_stop_aborts(session: Session) -> None:
             sess.pause_at = 0.3
             await pilot.press("s")
             await wait_until(pilot, sess.paused.is_set)
-            await pilot.press("plus", "plus", "plus")
-            assert app.override == pytest.approx(1.3)
+            await pilot.press("minus", "minus", "minus")
+            assert app.override == pytest.approx(0.7)
             sess.release(1.2)
             await wait_until(pilot, sess.paused.is_set)
             await wait_until(pilot, lambda: app.last_sample.t >= 1.2)
-            assert app.last_sample.override == pytest.approx(1.3)  # ramped, then held at 130 %
+            assert app.last_sample.override == pytest.approx(0.7)  # ramped, then held at 70 %
             ovr = [smp for smp in np.diff(app.history.t)]
             assert max(ovr) == pytest.approx(sess.machine.period)  # no gap in the stream
             s_before_stop = app.last_sample.s
@@ -222,8 +222,9 @@ def test_override_speeds_up_and_stop_aborts(session: Session) -> None:
             await wait_until(pilot, lambda: app.state is RunState.ABORTED)
             assert s_before_stop < app.last_sample.s < app.plan.length_mm
             assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)
-            # 130 % from 0.3 s: the path point reached at 1.2 s is ahead of the 100 % plan
-            assert s_before_stop > float(np.interp(1.2, app.plan.grid_t, app.plan.grid_s))
+            # 70 % from 0.3 s: the path point reached at 1.2 s is behind the 100 % plan (above
+            # 100 % the star's plan has no headroom: the controller caps the rate there)
+            assert s_before_stop < float(np.interp(1.2, app.plan.grid_t, app.plan.grid_s))
 
     asyncio.run(go())
 
