@@ -137,7 +137,7 @@ class Curve(ABC):
         seg = np.maximum(sg[k + 1] - s_lo, 1e-300)
         u = lo + (hi - lo) * (ss - s_lo) / seg
         for _ in range(30):
-            f = s_lo + _fixed_gl(self.speed, lo, u) - ss
+            f = s_lo + _adaptive_gl(self.speed, lo, u, np.zeros(0)) - ss
             sp = self.speed(u)
             step = f / np.maximum(sp, 1e-300)
             un = u - step

@@ -158,3 +158,21 @@ def test_degenerate_line_and_arc():
         Line((1, 1, 1), (1, 1, 1))
     with pytest.raises(GeometryError):
         Arc((0, 0, 0), (1, 0, 0), (0, 0, 0))
+
+
+@settings(max_examples=15, derandomize=True, deadline=None)
+@given(st.integers(0, 2**31))
+def test_arc_length_inverse_on_heavily_weighted_nurbs(seed):
+    """Weights up to 100 make the speed vary sharply inside a table interval."""
+    rnd = np.random.default_rng(seed)
+    n, p = 8, 3
+    pts = rnd.uniform(-30, 30, size=(n, 3))
+    w = np.exp(rnd.uniform(np.log(0.05), np.log(100.0), size=n))
+    knots = np.concatenate([np.zeros(p + 1), np.sort(rnd.uniform(0, 1, n - p - 1)), np.ones(p + 1)])
+    c = Nurbs(p, knots, pts, w)
+    s = np.linspace(0, c.length, 997)
+    u = c.u_at_length(s)
+    assert np.all(np.diff(u) >= 0)
+    back = c.arc_length_between(np.zeros_like(u), u)
+    err = np.max(np.abs(back - s))
+    assert err <= 1e-9 * max(1.0, c.length), f"seed={seed} err={err} w={w.tolist()}"
