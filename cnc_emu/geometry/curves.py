@@ -258,6 +258,10 @@ class Arc(Curve):
 
     ``turns`` is LinuxCNC's signed rotation count: +1 counter-clockwise about ``normal`` (sweep in
     (0, 2π]), -1 clockwise, ±(1 + n) adds n full turns. The helix rises linearly along ``normal``.
+    Where the end point's radius differs from the start's (G-code allows a small mismatch), the
+    radius changes linearly with the angle (a spiral, as LinuxCNC does), so the arc ends exactly
+    at the programmed end; u is then the angle scaled to [0, L0] and arc lengths come from the
+    quadrature of the base class.
     """
 
     def __init__(
@@ -297,15 +301,20 @@ class Arc(Curve):
             if cw <= 1e-12:
                 cw = 2 * math.pi
             sweep = -(cw + 2 * math.pi * (-turns - 1))
+        r_end = float(np.linalg.norm(r1))
         self.center = c
         self.normal = nrm
         self.radius = radius
+        self.end_radius = r_end if abs(r_end - radius) > 1e-12 * max(1.0, radius) else radius
+        self.spiral = self.end_radius != radius
         self.e1, self.e2 = e1, e2
         self.sweep = sweep  # [rad], signed
         self.height = h
         self.turns = turns
-        self._len = math.hypot(radius * sweep, h)
-        self.__dict__["_length"] = self._len
+        r_mean = 0.5 * (radius + self.end_radius)
+        self._len = math.hypot(r_mean * sweep, h)  # parameter span (the length unless a spiral)
+        if not self.spiral:
+            self.__dict__["_length"] = self._len
         self._base = c + 0.0  # center in the start plane
         self._p_end = p1
 
@@ -320,23 +329,32 @@ class Arc(Curve):
         c, s = np.cos(th)[:, None], np.sin(th)[:, None]
         e1, e2, nrm = self.e1[None, :], self.e2[None, :], self.normal[None, :]
         rh = self.height / self._len  # dz/du along normal
-        R = self.radius
-        out = [self._base[None, :] + R * (c * e1 + s * e2) + (uu * rh)[:, None] * nrm]
+        dr = (self.end_radius - self.radius) / self._len  # dR/du (0 unless a spiral)
+        R = (self.radius + dr * uu)[:, None]
+        E = c * e1 + s * e2  # radial unit vector, dE/dθ = F
+        F = -s * e1 + c * e2
+        out = [self._base[None, :] + R * E + (uu * rh)[:, None] * nrm]
         if n >= 1:
-            out.append(R * w * (-s * e1 + c * e2) + rh * nrm)
+            out.append(dr * E + R * w * F + rh * nrm)
         if n >= 2:
-            out.append(R * w**2 * (-c * e1 - s * e2))
+            out.append(2 * dr * w * F - R * w**2 * E)
         if n >= 3:
-            out.append(R * w**3 * (s * e1 - c * e2))
+            out.append(-3 * dr * w**2 * E - R * w**3 * F)
         return out
 
     def arc_length_between(self, ua: ArrayLike, ub: ArrayLike) -> np.ndarray:
+        if self.spiral:
+            return super().arc_length_between(ua, ub)
         return _as_u(ub) - _as_u(ua)
 
     def u_at_length(self, s: ArrayLike) -> np.ndarray:
+        if self.spiral:
+            return super().u_at_length(s)
         return np.clip(_as_u(s), 0.0, self._len)
 
     def curvature(self, u: ArrayLike) -> np.ndarray:
+        if self.spiral:
+            return super().curvature(u)
         # helix: κ = R θ'^2 (with unit-speed parameter)
         w = self.sweep / self._len
         return np.full(len(_as_u(u)), self.radius * w * w)

@@ -176,3 +176,25 @@ def test_arc_length_inverse_on_heavily_weighted_nurbs(seed):
     back = c.arc_length_between(np.zeros_like(u), u)
     err = np.max(np.abs(back - s))
     assert err <= 1e-9 * max(1.0, c.length), f"seed={seed} err={err} w={w.tolist()}"
+
+
+def test_arc_with_radius_mismatch_ends_exactly_at_the_end_point():
+    """A small start/end radius mismatch becomes a spiral that reaches the programmed end."""
+    end = (0.0, 10.0004, 0.5)
+    a = Arc((10, 0, 0), end, (0, 0, 0), (0, 0, 1), 1)
+    assert a.spiral
+    np.testing.assert_allclose(a.end, end, atol=1e-12)
+    u = np.linspace(*a.interval, 200001)
+    chord = np.sum(np.linalg.norm(np.diff(a(u), axis=0), axis=1))
+    assert a.length == pytest.approx(chord, rel=1e-8)
+    s = np.linspace(0, a.length, 51)
+    np.testing.assert_allclose(a.arc_length_between(np.zeros(51), a.u_at_length(s)), s, atol=1e-9)
+    h = 1e-5
+    for uc in (0.5, 7.0, 15.0):
+        d = a.derivatives([uc - h, uc, uc + h], 3)
+        np.testing.assert_allclose(d[1][1], (d[0][2] - d[0][0]) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(d[2][1], (d[1][2] - d[1][0]) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(d[3][1], (d[2][2] - d[2][0]) / (2 * h), atol=1e-5)
+    assert a.curvature([7.0])[0] == pytest.approx(
+        10.0002 / (10.0002**2 + (0.5 / (np.pi / 2)) ** 2), rel=1e-4
+    )
