@@ -102,7 +102,7 @@ class Interpolator:
                 self._kind[i] = _KIND_LINE
                 self._p0[i] = c.p0
                 self._e1[i] = c.direction
-            elif isinstance(c, Arc):
+            elif isinstance(c, Arc) and not c.spiral:  # a spiral goes through the mapper
                 self._kind[i] = _KIND_ARC
                 self._p0[i] = c.center
                 self._e1[i], self._e2[i], self._nrm[i] = c.e1, c.e2, c.normal

@@ -8,7 +8,7 @@ Entry-point group ``cnc_emu.mappers``:
 - ``fcp``: the paper's feed-correction polynomials (§4.3, Eq. 28–39).
 - ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential).
 
-Lines and arcs are parametrized by arc length: every mapper returns u = s there.
+Lines and arcs (but spiral arcs) are parametrized by arc length: every mapper returns u = s there.
 A mapper is called once per run of consecutive ticks on one curve (a whole window at once).
 """
 
@@ -38,7 +38,7 @@ class PrevTick:
 
 def is_arc_length_parametrized(curve: Curve) -> bool:
     """True for curves whose parameter is their arc length (lines, arcs)."""
-    return isinstance(curve, Line | Arc)
+    return isinstance(curve, Line) or (isinstance(curve, Arc) and not curve.spiral)
 
 
 def gl_length(curve: Curve, a: np.ndarray, b: np.ndarray) -> np.ndarray:

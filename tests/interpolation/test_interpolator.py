@@ -84,3 +84,18 @@ def test_blocks_give_the_same_setpoints(machine, monkeypatch):
     blocks = interpolate(path, prof, machine)
     np.testing.assert_array_equal(blocks.k, whole.k)
     np.testing.assert_allclose(blocks.xyz, whole.xyz, atol=1e-12)
+
+
+def test_spiral_arc_setpoints_are_continuous_and_exact(machine):
+    """An arc whose end radius differs (G-code's tolerance) ends where the next line starts."""
+    arc = Arc((10, 0, 0), (0, 10.0004, 0), (0, 0, 0), (0, 0, 1), 1)
+    ln = Line(arc.end, arc.end + np.array([-10.0, 0, 0]))
+    segs = [PathSegment(x, SegmentKind.FEED, 100.0, i + 1) for i, x in enumerate((arc, ln))]
+    path = Path.from_segments(segs)
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    sp = interpolate(path, prof, machine)
+    np.testing.assert_allclose(sp.xyz, path.position(sp.s), atol=1e-9)
+    steps = np.linalg.norm(np.diff(sp.xyz, axis=0), axis=1)
+    ds = np.diff(sp.s)
+    moving = ds > 1e-3
+    assert np.max(np.abs(steps[moving] - ds[moving]) / ds[moving]) < 1e-4  # no jump at the join
