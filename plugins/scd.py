@@ -74,17 +74,8 @@ class ScdPlanner(Planner):
         t0 = time.perf_counter()
         stats = WindowStats()
         chunks = list(self._chunks(path, machine, stats))
-        prof = join_chunks(chunks)
-        bs = [c.bound_s for c in chunks if c.bound_s is not None]
-        bv = [c.bound_v for c in chunks if c.bound_v is not None]
-        return FeedProfile(
-            t=prof.t,
-            s=prof.s,
-            v=prof.v,
-            a=prof.a,
-            j=prof.j,
-            bound_s=np.concatenate(bs) if bs else None,
-            bound_v=np.concatenate(bv) if bv else None,
+        return join_chunks(
+            chunks,
             stats={
                 "corners": stats.corners,
                 "corners_merged": stats.corners_merged,
@@ -100,5 +91,13 @@ class ScdPlanner(Planner):
     def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
         t_global = 0.0
         for chunk in self._chunks(path, machine, WindowStats()):
-            yield FeedProfile(t=chunk.t + t_global, s=chunk.s, v=chunk.v, a=chunk.a, j=chunk.j)
+            yield FeedProfile(
+                t=chunk.t + t_global,
+                s=chunk.s,
+                v=chunk.v,
+                a=chunk.a,
+                j=chunk.j,
+                bound_s=chunk.bound_s,
+                bound_v=chunk.bound_v,
+            )
             t_global += chunk.duration

@@ -108,8 +108,7 @@ class TfssPlanner(Planner):
         t0 = time.perf_counter()
         stats = WindowStats()
         chunks = list(self._chunks(path, machine, stats))
-        prof = join_chunks(chunks)
-        return _with_stats(prof, chunks, stats, time.perf_counter() - t0, self.mttp)
+        return _with_stats(chunks, stats, time.perf_counter() - t0, self.mttp)
 
     def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
         t_global = 0.0
@@ -138,18 +137,10 @@ class TfssPlanner(Planner):
 
 
 def _with_stats(
-    prof: FeedProfile, chunks: list[FeedProfile], stats: WindowStats, wall: float, solver: str
+    chunks: list[FeedProfile], stats: WindowStats, wall: float, solver: str
 ) -> FeedProfile:
-    bs = [c.bound_s for c in chunks if c.bound_s is not None]
-    bv = [c.bound_v for c in chunks if c.bound_v is not None]
-    return FeedProfile(
-        t=prof.t,
-        s=prof.s,
-        v=prof.v,
-        a=prof.a,
-        j=prof.j,
-        bound_s=np.concatenate(bs) if bs else None,
-        bound_v=np.concatenate(bv) if bv else None,
+    return join_chunks(
+        chunks,
         stats={
             "corners": stats.corners,
             "corners_merged": stats.corners_merged,

@@ -152,8 +152,18 @@ def _local(chunk: FeedProfile) -> FeedProfile:
     )
 
 
-def join_chunks(chunks: list[FeedProfile]) -> FeedProfile:
-    """Whole profile from consecutive chunks in global s and t."""
-    local = [_local(c) for c in chunks]
-    prof = concatenate(local)
-    return prof
+def join_chunks(chunks: list[FeedProfile], stats: dict | None = None) -> FeedProfile:
+    """Whole profile from consecutive chunks in global s and t, with their stage-one bounds."""
+    prof = concatenate([_local(c) for c in chunks])
+    bs = [c.bound_s for c in chunks if c.bound_s is not None and c.bound_v is not None]
+    bv = [c.bound_v for c in chunks if c.bound_s is not None and c.bound_v is not None]
+    return FeedProfile(
+        t=prof.t,
+        s=prof.s,
+        v=prof.v,
+        a=prof.a,
+        j=prof.j,
+        bound_s=np.concatenate(bs) if bs else None,
+        bound_v=np.concatenate(bv) if bv else None,
+        stats=dict(stats or {}),
+    )
