@@ -211,8 +211,8 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
 
 
 def _vec(p: Sequence[float] | np.ndarray, name: str) -> np.ndarray:
-    v = np.asarray(p, dtype=float).reshape(-1)
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
+    v = np.array(p, dtype=float).reshape(-1)
+    if v.shape != (3,) or not math.isfinite(v[0] + v[1] + v[2]):
         raise GeometryError(f"{name} must be 3 finite numbers, got {p!r}")
     return v
 
@@ -224,7 +224,7 @@ class Line(Curve):
         self.p0 = _vec(start, "start")
         self.p1 = _vec(end, "end")
         d = self.p1 - self.p0
-        self._len = float(np.linalg.norm(d))
+        self._len = math.sqrt(float(d @ d))
         if self._len <= 0:
             raise GeometryError("zero-length line")
         self.direction = d / self._len
@@ -251,6 +251,21 @@ class Line(Curve):
 
     def curvature(self, u: ArrayLike) -> np.ndarray:
         return np.zeros(len(_as_u(u)))
+
+    # closed forms: a path of many short lines is built without array evaluations
+    @property
+    def start(self) -> np.ndarray:
+        return self.p0.copy()
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.p1.copy()
+
+    def start_tangent(self) -> np.ndarray:
+        return self.direction.copy()
+
+    def end_tangent(self) -> np.ndarray:
+        return self.direction.copy()
 
 
 class Arc(Curve):
