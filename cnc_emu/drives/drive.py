@@ -246,6 +246,7 @@ class EmulatedDrive:
         if before is DriveState.FAULT and after is not DriveState.FAULT:
             self.fe_flag = False
             self.error_code = 0
+            self.servo.brake = False
             self.node.emcy.reset(0)
         if after is DriveState.OPERATION_ENABLED and before is not after:
             self.servo.hold_here()
@@ -273,6 +274,7 @@ class EmulatedDrive:
         self.fe_flag = code == EMCY_FOLLOWING_ERROR
         self.error_code = code
         self.servo.hold_here()
+        self.servo.brake = True  # hold position whatever the load, until fault reset
         self.node.emcy.send(code, self.error_register)
 
     @property

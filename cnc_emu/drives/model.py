@@ -61,7 +61,8 @@ class AxisServo:
         self.v_meas = 0.0  # [mm/s] encoder-rate estimate
         self.integ = 0.0  # [mm·s]
         self.force = 0.0  # [N] last commanded force
-        self.external_force = 0.0  # [N] disturbance (fault injection: a jammed axis)
+        self.external_force = 0.0  # [N] disturbance
+        self.brake = False  # holding brake engaged (in FAULT): the axis cannot move
         self.demand = 0.0  # [counts] position demand at the last SYNC
         self.v_ff = 0.0  # [mm/s]
         self.counts = 0  # encoder reading at the last inner step
@@ -136,6 +137,7 @@ class AxisServo:
         v = self.v
         integ = self.integ
         f_ext = self.external_force
+        brake = self.brake
         counts = self.counts
         window = self.fe_window
         fe_time = self.fe_time
@@ -160,6 +162,8 @@ class AxisServo:
             else:
                 force = 0.0
             v_new = v + (force + f_ext - b_mm * v) * inv_m * h
+            if brake:
+                v_new = 0.0
             # Coulomb friction, implicit: it stops the axis within the step or slows it
             if v_new > fric_dv:
                 v_new -= fric_dv
