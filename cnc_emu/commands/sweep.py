@@ -33,30 +33,9 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from cnc_emu.commands.common import add_machine_arg
 from cnc_emu.errors import CncEmuError, ConfigError
+from cnc_emu.telemetry.runinfo import LINK_KEYS, SUMMARY_KEYS
 
-SUMMARY_ORDER = (
-    "planner",
-    "mapper",
-    "period_s",
-    "planning_time_s",
-    "machining_time_s",
-    "setpoints",
-    "max_chord_error_mm",
-    "mean_chord_error_mm",
-    "max_feed_fluctuation",
-    "max_axis_velocity",
-    "max_axis_accel",
-    "max_axis_jerk",
-    "max_tangential_jerk",
-    "link",
-    "max_following_error_mm",
-    "mean_contour_error_mm",
-    "max_contour_error_mm",
-    "frames_sent",
-    "frames_lost",
-    "deadline_misses",
-    "period_jitter_p99_us",
-)
+SUMMARY_ORDER = SUMMARY_KEYS + LINK_KEYS  # the DESIGN.md summary keys, in order
 INPUT_COLUMNS = ("program", "planner", "mapper", "machine", "link")
 STATUS_COLUMNS = ("status", "error", "wall_time_s")
 
