@@ -9,7 +9,7 @@ import numpy as np
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.geometry import Path
-from cnc_emu.planning.base import Planner, join_chunks
+from cnc_emu.planning.base import Planner, in_global_time, join_chunks
 from cnc_emu.planning.grid import PathGrid
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.pipeline import Shares, StageOne, WindowStats, plan_chunks
@@ -89,15 +89,4 @@ class ScdPlanner(Planner):
         )
 
     def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
-        t_global = 0.0
-        for chunk in self._chunks(path, machine, WindowStats()):
-            yield FeedProfile(
-                t=chunk.t + t_global,
-                s=chunk.s,
-                v=chunk.v,
-                a=chunk.a,
-                j=chunk.j,
-                bound_s=chunk.bound_s,
-                bound_v=chunk.bound_v,
-            )
-            t_global += chunk.duration
+        return in_global_time(self._chunks(path, machine, WindowStats()))

@@ -19,7 +19,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import PlanningError
 from cnc_emu.geometry import Path
-from cnc_emu.planning.base import Planner, join_chunks
+from cnc_emu.planning.base import Planner, in_global_time, join_chunks
 from cnc_emu.planning.grid import PathGrid
 from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach
 from cnc_emu.planning.pipeline import Shares, StageOne, StageOneFn, WindowStats, plan_chunks
@@ -111,18 +111,7 @@ class TfssPlanner(Planner):
         return _with_stats(chunks, stats, time.perf_counter() - t0, self.mttp)
 
     def _plan_iter(self, path: Path, machine: MachineConfig) -> Iterator[FeedProfile]:
-        t_global = 0.0
-        for chunk in self._chunks(path, machine, WindowStats()):
-            yield FeedProfile(
-                t=chunk.t + t_global,
-                s=chunk.s,
-                v=chunk.v,
-                a=chunk.a,
-                j=chunk.j,
-                bound_s=chunk.bound_s,
-                bound_v=chunk.bound_v,
-            )
-            t_global += chunk.duration
+        return in_global_time(self._chunks(path, machine, WindowStats()))
 
     def _chunks(self, path: Path, machine: MachineConfig, stats: WindowStats):
         return plan_chunks(

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 
 import numpy as np
 
@@ -167,3 +167,19 @@ def join_chunks(chunks: list[FeedProfile], stats: dict | None = None) -> FeedPro
         bound_v=np.concatenate(bv) if bv else None,
         stats=dict(stats or {}),
     )
+
+
+def in_global_time(chunks: Iterable[FeedProfile]) -> Iterator[FeedProfile]:
+    """Chunks that each start at t = 0, shifted so that each starts where the last one ended."""
+    t_global = 0.0
+    for chunk in chunks:
+        yield FeedProfile(
+            t=chunk.t + t_global,
+            s=chunk.s,
+            v=chunk.v,
+            a=chunk.a,
+            j=chunk.j,
+            bound_s=chunk.bound_s,
+            bound_v=chunk.bound_v,
+        )
+        t_global += chunk.duration
