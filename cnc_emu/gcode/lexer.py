@@ -264,13 +264,7 @@ class _Reader:
         col = self.col()
         self.i += 1  # '#'
         if self.peek() == "<":
-            end = self.s.find(">", self.i)
-            if end < 0:
-                raise self.fail("Named parameter not terminated")
-            name = self.s[self.i + 1 : end]
-            if not name:
-                raise self.fail("Named parameter name is empty")
-            self.i = end + 1
+            name = self.named_parameter()
             return lambda ctx, n=name: ctx.get_named(n)
         index = self.real_value()
         if isinstance(index, float):
@@ -278,19 +272,23 @@ class _Reader:
             return lambda ctx, k=index: ctx.get_num(k)
         return lambda ctx, k=index: ctx.get_num(k(ctx))
 
+    def named_parameter(self) -> str:
+        """The name of ``<name>`` at the cursor (after the '#'); moves past the '>'."""
+        end = self.s.find(">", self.i)
+        if end < 0:
+            raise self.fail("Named parameter not terminated")
+        name = self.s[self.i + 1 : end]
+        if not name:
+            raise self.fail("Named parameter name is empty")
+        self.i = end + 1
+        return name
+
     def param_target(self) -> tuple[Value, int]:
         """The left side of ``#n = value``: a float index or a named-parameter string."""
         col = self.col()
         self.i += 1
         if self.peek() == "<":
-            end = self.s.find(">", self.i)
-            if end < 0:
-                raise self.fail("Named parameter not terminated")
-            name = self.s[self.i + 1 : end]
-            if not name:
-                raise self.fail("Named parameter name is empty")
-            self.i = end + 1
-            return name, col  # type: ignore[return-value]
+            return self.named_parameter(), col  # type: ignore[return-value]
         index = self.real_value()
         if isinstance(index, float):
             _check_index(index, col)
