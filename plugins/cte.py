@@ -14,6 +14,7 @@ e_max·Kp²; with k_v < 1 half the budget goes to each term (a velocity and an a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -68,7 +69,7 @@ class CtePlanner(Planner):
     def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
         t0 = time.perf_counter()
         a_lim, v_lim = tracking_limits(machine)
-        chunks, bs, bv = [], [], []
+        chunks: list[FeedProfile] = []
         solve = 0.0
         if path.start_dwell_s > 0:
             chunks.append(_dwell(0.0, path.start_dwell_s))
@@ -86,25 +87,16 @@ class CtePlanner(Planner):
             solve += sol.solve_time_s
             v = np.sqrt(np.clip(sol.alpha, 0.0, vmax**2))
             v[0] = v[-1] = 0.0
-            chunks.append(lp_profile(grid.s, v))
-            bs.append(grid.s)
-            bv.append(v)
+            chunks.append(dataclasses.replace(lp_profile(grid.s, v), bound_s=grid.s, bound_v=v))
             dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
             if dwell > 0:
                 chunks.append(_dwell(float(path.s_start[b + 1]), dwell))
-        prof = join_chunks(chunks)
-        return FeedProfile(
-            t=prof.t,
-            s=prof.s,
-            v=prof.v,
-            a=prof.a,
-            j=prof.j,
-            bound_s=np.concatenate(bs),
-            bound_v=np.concatenate(bv),
+        return join_chunks(
+            chunks,
             stats={
                 "corners": 0,
                 "corners_merged": 0,
-                "mttp_time_s": prof.duration,
+                "mttp_time_s": sum(c.duration for c in chunks),
                 "mttp_solve_s": solve,
                 "planning_time_s": time.perf_counter() - t0,
                 "kp": position_gain(machine),

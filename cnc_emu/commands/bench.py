@@ -93,14 +93,22 @@ def figures_table(figures: list[Figure], info: dict[str, Any]) -> Table:
     table.add_column("peer", justify="right")
     table.add_column("ratio", justify="right")
     table.add_column("note")
+    for cells in _cells(figures):
+        table.add_row(*cells)
+    return table
+
+
+def _cells(figures: list[Figure]) -> list[tuple[str, ...]]:
+    """Table cells per figure: the group name only on its first row."""
+    out = []
     last = None
     for f in figures:
         group = f.group if f.group != last else ""
         last = f.group
         peer = f"{format_value(f.peer, f.unit)} ({f.peer_name})" if f.peer is not None else ""
         ratio = f"{f.ratio:.3g}" if f.ratio is not None else ""
-        table.add_row(group, f.name, format_value(f.ours, f.unit), peer, ratio, f.note)
-    return table
+        out.append((group, f.name, format_value(f.ours, f.unit), peer, ratio, f.note))
+    return out
 
 
 def figures_markdown(figures: list[Figure], info: dict[str, Any]) -> str:
@@ -109,13 +117,7 @@ def figures_markdown(figures: list[Figure], info: dict[str, Any]) -> str:
         "| benchmark | figure | cnc-emu | peer | ratio | note |",
         "|---|---|---:|---:|---:|---|",
     ]
-    last = None
-    for f in figures:
-        group = f.group if f.group != last else ""
-        last = f.group
-        peer = f"{format_value(f.peer, f.unit)} ({f.peer_name})" if f.peer is not None else ""
-        ratio = f"{f.ratio:.3g}" if f.ratio is not None else ""
-        cells = (group, f.name, format_value(f.ours, f.unit), peer, ratio, f.note)
+    for cells in _cells(figures):
         rows.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
     machine = (
         f"Measured on {info.get('cpu', info.get('processor'))}, {info['cpu_count']} CPUs, "
