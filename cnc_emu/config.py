@@ -46,6 +46,16 @@ class DrivesConfig:
     heartbeat_ms: int = 100  # [ms] producer heartbeat time
 
 
+SMOOTHING_MODES = ("compress", "blend", "off")
+
+
+@dataclass(frozen=True, slots=True)
+class PlanningConfig:
+    """``[planning]``: how the path is prepared for the planners."""
+
+    smoothing: str = "compress"  # G64 corners: "compress" | "blend" | "off" (geometry/smoothing)
+
+
 @dataclass(frozen=True, slots=True)
 class MachineConfig:
     period: float  # [s] interpolation / SYNC period T
@@ -57,6 +67,7 @@ class MachineConfig:
     tracking_error: float  # [mm] CTE planner bound
     axes: Mapping[str, AxisConfig]
     drives: DrivesConfig = field(default_factory=DrivesConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
     name: str = "custom"
     source: str = "<memory>"
 
@@ -124,8 +135,10 @@ def machine_from_dict(
 ) -> MachineConfig:
     """Validate a parsed TOML document and build a MachineConfig."""
     for k in data:
-        if k not in ("machine", "axes", "drives"):
-            raise ConfigError("unknown table (known: machine, axes, drives)", file=file, key=k)
+        if k not in ("machine", "axes", "drives", "planning"):
+            raise ConfigError(
+                "unknown table (known: machine, axes, drives, planning)", file=file, key=k
+            )
     if "machine" not in data:
         raise ConfigError("missing required table", file=file, key="machine")
     if "axes" not in data or not data["axes"]:
@@ -177,10 +190,31 @@ def machine_from_dict(
                 num = int(num)
             dvals[k] = num
         drives = DrivesConfig(**dvals)
+    planning = _planning(data.get("planning", {}), file)
     ordered = {a: axes[a] for a in AXIS_NAMES if a in axes}
     return MachineConfig(
-        **mvals, axes=MappingProxyType(ordered), drives=drives, name=name, source=file
+        **mvals,
+        axes=MappingProxyType(ordered),
+        drives=drives,
+        planning=planning,
+        name=name,
+        source=file,
     )
+
+
+def _planning(table: Mapping[str, Any], file: str) -> PlanningConfig:
+    if not isinstance(table, Mapping):
+        raise ConfigError("expected a table", file=file, key="planning")
+    known = tuple(f.name for f in fields(PlanningConfig))
+    _check_keys(table, known, (), "planning", file)
+    smoothing = table.get("smoothing", PlanningConfig().smoothing)
+    if smoothing not in SMOOTHING_MODES:
+        raise ConfigError(
+            f"must be one of {', '.join(SMOOTHING_MODES)}, got {smoothing!r}",
+            file=file,
+            key="planning.smoothing",
+        )
+    return PlanningConfig(smoothing=smoothing)
 
 
 def preset_names() -> list[str]:
@@ -219,6 +253,7 @@ def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
     out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}
     out["axes"] = {a: dataclasses.asdict(c) for a, c in machine.axes.items()}
     out["drives"] = dataclasses.asdict(machine.drives)
+    out["planning"] = dataclasses.asdict(machine.planning)
     return out
 
 

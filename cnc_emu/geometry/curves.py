@@ -156,6 +156,22 @@ class Curve(ABC):
         return u
 
 
+def s_derivatives(d: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(C_s, C_ss, C_sss) from [C, C', C'', C'''] with respect to the curve parameter."""
+    _, d1, d2, d3 = d
+    sig = np.linalg.norm(d1, axis=1)
+    sig = np.maximum(sig, 1e-300)
+    us = 1.0 / sig
+    sp = np.sum(d1 * d2, axis=1) / sig  # σ'
+    spp = (np.sum(d2 * d2, axis=1) + np.sum(d1 * d3, axis=1)) / sig - sp * sp / sig
+    uss = -sp / sig**3
+    usss = us * (-spp / sig**3 + 3.0 * sp * sp / sig**4)
+    c1 = d1 * us[:, None]
+    c2 = d2 * (us * us)[:, None] + d1 * uss[:, None]
+    c3 = d3 * (us**3)[:, None] + 3.0 * d2 * (us * uss)[:, None] + d1 * usss[:, None]
+    return c1, c2, c3
+
+
 def _fixed_gl(speed, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """10-point Gauss–Legendre on each [a_i, b_i] (short intervals)."""
     a = np.asarray(a, dtype=float)

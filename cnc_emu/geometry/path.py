@@ -28,6 +28,7 @@ from cnc_emu.gcode.program import (
     RapidMove,
 )
 from cnc_emu.geometry.curves import Arc, Curve, Line, Nurbs
+from cnc_emu.geometry.smoothing import smooth_segments
 
 TANGENT_ANGLE = 1e-4  # [rad] turns below this are tangent joins (keep speed)
 MIN_LENGTH = 1e-9  # [mm] shorter moves are dropped
@@ -145,8 +146,14 @@ class Path:
         )
 
     @classmethod
-    def from_program(cls, program: Program, machine: MachineConfig) -> Path:
-        """Turn a validated Program into a Path (rapids at the axis limits, feeds capped)."""
+    def from_program(
+        cls, program: Program, machine: MachineConfig, smoothing: str | None = None
+    ) -> Path:
+        """Turn a validated Program into a Path (rapids at the axis limits, feeds capped).
+
+        G64 corners are smoothed as ``smoothing`` (default: the machine's ``[planning]
+        smoothing``) says: see ``cnc_emu.geometry.smoothing``.
+        """
         segs: list[PathSegment] = []
         stops: set[int] = set()
         dwell: dict[int, float] = {}
@@ -172,8 +179,33 @@ class Path:
                 segs.append(seg)
         if not segs:
             raise GeometryError("the program has no motion")
-        path = cls.from_segments(segs, stops_after=stops, dwell_after=dwell, file=program.file)
-        pev = tuple(PathEvent(float(path.s_start[min(n, len(segs))]), ev) for n, ev in events)
+        sm = smooth_segments(
+            segs,
+            stops,
+            {n - 1 for n, _ in events},
+            machine.planning.smoothing if smoothing is None else smoothing,
+            machine.corner_tolerance,
+        )
+        new_stops = {sm.end_of[i] for i in stops if i >= 0}
+        new_dwell = {(sm.end_of[i] if i >= 0 else -1): t for i, t in dwell.items()}
+        path = cls.from_segments(
+            sm.segments, stops_after=new_stops, dwell_after=new_dwell, file=program.file
+        )
+        n_new = len(sm.segments)
+        pev = tuple(
+            PathEvent(float(path.s_start[min(sm.start_of[min(n, len(segs))], n_new)]), ev)
+            for n, ev in events
+        )
+        extras = {
+            "smoothing": {
+                "mode": machine.planning.smoothing if smoothing is None else smoothing,
+                "blends": sm.blends,
+                "fitted_runs": sm.fitted_runs,
+                "fitted_moves": sm.fitted_moves,
+                "merged_moves": sm.merged_moves,
+                "programmed_segments": len(segs),
+            }
+        }
         return cls(
             path.segments,
             path.junctions,
@@ -182,6 +214,7 @@ class Path:
             path.start_dwell_s,
             path.end_dwell_s,
             program.file,
+            extras,
         )
 
 

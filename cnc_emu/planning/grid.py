@@ -21,13 +21,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.geometry import Arc, Line, Path
+from cnc_emu.geometry import Arc, Line, Nurbs, Path
+from cnc_emu.geometry.curves import s_derivatives
 
 CHORD_SAFETY = 0.95  # η_c: share of μ = 8δ/T² the bound may use
 JERK_SHARE = 0.45  # η_j: share of the axis jerk for the v³ geometric terms
 TURN_STEP = 0.04  # [rad] max tangent turn between neighbouring grid points
 BOUND_STEP = 0.03  # max relative change of the pointwise bound between neighbours
 MAX_POINTS_PER_SEGMENT = 40000
+BLEND_POINTS = 12  # initial points on a corner blend or a fitted spline (then refined)
 LINE_POINTS = 9  # a line's bound is exact with few points (v² piecewise linear in s)
 
 
@@ -53,22 +55,6 @@ class PathGrid:
     @property
     def kappa(self) -> np.ndarray:
         return np.linalg.norm(self.t2, axis=1)
-
-
-def s_derivatives(d: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(C_s, C_ss, C_sss) from [C, C', C'', C'''] with respect to the curve parameter."""
-    _, d1, d2, d3 = d
-    sig = np.linalg.norm(d1, axis=1)
-    sig = np.maximum(sig, 1e-300)
-    us = 1.0 / sig
-    sp = np.sum(d1 * d2, axis=1) / sig  # σ'
-    spp = (np.sum(d2 * d2, axis=1) + np.sum(d1 * d3, axis=1)) / sig - sp * sp / sig
-    uss = -sp / sig**3
-    usss = us * (-spp / sig**3 + 3.0 * sp * sp / sig**4)
-    c1 = d1 * us[:, None]
-    c2 = d2 * (us * us)[:, None] + d1 * uss[:, None]
-    c3 = d3 * (us**3)[:, None] + 3.0 * d2 * (us * uss)[:, None] + d1 * usss[:, None]
-    return c1, c2, c3
 
 
 def _axis_limits(machine: MachineConfig, attr: str) -> np.ndarray:
@@ -101,6 +87,9 @@ def _segment_params(
         ang = curve.length * float(curve.curvature(u0)[0])
         n = max(3, int(math.ceil(ang / TURN_STEP)) + 1)
         return np.linspace(u0, u1, n)
+    if not isinstance(curve, Nurbs) or getattr(curve, "fitted", False):
+        # corner blends and fitted splines: short smooth pieces, refined below where needed
+        min_points = BLEND_POINTS
     edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
     per = max(4, int(math.ceil(min_points / max(1, len(edges) - 1))))
     u = np.unique(

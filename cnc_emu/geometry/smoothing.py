@@ -1,0 +1,332 @@
+"""Corner smoothing under G64: blends at corners, merged collinear runs, compressed G1 runs.
+
+Three modes (``[planning] smoothing`` in the machine TOML):
+
+- ``"blend"``: LinuxCNC's naive CAM detector first (``G64 P Q``: runs of G1 moves whose points
+  stay within Q of the line through their ends become that line, Q defaulting to P), then every
+  corner gets a curvature-continuous quintic blend (``cnc_emu.geometry.blend``). The merge may use
+  at most half of P, the blend the rest, so the path never leaves P.
+- ``"compress"``: runs of short G1 moves are fitted by one C² cubic B-spline within P/2 of the
+  programmed polyline (as CNC "compressors" such as Siemens COMPCAD or Fanuc nano smoothing do),
+  then the remaining corners are blended within P/2 (within P where neither neighbour is fitted).
+- ``"off"``: no geometry is added; the planners cap the feed at each corner.
+
+What is blended: non-stop junctions in G64 between feed moves that are lines, non-spiral arcs or
+fitted splines, where the tangent turns by more than ``TANGENT_ANGLE`` or (at a tangent join) the
+curvature vector jumps. Not blended: exact stops (G61, G61.1), dwells, pauses, rapids, reversals
+(turns ≥ ``MAX_TURN``), user NURBS (G5.x, G6.2) and spiral arcs. A blend uses at most
+``SHARE`` of each neighbour (so consecutive blends never overlap, however short the moves); its
+deviation from the programmed corner is measured on the blend itself and the blend is shrunk until
+it is within its tolerance. Where no blend fits, the junction stays a corner with today's cap.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from cnc_emu.errors import GeometryError
+from cnc_emu.geometry.blend import blend_lambda, g2_blend
+from cnc_emu.geometry.curves import Arc, ArrayLike, Curve, Line, _as_u, s_derivatives
+
+SMOOTHING_MODES = ("blend", "compress", "off")
+TANGENT_ANGLE = 1e-4  # [rad] as in the Path: smaller turns are tangent joins
+MAX_TURN = math.radians(179.0)  # [rad] reversals are not blended
+SHARE = 0.5  # of each neighbour's length a blend may use
+CURVATURE_JUMP = 1e-3  # [1/mm] a tangent join with a larger |Δ(κN)| is blended
+DEV_SAMPLES = 41  # points on a blend where its deviation is measured
+MIN_TRIM = 1e-6  # [mm] smaller blends are not worth it
+
+
+# -- trimming the neighbours ------------------------------------------------------------------
+
+
+class SubCurve(Curve):
+    """The piece u ∈ [u0, u1] of another curve (same parameter, same derivatives)."""
+
+    def __init__(self, base: Curve, u0: float, u1: float) -> None:
+        if not u1 > u0:
+            raise GeometryError("empty sub-curve")
+        self.base = base
+        self._u0, self._u1 = float(u0), float(u1)
+
+    @property
+    def interval(self) -> tuple[float, float]:
+        return (self._u0, self._u1)
+
+    def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
+        return self.base.derivatives(np.clip(_as_u(u), self._u0, self._u1), n)
+
+    def breakpoints(self) -> np.ndarray:
+        b = self.base.breakpoints()
+        return b[(b > self._u0) & (b < self._u1)]
+
+
+def _trim_line(c: Line, s0: float, s1: float) -> Line:
+    return Line(c.p0 + s0 * c.direction, c.p0 + s1 * c.direction)
+
+
+def _trim_arc(c: Arc, s0: float, s1: float) -> Arc:
+    """The arc between arc lengths s0 < s1 (non-spiral arcs: u is arc length)."""
+    w = c.sweep / c._len
+    rh = c.height / c._len
+    th = s0 * w
+    out = copy.copy(c)
+    out.e1 = math.cos(th) * c.e1 + math.sin(th) * c.e2
+    out.e2 = np.cross(c.normal, out.e1)
+    out._base = c._base + s0 * rh * c.normal
+    out.center = out._base
+    out.sweep = (s1 - s0) * w
+    out.height = (s1 - s0) * rh
+    out._len = s1 - s0
+    out.__dict__ = dict(out.__dict__)
+    out.__dict__["_length"] = out._len
+    out.__dict__.pop("_grid", None)
+    out._p_end = c(s1)[0]
+    return out
+
+
+def trim(curve: Curve, s0: float, s1: float) -> Curve:
+    """The piece of ``curve`` between local arc lengths s0 < s1."""
+    if isinstance(curve, Line):
+        return _trim_line(curve, s0, s1)
+    if isinstance(curve, Arc) and not curve.spiral:
+        return _trim_arc(curve, s0, s1)
+    u0, u1 = curve.u_at_length(np.array([s0, s1]))
+    base = curve.base if isinstance(curve, SubCurve) else curve
+    return SubCurve(base, float(u0), float(u1))
+
+
+def blendable(curve: Curve) -> bool:
+    """Curves a blend may trim: lines, non-spiral arcs and fitted splines."""
+    if isinstance(curve, Line):
+        return True
+    if isinstance(curve, Arc):
+        return not curve.spiral
+    return bool(getattr(curve, "fitted", False)) or bool(
+        isinstance(curve, SubCurve) and getattr(curve.base, "fitted", False)
+    )
+
+
+# -- one blend --------------------------------------------------------------------------------
+
+
+def _frame(curve: Curve, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, unit tangent and curvature vector at local arc length s."""
+    u = curve.u_at_length(np.array([s]))
+    d = curve.derivatives(u, 3)
+    c1, c2, _ = s_derivatives(d)
+    return d[0][0], c1[0], c2[0]
+
+
+def _dist_to_polyline(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance of each point of x (n, 3) to the polyline poly (m, 3)."""
+    a = poly[:-1][None, :, :]
+    ab = (poly[1:] - poly[:-1])[None, :, :]
+    ap = x[:, None, :] - a
+    den = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
+    t = np.clip(np.sum(ap * ab, axis=2) / den, 0.0, 1.0)
+    d = ap - t[:, :, None] * ab
+    return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
+
+
+def _removed_polyline(a: Curve, b: Curve, da: float, db: float) -> np.ndarray:
+    """The programmed path that a blend trimming da of ``a`` and db of ``b`` replaces."""
+
+    def piece(c: Curve, s0: float, s1: float) -> np.ndarray:
+        if isinstance(c, Line):
+            return c(c.u_at_length(np.array([s0, s1])))
+        n = 33
+        return c(c.u_at_length(np.linspace(s0, s1, n)))
+
+    pa = piece(a, a.length - da, a.length)
+    pb = piece(b, 0.0, db)
+    return np.vstack([pa, pb[1:]])
+
+
+@dataclass(frozen=True, slots=True)
+class Blend:
+    curve: Curve
+    trim_a: float  # [mm] taken off the end of the incoming curve
+    trim_b: float  # [mm] taken off the start of the outgoing curve
+    deviation: float  # [mm] measured max distance to the programmed corner
+
+
+def corner_blend(
+    a: Curve, b: Curve, tolerance: float, avail_a: float, avail_b: float
+) -> Blend | None:
+    """The G2 blend at the join a → b within ``tolerance``, or None where none fits."""
+    if tolerance <= 0 or avail_a < MIN_TRIM or avail_b < MIN_TRIM:
+        return None
+    ta, tb = a.end_tangent(), b.start_tangent()
+    turn = math.acos(float(np.clip(np.dot(ta, tb), -1.0, 1.0)))
+    if turn >= MAX_TURN:
+        return None
+    # line–line estimate: deviation ≈ c·d·sin θ with c ≈ 0.2; start from the tolerance's d
+    est = tolerance / max(0.1 * math.sin(min(turn, math.pi / 2)), 1e-3)
+    d = min(avail_a, avail_b, est)
+    if turn < TANGENT_ANGLE:  # a curvature jump at a tangent join: short transition
+        d = min(avail_a, avail_b, 10.0 * tolerance**0.5)
+    da, db = d, d
+    for _ in range(12):
+        if min(da, db) < MIN_TRIM:
+            return None
+        pa, tpa, ka = _frame(a, a.length - da)
+        pb, tpb, kb = _frame(b, db)
+        lam = blend_lambda(turn, 0.5 * (da + db))
+        curve = g2_blend(pa, tpa, ka, pb, tpb, kb, lam)
+        x = curve(np.linspace(0.0, 1.0, DEV_SAMPLES))
+        dev = float(np.max(_dist_to_polyline(x, _removed_polyline(a, b, da, db))))
+        if not math.isfinite(dev):
+            return None
+        if dev <= tolerance and _monotone(curve):
+            return Blend(curve, da, db, dev)
+        f = 0.97 * tolerance / dev if dev > tolerance else 0.5
+        f = min(max(f, 0.05), 0.9)
+        da, db = da * f, db * f
+    return None
+
+
+def _monotone(curve: Curve) -> bool:
+    """The blend's speed never drops near zero (no cusp or loop)."""
+    sp = curve.speed(np.linspace(0.0, 1.0, DEV_SAMPLES))
+    return bool(np.min(sp) > 0.05 * np.max(sp))
+
+
+# -- the pass over a program's segments ---------------------------------------------------------
+
+
+@dataclass
+class Smoothed:
+    """The smoothed segments and where the originals went."""
+
+    segments: list  # PathSegment
+    start_of: list[int]  # new index where original segment i starts (len = originals + 1)
+    end_of: list[int]  # new index of the last piece of original segment i
+    blends: int = 0
+    fitted_runs: int = 0
+    fitted_moves: int = 0
+    merged_moves: int = 0
+
+
+def _is_feed(seg) -> bool:
+    return seg.kind.value == "feed"
+
+
+def _is_blend_mode(seg) -> bool:
+    return seg.path_mode.value == "G64"
+
+
+def _used_near(item: tuple, at_end: bool) -> float:
+    """Tolerance a fitted or merged item already uses where a blend may trim it."""
+    curve, used = item[2], item[3]
+    if used <= 0 or not hasattr(curve, "deviation_between"):
+        return used
+    L = curve.length
+    s0, s1 = ((1.0 - SHARE) * L, L) if at_end else (0.0, SHARE * L)
+    u0, u1 = curve.u_at_length(np.array([s0, s1]))
+    return curve.deviation_between(float(u0), float(u1))
+
+
+def _curvature_jump(a: Curve, b: Curve) -> float:
+    ka = _frame(a, a.length)[2]
+    kb = _frame(b, 0.0)[2]
+    return float(np.linalg.norm(ka - kb))
+
+
+def smooth_segments(
+    segments: list,
+    stops: set[int],
+    no_merge_after: set[int],
+    mode: str,
+    default_tolerance: float,
+) -> Smoothed:
+    """Smooth a program's segments (PathSegment) as ``mode`` says (module docstring).
+
+    ``stops``: original indices after which motion stops (never blended, never merged across);
+    ``no_merge_after``: indices after which an event sits (blended, but not merged across).
+    """
+    if mode not in SMOOTHING_MODES:
+        raise GeometryError(f"unknown smoothing {mode!r} (known: {', '.join(SMOOTHING_MODES)})")
+    n = len(segments)
+    ident = Smoothed(list(segments), list(range(n + 1)), list(range(n)))
+    if mode == "off" or n == 0:
+        return ident
+
+    def tol_of(seg) -> float:
+        t = seg.blend_tolerance
+        return default_tolerance if t is None else float(t)
+
+    # 1. group original segments into items: (first, last, curve, share of the tolerance used)
+    items: list[tuple[int, int, Curve, float]] = []
+    if mode == "compress":
+        from cnc_emu.geometry.compress import compress_runs
+
+        groups = compress_runs(segments, stops | no_merge_after, tol_of)
+    else:
+        from cnc_emu.geometry.compress import merge_collinear
+
+        groups = merge_collinear(segments, stops | no_merge_after, tol_of)
+    items = groups
+    out = Smoothed([], [0] * (n + 1), [0] * n)
+    out.fitted_runs = sum(1 for g in items if g[1] > g[0] and getattr(g[2], "fitted", False))
+    out.fitted_moves = sum(g[1] - g[0] + 1 for g in items if getattr(g[2], "fitted", False))
+    out.merged_moves = sum(
+        g[1] - g[0] + 1 for g in items if g[1] > g[0] and not getattr(g[2], "fitted", False)
+    )
+    # 2. a blend at each junction between items
+    m = len(items)
+    blends: list[Blend | None] = [None] * max(0, m - 1)
+    for k in range(m - 1):
+        i_last = items[k][1]
+        sa, sb = segments[i_last], segments[items[k + 1][0]]
+        ca, cb = items[k][2], items[k + 1][2]
+        if i_last in stops or not (_is_feed(sa) and _is_feed(sb) and _is_blend_mode(sa)):
+            continue
+        if not (blendable(ca) and blendable(cb)):
+            continue
+        ta, tb = ca.end_tangent(), cb.start_tangent()
+        turn = math.acos(float(np.clip(np.dot(ta, tb), -1.0, 1.0)))
+        if turn >= MAX_TURN:
+            continue
+        if turn < TANGENT_ANGLE and _curvature_jump(ca, cb) < CURVATURE_JUMP:
+            continue
+        used = max(_used_near(items[k], True), _used_near(items[k + 1], False))
+        tol = tol_of(sa) - used
+        blends[k] = corner_blend(ca, cb, tol, SHARE * ca.length, SHARE * cb.length)
+    # 3. the new segment list
+    for k, (i0, i1, curve, _) in enumerate(items):
+        seg = segments[i0]
+        s0 = blends[k - 1].trim_b if k > 0 and blends[k - 1] is not None else 0.0
+        s1 = curve.length - (blends[k].trim_a if k < m - 1 and blends[k] is not None else 0.0)
+        first_new = len(out.segments)
+        for i in range(i0, i1 + 1):
+            out.start_of[i] = first_new
+        if k > 0 and blends[k - 1] is not None:
+            out.start_of[i0] = first_new - 1  # the blend before it
+        if s1 - s0 > 1e-9:
+            piece = curve if (s0 == 0.0 and s1 == curve.length) else trim(curve, s0, s1)
+            line = segments[i1].line if i1 > i0 else seg.line
+            out.segments.append(
+                replace(seg, curve=piece, line=line, blend_tolerance=segments[i1].blend_tolerance)
+                if i1 > i0
+                else replace(seg, curve=piece)
+            )
+        for i in range(i0, i1 + 1):
+            out.end_of[i] = max(len(out.segments) - 1, 0)
+        if k < m - 1 and blends[k] is not None:
+            nxt = segments[items[k + 1][0]]
+            out.segments.append(
+                replace(
+                    segments[i1],
+                    curve=blends[k].curve,
+                    feed=min(segments[i1].feed, nxt.feed),
+                    line=nxt.line,
+                )
+            )
+            out.blends += 1
+    out.start_of[n] = len(out.segments)
+    return out
