@@ -23,8 +23,7 @@ stream never jumps by more than vmax·T and never carries NaN (the link validate
 from __future__ import annotations
 
 import collections
-import queue
-import threading
+import dataclasses
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path as FsPath
@@ -38,6 +37,7 @@ from cnc_emu.gcode.program import Program
 from cnc_emu.geometry.path import Path, PathEvent
 from cnc_emu.interpolation.interpolator import Interpolator, Setpoints
 from cnc_emu.interpolation.timeline import Phase, Timeline
+from cnc_emu.planning import get_planner
 from cnc_emu.telemetry import runinfo
 from cnc_emu.telemetry.records import (
     EventRecord,
@@ -123,8 +123,8 @@ class Controller:
         if self.inject and self.link == "none":
             raise ConfigError("fault injection needs a link (--inject with --link none)")
         m = self.machine
-        self._planner = _get_planner(self.planner_name)
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
+        self._planner = get_planner(self.planner_name)
+        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m))
         self.interp = Interpolator(self.path, m, self.mapper_name)
         self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
@@ -225,7 +225,8 @@ class Controller:
     def plan_all(self) -> Any:
         """Plan the rest of the program now; the whole planned FeedProfile so far (for display).
 
-        Chunks are joined end to start (global time from 0); ``stats`` of the first chunk.
+        Chunks are joined end to start (global time from 0). The joined profile carries no
+        ``stats`` and no stage-one bound: those stay with each chunk (``timeline.chunks``).
         """
         if self._chunks is None:
             self.start()
@@ -347,7 +348,7 @@ class Controller:
         if self.fault is not None:
             last_k = int(self._parts[-1].k[-1]) if self._parts else 0
             stop = last_k - (self._stop_started or last_k) + 1
-            self.fault = _replace(self.fault, stop_periods=stop)
+            self.fault = dataclasses.replace(self.fault, stop_periods=stop)
             self.state = RunState.FAULT
         elif self.state is RunState.STOPPING:
             self.state = RunState.ABORTED
@@ -401,53 +402,22 @@ class Controller:
         )
 
 
-_END = object()
-
-
 class _ChunkFeed:
-    """Planned chunks in order; in real time planned ahead by a worker thread."""
+    """Planned chunks in order, planned on demand; keeps the wall time spent in the planner."""
 
-    def __init__(self, chunks: Iterator[Any], ahead: bool, depth: int = 8) -> None:
+    def __init__(self, chunks: Iterator[Any]) -> None:
         self.planning_time_s = 0.0
         self._it = chunks
-        self._q: queue.Queue[Any] | None = queue.Queue(maxsize=depth) if ahead else None
-        if self._q is not None:
-            threading.Thread(target=self._worker, name="planner", daemon=True).start()
 
-    def _take(self) -> Any:
+    def next(self) -> Any:
+        """The next chunk, or None at the end (a planner error is raised here)."""
         t0 = time.perf_counter()
         try:
             return next(self._it)
         except StopIteration:
-            return _END
+            return None
         finally:
             self.planning_time_s += time.perf_counter() - t0
-
-    def _worker(self) -> None:
-        assert self._q is not None
-        try:
-            while (item := self._take()) is not _END:
-                self._q.put(item)
-            self._q.put(_END)
-        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
-            self._q.put(exc)
-
-    def next(self) -> Any:
-        """The next chunk, or None at the end (a planner error is raised here)."""
-        item = self._take() if self._q is None else self._q.get()
-        if isinstance(item, BaseException):
-            raise item
-        return None if item is _END else item
-
-
-def _get_planner(name: str) -> Any:
-    try:
-        from cnc_emu.planning import get_planner
-    except ImportError:  # planning package without the helper yet: resolve directly
-        from cnc_emu.registry import PLANNER_GROUP, resolve
-
-        return resolve(PLANNER_GROUP, name)()
-    return get_planner(name)
 
 
 def _tail(sp: Setpoints, n: int) -> Setpoints:
@@ -458,12 +428,6 @@ def _tail(sp: Setpoints, n: int) -> Setpoints:
 def _head(sp: Setpoints, n: int) -> Setpoints:
     names = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
     return Setpoints(*(getattr(sp, a)[:n] for a in names))
-
-
-def _replace(rec: FaultRecord, **kw: Any) -> FaultRecord:
-    import dataclasses
-
-    return dataclasses.replace(rec, **kw)
 
 
 def run_program(

@@ -1,4 +1,4 @@
-"""One error root for the whole project; each room raises its own subclass."""
+"""One error root for the whole project; each package raises its own subclass of it."""
 
 from __future__ import annotations
 

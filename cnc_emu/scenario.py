@@ -307,11 +307,9 @@ def _scenario_from_dict(
 
 
 def _check_inject(text: str, file: str) -> None:
-    """Validate an injection string with the link's own parser, when the link room has one."""
-    try:
-        from cnc_emu.link.spec import parse_inject
-    except ImportError:
-        return
+    """Validate an injection string with the link's own parser (``link.spec.parse_inject``)."""
+    from cnc_emu.link.spec import parse_inject
+
     try:
         parse_inject(text)
     except CncEmuError as exc:

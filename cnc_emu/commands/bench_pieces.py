@@ -1,6 +1,6 @@
 """The pieces of `cnc-emu bench`: each returns Figures; the peers run on the same input.
 
-Pieces delegate to the rooms' own bench helpers where they exist (``cnc_emu.gcode.bench``,
+Pieces delegate to the packages' own bench helpers where they exist (``cnc_emu.gcode.bench``,
 ``cnc_emu.planning.bench``, ``cnc_emu.interpolation.bench``, ``cnc_emu.link.bench``) and
 measure the whole-pipeline figures (time to first setpoint, peak memory, rs274) here.
 """
@@ -47,7 +47,7 @@ SEED = 0
 
 
 def _helper(module: str, name: str) -> Callable[..., Any]:
-    """A room's bench function; ImportError / AttributeError say which one is missing."""
+    """A package's bench function; ImportError / AttributeError say which one is missing."""
     mod = importlib.import_module(module)
     fn = getattr(mod, name, None)
     if fn is None:
@@ -169,7 +169,7 @@ def _timed(fn: Callable[[], Any]) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# helpers of the planning, interpolation and link rooms
+# helpers of the planning, interpolation and link packages
 
 
 def piece_mttp(quick: bool) -> list[Figure]:
@@ -237,13 +237,6 @@ def piece_interpolation(quick: bool) -> list[Figure]:
         note = f"{int(dd['setpoints'])} setpoints" if "setpoints" in dd else ""
         figs.append(Figure(group, f"setpoints/s ({mapper} mapper)", v, note=note))
     return figs
-
-
-def _call_quick(fn: Callable[..., Any]) -> Any:
-    try:
-        return fn(quick=True)
-    except TypeError:
-        return fn()
 
 
 def full_pipeline_rtf(

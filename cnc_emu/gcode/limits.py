@@ -17,10 +17,6 @@ from cnc_emu.gcode.nurbs import sample_nurbs
 LIMIT_EPS = 1e-9  # [mm]
 
 
-class SoftLimitError(Exception):
-    """A segment leaves the travel; carries the LinuxCNC-style message."""
-
-
 class SoftLimits:
     """Axis travel of a machine config (no limits when the machine is None)."""
 

@@ -1,4 +1,4 @@
-"""The canonical program: what the interpreter produces and every later room consumes.
+"""The canonical program: what the interpreter produces and every later stage consumes.
 
 All coordinates are machine coordinates in mm (offsets, units and G53 already applied), feeds in
 mm/s, times in s. Each item carries the 1-based source line (and file) it came from.

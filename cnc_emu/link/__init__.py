@@ -1,4 +1,4 @@
-"""The link room: setpoints to CiA 402 drives over a python-can bus, and feedback back.
+"""The link: setpoints to CiA 402 drives over a python-can bus, and feedback back.
 
 Public API::
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -41,7 +41,3 @@ class LinkStats:
     max_following_error_mm: float
     fault: str | None
     wall_time_s: float
-
-    def as_dict(self) -> dict[str, object]:
-        """Plain dict for the summary JSON."""
-        return asdict(self)

@@ -101,7 +101,7 @@ def _control_bounds(prob: MttpProblem) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 def _alpha_static(prob: MttpProblem, cl, el, cu, eu) -> np.ndarray:
     """α_max tightened by the constraints that do not involve the next point."""
-    xs = np.minimum(prob.alpha_max, np.inf).astype(float).copy()
+    xs = np.array(prob.alpha_max, dtype=float)
     # axes with C'_k = 0: lo ≤ d2 α ≤ hi
     zero = np.abs(prob.d1) <= 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):

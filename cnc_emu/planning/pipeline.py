@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.errors import PlanningError
 from cnc_emu.geometry import Path
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, jmei, probe_profile
@@ -167,7 +166,6 @@ def plan_window(
             so.v,
             am,
             jm,
-            period=machine.period,
             v_start=v_start,
             merge=merge,
         )
@@ -355,8 +353,3 @@ def _with_bound(prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1) -> Feed
     return FeedProfile(
         t=prof.t, s=prof.s, v=prof.v, a=prof.a, j=prof.j, bound_s=grid.s[sel], bound_v=so.v[sel]
     )
-
-
-def require_rest(prof: FeedProfile) -> None:
-    if abs(prof.v[-1]) > 1e-6:
-        raise PlanningError("window did not end at rest")

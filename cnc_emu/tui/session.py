@@ -454,8 +454,6 @@ class Session:
                         ring.set_link(msg[1])
                     elif msg[0] == "paused":
                         self.paused.set()
-                    elif msg[0] == "resumed":
-                        self.paused.clear()
                     elif msg[0] == "end":
                         break
             finally:
@@ -483,7 +481,7 @@ class Session:
         self._live(("resume",))
 
     def set_feed_override(self, ratio: float) -> None:
-        """Feed override ratio, 0.1 to 1.5, reached by a smooth ramp (re-planned ahead)."""
+        """Feed override ratio, 0.1 to 1.5, by a smooth ramp (time-scaled; not re-planned)."""
         self._live(("override", float(ratio)))
 
     def abort(self) -> None:

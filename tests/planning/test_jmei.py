@@ -61,7 +61,7 @@ def _bound_case():
 
 def test_bells_stay_under_the_bound_with_continuous_feed_and_acceleration() -> None:
     s, v = _bound_case()
-    res = jmei(s, v, AM, JM, period=1e-3)
+    res = jmei(s, v, AM, JM)
     prof = res.profile
     prof.validate()
     tt = np.linspace(0.0, prof.duration, 400001)
