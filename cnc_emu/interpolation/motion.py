@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from cnc_emu.planning.profile import FeedProfile
+from cnc_emu.planning.profile import FeedProfile, constant_jerk_state
 
 
 def profile_from_pieces(
@@ -24,10 +24,9 @@ def profile_from_pieces(
             continue
         a_list.append(a)
         j_list.append(j)
-        s_prev, v_prev = s[-1], v[-1]
-        s.append(s_prev + h * (v_prev + h * (a / 2.0 + h * j / 6.0)))
-        v.append(v_prev + h * (a + h * j / 2.0))
-        a = a + h * j
+        s_next, v_next, a = constant_jerk_state(s[-1], v[-1], a, j, h)
+        s.append(s_next)
+        v.append(v_next)
         t.append(t[-1] + h)
     return FeedProfile(
         t=np.array(t), s=np.array(s), v=np.array(v), a=np.array(a_list), j=np.array(j_list)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import peak_prominences
 
-from cnc_emu.planning.profile import FeedProfile
+from cnc_emu.planning.profile import FeedProfile, constant_jerk_state
 from cnc_emu.planning.scurve import (
     Pieces,
     bell_pieces,
@@ -208,9 +208,7 @@ def probe_profile(
     frac = (np.arange(int(np.sum(counts))) - np.repeat(starts, counts)) / np.repeat(counts, counts)
     tau = frac * (prof.t[k + 1] - prof.t[k])
     v0, a0, jj = prof.v[k], prof.a[k], prof.j[k]
-    s = prof.s[k] + tau * (v0 + tau * (a0 / 2.0 + tau * jj / 6.0))
-    v = v0 + tau * (a0 + tau * jj / 2.0)
-    a = a0 + tau * jj
+    s, v, a = constant_jerk_state(prof.s[k], v0, a0, jj, tau)
     s = np.concatenate((s, prof.s[-1:]))
     v = np.concatenate((v, prof.v[-1:]))
     a = np.concatenate((a, a[-1:] if len(a) else np.zeros(1)))
@@ -229,21 +227,21 @@ def velocity_at_s(prof: FeedProfile, s_query: np.ndarray) -> np.ndarray:
     hi = h.copy()
     tau = np.where(v0 > 1e-9, np.clip((sq - s0) / np.maximum(v0, 1e-12), 0.0, h), 0.5 * h)
     for _ in range(60):
-        f = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * jj / 6.0)) - sq
+        s_tau, d, _ = constant_jerk_state(s0, v0, a0, jj, tau)
+        f = s_tau - sq
         lo = np.where(f < 0, tau, lo)
         hi = np.where(f > 0, tau, hi)
-        d = v0 + tau * (a0 + tau * jj / 2.0)
         nt = tau - f / np.maximum(d, 1e-300)
         nt = np.where((nt <= lo) | (nt >= hi) | (d <= 1e-12), 0.5 * (lo + hi), nt)
         done = np.abs(nt - tau) <= 1e-14 * np.maximum(h, 1e-300)
         tau = nt
         if np.all(done):
             break
-    return v0 + tau * (a0 + tau * jj / 2.0)
+    return constant_jerk_state(s0, v0, a0, jj, tau)[1]
 
 
 def _crossings(
-    prof: FeedProfile, gs: np.ndarray, gv: np.ndarray, dt_sample: float
+    prof: FeedProfile, gs: np.ndarray, gv: np.ndarray
 ) -> list[tuple[float, float, float, float]]:
     """Runs where the feed exceeds the bound: (s of the worst ratio, ratio, s_first, s_last)."""
     if prof.pieces == 0:
@@ -278,7 +276,6 @@ def jmei(
     am: float,
     jm: float,
     *,
-    period: float = 0.001,
     v_start: float | None = None,
     merge: str = "paper",
     extra_corners: np.ndarray | None = None,
@@ -300,7 +297,7 @@ def jmei(
     fixed_start = v_start is not None
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start)
     for it in range(MAX_CROSS_ITER):
-        cross = _crossings(plan.profile, gs, gv, period * 0.25)
+        cross = _crossings(plan.profile, gs, gv)
         if not cross:
             break
         new = _limiting_points(gs, gv, cross, corner_set, stride=it >= STRIDE_AFTER)

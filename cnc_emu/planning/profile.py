@@ -20,6 +20,17 @@ import numpy as np
 from cnc_emu.errors import PlanningError
 
 
+def constant_jerk_state(s0: Any, v0: Any, a0: Any, j: Any, tau: Any) -> tuple[Any, Any, Any]:
+    """(s, v, a) after ``tau`` seconds of constant jerk ``j`` from (s0, v0, a0).
+
+    The cubic of every profile piece, s0 + τ(v0 + τ(a0/2 + τj/6)), written once; scalars or
+    numpy arrays (broadcast).
+    """
+    s = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * j / 6.0))
+    v = v0 + tau * (a0 + tau * j / 2.0)
+    return s, v, a0 + tau * j
+
+
 @dataclass(frozen=True, slots=True)
 class FeedProfile:
     t: np.ndarray  # [s] (n+1,) piece start times, t[0] = 0, strictly increasing
@@ -52,9 +63,7 @@ class FeedProfile:
         a0 = self.a[k]
         j = self.j[k]
         v0 = self.v[k]
-        s = self.s[k] + tau * (v0 + tau * (a0 / 2.0 + tau * j / 6.0))
-        v = v0 + tau * (a0 + tau * j / 2.0)
-        a = a0 + tau * j
+        s, v, a = constant_jerk_state(self.s[k], v0, a0, j, tau)
         # exactly at the end: hold the final state
         end = tt >= self.t[-1]
         if np.any(end):
@@ -66,9 +75,7 @@ class FeedProfile:
         """(s, v, a) at the end of piece k, from its own polynomial."""
         h = self.t[np.asarray(k) + 1] - self.t[k]
         a0, j, v0 = self.a[k], self.j[k], self.v[k]
-        s = self.s[k] + h * (v0 + h * (a0 / 2.0 + h * j / 6.0))
-        v = v0 + h * (a0 + h * j / 2.0)
-        return s, v, a0 + h * j
+        return constant_jerk_state(self.s[k], v0, a0, j, h)
 
     def validate(self, *, tol_s: float = 1e-6, tol_v: float = 1e-6) -> None:
         """Raise PlanningError if the profile breaks the contract (NaN, gaps, going backwards)."""

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cnc_emu.planning.profile import constant_jerk_state
+
 
 @dataclass(frozen=True, slots=True)
 class Pieces:
@@ -156,9 +158,7 @@ def integrate_pieces(
     s[0], v[0], a[0] = s0, v0, a0
     for k in range(n):
         h = dt[k]
-        s[k + 1] = s[k] + h * (v[k] + h * (a[k] / 2.0 + h * j[k] / 6.0))
-        v[k + 1] = v[k] + h * (a[k] + h * j[k] / 2.0)
-        a[k + 1] = a[k] + h * j[k]
+        s[k + 1], v[k + 1], a[k + 1] = constant_jerk_state(s[k], v[k], a[k], j[k], h)
     return s, v, a
 
 

@@ -19,14 +19,21 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 
-def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[mm] distance of points ``p`` (..., d) to the segments ``a``–``b`` (..., d, broadcast).
+
+    A degenerate segment (a = b) is a point. The one point-to-segment distance of the package:
+    contour error here, chord error in :mod:`cnc_emu.telemetry.metrics`.
+    """
     ab = b - a
-    den = np.einsum("ij,ij->i", ab, ab)
-    num = np.einsum("ij,ij->i", p - a, ab)
-    t = np.divide(num, den, out=np.zeros_like(num), where=den > 0.0)
+    ap = p - a
+    den = np.einsum("...i,...i->...", ab, ab)
+    num = np.einsum("...i,...i->...", ap, ab)
+    num, den = np.broadcast_arrays(num, den)
+    t = np.divide(num, den, out=np.zeros(num.shape), where=den > 0.0)
     np.clip(t, 0.0, 1.0, out=t)
-    d = p - a - t[:, None] * ab
-    return np.sqrt(np.einsum("ij,ij->i", d, d))
+    d = ap - t[..., None] * ab
+    return np.sqrt(np.einsum("...i,...i->...", d, d))
 
 
 def _window_bound(poly: np.ndarray, pts: np.ndarray, reach: int) -> np.ndarray:
@@ -40,7 +47,7 @@ def _window_bound(poly: np.ndarray, pts: np.ndarray, reach: int) -> np.ndarray:
         if not ok.any():
             continue
         ii = idx[ok]
-        d = _segment_distance(pts[ok], poly[ii], poly[ii + 1])
+        d = segment_distances(pts[ok], poly[ii], poly[ii + 1])
         out[ok] = np.minimum(out[ok], d)
     return out
 
@@ -87,7 +94,7 @@ def _refine(
     own = np.concatenate([owner, owner])
     ok = (seg >= 0) & (seg < m)
     seg, own = seg[ok], own[ok]
-    d = _segment_distance(pts[own], verts[seg], verts[seg + 1])
+    d = segment_distances(pts[own], verts[seg], verts[seg + 1])
     np.minimum.at(out, own, d)
 
 

@@ -20,6 +20,7 @@ from cnc_emu.config import MachineConfig
 from cnc_emu.geometry.curves import Line
 from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.interpolator import Setpoints
+from cnc_emu.telemetry.contour import segment_distances
 
 MOVING_DS = 1e-6  # [mm] a period moving less than this (1 nm) is "at rest" for the fluctuation
 # ... and so is one moving less than 1e6 ulps of s: a double holds s = 50 m only to ~7e-12 mm, so
@@ -71,16 +72,6 @@ class MotionMetrics:
         return {k: float(getattr(self, k)) for k in keys}
 
 
-def _dist_to_chord(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distance of points p (..., 3) to the segments a–b (..., 3)."""
-    ab = b - a
-    ap = p - a
-    den = np.einsum("...i,...i->...", ab, ab)
-    t = np.where(den > 0, np.einsum("...i,...i->...", ap, ab) / np.where(den > 0, den, 1.0), 0.0)
-    t = np.clip(t, 0.0, 1.0)
-    return np.linalg.norm(ap - t[..., None] * ab, axis=-1)
-
-
 def _pieces(path: Path, sp: Setpoints) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Curve pieces (pair index, segment, ua, ub) between consecutive setpoints."""
     seg, u = sp.segment, sp.u
@@ -129,11 +120,11 @@ def chord_errors(path: Path, sp: Setpoints) -> np.ndarray:
         if isinstance(curve, Line):  # distance along a straight piece peaks at its ends
             ends = np.stack([lo, hi], axis=1)
             p = curve(ends.ravel()).reshape(len(grp), 2, 3)
-            best[grp] = _dist_to_chord(p, A[:, None], B[:, None]).max(axis=1)
+            best[grp] = segment_distances(p, A[:, None], B[:, None]).max(axis=1)
             continue
         x = lo[:, None] + (hi - lo)[:, None] * np.linspace(0.0, 1.0, _SAMPLES)[None, :]
         p = curve(x.ravel()).reshape(len(grp), _SAMPLES, 3)
-        d = _dist_to_chord(p, A[:, None], B[:, None])
+        d = segment_distances(p, A[:, None], B[:, None])
         j = np.clip(np.argmax(d, axis=1), 1, _SAMPLES - 2)
         rows = np.arange(len(grp))
         xs = np.stack([x[rows, j - 1], x[rows, j], x[rows, j + 1]], axis=1)
@@ -147,7 +138,7 @@ def chord_errors(path: Path, sp: Setpoints) -> np.ndarray:
             ok = np.abs(den) > 0
             xn = np.where(ok, x1 - 0.5 * num / np.where(ok, den, 1.0), x1)
             xn = np.clip(xn, np.minimum(x0, x2), np.maximum(x0, x2))
-            dn = _dist_to_chord(curve(xn), A, B)
+            dn = segment_distances(curve(xn), A, B)
             dmax = np.maximum(dmax, dn)
             # keep the best three points bracketing the maximum
             left = xn < x1

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from cnc_emu.interpolation.interpolator import Setpoints
+from cnc_emu.telemetry.contour import contour_errors
 
 SUMMARY_KEYS = (
     "planner",
@@ -56,46 +57,6 @@ def injected_onset(inject: Any, kind: Any) -> tuple[float | None, int | None]:
     if not cands:
         return None, None
     return min(cands, key=lambda c: c[0])
-
-
-def contour_errors(path: Any, sp: Setpoints, actual: np.ndarray) -> np.ndarray:
-    """[mm] distance of each actual position to the commanded path.
-
-    Uses the link helper's :mod:`cnc_emu.telemetry.contour` when present; otherwise the distance
-    to the polyline of the setpoints near the same period (setpoints are ≤ 0.1 µm from the path).
-    """
-    try:
-        from cnc_emu.telemetry import contour  # type: ignore[attr-defined]
-
-        fn = getattr(contour, "contour_errors", None)
-        if fn is not None:
-            return np.asarray(fn(path, sp, actual), dtype=float)
-    except ImportError:
-        pass
-    return polyline_distance(sp.xyz, actual)
-
-
-def polyline_distance(poly: np.ndarray, pts: np.ndarray, reach: int = 200) -> np.ndarray:
-    """Distance from pts[k] to the polyline poly[k-reach : k+reach] (both (n, 3))."""
-    n = len(pts)
-    out = np.full(n, np.inf)
-    if len(poly) < 2:
-        return np.linalg.norm(pts - poly[:1], axis=1) if len(poly) else out
-    a, b = poly[:-1], poly[1:]
-    ab = b - a
-    den = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
-    m = len(a)
-    for off in range(-reach, reach + 1):
-        idx = np.arange(n) + off
-        ok = (idx >= 0) & (idx < m)
-        if not np.any(ok):
-            continue
-        ii = idx[ok]
-        p = pts[ok]
-        t = np.clip(np.einsum("ij,ij->i", p - a[ii], ab[ii]) / den[ii], 0.0, 1.0)
-        d = np.linalg.norm(p - a[ii] - t[:, None] * ab[ii], axis=1)
-        out[ok] = np.minimum(out[ok], d)
-    return out
 
 
 def summarize(
