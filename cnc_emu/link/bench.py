@@ -13,7 +13,6 @@ import numpy as np
 
 from cnc_emu.config import MachineConfig, load_machine
 from cnc_emu.link.master import CspMaster
-from cnc_emu.telemetry.contour import polyline_distances
 
 
 def _smoothstep(u: np.ndarray) -> np.ndarray:
@@ -90,7 +89,6 @@ def _run(
     finally:
         master.close()
     st = master.stats
-    contour = polyline_distances(xyz, actual)
     speed = np.linalg.norm(np.diff(xyz, axis=0), axis=1) / machine.period
     return {
         "periods": float(len(xyz)),
@@ -107,8 +105,6 @@ def _run(
         "period_jitter_p99_us": st.period_jitter_p99_us,
         "period_jitter_max_us": st.period_jitter_max_us,
         "max_following_error_mm": st.max_following_error_mm,
-        "max_contour_error_mm": float(contour.max()),
-        "mean_contour_error_mm": float(contour.mean()),
         "peak_speed_mm_s": float(speed.max()),
         "rt_scheduling": float(master.rt_scheduling),
         "fault": 0.0 if st.fault is None else 1.0,
