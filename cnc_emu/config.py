@@ -1,6 +1,6 @@
 """Machine configuration: TOML -> frozen dataclasses, with validation that names file and key.
 
-Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``.
+Schema (contract, docs/contracts.md): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``.
 Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
 """
 

@@ -2,8 +2,9 @@
 
 Two ways in:
 
-- :func:`run_program` runs a whole program and returns a :class:`RunResult` (summary with the
-  DESIGN.md keys, setpoint arrays, actual positions when drives ran, events, fault record).
+- :func:`run_program` runs a whole program and returns a :class:`RunResult` (summary with
+  the keys of docs/contracts.md, setpoint arrays, actual positions when drives ran, events, fault
+  record).
 - :class:`Controller` is the step-wise API (for the TUI)::
 
       ctl = Controller(machine, planner="tfss", mapper="exact", link="virtual")

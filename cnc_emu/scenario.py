@@ -2,7 +2,7 @@
 
 A scenario runs one program on one machine with every combination of the listed planners and
 mappers, optionally through a link to the emulated drives, and checks expectations on the summary
-JSON keys (DESIGN.md) and on how the run ended (clean finish, or a fault detected in time).
+JSON keys (docs/contracts.md) and on how the run ended (clean finish, or a fault detected in time).
 
 Schema (every key not listed here is an error naming the key and the file)::
 

@@ -38,7 +38,7 @@ def register(subparsers: Any) -> None:
 
 
 def summary(profile, planner: str, planning_time_s: float) -> dict[str, Any]:
-    """The JSON object of `plan --json` (DESIGN.md contract keys first)."""
+    """The JSON object of `plan --json` (the contract keys of docs/contracts.md first)."""
     st = profile.stats
     out: dict[str, Any] = {
         "planner": planner,

@@ -1,4 +1,7 @@
-"""`cnc-emu run PROGRAM`: plan, interpolate, stream to the drives, write the DESIGN.md outputs."""
+"""`cnc-emu run PROGRAM`: plan, interpolate, stream to the drives, write the outputs.
+
+The outputs (setpoint CSV, summary JSON) and exit codes are contracts: docs/contracts.md.
+"""
 
 from __future__ import annotations
 

@@ -35,7 +35,7 @@ from cnc_emu.commands.common import add_machine_arg
 from cnc_emu.errors import CncEmuError, ConfigError
 from cnc_emu.telemetry.runinfo import LINK_KEYS, SUMMARY_KEYS
 
-SUMMARY_ORDER = SUMMARY_KEYS + LINK_KEYS  # the DESIGN.md summary keys, in order
+SUMMARY_ORDER = SUMMARY_KEYS + LINK_KEYS  # the summary keys of docs/contracts.md, in order
 INPUT_COLUMNS = ("program", "planner", "mapper", "machine", "link")
 STATUS_COLUMNS = ("status", "error", "wall_time_s")
 
@@ -183,7 +183,7 @@ def run_sweep(
 
 
 def columns(rows: Iterable[Mapping[str, Any]], vary_keys: Sequence[str] = ()) -> list[str]:
-    """Column order: inputs, varied keys, status, summary keys (DESIGN.md order, then others)."""
+    """Column order: inputs, varied keys, status, summary keys (contract order, then others)."""
     seen: list[str] = []
     for r in rows:
         for k in r:

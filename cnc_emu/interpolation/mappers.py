@@ -1,4 +1,4 @@
-"""Parameter mappers: local arc length s on a curve → curve parameter u (DESIGN.md contract).
+"""Parameter mappers: local arc length s on a curve → curve parameter u (docs/contracts.md).
 
 Entry-point group ``cnc_emu.mappers``:
 

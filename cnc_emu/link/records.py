@@ -26,7 +26,7 @@ class PeriodFeedback:
 
 @dataclass(frozen=True, slots=True)
 class LinkStats:
-    """Link statistics of a run (DESIGN.md summary keys plus detail)."""
+    """Link statistics of a run (the summary's link keys, docs/contracts.md, plus detail)."""
 
     link: str
     periods: int

@@ -9,8 +9,8 @@ derivatives by the chain rule:
     C_s = C'/σ,  C_ss = C''/σ² − C'σ'/σ⁴,  C_sss = C'''/σ³ − 3C''σ'/σ⁵ + C'(3σ'² − σσ'')/σ⁷ …
 
 (σ = ‖C'‖, computed below in an equivalent form). Pointwise bounds on the feed v (mm/s):
-programmed feed, chord error κv² ≤ η_c·8δ/T², axis jerk |C_sss,k|·v³ ≤ η_j·J_k (DESIGN.md planning
-notes: the v³ terms of the axis jerk), corner and curvature-jump caps at junctions.
+programmed feed, chord error κv² ≤ η_c·8δ/T², axis jerk |C_sss,k|·v³ ≤ η_j·J_k (the v³ terms of
+the axis jerk: docs/architecture.md, planning notes), corner and curvature-jump caps at junctions.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""FeedProfile: the planned motion along the path in time (DESIGN.md contract).
+"""FeedProfile: the planned motion along the path in time (contract: docs/contracts.md, plugins).
 
 A piecewise constant-jerk description of arc length s(t). Piece k spans [t[k], t[k+1]] and starts
 from (s[k], v[k], a[k]) with jerk j[k]:

@@ -55,7 +55,7 @@ class MotionMetrics:
     axis_jerk_ratio: float  # max over axes of max|j| / axis max_jerk
 
     def summary(self) -> dict[str, float]:
-        """The DESIGN.md metric keys (plus the ratios)."""
+        """The metric keys of the summary (docs/contracts.md), plus the ratios."""
         keys = (
             "max_chord_error_mm",
             "mean_chord_error_mm",

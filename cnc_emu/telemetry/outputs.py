@@ -1,4 +1,4 @@
-"""Run outputs (DESIGN.md contract): the setpoint CSV and the summary JSON."""
+"""Run outputs (contract: docs/contracts.md): the setpoint CSV and the summary JSON."""
 
 from __future__ import annotations
 
@@ -70,7 +70,7 @@ def summary_json(summary: dict[str, Any]) -> str:
 
 
 def write_summary_json(file: str | Path, summary: dict[str, Any]) -> Path:
-    """Write the summary JSON (DESIGN.md keys first, extras after)."""
+    """Write the summary JSON (the keys of docs/contracts.md first, extras after)."""
     out = Path(file)
     out.write_text(summary_json(summary) + "\n", encoding="utf-8")
     return out

@@ -1,4 +1,4 @@
-"""Assemble a run's summary (DESIGN.md keys) and RunResult from the controller's records."""
+"""A run's summary (keys: docs/contracts.md) and RunResult, from the controller's records."""
 
 from __future__ import annotations
 
@@ -72,7 +72,7 @@ def summarize(
     machining_time_s: float,
     metrics: bool = True,
 ) -> tuple[dict[str, Any], Any, dict[str, Any]]:
-    """(summary dict with the DESIGN.md keys, MotionMetrics or None, extra arrays)."""
+    """(summary dict with the keys of docs/contracts.md, MotionMetrics or None, extra arrays)."""
     from cnc_emu.telemetry.metrics import compute_metrics
 
     met = compute_metrics(path, sp, machine) if metrics and len(sp) else None
@@ -107,6 +107,6 @@ def summarize(
 
 
 def order_summary(summary: dict[str, Any]) -> dict[str, Any]:
-    """DESIGN.md keys first (in their order), then the link keys, then the extras."""
+    """The contract keys first (in their order), then the link keys, then the extras."""
     first = [k for k in SUMMARY_KEYS + LINK_KEYS if k in summary]
     return {k: summary[k] for k in first + [k for k in summary if k not in first]}

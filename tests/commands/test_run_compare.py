@@ -1,4 +1,4 @@
-"""`cnc-emu run` and `cnc-emu compare`: the DESIGN.md outputs, exit codes, the plot."""
+"""`cnc-emu run` and `cnc-emu compare`: the outputs of docs/contracts.md, exit codes, the plot."""
 
 import json
 
