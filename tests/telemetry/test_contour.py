@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cnc_emu.telemetry.contour import contour_errors, polyline_distances
+from cnc_emu.telemetry.contour import contour_errors, polyline_distances, segment_distances
 
 
 def _brute(poly: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -58,3 +58,27 @@ def test_contour_errors_accepts_setpoints_object():
 
     d = contour_errors(None, Sp(), np.array([[0.5, 0.2, 0.0]]))
     assert np.allclose(d, [0.2])
+
+
+def test_segment_distances_against_a_bounded_minimization():
+    """Point-to-segment distance (shared by chord and contour error) against scipy's minimizer."""
+    from scipy.optimize import minimize_scalar
+
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(4, 1, 3))
+    b = a + rng.normal(size=(4, 1, 3))
+    b[0] = a[0]  # a degenerate segment is a point
+    p = rng.normal(size=(4, 6, 3)) * 2
+    d = segment_distances(p, a, b)
+    assert d.shape == (4, 6)
+    for g in range(4):
+        for k in range(6):
+
+            def dist(t, g=g, k=k):
+                return float(np.linalg.norm(p[g, k] - (a[g, 0] + t * (b[g, 0] - a[g, 0]))))
+
+            ref = minimize_scalar(
+                dist, bounds=(0.0, 1.0), method="bounded", options={"xatol": 1e-12}
+            )
+            best = min(ref.fun, dist(0.0), dist(1.0))
+            assert abs(d[g, k] - best) <= 1e-9, (g, k, p[g, k], a[g, 0], b[g, 0])
