@@ -37,13 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cnc-emu {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        try:
-            mod = importlib.import_module(f"cnc_emu.commands.{name}")
-        except ModuleNotFoundError as exc:
-            if exc.name == f"cnc_emu.commands.{name}":
-                continue  # command not built yet
-            raise
-        mod.register(sub)
+        importlib.import_module(f"cnc_emu.commands.{name}").register(sub)
     return parser
 
 

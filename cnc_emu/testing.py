@@ -206,13 +206,9 @@ def event_counts(events: Any) -> dict[str, int]:
     `events` are the run's event records (``.event`` is a :class:`cnc_emu.gcode.program.Event`)
     or the events themselves; KIND is the event's ``kind`` (``end``, ``tool``, ``spindle``, ...).
     """
-    counts: dict[str, int] = {}
-    try:
-        from cnc_emu.gcode.program import EventKind
+    from cnc_emu.gcode.program import EventKind
 
-        counts = {f"events.{k.value}": 0 for k in EventKind}
-    except ImportError:
-        pass
+    counts = {f"events.{k.value}": 0 for k in EventKind}
     for rec in events:
         ev = getattr(rec, "event", rec)
         kind = getattr(ev, "kind", None)

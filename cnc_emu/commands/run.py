@@ -6,20 +6,11 @@ The outputs (setpoint CSV, summary JSON) and exit codes are contracts: docs/cont
 from __future__ import annotations
 
 import argparse
-import importlib.util
 from typing import Any
 
 from cnc_emu.commands.common import add_machine_arg
 
-
-def _link_available() -> bool:
-    try:
-        return importlib.util.find_spec("cnc_emu.link.master") is not None
-    except (ImportError, ValueError):
-        return False
-
-
-DEFAULT_LINK = "virtual" if _link_available() else "none"
+DEFAULT_LINK = "virtual"
 
 
 def add_run_args(p: argparse.ArgumentParser) -> None:
