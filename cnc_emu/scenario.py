@@ -2,7 +2,7 @@
 
 A scenario runs one program on one machine with every combination of the listed planners and
 mappers, optionally through a link to the emulated drives, and checks expectations on the summary
-JSON keys (DESIGN.md) and on how the run ended (clean finish, or a fault detected in time).
+JSON keys (docs/contracts.md) and on how the run ended (clean finish, or a fault detected in time).
 
 Schema (every key not listed here is an error naming the key and the file)::
 
@@ -307,11 +307,9 @@ def _scenario_from_dict(
 
 
 def _check_inject(text: str, file: str) -> None:
-    """Validate an injection string with the link's own parser, when the link room has one."""
-    try:
-        from cnc_emu.link.spec import parse_inject
-    except ImportError:
-        return
+    """Validate an injection string with the link's own parser (``link.spec.parse_inject``)."""
+    from cnc_emu.link.spec import parse_inject
+
     try:
         parse_inject(text)
     except CncEmuError as exc:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -26,7 +26,7 @@ class PeriodFeedback:
 
 @dataclass(frozen=True, slots=True)
 class LinkStats:
-    """Link statistics of a run (DESIGN.md summary keys plus detail)."""
+    """Link statistics of a run (the summary's link keys, docs/contracts.md, plus detail)."""
 
     link: str
     periods: int
@@ -41,7 +41,3 @@ class LinkStats:
     max_following_error_mm: float
     fault: str | None
     wall_time_s: float
-
-    def as_dict(self) -> dict[str, object]:
-        """Plain dict for the summary JSON."""
-        return asdict(self)
