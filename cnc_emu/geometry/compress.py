@@ -34,12 +34,14 @@ MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
 MAX_RUN_POINTS = 4000  # longer runs are fitted in pieces
 POINTS_PER_KNOT = 3.0  # initial knot spacing, in data points
-FIT_ROUNDS = 24
+FIT_ROUNDS = 40
 SAMPLES_PER_MOVE = 6  # spline samples per data interval for the deviation check
 START_WEIGHT = 1e8  # initial second-difference penalty (nearly a straight line)
 PENALTY_STENCIL = (-1.0, 3.0, -3.0, 1.0)  # third differences of the control points (jerk)
-WEIGHT_STEP = 0.5  # penalty factor per round where the fit leaves the tolerance
+WEIGHT_STEP = 0.3  # penalty factor per round where the fit leaves the tolerance
 KERNEL_WIDTH = 6.0  # [knot spans] the penalty is lowered in a Gaussian window this wide
+END_ZONE_TOL = 10.0  # [tolerances] the stretch at each end held to END_SHARE of the tolerance
+END_SHARE = 0.35
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
 MERGE_MAX = 200  # moves merged into one line at most
 
@@ -253,6 +255,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     nw = fitter.nc - len(PENALTY_STENCIL) + 1
     # penalty row r couples coefficients r..r+2, whose support centres sit near t at index r
     w = np.full(nw, START_WEIGHT)
+    allowed = None
     for _ in range(FIT_ROUNDS):
         try:
             ctrl = fitter.solve(w)
@@ -262,15 +265,19 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
             return None
         spl = BSpline(kv, ctrl, 3)
         dev, ts = _deviation(spl, t, pts)
+        if allowed is None:
+            # near the ends less: the corner blends there need the rest of the tolerance
+            from_end = np.minimum(ts, 1.0 - ts) * total
+            allowed = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
         worst = float(np.max(dev))
-        if worst <= tol:
+        if np.all(dev <= allowed):
             try:
                 return FittedSpline(kv, ctrl, n, worst, ts, dev)
             except Exception:  # noqa: BLE001 - a degenerate fit stays as lines
                 return None
         # lower the penalty smoothly around the rows where the fit leaves the tolerance
         viol = np.zeros(nw)
-        bad_i = np.floor(ts[dev > 0.98 * tol] * spans).astype(int)
+        bad_i = np.floor(ts[dev > 0.98 * allowed] * spans).astype(int)
         np.add.at(viol, np.clip(bad_i, 0, nw - 1), 1.0)
         spread = gaussian_filter1d(np.minimum(viol, 1.0), KERNEL_WIDTH, mode="constant")
         spread *= math.sqrt(2.0 * math.pi) * KERNEL_WIDTH  # an isolated row counts fully

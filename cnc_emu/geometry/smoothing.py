@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -156,9 +157,18 @@ class Blend:
 
 
 def corner_blend(
-    a: Curve, b: Curve, tolerance: float, avail_a: float, avail_b: float
+    a: Curve,
+    b: Curve,
+    tolerance: float,
+    avail_a: float,
+    avail_b: float,
+    used: Callable[[float, float], float] | None = None,
 ) -> Blend | None:
-    """The G2 blend at the join a → b within ``tolerance``, or None where none fits."""
+    """The G2 blend at the join a → b within ``tolerance``, or None where none fits.
+
+    ``used(da, db)``: the part of the tolerance that the neighbours already use (a fitted spline's
+    own deviation) where the blend trims ``da`` off ``a`` and ``db`` off ``b``.
+    """
     if tolerance <= 0 or avail_a < MIN_TRIM or avail_b < MIN_TRIM:
         return None
     ta, tb = a.end_tangent(), b.start_tangent()
@@ -174,6 +184,10 @@ def corner_blend(
     for _ in range(12):
         if min(da, db) < MIN_TRIM:
             return None
+        tol = tolerance - (used(da, db) if used is not None else 0.0)
+        if tol <= 0:
+            da, db = da * 0.5, db * 0.5
+            continue
         pa, tpa, ka = _frame(a, a.length - da)
         pb, tpb, kb = _frame(b, db)
         lam = blend_lambda(turn, 0.5 * (da + db))
@@ -182,9 +196,9 @@ def corner_blend(
         dev = float(np.max(_dist_to_polyline(x, _removed_polyline(a, b, da, db))))
         if not math.isfinite(dev):
             return None
-        if dev <= tolerance and _monotone(curve):
+        if dev <= tol and _monotone(curve):
             return Blend(curve, da, db, dev)
-        f = 0.97 * tolerance / dev if dev > tolerance else 0.5
+        f = 0.97 * tol / dev if dev > tol else 0.5
         f = min(max(f, 0.05), 0.9)
         da, db = da * f, db * f
     return None
@@ -220,13 +234,13 @@ def _is_blend_mode(seg) -> bool:
     return seg.path_mode.value == "G64"
 
 
-def _used_near(item: tuple, at_end: bool) -> float:
-    """Tolerance a fitted or merged item already uses where a blend may trim it."""
+def _used_near(item: tuple, at_end: bool, trim: float) -> float:
+    """Tolerance a fitted or merged item already uses where a blend trims ``trim`` off it."""
     curve, used = item[2], item[3]
     if used <= 0 or not hasattr(curve, "deviation_between"):
         return used
     L = curve.length
-    s0, s1 = ((1.0 - SHARE) * L, L) if at_end else (0.0, SHARE * L)
+    s0, s1 = (max(L - trim, 0.0), L) if at_end else (0.0, min(trim, L))
     u0, u1 = curve.u_at_length(np.array([s0, s1]))
     return curve.deviation_between(float(u0), float(u1))
 
@@ -294,9 +308,12 @@ def smooth_segments(
             continue
         if turn < TANGENT_ANGLE and _curvature_jump(ca, cb) < CURVATURE_JUMP:
             continue
-        used = max(_used_near(items[k], True), _used_near(items[k + 1], False))
-        tol = tol_of(sa) - used
-        blends[k] = corner_blend(ca, cb, tol, SHARE * ca.length, SHARE * cb.length)
+        ia, ib = items[k], items[k + 1]
+
+        def used(da: float, db: float, ia=ia, ib=ib) -> float:
+            return max(_used_near(ia, True, da), _used_near(ib, False, db))
+
+        blends[k] = corner_blend(ca, cb, tol_of(sa), SHARE * ca.length, SHARE * cb.length, used)
     # 3. the new segment list
     for k, (i0, i1, curve, _) in enumerate(items):
         seg = segments[i0]
