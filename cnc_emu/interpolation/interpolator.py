@@ -154,7 +154,11 @@ class Interpolator:
                 uu = self.mapper.map(curve, local[run], v[run], a[run], self.period, prev)
                 u[run] = uu
                 xyz[run] = curve(uu)
-                self._last = (seg, PrevTick(float(uu[-1]), float(v[run[-1]]), float(a[run[-1]])))
+                last = run[-1]
+                self._last = (
+                    seg,
+                    PrevTick(float(uu[-1]), float(v[last]), float(a[last]), float(local[last])),
+                )
         if len(s) and kind[-1] != _KIND_OTHER:
             self._last = None
         if not np.all(np.isfinite(xyz)):

@@ -34,6 +34,7 @@ class PrevTick:
     u: float  # curve parameter
     v: float  # [mm/s] commanded feed at that tick
     a: float  # [mm/s²] commanded tangential acceleration at that tick
+    s: float = float("nan")  # [mm] local arc length at that tick (nan: unknown, from v and a)
 
 
 def is_arc_length_parametrized(curve: Curve) -> bool:
@@ -366,25 +367,63 @@ class FcpMapper(Mapper):
 
 
 # -- Taylor ----------------------------------------------------------------------------------------
+TAYLOR_END_BLEND = 0.2  # share of the curve length over which the Taylor drift is blended out
+
+
+def _end_weight(s: np.ndarray, length: float, blend: float) -> np.ndarray:
+    """Quintic smoothstep 0 → 1 over the last ``blend`` share of the curve (1 at its end)."""
+    b = blend * length
+    if b <= 0.0:
+        return np.where(s >= length, 1.0, 0.0)
+    x = np.clip((s - (length - b)) / b, 0.0, 1.0)
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
 class Taylor1Mapper(Mapper):
-    """First-order Taylor update u ← u + v·T/‖C′(u)‖ (drifts; for comparison)."""
+    """First-order Taylor update u ← u + v·T/‖C′(u)‖ (drifts; for comparison).
+
+    The drift is blended out over the last ``end_blend`` share of the curve, so that a run ends
+    exactly at the curve's end (and the next curve starts where this one ends): there the Taylor
+    value's offset from the exact parameter u(s) is scaled by (1 − w(s_k)) / (1 − w(s_{k−1})) at
+    every tick, w a quintic smoothstep from 0 to 1. Before the blend the update is the plain
+    Taylor step; at w = 1 (the end) u is exact.
+    """
 
     name = "taylor1"
     description = "first-order Taylor parameter update (for comparison)"
     sequential = True
     order = 1
 
+    def __init__(self, end_blend: float = TAYLOR_END_BLEND, **options: Any) -> None:
+        super().__init__(**options)
+        self.end_blend = float(end_blend)
+
     def _map(self, curve, s, v, a, period, prev):
         n = len(s)
         u = np.empty(n)
         u1 = curve.interval[1]
+        length = curve.length
         if prev is None:
             cur = float(curve.u_at_length(s[:1])[0])
+            s_prev = float(s[0])
         else:
             cur = min(self._step(curve, prev.u, prev.v, prev.a, period), u1)
-        u[0] = cur
-        for i in range(1, n):
-            cur = min(self._step(curve, cur, float(v[i - 1]), float(a[i - 1]), period), u1)
+            s_prev = prev.s
+            if not np.isfinite(s_prev):
+                s_prev = float(s[0]) - prev.v * period - 0.5 * prev.a * period**2
+        w = _end_weight(np.concatenate(([s_prev], s)), length, self.end_blend)
+        blend = np.flatnonzero(w[1:] > 0.0)
+        exact = np.zeros(n)
+        if len(blend):
+            exact[blend] = curve.u_at_length(s[blend])
+        # g_k = (1 − w_k) / (1 − w_{k−1}): the share of the drift kept at tick k
+        with np.errstate(divide="ignore", invalid="ignore"):
+            keep = np.where(w[:-1] < 1.0, (1.0 - w[1:]) / (1.0 - w[:-1]), 0.0)
+        for i in range(n):
+            if i:
+                cur = min(self._step(curve, cur, float(v[i - 1]), float(a[i - 1]), period), u1)
+            if w[i + 1] > 0.0:
+                cur = float(exact[i] + keep[i] * (cur - exact[i]))
             u[i] = cur
         return u
 

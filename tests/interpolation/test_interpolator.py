@@ -72,6 +72,58 @@ def test_at_rest_and_no_nan(machine):
     assert np.all(np.isfinite(sp.xyz))
     step = np.linalg.norm(np.diff(sp.xyz, axis=0), axis=1)
     assert step.max() <= 100 * machine.period * (1 + 1e-3)  # fcp: within its fluctuation
+    # starts and ends at rest on the path's ends
+    assert sp.feed[0] == 0.0 and sp.feed[-1] == pytest.approx(0.0, abs=1e-9)
+    assert sp.accel[-1] == pytest.approx(0.0, abs=1e-6)
+    first = 50000 * machine.period**3 / 6  # the jerk's first step from rest
+    assert step[0] <= first * (1 + 1e-6) and step[-1] <= first * (1 + 1e-3)
+    np.testing.assert_allclose(sp.xyz[0], path.segments[0].curve.start, atol=1e-12)
+    np.testing.assert_allclose(sp.xyz[-1], path.segments[-1].curve.end, atol=1e-9)
+
+
+def _nurbs_then_line() -> Path:
+    c = star_nurbs()
+    ln = Line(c.end, c.end + 10 * c.end_tangent())
+    segs = [PathSegment(x, SegmentKind.FEED, 100.0, i + 1) for i, x in enumerate((c, ln))]
+    return Path.from_segments(segs)
+
+
+@pytest.mark.parametrize("mapper", ["exact", "fcp", "taylor1", "taylor2"])
+def test_every_mapper_ends_at_the_curve_end(machine, mapper):
+    """The last tick of a run is the programmed end, and a NURBS hands over to the next segment
+    without a jump (Taylor drift blended out before the curve's end)."""
+    alone = Path.from_segments([PathSegment(star_nurbs(), SegmentKind.FEED, 100.0, 1)])
+    prof = rest_to_rest(alone.length, 100, 2500, 50000)
+    sp = interpolate(alone, prof, machine, mapper)
+    np.testing.assert_allclose(sp.xyz[-1], alone.segments[0].curve.end, rtol=0, atol=1e-9)
+    path = _nurbs_then_line()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    sp = interpolate(path, prof, machine, mapper)
+    ex = interpolate(path, prof, machine, "exact")
+    k = int(np.flatnonzero(sp.segment == 1)[0])  # first tick on the line
+    np.testing.assert_allclose(sp.xyz[k:], ex.xyz[k:], rtol=0, atol=1e-12)
+    jump = np.linalg.norm((sp.xyz[k] - sp.xyz[k - 1]) - (ex.xyz[k] - ex.xyz[k - 1]))
+    assert jump < 1e-7, jump  # [mm] (Taylor1 drifts by ~0.1 mm over the star)
+    np.testing.assert_allclose(sp.xyz[-1], path.segments[-1].curve.end, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("mapper", ["taylor1", "taylor2"])
+def test_sequential_mappers_continue_across_blocks(machine, monkeypatch, mapper):
+    """A Taylor run cut into blocks (and windows) is the same run: each block continues from the
+    previous tick instead of restarting from the exact parameter."""
+    import cnc_emu.interpolation.interpolator as mod
+
+    path = mixed_path()
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    whole = interpolate(path, prof, machine, mapper)
+    exact = interpolate(path, prof, machine, "exact")
+    on_nurbs = whole.segment == 0
+    # the run drifts from the exact parameter (else this test could not tell a restart)
+    assert np.max(np.abs(whole.u - exact.u)[on_nurbs]) > 1e-7
+    monkeypatch.setattr(mod, "_BLOCK", 97)
+    blocks = interpolate(path, prof, machine, mapper)
+    np.testing.assert_array_equal(blocks.k, whole.k)
+    np.testing.assert_allclose(blocks.u, whole.u, rtol=0, atol=1e-13)
 
 
 def test_blocks_give_the_same_setpoints(machine, monkeypatch):
