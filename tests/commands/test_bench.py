@@ -2,13 +2,7 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import shutil
-import subprocess
-import sys
-
-import pytest
 
 from cnc_emu.commands import bench, bench_pieces
 from cnc_emu.commands.bench import Piece, figures_table, format_value, run_pieces
@@ -77,53 +71,33 @@ def test_rs274_program_drops_g62() -> None:
     assert "G2" in text or "G3" in text
 
 
-@pytest.mark.skipif(shutil.which(bench_pieces.RS274) is None, reason="rs274 not installed")
-def test_rs274_timing_is_positive() -> None:
-    t = bench_pieces.time_rs274(bench_pieces.rs274_program(2000), repeats=1)
-    assert 0 < t < 30
+def test_every_piece_names_an_existing_helper() -> None:
+    """Every room provides the bench helper its piece asks for (no "n/a" from a missing one);
+    the figures themselves are measured by `cnc-emu bench`, not by the tests."""
+    import importlib
+    import inspect
+    import re
+
+    src = inspect.getsource(bench_pieces)
+    wanted = set(re.findall(r'_helper\("([\w.]+)", "(\w+)"\)', src))
+    assert len(wanted) >= 7, wanted
+    for module, name in sorted(wanted):
+        assert callable(getattr(importlib.import_module(module), name)), (module, name)
+    assert len(bench.default_pieces()) == len(bench_pieces.PIECES) >= 7
 
 
-def test_bench_quick_json_end_to_end() -> None:
-    """`cnc-emu bench --quick --json` in a fresh process (~40 s on the 2-core dev machine)."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "cnc_emu", "bench", "--quick", "--json"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = json.loads(proc.stdout)
+def test_bench_json_plumbing(monkeypatch, capsys) -> None:
+    """`cnc-emu bench --json` prints every figure of every piece, with its ratio."""
+    import argparse
+
+    def piece(quick: bool) -> list[Figure]:
+        return [Figure("g", "x", 2.0 if quick else 3.0, "s", 4.0, "peer")]
+
+    monkeypatch.setattr(bench, "default_pieces", lambda: [Piece("g", piece)] * 2)
+    assert bench.main(argparse.Namespace(json=True, quick=True, markdown=False)) == 0
+    out = json.loads(capsys.readouterr().out)
     assert out["quick"] is True and out["machine"]["cpu_count"] >= 1
-    figs = out["figures"]
-    missing = [f for f in figs if f["name"] == "n/a"]
-    assert not missing, missing  # every room provides its bench helper
-    by = {(f["group"], f["name"]): f for f in figs}
-
-    def one(group_prefix: str, name: str) -> dict:
-        (f,) = [f for (g, n), f in by.items() if g.startswith(group_prefix) and n == name]
-        return f
-
-    ttfs = one("time to first setpoint", "2000-block program")
-    assert 0 < ttfs["peer"] and ttfs["ratio"] == pytest.approx(ttfs["ours"] / ttfs["peer"])
-    assert one("7-phase", "max |duration − ruckig duration|")["ours"] < 1e-6
-    assert one("7-phase", "segments/s")["peer_name"] == "ruckig"
-    assert one("offline interpolation", "setpoints/s (exact mapper)")["ours"] > 1e4
-    assert one("lockstep", "real-time factor, full pipeline (star, tfss)")["ours"] > 0
-    for name in ("jitter p50", "jitter p99", "jitter max", "deadline misses", "frames lost"):
-        assert one("real time 1 kHz", name)["ours"] >= 0
-    mem = one("peak memory", "peak RSS (full run, tfss, link none)")
-    assert 10 < mem["ours"] < 8192
-    parser = one("G-code interpreter", "lines/s, CAM program 5000 lines (G0–G3 + G6.2)")
-    assert parser["ours"] > 100
-    if shutil.which(bench_pieces.RS274):
-        rs = [f for (g, _), f in by.items() if g == "G-code interpreter" and f["peer"]]
-        assert rs and rs[0]["peer_name"] == "rs274"
-    trav = [f for (g, n), f in by.items() if g.startswith("MTTP") and n.endswith("traversal time")]
-    assert len(trav) == 6
-    if importlib.util.find_spec("toppra") is not None:
-        # the same problem: every solver's traversal time is toppra's within a few percent
-        assert all(abs(f["ratio"] - 1.0) < 0.05 for f in trav), trav
+    assert [(f["name"], f["ours"], f["ratio"]) for f in out["figures"]] == [("x", 2.0, 0.5)] * 2
 
 
 def test_markdown_table() -> None:

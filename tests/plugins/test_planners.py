@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -71,11 +69,16 @@ def test_tfss_lp_stage_one_agrees_with_reach() -> None:
     path = star_path()
     reach = get_planner("tfss").plan(path, STAR)
     lp = get_planner("tfss", mttp="lp").plan(path, STAR)
-    assert lp.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=5e-3)
-    assert lp.duration == pytest.approx(reach.duration, rel=5e-3)
-    # the paper's RBF transcription on the planner's grid: a valid plan, stage one within 5 %
+    # HiGHS on the same discretization: the same optimum (measured: equal to the last digit)
+    assert lp.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=1e-9)
+    assert lp.duration == pytest.approx(reach.duration, rel=1e-9)
+    # the paper's RBF transcription on the planner's grid is a different discretization: a valid
+    # plan whose stage one is never faster than the exact optimum, within 1 % of it (measured
+    # 0.21 % slower)
     rbf = get_planner("tfss", mttp="lp-rbf").plan(path, STAR)
-    assert rbf.stats["mttp_time_s"] == pytest.approx(reach.stats["mttp_time_s"], rel=5e-2)
+    _assert_within_limits(rbf, path, STAR, bound=True)
+    ratio = rbf.stats["mttp_time_s"] / reach.stats["mttp_time_s"]
+    assert 1.0 - 1e-9 <= ratio <= 1.01, ratio
 
 
 @settings(derandomize=True, max_examples=8, deadline=None)
@@ -162,17 +165,28 @@ def test_plan_iter_chunks_join_to_the_plan() -> None:
     assert chunks[-1].s[-1] == pytest.approx(path.length)
 
 
-def test_time_to_first_chunk_independent_of_program_length() -> None:
+def test_first_chunk_work_independent_of_program_length(monkeypatch) -> None:
+    """The first chunk needs the first window only: the same grid points are built before it for
+    a 200- and a 20,000-segment program (the wall time is `cnc-emu bench`'s figure)."""
+    import cnc_emu.planning.pipeline as pipeline
+
+    built: list[int] = []
+    real = pipeline.build_grid
+
+    def counting(*args, **kwargs):
+        grid = real(*args, **kwargs)
+        built.append(grid.size)
+        return grid
+
+    monkeypatch.setattr(pipeline, "build_grid", counting)
     m = load_machine("default")
-    short, long = zigzag(200), zigzag(20000)
-    times = []
-    for path in (short, long, short, long):
-        t0 = time.perf_counter()
+    work = []
+    for path in (zigzag(200), zigzag(20000)):
+        built.clear()
         first = next(get_planner("tfss").plan_iter(path, m))
-        times.append(time.perf_counter() - t0)
         assert first.s[-1] < 100.0
-    t_short, t_long = min(times[0], times[2]), min(times[1], times[3])
-    assert t_long < 3.0 * t_short + 0.05, (t_short, t_long)
+        work.append(sum(built))
+    assert work[0] > 0 and work[0] == work[1], work
 
 
 @pytest.mark.parametrize("name", ["tfss", "scd", "cte"])
