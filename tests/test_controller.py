@@ -158,7 +158,6 @@ def test_abort_is_a_controlled_stop(machine):
 
 
 def test_drive_fault_stops_along_the_path(program, machine, tmp_path):
-    pytest.importorskip("cnc_emu.link.master")
     log = tmp_path / "run.csv"
     res = run_program(
         program, machine, planner="tfss", link="virtual", inject="fault_node=2@0.3s", log_path=log
@@ -193,7 +192,6 @@ def test_plan_all_matches_the_run(program, machine):
 
 
 def test_fault_record_latency(program, machine):
-    pytest.importorskip("cnc_emu.link.master")
     res = run_program(program, machine, planner="tfss", link="virtual", inject="fault_node=1@0.25s")
     f = res.fault
     assert f is not None and f.node == 1 and f.injected_t == 0.25
@@ -250,7 +248,6 @@ def test_live_chord_error_matches_the_final_metrics(program, machine):
 
 
 def test_fault_during_an_abort_is_still_reported(program, machine):
-    pytest.importorskip("cnc_emu.link.master")
     ctl = Controller(machine, "tfss", link="virtual", inject="fault_node=2@0.12s")
     ctl.load(program)
     ctl.start()

@@ -195,7 +195,6 @@ def test_outcome_clean_and_fault() -> None:
 
 
 def test_inject_is_validated_by_the_link_parser(tmp_path: Path) -> None:
-    pytest.importorskip("cnc_emu.link.spec")
     ok = _load({"link": "virtual", "inject": "fault_node=2@0.5s"}, tmp_path)
     assert ok.inject == "fault_node=2@0.5s"
     with pytest.raises(ConfigError) as ei:

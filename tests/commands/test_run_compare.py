@@ -71,7 +71,6 @@ def test_run_writes_the_contract(program, tmp_path, capsys):
 
 
 def test_run_with_drives_adds_link_keys(program, tmp_path):
-    pytest.importorskip("cnc_emu.link.master")
     csv, js = tmp_path / "sp.csv", tmp_path / "sum.json"
     rc = main(
         [
@@ -96,7 +95,6 @@ def test_run_with_drives_adds_link_keys(program, tmp_path):
 
 
 def test_run_fault_exits_non_zero_and_keeps_outputs(program, tmp_path, capsys):
-    pytest.importorskip("cnc_emu.link.master")
     csv, js, log = tmp_path / "sp.csv", tmp_path / "sum.json", tmp_path / "run.csv"
     rc = main(
         [

@@ -57,11 +57,9 @@ def test_traversal_time_of_constant_feed_line() -> None:
     assert traversal_time(p, np.full(11, 4.0)) == pytest.approx(5.0)
 
 
-pytest.importorskip("toppra")
-
-
 @pytest.mark.parametrize("grid_points", [252, 1000])
 def test_reach_matches_toppra(grid_points: int) -> None:
+    pytest.importorskip("toppra")
     out = mttp_vs_toppra(grid_points, repeat=1)
     assert out["reach_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=1e-5)
     assert out["lp_traversal_s"] == pytest.approx(out["toppra_traversal_s"], rel=5e-3)

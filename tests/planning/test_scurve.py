@@ -63,10 +63,8 @@ def test_bell_covers_distance_and_ends_at_rest_acceleration() -> None:
     assert need > 40.0
 
 
-ruckig = pytest.importorskip("ruckig")
-
-
 def _ruckig_duration(d: float, v1: float, v2: float, vmax: float) -> float:
+    ruckig = pytest.importorskip("ruckig")
     inp = ruckig.InputParameter(1)
     inp.current_position = [0.0]
     inp.current_velocity = [v1]
