@@ -53,9 +53,9 @@ PARAMS = [(p, m, pl) for p, m in CASES for pl in PLANNERS]
 
 @pytest.mark.parametrize("program,machine,planner", PARAMS)
 def test_expected_figures(program, machine, planner):
+    assert (ROOT / "gcode_samples" / program).exists(), f"gcode_samples/{program} is missing"
     rec = _record().get(program, {}).get(planner)
-    if rec is None or not (ROOT / "gcode_samples" / program).exists():
-        pytest.skip(f"no recorded figures for {program}/{planner}")
+    assert rec is not None, f"no recorded figures for {program}/{planner}: re-record (see top)"
     got = measure(program, machine, planner)
     for key in ("machining_time_s", "max_chord_error_mm"):
         assert got[key] == pytest.approx(rec[key], rel=REL), (program, planner, key, got, rec)

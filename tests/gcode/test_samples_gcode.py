@@ -89,7 +89,12 @@ def test_long_program_script(tmp_path: Path) -> None:
     assert sum(1 for m in prog.motions if isinstance(m, NurbsMove)) > 50
 
 
-def test_parse_speed_reports_a_measurement() -> None:
+def test_parse_speed_counts_the_program_it_parses() -> None:
+    """The bench's interpreter figure is over the program it generated: its line count and the
+    items the interpreter makes of it (the throughput itself is `cnc-emu bench`'s)."""
+
     r = parse_speed(2000, 0, 1)
-    assert r["lines"] >= 1900 and r["items"] > 1000
-    assert r["lines_per_s"] == pytest.approx(r["lines"] / r["seconds"])
+    text = generate_cam_program(2000, 0)
+    assert r["lines"] == text.count("\n")
+    assert r["items"] == len(parse_string(text, "<t>", load_machine("default")).items)
+    assert r["seconds"] > 0 and r["cpu_seconds"] >= 0

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from cnc_emu.interpolation.motion import jerk_limited_stop, rest_to_rest
@@ -25,8 +25,7 @@ def check_limits(p, v_max=np.inf):
 @settings(derandomize=True, max_examples=40, deadline=None)
 @given(st.floats(0.1, 500.0), st.floats(-2400.0, 2400.0))
 def test_stop_within_limits(v0, a0):
-    if a0 < 0 and a0 * a0 / (2 * J) >= v0:
-        return  # infeasible at J (covered separately)
+    assume(not (a0 < 0 and a0 * a0 / (2 * J) >= v0))  # infeasible at J (covered separately)
     p = jerk_limited_stop(3.0, v0, a0, A, J)
     check_limits(p)
     assert p.s[0] == 3.0

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cnc_emu.interpolation.motion import rest_to_rest
+from cnc_emu.interpolation.motion import jerk_limited_stop, rest_to_rest
 from cnc_emu.interpolation.timeline import Phase, Timeline
 from cnc_emu.planning.profile import FeedProfile
 
@@ -78,7 +78,16 @@ def test_stop_from_motion_and_from_rest(path_aware):
     tt = np.linspace(0, prof.duration, 20001)
     ps, pv, _, _ = prof.sample(tt)
     slower = got["v"] <= np.interp(got["s"], ps, pv) * (1 + 1e-6) + 1e-3  # interp. error at start
-    assert np.all(slower) or not path_aware
+    k = 11 * 97 - 1  # the last tick emitted before stop()
+    s0, v0, a0 = got["s"][k], got["v"][k], got["a"][k]
+    fastest = jerk_limited_stop(s0, v0, a0, A, J)  # the time-optimal stop at the full limits
+    if path_aware:
+        assert np.all(slower)
+        assert got["s"][-1] > fastest.s[-1] + 1e-3  # a gentler ramp along the plan
+    else:
+        # the jerk-limited stop from the state at the stop: it ends where that profile ends
+        assert got["s"][-1] == pytest.approx(fastest.s[-1], abs=1e-9)
+        assert got["t"][-1] - got["t"][k] == pytest.approx(fastest.duration, abs=2 * T)
     tl2 = timeline(prof)
     tl2.next_ticks(1)  # at rest at s = 0
     tl2.stop()

@@ -81,12 +81,26 @@ def test_random_drops_are_counted(machine, star):
 
 
 def test_consecutive_tpdo_loss_detected(machine, star):
+    """With half the frames dropped, the fault is latched in the period where a node's TPDO is
+    missing for the 2nd consecutive period (max_missed = 2): BUS_SILENT if every node is, else
+    TPDO_LOST; recomputed here from the TPDOs that arrived in each period."""
+    got = []
     with CspMaster(machine, link="virtual", inject=parse_inject("drop=0.5,seed=1")) as m:
         m.start(star[0])
-        _stream(m, star)
-    assert m.fault in (FaultKind.TPDO_LOST, FaultKind.BUS_SILENT)
-    # detected at the 2nd consecutive missing period of a node: look it up in the record
-    assert m.fault_period is not None and m.fault_period < 200
+        for p in star:
+            fb = m.step(p)
+            got.append(list(m._got))
+            if fb.fault is not None:
+                break
+    missed = np.zeros(3, int)
+    expect = None
+    for k, row in enumerate(got):
+        missed = np.where(row, 0, missed + 1)
+        if np.any(missed >= 2):
+            expect = (k, FaultKind.BUS_SILENT if np.all(missed >= 2) else FaultKind.TPDO_LOST)
+            break
+    assert expect is not None and m.fault_period == expect[0] and m.fault is expect[1], expect
+    assert m.fault_period == len(got) - 1
 
 
 def test_silent_bus_detected_within_3_periods(machine, star):
@@ -127,3 +141,54 @@ def test_small_delay_is_harmless(machine, star):
         fbs = _stream(m, star[:500])
     assert m.fault is None and m.stats.frames_lost == 0
     assert all(fb.fault is None for fb in fbs)
+
+
+def _run_until(master, xyz, k_event, event):
+    """Stream ``xyz``; call ``event(master)`` before period ``k_event``; stop at the fault."""
+    fbs = []
+    for k, p in enumerate(xyz):
+        if k == k_event:
+            event(master)
+        fbs.append(master.step(p))
+        if fbs[-1].fault is not None:
+            break
+    return fbs
+
+
+def test_drive_hardware_fault_is_drive_fault(machine, star):
+    """A drive in FAULT without the following-error bit (here: an EMCY 0x5000 hardware fault)
+    is DRIVE_FAULT, detected in the period it shows."""
+    k0 = 300
+    with CspMaster(machine, link="virtual") as m:
+        m.start(star[0])
+        fbs = _run_until(m, star, k0, lambda mm: mm._link.host.drives[2]._fault(0x5000))
+    assert m.fault is FaultKind.DRIVE_FAULT
+    assert m.fault_period is not None and k0 <= m.fault_period <= k0 + 2
+    assert "node 2 (y) in FAULT" in m.fault_message and "0x5000" in m.fault_message
+    assert not m.fault_message.startswith("following")
+    assert fbs[-1].fault is FaultKind.DRIVE_FAULT
+
+
+def test_drive_reboot_is_nmt_state(machine, star):
+    """A drive that resets (NMT reset node: boot-up message) mid-run is NMT_STATE."""
+    k0 = 250
+    with CspMaster(machine, link="virtual") as m:
+        m.start(star[0])
+        fbs = _run_until(m, star, k0, lambda mm: mm._link.host.drives[3].on_nmt(bytes([0x81, 3])))
+    assert m.fault is FaultKind.NMT_STATE
+    assert m.fault_period is not None and k0 <= m.fault_period <= k0 + 2
+    assert m.fault_message == "node 3 (z) rebooted"
+    assert fbs[-1].fault is FaultKind.NMT_STATE
+
+
+def test_transport_failure_is_link_error(machine, star):
+    """The bus closing under the master (a serial line gone) is LINK_ERROR, latched in the period
+    it fails; later periods keep reporting it without raising."""
+    k0 = 200
+    with CspMaster(machine, link="virtual") as m:
+        m.start(star[0])
+        fbs = _run_until(m, star, k0, lambda mm: mm._link.bus.shutdown())
+        assert m.fault is FaultKind.LINK_ERROR and m.fault_period == k0
+        assert "send failed" in m.fault_message
+        more = m.step(star[len(fbs)])
+    assert fbs[-1].fault is FaultKind.LINK_ERROR and more.fault is FaultKind.LINK_ERROR

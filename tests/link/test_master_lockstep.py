@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from cnc_emu.config import load_machine
+from cnc_emu.errors import LinkError
 from cnc_emu.link.bench import axis_limits_used, star_setpoints
 from cnc_emu.link.master import CspMaster, FaultKind
 from cnc_emu.telemetry.contour import polyline_distances
@@ -114,23 +115,50 @@ def test_none_link_passes_setpoints(machine, star):
     assert m.stats.frames_sent == 0
 
 
-def test_start_position_mismatch_on_external_drive_is_refused(machine):
-    import can
-
+def _external_host(channel: str, machine, position, name: bytes | None = None):
     from cnc_emu.drives.host import DriveHost
     from cnc_emu.link.bus import FastVirtualBus
 
-    host = DriveHost(FastVirtualBus(channel="mismatch-1"), machine, (1, 2, 3), [0.0, 0.0, 0.0])
+    host = DriveHost(FastVirtualBus(channel=channel), machine, (1, 2, 3), position)
+    if name is not None:  # the drives answer 0x1008 with another device name: not the emulator
+        for d in host.drives.values():
+            d.node.data_store.setdefault(0x1008, {})[0] = name
     host.start_thread()
+    return host
+
+
+def test_start_position_mismatch_on_external_drive_is_refused(machine):
+    """A drive that is not the emulator cannot be placed (no 0x2000): an axis away from the
+    program's start is a LinkError naming the node and both positions, and nothing moves."""
+    host = _external_host("mismatch-1", machine, [0.0, 0.0, 0.0], b"some real CiA402 drive")
     try:
-        # a named virtual channel is an external bus: the master cannot place the axes itself
-        # unless the drive is the emulator (0x2000), which it is: so this must succeed
+        m = CspMaster(machine, link="virtual:mismatch-1")
+        # (within the following-error window, 1 mm, a start is accepted)
+        with pytest.raises(LinkError, match=r"node 1 \(x\) is at 0\.0000 mm.*5\.0000 mm"):
+            m.start([5.0, 2.0, 3.0])
+        m.close()
+        positions = [d.servo.counts / d.servo.cpm for d in host.drives.values()]
+        assert positions == [0.0, 0.0, 0.0]
+        # at the start position the same drives are accepted
         with CspMaster(machine, link="virtual:mismatch-1") as m:
+            m.start([0.0, 0.0, 0.0])
+            fb = m.step([0.0, 0.0, 0.0])
+            assert m.fault is None and np.allclose(fb.actual_mm, 0.0, atol=1e-3)
+    finally:
+        host.stop()
+        host.bus.shutdown()
+
+
+def test_external_emulator_drive_is_placed_at_the_start(machine):
+    """The emulator on an external bus is placed through 0x2000 (no mismatch to refuse)."""
+    host = _external_host("mismatch-2", machine, [0.0, 0.0, 0.0])
+    try:
+        with CspMaster(machine, link="virtual:mismatch-2") as m:
             m.start([1.0, 2.0, 3.0])
+            m.step([1.0, 2.0, 3.0])
             fb = m.step([1.0, 2.0, 3.0])
-            fb = m.step([1.0, 2.0, 3.0])
+            assert m.fault is None
             assert np.allclose(fb.actual_mm, [1.0, 2.0, 3.0], atol=1e-3)
     finally:
         host.stop()
         host.bus.shutdown()
-    assert isinstance(can.Message(), can.Message)
