@@ -2,17 +2,20 @@
 """Independent setpoint checker: reads a setpoint CSV and the program's curves, reports the metrics.
 
 It imports nothing from cnc_emu: the curves come from the G-code itself (a small regex parser for
-absolute G0/G1, G2/G3 in the XY plane with I/J and Fanuc G6.2 NURBS) or from the JSON lines of
-`cnc-emu parse` (``--parse-json``); NURBS are evaluated with a textbook de Boor on homogeneous
-points written here. Each setpoint is projected onto the path (dense search near its commanded
-arc length, then golden-section refinement), then:
+absolute G0/G1, G2/G3 in the G17/G18/G19 planes with I/J/K, P turns and helical moves, Fanuc
+G6.2 and LinuxCNC G5.2 NURBS) or from the JSON lines of `cnc-emu parse` (``--parse-json``);
+NURBS are evaluated with a textbook de Boor on homogeneous points written here. Each setpoint is
+projected onto the path (dense search near its commanded arc length, then golden-section
+refinement), then:
 
 - deviation: distance from each setpoint to the path;
 - chord error: largest distance from the path between consecutive setpoints to their chord;
 - feed fluctuation: |arc length between consecutive setpoints − commanded Δs| / commanded Δs over
   the periods with Δs ≥ MIN_DS (see below; arc length by Richardson-extrapolated chord sums), and
   the largest absolute displacement error over every moving period;
-- axis velocity, acceleration, jerk: 1st–3rd finite differences of the setpoints.
+- axis velocity, acceleration, jerk: 1st–3rd finite differences of the setpoints;
+- continuity at joins: the displacement error of the periods that cross from one curve to the
+  next (a jump at a join shows there).
 
 Usage: check_setpoints.py SETPOINTS.csv PROGRAM.ngc [--parse-json FILE] [--json]
 """
@@ -106,12 +109,32 @@ class NurbsC:
 _WORD = re.compile(r"([A-Z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
 
 
+# G17 / G18 / G19: (first axis, second axis, normal axis, center words); G3 turns counter-
+# clockwise about the normal first × second (LinuxCNC: XY about +Z, ZX about +Y, YZ about +X)
+_PLANES = {17: (0, 1, 2, "IJ"), 18: (2, 0, 1, "KI"), 19: (1, 2, 0, "JK")}
+
+
+def linuxcnc_g52_knots(n_points: int, order: int) -> np.ndarray:
+    """LinuxCNC's documented G5.2 knot vector: for n + 1 control points and order k, k zeros,
+    then 1 .. n − k + 1, then k copies of n − k + 2 (clamped uniform)."""
+    n, k = n_points - 1, order
+    return np.concatenate([np.zeros(k), np.arange(1, n - k + 2), np.full(k, n - k + 2.0)])
+
+
 def parse_gcode(text: str) -> list:
-    """Curves of a simple absolute-mm program (G0/G1/G2/G3 in XY with I/J, G6.2)."""
+    """Curves of a simple absolute-mm program.
+
+    G0/G1; G2/G3 in the G17/G18/G19 plane with I/J/K centers, P turns and a helical move along
+    the plane's normal; Fanuc G6.2 NURBS (explicit knots); LinuxCNC G5.2 … G5.3 NURBS (the
+    current position is the first control point, weight 1 or the P of a G5.2 without X/Y; each
+    X Y [P] adds one; order L, 3 by default; the knots of :func:`linuxcnc_g52_knots`).
+    """
     curves: list = []
     pos = np.zeros(3)
     motion = None
+    plane = 17
     nurbs = None  # [order, knots, points, weights]
+    g52 = None  # [order, points, weights]
     for raw in text.splitlines():
         line = re.sub(r"\(.*?\)|;.*", "", raw).upper().strip()
         if not line or line.startswith("%"):
@@ -134,8 +157,31 @@ def parse_gcode(text: str) -> list:
                 nurbs[2].append(p)
                 nurbs[3].append(vals.get("R", 1.0))
                 continue
+        if g52 is not None:
+            if any(abs(x - 5.3) < 1e-9 for x in g):
+                order, pts, ws = g52
+                curves.append(NurbsC(order - 1, linuxcnc_g52_knots(len(pts), order), pts, ws))
+                pos = np.array(pts[-1])
+                g52 = None
+                continue
+            if "X" in vals or "Y" in vals:
+                last = g52[1][-1]
+                g52[1].append([vals.get("X", last[0]), vals.get("Y", last[1]), pos[2]])
+                g52[2].append(vals.get("P", 1.0))
+            continue
         if 91 in g:
             raise SystemExit("check_setpoints: G91 is not supported (use --parse-json)")
+        for x in g:
+            if x in (17, 18, 19):
+                plane = int(x)
+        if any(abs(x - 5.2) < 1e-9 for x in g):
+            order = int(vals.get("L", 3))
+            xy = "X" in vals or "Y" in vals
+            g52 = [order, [list(pos)], [1.0 if xy else vals.get("P", 1.0)]]
+            if xy:
+                g52[1].append([vals.get("X", pos[0]), vals.get("Y", pos[1]), pos[2]])
+                g52[2].append(vals.get("P", 1.0))
+            continue
         if any(abs(x - 6.2) < 1e-9 for x in g):
             p = [vals.get(a, pos[i]) for i, a in enumerate("XYZ")]
             nurbs = [int(vals.get("P", 4)), [vals["K"]], [p], [vals.get("R", 1.0)]]
@@ -150,11 +196,16 @@ def parse_gcode(text: str) -> list:
             if np.linalg.norm(end - pos) > 1e-9:
                 curves.append(LineC(pos, end))
         else:
-            c = pos + np.array([vals.get("I", 0.0), vals.get("J", 0.0), 0.0])
+            first, second, axis, (w1, w2) = _PLANES[plane]
+            c = pos.copy()
+            c[first] += vals.get(w1, 0.0)
+            c[second] += vals.get(w2, 0.0)
+            normal = np.zeros(3)
+            normal[axis] = 1.0
             turns = 1 if motion == 3 else -1
             if "P" in vals:
                 turns *= int(vals["P"])
-            curves.append(ArcC(pos, end, c, (0, 0, 1), turns))
+            curves.append(ArcC(pos, end, c, normal, turns))
         pos = end
     return curves
 
@@ -309,6 +360,7 @@ def check(curves, data, samples=64, min_ds=MIN_DS):
     err = np.abs(arc - ds)
     resolved = ds >= min_ds
     fl = err[resolved] / ds[resolved]
+    joins = (ci[1:] != ci[:-1]) & moving  # periods that cross from one curve to the next
     v = np.diff(xyz, 1, axis=0) / T
     acc = np.diff(xyz, 2, axis=0) / T**2
     jerk = np.diff(xyz, 3, axis=0) / T**3
@@ -324,6 +376,9 @@ def check(curves, data, samples=64, min_ds=MIN_DS):
         "max_axis_velocity": np.abs(v).max(axis=0).tolist() if n > 0 else [0.0] * 3,
         "max_axis_accel": np.abs(acc).max(axis=0).tolist() if n > 1 else [0.0] * 3,
         "max_axis_jerk": np.abs(jerk).max(axis=0).tolist() if n > 2 else [0.0] * 3,
+        "joins_crossed": int(np.count_nonzero(joins)),
+        "max_join_displacement_error_mm": float(err[joins].max()) if np.any(joins) else 0.0,
+        "start_xyz": xyz[0].tolist(),
         "end_xyz": xyz[-1].tolist(),
     }
 
