@@ -112,3 +112,23 @@ def test_star_fcp_fluctuation(tmp_path):
     res, _ = run_star(tmp_path, "fcp")
     assert res["max_feed_fluctuation"] <= 1e-3
     assert res["max_chord_error_mm"] <= 1e-4 * 1.01
+
+
+def test_oracle_g52_and_plane_parsers_against_rs274_and_closed_forms():
+    """G5.2 control-point counts as rs274 prints them (NURBS_FEED(n, ...)); G18/G19 arcs and a
+    helix against their closed forms."""
+    rs = ROOT / "tests" / "gcode" / "rs274"
+    prog = (rs / "nurbs_g52.ngc").read_text()
+    canon = json.loads((rs / "nurbs_g52.rs274.json").read_text())["canon"]
+    counts = [int(c.split("NURBS_FEED(")[1].split(",")[0]) for c in canon if "NURBS_FEED(" in c]
+    nurbs = [c for c in cs.parse_gcode(prog) if isinstance(c, cs.NurbsC)]
+    assert [len(c.h) for c in nurbs] == counts == [5, 3]
+    np.testing.assert_allclose(nurbs[0](np.array([0.0, 1.0])), [[0, 0, -1], [20, 0, -1]])
+    np.testing.assert_allclose(cs.linuxcnc_g52_knots(5, 4), [0, 0, 0, 0, 1, 2, 2, 2, 2])
+    # G18: G3 turns about +Y (Z toward X), G19: about +X (Y toward Z)
+    a18 = cs.parse_gcode("G18\nG0 X10 Y0 Z0\nG3 X-10 Z0 I-10 K0 Y4\n")[-1]
+    np.testing.assert_allclose(a18(np.array([0.5]))[0], [0.0, 2.0, -10.0], atol=1e-12)
+    a19 = cs.parse_gcode("G19\nG0 X0 Y10 Z0\nG3 Y-10 Z0 J-10 K0\n")[-1]
+    np.testing.assert_allclose(a19(np.array([0.5]))[0], [0.0, 0.0, 10.0], atol=1e-12)
+    h = cs.parse_gcode("G0 X5 Y0 Z0\nG2 X5 Y0 Z-3 I-5 J0 P3\n")[-1]
+    assert h.sweep == pytest.approx(-6 * math.pi) and h.h == pytest.approx(-3.0)
