@@ -68,7 +68,17 @@ def check_agreement(program: Path, ref: dict) -> None:
     ]
     theirs = canon_moves(ref["canon"], ends)
     assert [m.kind for m in ours] == [m.kind for m in theirs], (ours, theirs)
+    nurbs = iter(
+        it for it in parse_file(program, require_end=True).motions if isinstance(it, NurbsMove)
+    )
+    before: tuple[float, ...] | None = (0.0, 0.0, 0.0)  # rs274 starts at the origin
     for a, b in zip(ours, theirs, strict=True):
+        if a.kind == "nurbs":
+            # rs274 prints no NURBS geometry but its count: the curve starts where rs274 was
+            first = next(nurbs).points[0]
+            if before is not None:
+                assert _close(tuple(first), before, b.scale), (first, before)
+        before = b.end
         assert _close(a.end, b.end, b.scale), (a, b)
         if a.kind != "rapid":
             assert b.feed is not None and a.feed is not None
