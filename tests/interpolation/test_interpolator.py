@@ -151,3 +151,26 @@ def test_spiral_arc_setpoints_are_continuous_and_exact(machine):
     ds = np.diff(sp.s)
     moving = ds > 1e-3
     assert np.max(np.abs(steps[moving] - ds[moving]) / ds[moving]) < 1e-4  # no jump at the join
+
+
+def test_helical_arcs_climb_along_their_normal(machine):
+    """A helix (two turns, 6 mm down) and a G18-plane helix: every setpoint is the exact curve
+    point at its commanded s, and the run ends at the programmed end."""
+    segs = [
+        PathSegment(
+            Arc((20, 0, 0), (20, 0, -6), (0, 0, 0), (0, 0, 1), 2), SegmentKind.FEED, 100, 1
+        ),
+        PathSegment(
+            Arc((20, 0, -6), (-20, 5, -6), (0, 0, -6), (0, 1, 0), 1), SegmentKind.FEED, 100, 2
+        ),
+    ]
+    path = Path.from_segments(segs)
+    prof = rest_to_rest(path.length, 100, 2500, 50000)
+    sp = interpolate(path, prof, machine)
+    np.testing.assert_allclose(sp.xyz, path.position(sp.s), atol=1e-9)
+    np.testing.assert_allclose(sp.xyz[-1], [-20, 5, -6], atol=1e-9)
+    on_first = sp.segment == 0
+    # z falls linearly with the arc length on the first helix
+    np.testing.assert_allclose(
+        sp.xyz[on_first, 2], -6 * sp.s[on_first] / segs[0].curve.length, atol=1e-9
+    )
