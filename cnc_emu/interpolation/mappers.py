@@ -6,7 +6,8 @@ Entry-point group ``cnc_emu.mappers``:
   then Newton on the arc-length equation S(u) = s with a 6-point Gauss–Legendre integral from the
   nearest table node, until |S(u) − s| is at round-off.
 - ``fcp``: the paper's feed-correction polynomials (§4.3, Eq. 28–39).
-- ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential).
+- ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential), their
+  drift blended out over the last fifth of each curve so that a run ends at the curve's end.
 
 Lines and arcs (but spiral arcs) are parametrized by arc length: every mapper returns u = s there.
 A mapper is called once per run of consecutive ticks on one curve (a whole window at once).
