@@ -79,11 +79,13 @@ def _fan() -> Nurbs:
 
 
 # (curve, feed mm/s, machine, TFSS / jerk-bounded optimum ceiling). The ceilings are the ratios
-# measured on this code (star 1.2978, fan 2.0996, random 1.2538 / 1.1706 / 1.1693) plus about 2 %.
+# measured on this code (star 1.2978, fan 2.0996, fan at F6000 2.1141, random 1.2538 / 1.1706 /
+# 1.1693) plus about 2 %.
 # The fan's ratio is high because toppra bounds no tangential jerk and the fan's J is 1000 mm/s³.
 CURVE_CASES = {
     "star": (star_nurbs, 500.0, "paper-star", 1.32),
     "fan": (_fan, 80.0, "paper-fan", 2.14),
+    "fan-f6000": (_fan, 100.0, "paper-fan", 2.16),
     "random-1": (lambda: random_nurbs(1, 3, 8, False), 150.0, "default", 1.28),
     "random-2-planar": (lambda: random_nurbs(2, 3, 8, True), 150.0, "default", 1.19),
     "random-3": (lambda: random_nurbs(3, 3, 8, False), 150.0, "default", 1.19),
