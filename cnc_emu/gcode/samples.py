@@ -126,3 +126,82 @@ def fan_program(feed_mm_min: float = 4800.0) -> str:
         "%",
     ]
     return "\n".join(out) + "\n"
+
+
+def pocket_program(
+    radius: float = 20.0,
+    step: float = 2.0,
+    chord_tolerance: float = 0.002,
+    depth: float = -2.0,
+    feed_mm_min: float = 6000.0,
+    blend: float = 0.01,
+) -> str:
+    """A circular pocket as CAM output writes it: concentric rings of short G1 chords.
+
+    Each ring's chords have the sagitta ``chord_tolerance``; a radial step-over joins the rings.
+    """
+    lines = ["%", "(circular pocket: rings of G1 chords, CAM style)"]
+    lines.append(f"G21 G90 G17 G94 G40 G49 G80 G54 G64 P{_num(blend)}")
+    lines.append(f"G0 X0 Y0 Z5\nG1 Z{_num(depth)} F{_num(feed_mm_min / 4)}")
+    lines.append(f"F{_num(feed_mm_min)}")
+    r = step
+    while r <= radius + 1e-9:
+        lines.append(f"G1 X{_num(r)} Y0")
+        dth = 2.0 * math.acos(1.0 - chord_tolerance / r)
+        n = max(8, int(math.ceil(2 * math.pi / dth)))
+        for k in range(1, n + 1):
+            th = 2 * math.pi * k / n
+            lines.append(f"X{_num(r * math.cos(th))} Y{_num(r * math.sin(th))}")
+        r += step
+    lines += ["G0 Z5", "M2", "%"]
+    return "\n".join(lines) + "\n"
+
+
+def raster_program(
+    size: float = 40.0,
+    stepover: float = 1.0,
+    chord_tolerance: float = 0.001,
+    feed_mm_min: float = 6000.0,
+    blend: float = 0.02,
+) -> str:
+    """A 3-D finish pass as CAM output writes it: zig-zag G1 passes over a smooth surface.
+
+    The surface z = f(x, y) has two bumps and a ridge; along each pass the points are placed so
+    that the chords keep within ``chord_tolerance`` of the surface section.
+    """
+
+    def z_of(x: float, y: float) -> float:
+        return (
+            4.0 * math.exp(-((x - 8) ** 2 + (y - 5) ** 2) / 60.0)
+            + 2.5 * math.exp(-((x + 10) ** 2 + (y + 8) ** 2) / 30.0)
+            + 0.8 * math.sin(0.25 * x + 0.1 * y)
+            - 3.0
+        )
+
+    lines = ["%", "(3-D raster finish: zig-zag G1 passes over a surface, CAM style)"]
+    lines.append(f"G21 G90 G17 G94 G40 G49 G80 G54 G64 P{_num(blend)}")
+    h = size / 2
+    lines.append(f"G0 X{_num(-h)} Y{_num(-h)} Z5")
+    lines.append(f"G1 Z{_num(z_of(-h, -h))} F{_num(feed_mm_min)}")
+    y = -h
+    forward = True
+    while y <= h + 1e-9:
+        xs = [-h]
+        x = -h
+        while x < h:
+            # chord step from the local second derivative: sagitta ≈ h² |z''| / 8
+            d2 = abs(z_of(x + 0.01, y) - 2 * z_of(x, y) + z_of(x - 0.01, y)) / 1e-4
+            dx = min(2.0, math.sqrt(8 * chord_tolerance / max(d2, 1e-9)))
+            x = min(h, x + dx)
+            xs.append(x)
+        if not forward:
+            xs = [-v for v in xs]
+        for xv in xs:
+            lines.append(f"X{_num(xv)} Y{_num(y)} Z{_num(z_of(xv, y))}")
+        y += stepover
+        if y <= h + 1e-9:
+            xe = xs[-1]
+            lines.append(f"X{_num(xe)} Y{_num(y)} Z{_num(z_of(xe, y))}")
+        forward = not forward
+    lines += ["G0 Z5", "M2", "%"]
+    return "\n".join(lines) + "\n"

@@ -42,6 +42,7 @@ WEIGHT_STEP = 0.3  # penalty factor per round where the fit leaves the tolerance
 KERNEL_WIDTH = 6.0  # [knot spans] the penalty is lowered in a Gaussian window this wide
 END_ZONE_TOL = 10.0  # [tolerances] the stretch at each end held to END_SHARE of the tolerance
 END_SHARE = 0.35
+FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
 MERGE_MAX = 200  # moves merged into one line at most
 
@@ -52,6 +53,7 @@ class FittedSpline(Nurbs):
     """A cubic B-spline fitted to a run of G1 moves (a NURBS with unit weights)."""
 
     fitted = True
+    _LENGTH_GRID_PER_SPAN = 4  # one span per programmed move: short and nearly straight
 
     def __init__(
         self,
@@ -71,7 +73,8 @@ class FittedSpline(Nurbs):
         """Largest measured distance to the polyline for parameters in [u0, u1] (and next to it)."""
         k0 = max(0, int(np.searchsorted(self._dev_u, u0)) - 1)
         k1 = min(len(self._dev), int(np.searchsorted(self._dev_u, u1, side="right")) + 1)
-        return float(np.max(self._dev[k0:k1])) if k1 > k0 else self.deviation
+        # the samples are coarse (a few per move): allow for the maximum between them
+        return 1.05 * float(np.max(self._dev[k0:k1])) if k1 > k0 else self.deviation
 
 
 def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -> list:
@@ -163,18 +166,28 @@ def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[It
         start = i0
         while start <= i1:
             stop = min(i1, start + MAX_RUN_POINTS - 1)
-            if stop - start + 1 < MIN_RUN_MOVES:
-                items.extend(_singles(start, stop, segments))
-            else:
-                tol = FIT_SHARE_SPLINE * tol_of(segments[start])
-                fit = fit_polyline(_points(segments, start, stop), tol)
-                if fit is None:
-                    items.extend(_singles(start, stop, segments))
-                else:
-                    items.append((start, stop, fit, fit.deviation))
+            items.extend(_fit_or_split(segments, start, stop, tol_of))
             start = stop + 1
     items.extend(_singles(last + 1, len(segments) - 1, segments))
     return items
+
+
+def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[Item]:
+    """Fit moves i0..i1; where no spline fits, split at the sharpest inner turn and try again."""
+    if i1 - i0 + 1 < MIN_RUN_MOVES:
+        return _singles(i0, i1, segments)
+    fit = fit_polyline(_points(segments, i0, i1), FIT_SHARE_SPLINE * tol_of(segments[i0]))
+    if fit is not None:
+        return [(i0, i1, fit, fit.deviation)]
+    if i1 - i0 + 1 < 2 * MIN_RUN_MOVES:
+        return _singles(i0, i1, segments)
+    d = np.array([segments[i].curve.direction for i in range(i0, i1 + 1)])
+    cos = np.sum(d[:-1] * d[1:], axis=1)
+    lo, hi = MIN_RUN_MOVES - 1, len(cos) - MIN_RUN_MOVES
+    k = lo + int(np.argmin(cos[lo : hi + 1])) if hi >= lo else len(cos) // 2
+    return _fit_or_split(segments, i0, i0 + k, tol_of) + _fit_or_split(
+        segments, i0 + k + 1, i1, tol_of
+    )
 
 
 def _knot_vector(inner: np.ndarray) -> np.ndarray:
@@ -191,40 +204,76 @@ def _banded(A: sp.spmatrix, nb: int) -> np.ndarray:
 
 
 class _Fitter:
-    """Penalized least squares of a clamped cubic with fixed ends, for changing local weights."""
+    """Penalized least squares of a clamped cubic with fixed ends, for changing local weights.
+
+    Normal equations (BᵀB + DᵀWD) c = Bᵀp + DᵀW d in symmetric banded form (bandwidth 3); DᵀWD
+    is assembled from the penalty stencil directly.
+    """
 
     def __init__(self, t: np.ndarray, pts: np.ndarray, kv: np.ndarray) -> None:
         nc = len(kv) - 4
         B = BSpline.design_matrix(t, kv, 3).tocsc()
         self.nc, self.pts = nc, pts
-        self.rhs = pts - B[:, [0]] @ pts[[0]] - B[:, [nc - 1]] @ pts[[-1]]
-        self.Bi = B[:, 1 : nc - 1]
-        self.BtB = (self.Bi.T @ self.Bi).tocsc()
-        self.Btr = self.Bi.T @ self.rhs
-        D = sp.diags(
-            PENALTY_STENCIL, range(len(PENALTY_STENCIL)), shape=(nc - len(PENALTY_STENCIL) + 1, nc)
-        ).tocsc()
-        self.Di = D[:, 1 : nc - 1]
-        self.drhs = -(D[:, [0]] @ pts[[0]] + D[:, [nc - 1]] @ pts[[-1]])
+        rhs = pts - B[:, [0]] @ pts[[0]] - B[:, [nc - 1]] @ pts[[-1]]
+        Bi = B[:, 1 : nc - 1]
+        self.btb = _banded((Bi.T @ Bi).tocsc(), 3)
+        self.btr = np.asarray(Bi.T @ rhs)
+        c = np.asarray(PENALTY_STENCIL)
+        self.c = c
+        self.nw = nc - len(c) + 1
+        # the fixed end coefficients' share of each penalty row: d_r = -(D[r,0] p0 + D[r,-1] pn)
+        self.d = np.zeros((self.nw, 3))
+        self.d[0] -= c[0] * pts[0]
+        self.d[-1] -= c[-1] * pts[-1]
 
     def solve(self, w: np.ndarray) -> np.ndarray:
-        W = sp.diags(w)
-        A = (self.BtB + self.Di.T @ W @ self.Di).tocsc()
-        b = self.Btr + self.Di.T @ (w[:, None] * self.drhs)
-        inner = solveh_banded(_banded(A, 3), b, check_finite=False)
+        nc, c, m = self.nc, self.c, len(self.c)
+        ab = self.btb.copy()  # rows: ab[3 - k, j] = A[j - k, j] for the inner unknowns 1..nc-2
+        full = np.zeros((4, nc))  # DᵀWD on all coefficients, same storage
+        for k in range(4):
+            for q in range(m - k):
+                # rows r couple coefficient r+q with r+q+k with weight w_r c_q c_{q+k}
+                full[3 - k, q + k : q + k + len(w)] += w * c[q] * c[q + k]
+        ab += full[:, 1 : nc - 1]
+        b = self.btr.copy()
+        wd = w[:, None] * self.d
+        for q in range(m):
+            idx = np.arange(len(w)) + q - 1  # coefficient r+q, inner index r+q-1
+            ok = (idx >= 0) & (idx < nc - 2)
+            np.add.at(b, idx[ok], c[q] * wd[ok])
+        inner = solveh_banded(ab, b, check_finite=False)
         return np.vstack([self.pts[0], inner, self.pts[-1]])
 
 
-def _deviation(spl: BSpline, t: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Spline-to-polyline distance at dense samples, and the samples' parameters."""
+def _deviation(
+    spl: BSpline,
+    t: np.ndarray,
+    pts: np.ndarray,
+    tol: float,
+    only: np.ndarray | None = None,
+    fine: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Spline-to-polyline distance at samples of the data intervals, and their parameters.
+
+    Coarse: a few samples per interval, for the fitting rounds. ``fine``: samples 2 % of the
+    tolerance apart in arc length (the distance is 1-Lipschitz, so the true maximum is within
+    1 % of the tolerance of the samples'), on the intervals ``only``.
+    """
     n = len(t) - 1
-    f = np.arange(SAMPLES_PER_MOVE) / SAMPLES_PER_MOVE
-    ts = np.concatenate([(t[:-1, None] + f[None, :] * np.diff(t)[:, None]).ravel(), t[-1:]])
-    seg = np.minimum(np.repeat(np.arange(n), SAMPLES_PER_MOVE), n - 1)
+    L = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    if fine:
+        per = np.clip(np.ceil(L / (0.02 * tol)), SAMPLES_PER_MOVE, 4000).astype(int)
+    else:
+        per = np.clip(np.ceil(2.0 * np.sqrt(L / tol)), SAMPLES_PER_MOVE, 256).astype(int)
+    if only is not None:
+        per = np.where(only, per, 0)
+    seg = np.repeat(np.arange(n), per)
+    frac = (np.arange(len(seg)) - np.repeat(np.cumsum(per) - per, per)) / np.repeat(per, per)
+    ts = np.concatenate([t[seg] + frac * (t[seg + 1] - t[seg]), t[-1:]])
     seg = np.concatenate([seg, [n - 1]])
     x = spl(ts)
     best = np.full(len(ts), np.inf)
-    for off in range(-4, 5):
+    for off in range(-2, 3):
         k = np.clip(seg + off, 0, n - 1)
         a, b = pts[k], pts[k + 1]
         ab = b - a
@@ -252,7 +301,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     spans = max(4, int(math.ceil(n / MOVES_PER_SPAN)))
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
-    nw = fitter.nc - len(PENALTY_STENCIL) + 1
+    nw = fitter.nw
     # penalty row r couples coefficients r..r+2, whose support centres sit near t at index r
     w = np.full(nw, START_WEIGHT)
     allowed = None
@@ -264,13 +313,31 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
         if not np.all(np.isfinite(ctrl)):
             return None
         spl = BSpline(kv, ctrl, 3)
-        dev, ts = _deviation(spl, t, pts)
-        if allowed is None:
+        dev, ts = _deviation(spl, t, pts, tol)
+        allowed_fine = False
+        if allowed is None or len(allowed) != len(ts):
             # near the ends less: the corner blends there need the rest of the tolerance
             from_end = np.minimum(ts, 1.0 - ts) * total
-            allowed = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
+            allowed = FIT_MARGIN * np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
         worst = float(np.max(dev))
         if np.all(dev <= allowed):
+            # verify the intervals near the limit finely
+            k = np.clip(np.floor(np.interp(ts, t, np.arange(n + 1))).astype(int), 0, n - 1)
+            near = np.zeros(n, dtype=bool)
+            near[k[dev > 0.8 * allowed]] = True
+            if np.any(near):
+                fdev, fts = _deviation(spl, t, pts, tol, only=near, fine=True)
+                from_end = np.minimum(fts, 1.0 - fts) * total
+                fallowed = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
+                if np.any(fdev > fallowed * (FIT_MARGIN + 1.0) / 2):
+                    dev, ts, allowed = fdev, fts, FIT_MARGIN * fallowed
+                    allowed_fine = True
+                else:
+                    worst = max(worst, float(np.max(fdev)))
+                    allowed_fine = False
+            else:
+                allowed_fine = False
+        if np.all(dev <= allowed) and not allowed_fine:
             try:
                 return FittedSpline(kv, ctrl, n, worst, ts, dev)
             except Exception:  # noqa: BLE001 - a degenerate fit stays as lines

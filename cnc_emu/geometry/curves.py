@@ -33,6 +33,8 @@ def _as_u(u: ArrayLike) -> np.ndarray:
 class Curve(ABC):
     """The curve protocol (see module docstring)."""
 
+    _LENGTH_GRID_PER_SPAN = 32  # arc-length table nodes per smooth span (u_at_length's start)
+
     @property
     @abstractmethod
     def interval(self) -> tuple[float, float]:
@@ -116,7 +118,7 @@ class Curve(ABC):
         if grid is None:
             u0, u1 = self.interval
             edges = np.unique(np.concatenate(([u0], self.breakpoints(), [u1])))
-            per = 32
+            per = self._LENGTH_GRID_PER_SPAN
             pieces = [
                 np.linspace(edges[i], edges[i + 1], per, endpoint=False)
                 for i in range(len(edges) - 1)

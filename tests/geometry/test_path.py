@@ -23,7 +23,7 @@ def test_junctions_and_stops():
         LineMove(7, (40, 20, 0), (50, 20, 0), feed=50.0, path_mode=PathMode.EXACT_STOP),
         LineMove(8, (50, 20, 0), (60, 20, 0), feed=50.0),
     )
-    path = Path.from_program(Program(items), m)
+    path = Path.from_program(Program(items), m, smoothing="off")
     assert [s.kind for s in path.segments][:2] == [SegmentKind.RAPID, SegmentKind.FEED]
     j = path.junctions
     assert j[0].stop  # rapid -> feed

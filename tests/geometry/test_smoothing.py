@@ -1,0 +1,213 @@
+"""Corner smoothing under G64: blends, collinear merges and fitted splines.
+
+Every check measures the produced curves independently: dense samples of the curve against the
+programmed polyline (point-to-segment distances written here), curvature from finite differences
+of positions where it matters, and continuity of position, tangent and curvature vector at joins.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, seed, settings
+from hypothesis import strategies as st
+
+from cnc_emu.config import load_machine
+from cnc_emu.errors import ConfigError
+from cnc_emu.gcode import parse_string
+from cnc_emu.geometry import Arc, Line, Path
+from cnc_emu.geometry.blend import BezierCurve, g2_blend
+from cnc_emu.geometry.compress import FittedSpline, fit_polyline
+from cnc_emu.geometry.curves import s_derivatives
+from cnc_emu.geometry.smoothing import corner_blend
+
+
+def seg_dist(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    """Distance from each point of x to the polyline poly (brute force)."""
+    a, b = poly[:-1], poly[1:]
+    ab = b - a
+    ap = x[:, None, :] - a[None]
+    t = np.clip(np.sum(ap * ab[None], axis=2) / np.sum(ab * ab, axis=1)[None], 0.0, 1.0)
+    r = ap - t[..., None] * ab[None]
+    return np.sqrt(np.min(np.sum(r * r, axis=2), axis=1))
+
+
+def frame(curve, u):
+    d = curve.derivatives(np.array([u]), 3)
+    c1, c2, _ = s_derivatives(d)
+    return d[0][0], c1[0], c2[0]
+
+
+def assert_g2(a, b, tol_p=1e-9, tol_t=1e-7, tol_k=1e-5):
+    pa, ta, ka = frame(a, a.interval[1])
+    pb, tb, kb = frame(b, b.interval[0])
+    assert np.linalg.norm(pa - pb) < tol_p
+    assert np.linalg.norm(ta - tb) < tol_t
+    assert np.linalg.norm(ka - kb) < tol_k * max(1.0, np.linalg.norm(ka))
+
+
+@seed(1010)
+@settings(max_examples=60, deadline=None)
+@given(
+    turn=st.floats(2.0, 170.0),
+    la=st.floats(0.005, 30.0),
+    lb=st.floats(0.005, 30.0),
+    tol=st.sampled_from([0.001, 0.01, 0.1]),
+)
+def test_line_line_blend_stays_within_tolerance_and_is_g2(turn, la, lb, tol):
+    th = math.radians(turn)
+    q = np.array([1.0, 2.0, 3.0])
+    p0 = q - la * np.array([1.0, 0.0, 0.0])
+    p2 = q + lb * np.array([math.cos(th), math.sin(th), 0.0])
+    a, b = Line(p0, q), Line(q, p2)
+    bl = corner_blend(a, b, tol, 0.5 * la, 0.5 * lb)
+    assert bl is not None, (turn, la, lb, tol)
+    assert bl.trim_a <= 0.5 * la + 1e-12 and bl.trim_b <= 0.5 * lb + 1e-12
+    x = bl.curve(np.linspace(0.0, 1.0, 2001))
+    assert np.all(np.isfinite(x))
+    dev = seg_dist(x, np.array([p0, q, p2]))
+    assert dev.max() <= tol * (1 + 1e-9), (turn, la, lb, tol, dev.max())
+    ta = Line(p0, q - bl.trim_a * a.direction)
+    tb = Line(q + bl.trim_b * b.direction, p2)
+    assert_g2(ta, bl.curve)
+    assert_g2(bl.curve, tb)
+
+
+def test_arc_line_blend_matches_the_arc_curvature():
+    arc = Arc((10, 0, 0), (0, 10, 0), (0, 0, 0), turns=1)  # quarter circle, ends going -x
+    line = Line((0, 10, 0), (0, 20, 0))  # leaves going +y: a 90° corner
+    bl = corner_blend(arc, line, 0.02, 0.5 * arc.length, 5.0)
+    assert bl is not None
+    from cnc_emu.geometry.smoothing import trim
+
+    ta = trim(arc, 0.0, arc.length - bl.trim_a)
+    assert isinstance(ta, Arc)
+    assert np.allclose(ta.end, bl.curve.start, atol=1e-9)
+    assert_g2(ta, bl.curve)
+    # deviation against the arc itself (dense) and the line
+    ua = np.linspace(0, arc.length, 20001)
+    poly = np.vstack([arc(ua), line(np.array([line.length]))])
+    dev = seg_dist(bl.curve(np.linspace(0, 1, 1001)), poly)
+    assert dev.max() <= 0.02 * (1 + 1e-6)
+
+
+def test_reversal_and_degenerate_corners_are_not_blended():
+    a, b = Line((0, 0, 0), (10, 0, 0)), Line((10, 0, 0), (0, 0.0001, 0))  # 179.999°
+    assert corner_blend(a, b, 0.1, 5.0, 5.0) is None
+    assert corner_blend(a, Line((10, 0, 0), (10, 10, 0)), 0.0, 5.0, 5.0) is None
+    assert corner_blend(a, Line((10, 0, 0), (10, 10, 0)), 0.1, 1e-9, 5.0) is None
+
+
+def test_bezier_derivatives_match_finite_differences():
+    rng = np.random.default_rng(7)
+    c = BezierCurve(rng.normal(size=(6, 3)))
+    u = np.linspace(0.1, 0.9, 9)
+    h = 1e-5
+    d = c.derivatives(u, 3)
+    for k in range(1, 4):
+        fd = (c.derivatives(u + h, 3)[k - 1] - c.derivatives(u - h, 3)[k - 1]) / (2 * h)
+        assert np.allclose(d[k], fd, rtol=1e-5, atol=1e-5)
+    assert np.allclose(c(np.array([0.0, 1.0])), c.points[[0, -1]])
+
+
+def test_g2_blend_hermite_data():
+    pa, pb = np.array([0.0, 0, 0]), np.array([1.0, 1, 0])
+    ta, tb = np.array([1.0, 0, 0]), np.array([0.0, 1, 0])
+    ka, kb = np.array([0.0, 0.3, 0]), np.array([-0.2, 0, 0])
+    c = g2_blend(pa, ta, ka, pb, tb, kb, 1.3)
+    _, t0, k0 = frame(c, 0.0)
+    _, t1, k1 = frame(c, 1.0)
+    assert np.allclose(t0, ta) and np.allclose(t1, tb)
+    assert np.allclose(k0, ka, atol=1e-9) and np.allclose(k1, kb, atol=1e-9)
+
+
+@seed(2020)
+@settings(max_examples=25, deadline=None)
+@given(
+    radius=st.floats(2.0, 50.0),
+    sweep=st.floats(0.5, 5.5),
+    n=st.integers(5, 300),
+    noise=st.floats(0.0, 0.004),
+    tol=st.sampled_from([0.005, 0.02, 0.1]),
+)
+def test_fitted_spline_within_tolerance_exact_ends_and_c2(radius, sweep, n, noise, tol):
+    rng = np.random.default_rng(n)
+    th = np.linspace(0.0, sweep, n + 1)
+    pts = np.column_stack([radius * np.cos(th), radius * np.sin(th), 0.1 * th])
+    pts[1:-1] += rng.normal(scale=noise, size=(n - 1, 3))
+    fit = fit_polyline(pts, tol)
+    if fit is None:  # allowed: the run then stays as its lines
+        return
+    assert isinstance(fit, FittedSpline)
+    u = np.linspace(0.0, 1.0, 40 * n + 1)
+    x = fit(u)
+    assert np.allclose(x[0], pts[0], atol=1e-12) and np.allclose(x[-1], pts[-1], atol=1e-12)
+    dev = seg_dist(x, pts)
+    assert dev.max() <= tol * 1.001, (radius, sweep, n, noise, tol, dev.max())
+    # C²: the curvature vector is continuous across every inner knot
+    for kn in np.unique(fit.knots[4:-4])[:20]:
+        _, _, kl = frame(fit, kn - 1e-9)
+        _, _, kr = frame(fit, kn + 1e-9)
+        assert np.linalg.norm(kl - kr) < 1e-4 * max(1.0, np.linalg.norm(kl))
+
+
+ZIGZAG = """G21 G90 G64 P0.05
+G0 X0 Y0 Z0
+G1 X10 F3000
+G1 Y0.001
+G1 X0.0005 Y0.001
+G1 X0.0005 Y0.002
+G1 X10 Y0.002
+G1 X0 Y0.002
+G1 X0 Y5
+G1 X0 Y5
+M2
+"""
+
+
+@pytest.mark.parametrize("mode", ["blend", "compress"])
+def test_tiny_moves_and_reversals_stay_finite_and_within_tolerance(mode):
+    m = load_machine("default")
+    path = Path.from_program(parse_string(ZIGZAG, "zz.ngc", m), m, smoothing=mode)
+    poly = np.array([[0, 0, 0], [10, 0, 0], [10, 0.001, 0], [0.0005, 0.001, 0]])
+    poly = np.vstack([poly, [[0.0005, 0.002, 0], [10, 0.002, 0], [0, 0.002, 0], [0, 5, 0]]])
+    for seg in path.segments:
+        c = seg.curve
+        x = c(np.linspace(*c.interval, 200))
+        assert np.all(np.isfinite(x))
+        assert seg_dist(x, poly).max() <= 0.05 * (1 + 1e-9)
+    # the 180° reversal at X10 Y0.002 → X0 stays a stop
+    assert any(j.stop and j.turn_angle > math.radians(179) for j in path.junctions)
+    for i, j in enumerate(path.junctions):
+        a, b = path.segments[i].curve, path.segments[i + 1].curve
+        assert np.linalg.norm(a.end - b.start) < 1e-9
+
+
+def test_smoothing_off_leaves_the_programmed_moves():
+    m = load_machine("default")
+    prog = parse_string(ZIGZAG, "zz.ngc", m)
+    off = Path.from_program(prog, m, smoothing="off")
+    assert all(isinstance(s.curve, Line) for s in off.segments)
+    assert off.extras["smoothing"]["blends"] == 0
+    bl = Path.from_program(prog, m, smoothing="blend")
+    assert bl.extras["smoothing"]["blends"] > 0
+    assert bl.length < off.length
+
+
+def test_exact_stop_modes_are_not_blended():
+    m = load_machine("default")
+    src = "G21 G90 G61\nG0 X0 Y0 Z0\nG1 X10 F3000\nG1 Y10\nG1 X0\nM2\n"
+    path = Path.from_program(parse_string(src, "s.ngc", m), m, smoothing="compress")
+    assert len(path.segments) == 3 and all(j.stop for j in path.junctions)
+
+
+def test_smoothing_mode_in_the_machine_toml(tmp_path):
+    from cnc_emu.config import load_machine as lm
+
+    text = (tmp_path / "m.toml").as_posix()
+    base = open(__import__("cnc_emu.presets", fromlist=["x"]).__path__[0] + "/default.toml").read()
+    (tmp_path / "m.toml").write_text(base + '\n[planning]\nsmoothing = "blend"\n')
+    assert lm(text).planning.smoothing == "blend"
+    (tmp_path / "m.toml").write_text(base + '\n[planning]\nsmoothing = "spline"\n')
+    with pytest.raises(ConfigError, match="planning.smoothing"):
+        lm(text)
