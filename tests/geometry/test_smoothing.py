@@ -178,7 +178,7 @@ def test_tiny_moves_and_reversals_stay_finite_and_within_tolerance(mode):
         assert seg_dist(x, poly).max() <= 0.05 * (1 + 1e-9)
     # the 180° reversal at X10 Y0.002 → X0 stays a stop
     assert any(j.stop and j.turn_angle > math.radians(179) for j in path.junctions)
-    for i, j in enumerate(path.junctions):
+    for i in range(len(path.junctions)):
         a, b = path.segments[i].curve, path.segments[i + 1].curve
         assert np.linalg.norm(a.end - b.start) < 1e-9
 
