@@ -68,6 +68,7 @@ class BlockExecutor(MotionMixin):
         self.flood = False
         self.path_mode = PathMode.BLEND
         self.blend_tol: float | None = None
+        self.naive_tol: float | None = None  # G64 Q; None = as P
         self.ended = False
         self.nurbs = NurbsModes(self)
         for k in range(5221, 5221 + 20 * 9, 20):
@@ -403,14 +404,16 @@ class BlockExecutor(MotionMixin):
 
     def _path_control(self, code: int, w: dict[str, float]) -> None:
         if code == 610:
-            self.path_mode, self.blend_tol = PathMode.EXACT_PATH, None
+            self.path_mode, self.blend_tol, self.naive_tol = PathMode.EXACT_PATH, None, None
         elif code == 611:
-            self.path_mode, self.blend_tol = PathMode.EXACT_STOP, None
+            self.path_mode, self.blend_tol, self.naive_tol = PathMode.EXACT_STOP, None, None
         else:
             self.path_mode = PathMode.BLEND
             # G64 without P, or with a negative P as LinuxCNC allows: blend without a tolerance
             p = w.get("P", -1.0)
             self.blend_tol = p * self.unit if p >= 0 else None
+            q = w.get("Q", -1.0)
+            self.naive_tol = q * self.unit if q >= 0 else None
 
     def _select_coord_system(self, n: int) -> None:
         base = 5221 + 20 * (n - 1)

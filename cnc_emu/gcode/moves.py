@@ -35,7 +35,7 @@ def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple:
     return tuple(out)
 
 
-_LINE_FIELDS = ("line", "start", "end", "feed", "path_mode", "blend_tolerance")
+_LINE_FIELDS = ("line", "start", "end", "feed", "path_mode", "blend_tolerance", "naive_tolerance")
 try:
     _LINE_SET = _slot_setters(LineMove, _LINE_FIELDS)
 except TypeError:  # not a slots class: use the ordinary constructor
@@ -49,22 +49,24 @@ def new_line_move(
     feed: float,
     mode: PathMode,
     tol: float | None,
+    naive: float | None = None,
 ) -> LineMove:
     """Build a LineMove without the frozen-dataclass ``__init__`` (the parser's hot path).
 
-    Equivalent to ``LineMove(line, start, end, feed, mode, tol)``; it writes the slots
+    Equivalent to ``LineMove(line, start, end, feed, mode, tol, naive)``; it writes the slots
     directly, which is 2-3x faster than the generated ``__init__`` of a frozen dataclass.
     """
     if not _LINE_SET:
-        return LineMove(line, start, end, feed, mode, tol)
+        return LineMove(line, start, end, feed, mode, tol, naive)
     obj = object.__new__(LineMove)
-    s_line, s_start, s_end, s_feed, s_mode, s_tol = _LINE_SET
+    s_line, s_start, s_end, s_feed, s_mode, s_tol, s_naive = _LINE_SET
     s_line(obj, line)
     s_start(obj, start)
     s_end(obj, end)
     s_feed(obj, feed)
     s_mode(obj, mode)
     s_tol(obj, tol)
+    s_naive(obj, naive)
     return obj
 
 
@@ -305,7 +307,9 @@ class MotionMixin:
         if self.limits.enabled:
             self.limits.check_line(start, end, line, "Linear")
         self.items.append(
-            new_line_move(line, tuple(start), tuple(end), feed, self.path_mode, self.blend_tol)
+            new_line_move(
+                line, tuple(start), tuple(end), feed, self.path_mode, self.blend_tol, self.naive_tol
+            )
         )
         self.pos = end
 

@@ -44,6 +44,7 @@ class LineMove(Motion):
     feed: float = 0.0  # [mm/s]
     path_mode: PathMode = PathMode.BLEND
     blend_tolerance: float | None = None  # [mm] G64 P; None = machine corner_tolerance
+    naive_tolerance: float | None = None  # [mm] G64 Q (naive CAM detector); None = as P
     kind = "line"
 
 

@@ -89,6 +89,7 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
             and seg.kind.value == "feed"
             and seg.path_mode.value == "G64"
             and seg.curve.length <= max_move
+            and getattr(seg, "naive_tolerance", None) != 0.0  # G64 Q0: the moves stay
         )
 
     while i < n:
@@ -98,7 +99,7 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
         j = i
         while j + 1 < n and j not in breaks and ok(segments[j + 1]):
             a, b = segments[j], segments[j + 1]
-            if a.feed != b.feed or tol_of(a) != tol_of(b):
+            if a.feed != b.feed or tol_of(a) != tol_of(b) or _q(a) != _q(b):
                 break
             if float(np.dot(a.curve.direction, b.curve.direction)) < math.cos(MAX_RUN_TURN):
                 break
@@ -106,6 +107,10 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
         runs.append((i, j))
         i = j + 1
     return runs
+
+
+def _q(seg) -> float | None:
+    return getattr(seg, "naive_tolerance", None)
 
 
 def _singles(i0: int, i1: int, segments: list) -> list[Item]:
@@ -125,6 +130,8 @@ def merge_collinear(segments: list, breaks: set[int], tol_of: Callable) -> list[
         last = i1
         pts = _points(segments, i0, i1)
         q = FIT_SHARE * tol_of(segments[i0])
+        if _q(segments[i0]) is not None:
+            q = min(q, float(_q(segments[i0])))  # G64 Q, within half of P
         a = 0
         while a <= i1 - i0:
             b = a + 1  # points a..b: moves a..b-1 of the run

@@ -47,6 +47,7 @@ class PathSegment:
     line: int
     path_mode: PathMode = PathMode.BLEND
     blend_tolerance: float | None = None  # [mm] G64 P, None = machine corner_tolerance
+    naive_tolerance: float | None = None  # [mm] G64 Q, None = as P (0: no merge, no fit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -244,4 +245,7 @@ def _segment(it, machine: MachineConfig, vmax: np.ndarray) -> PathSegment | None
                 raise GeometryError(f"axis {ax.upper()} is not configured on this machine")
         return PathSegment(curve, SegmentKind.RAPID, feed, it.line, PathMode.EXACT_STOP)
     feed = min(float(it.feed), machine.max_feed)
-    return PathSegment(curve, SegmentKind.FEED, feed, it.line, it.path_mode, it.blend_tolerance)
+    naive = getattr(it, "naive_tolerance", None)
+    return PathSegment(
+        curve, SegmentKind.FEED, feed, it.line, it.path_mode, it.blend_tolerance, naive
+    )
