@@ -32,8 +32,19 @@ def register(subparsers: Any) -> None:
         help="TFSS stage-one solver: reach (default, exact reachability passes), lp (HiGHS LP "
         "on the same grid), lp-rbf (HiGHS, the paper's RBF transcription, projected)",
     )
+    p.add_argument(
+        "--smoothing",
+        choices=("compress", "blend", "off"),
+        default=None,
+        help="G64 corner smoothing (default: the machine's [planning] smoothing)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--plot", metavar="PNG", help="plot feed vs arc length with the bound dashed")
+    p.add_argument(
+        "--plot",
+        metavar="PNG",
+        help="plot feed vs arc length with the bound dashed (and, where the path is smoothed, "
+        "the XY picture of the blends and fitted splines over the programmed moves)",
+    )
     p.set_defaults(func=run)
 
 
@@ -57,8 +68,62 @@ def summary(profile, planner: str, planning_time_s: float) -> dict[str, Any]:
     return out
 
 
-def plot_feed(profile, path: str, title: str) -> None:
-    """Feed against arc length (solid) with the stage-one bound (dashed), as PNG."""
+def _plot_geometry(ax, path, programmed) -> None:
+    """XY of the programmed moves (thin) and of the smoothed path, coloured by curve kind."""
+    import numpy as np
+
+    from cnc_emu.geometry import Arc, Line
+    from cnc_emu.geometry.blend import BezierCurve
+
+    for seg in programmed.segments:
+        c = seg.curve
+        x = c(np.linspace(*c.interval, 2 if isinstance(c, Line) else 64))
+        ax.plot(x[:, 0], x[:, 1], "-", color="0.6", lw=0.6)
+        ax.plot(x[[0, -1], 0], x[[0, -1], 1], ".", color="0.5", ms=2)
+    colours = {"line": "tab:blue", "blend": "tab:red", "fitted": "tab:green", "other": "tab:purple"}
+    seen: set[str] = set()
+    for seg in path.segments:
+        c = seg.curve
+        base = getattr(c, "base", c)
+        kind = (
+            "line"
+            if isinstance(c, Line | Arc)
+            else "blend"
+            if isinstance(c, BezierCurve)
+            else "fitted"
+            if getattr(base, "fitted", False)
+            else "other"
+        )
+        x = c(np.linspace(*c.interval, 2 if isinstance(c, Line) else 64))
+        label = {
+            "line": "lines and arcs",
+            "blend": "corner blends",
+            "fitted": "fitted splines",
+            "other": "NURBS",
+        }[kind]
+        ax.plot(
+            x[:, 0],
+            x[:, 1],
+            "-",
+            color=colours[kind],
+            lw=1.0,
+            label=None if kind in seen else label,
+        )
+        seen.add(kind)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("X (mm)")
+    ax.set_ylabel("Y (mm)")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title("programmed moves (grey) and the smoothed path")
+    ax.grid(True, alpha=0.3)
+
+
+def plot_feed(profile, path: str, title: str, geometry: tuple | None = None) -> None:
+    """Feed against arc length (solid) with the stage-one bound (dashed), as PNG.
+
+    ``geometry=(path, programmed_path)``: above it, the XY picture of the smoothed path over the
+    programmed polyline (blends and fitted splines in their own colours).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -67,7 +132,13 @@ def plot_feed(profile, path: str, title: str) -> None:
 
     t = np.linspace(0.0, profile.duration, max(2000, int(profile.duration / 1e-3)))
     s, v, _, _ = profile.sample(t)
-    fig, ax = plt.subplots(figsize=(10, 4))
+    if geometry is not None:
+        fig, (gax, ax) = plt.subplots(
+            2, 1, figsize=(10, 10), gridspec_kw={"height_ratios": [3, 1.3]}
+        )
+        _plot_geometry(gax, *geometry)
+    else:
+        fig, ax = plt.subplots(figsize=(10, 4))
     ax.plot(s, v * 60.0, label=title)
     if profile.bound_s is not None and profile.bound_v is not None:
         ax.plot(profile.bound_s, profile.bound_v * 60.0, "--", label="stage-one bound (MTTP)")
@@ -87,6 +158,8 @@ def run(args: argparse.Namespace) -> int:
     from cnc_emu.planning import get_planner
 
     machine = load_machine(args.machine)
+    if args.smoothing:
+        machine = machine.replace(planning=type(machine.planning)(smoothing=args.smoothing))
     program = parse_file(args.file, machine)
     path = Path.from_program(program, machine)
     options = {"mttp": args.mttp} if args.mttp else {}
@@ -98,7 +171,11 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     out = summary(profile, args.planner, wall)
     if args.plot:
-        plot_feed(profile, args.plot, args.planner)
+        smoothed = machine.planning.smoothing != "off" and len(path) < 50000
+        geometry = (
+            (path, Path.from_program(program, machine, smoothing="off")) if smoothed else None
+        )
+        plot_feed(profile, args.plot, args.planner, geometry)
     if args.json:
         print(json.dumps(out))
         return 0
@@ -109,6 +186,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"MTTP bound time  {out['mttp_time_s']:.4f} s")
     print(f"corners          {out['corners']} found, {out['corners_merged']} merged")
     print(f"length           {profile.length:.3f} mm")
+    sm = path.extras.get("smoothing")
+    if sm:
+        print(
+            f"smoothing        {sm['mode']}: {sm['programmed_segments']} moves -> {len(path)} "
+            f"segments ({sm['blends']} blends, {sm['fitted_moves']} moves in "
+            f"{sm['fitted_runs']} fitted splines, {sm['merged_moves']} merged)"
+        )
     if args.plot:
         print(f"plot             {args.plot}")
     return 0
