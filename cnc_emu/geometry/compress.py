@@ -1,4 +1,4 @@
-"""Runs of G1 moves made smooth: LinuxCNC's collinear merge, and a C² spline compressor.
+"""Runs of G1 moves made smooth: LinuxCNC's collinear merge, and a C⁴ spline compressor.
 
 Both return *items* ``(first, last, curve, used)``: original segments ``first..last`` (inclusive)
 become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an untouched move).
@@ -7,11 +7,15 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
   lie within Q of the line joining its ends becomes that line. Q is half the G64 tolerance here, so
   the corner blend after it has the other half.
 - ``compress_runs``: a run of short lines with gentle turns (``MAX_RUN_TURN``, ``MAX_RUN_MOVE``)
-  becomes one clamped cubic B-spline (C², so curvature-continuous) that starts and ends at the
-  run's end points. It is a penalized least-squares fit (P-spline: second differences of the
-  control points) on chord-length parameters; knots are added where the spline leaves the
-  tolerance, and the deviation is measured from dense samples of the spline to the polyline.
-  A run that cannot be fitted stays as its lines.
+  becomes one clamped quintic B-spline (C⁴: curvature and its derivative continuous, so the v³
+  jerk term of the planners is continuous too) that starts and ends at the run's end points.
+  It is a penalized least-squares fit (P-spline: uniform knots, one span per move, a penalty on
+  the third differences of the control points, i.e. on ∫|C‴|²) on chord-length parameters. The
+  penalty is the stiffest one (bisection in log scale) that keeps the spline within the
+  tolerance, measured from samples of the spline to the polyline and verified finely where it
+  comes close; near the run's ends it is held to ``END_SHARE`` of the tolerance, so the corner
+  blends there keep most of it. A run that cannot be fitted is split at its sharpest turn; what
+  still cannot be fitted stays as its lines.
 """
 
 from __future__ import annotations
@@ -23,7 +27,6 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.interpolate import BSpline
 from scipy.linalg import solveh_banded
-from scipy.ndimage import gaussian_filter1d
 
 from cnc_emu.geometry.curves import Curve, Line, Nurbs
 
@@ -34,12 +37,14 @@ MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
 MAX_RUN_POINTS = 4000  # longer runs are fitted in pieces
 POINTS_PER_KNOT = 3.0  # initial knot spacing, in data points
-FIT_ROUNDS = 40
+FIT_ROUNDS = 30
 SAMPLES_PER_MOVE = 6  # spline samples per data interval for the deviation check
-START_WEIGHT = 1e8  # initial second-difference penalty (nearly a straight line)
+START_WEIGHT = 1e9  # stiffest third-difference penalty tried
+MIN_WEIGHT = 1e-6  # least penalty (nearly interpolating)
 PENALTY_STENCIL = (-1.0, 3.0, -3.0, 1.0)  # third differences of the control points (jerk)
-WEIGHT_STEP = 0.3  # penalty factor per round where the fit leaves the tolerance
-KERNEL_WIDTH = 6.0  # [knot spans] the penalty is lowered in a Gaussian window this wide
+DEGREE = 5  # quintic: the third derivative (the jerk term) is continuous
+_BW = max(DEGREE, len(PENALTY_STENCIL) - 1)  # bandwidth of the normal equations
+WEIGHT_STEP = 0.3  # the bisection stops when the bracket is this narrow (ratio)
 END_ZONE_TOL = 10.0  # [tolerances] the stretch at each end held to END_SHARE of the tolerance
 END_SHARE = 0.35
 FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
@@ -50,7 +55,7 @@ Item = tuple[int, int, Curve, float]
 
 
 class FittedSpline(Nurbs):
-    """A cubic B-spline fitted to a run of G1 moves (a NURBS with unit weights)."""
+    """A quintic B-spline fitted to a run of G1 moves (a NURBS with unit weights)."""
 
     fitted = True
     _LENGTH_GRID_PER_SPAN = 4  # one span per programmed move: short and nearly straight
@@ -64,7 +69,7 @@ class FittedSpline(Nurbs):
         dev_u: np.ndarray,
         dev: np.ndarray,
     ) -> None:
-        super().__init__(3, knots, points)
+        super().__init__(DEGREE, knots, points)
         self.moves = moves
         self.deviation = deviation
         self._dev_u, self._dev = dev_u, dev
@@ -164,7 +169,7 @@ def _dist_to_chord(x: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
 
 
 def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[Item]:
-    """Fit each run of short lines by a cubic spline within half the tolerance."""
+    """Fit each run of short lines by a quintic spline within FIT_SHARE_SPLINE of the tolerance."""
     items: list[Item] = []
     last = -1
     for i0, i1 in _runs(segments, breaks, tol_of, MAX_RUN_MOVE):
@@ -198,7 +203,7 @@ def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[It
 
 
 def _knot_vector(inner: np.ndarray) -> np.ndarray:
-    return np.concatenate(([0.0] * 4, inner, [1.0] * 4))
+    return np.concatenate(([0.0] * (DEGREE + 1), inner, [1.0] * (DEGREE + 1)))
 
 
 def _banded(A: sp.spmatrix, nb: int) -> np.ndarray:
@@ -211,19 +216,19 @@ def _banded(A: sp.spmatrix, nb: int) -> np.ndarray:
 
 
 class _Fitter:
-    """Penalized least squares of a clamped cubic with fixed ends, for changing local weights.
+    """Penalized least squares of a clamped B-spline with fixed ends.
 
-    Normal equations (BᵀB + DᵀWD) c = Bᵀp + DᵀW d in symmetric banded form (bandwidth 3); DᵀWD
+    Normal equations (BᵀB + DᵀWD) c = Bᵀp + DᵀW d in symmetric banded form; DᵀWD
     is assembled from the penalty stencil directly.
     """
 
     def __init__(self, t: np.ndarray, pts: np.ndarray, kv: np.ndarray) -> None:
-        nc = len(kv) - 4
-        B = BSpline.design_matrix(t, kv, 3).tocsc()
+        nc = len(kv) - DEGREE - 1
+        B = BSpline.design_matrix(t, kv, DEGREE).tocsc()
         self.nc, self.pts = nc, pts
         rhs = pts - B[:, [0]] @ pts[[0]] - B[:, [nc - 1]] @ pts[[-1]]
         Bi = B[:, 1 : nc - 1]
-        self.btb = _banded((Bi.T @ Bi).tocsc(), 3)
+        self.btb = _banded((Bi.T @ Bi).tocsc(), _BW)
         self.btr = np.asarray(Bi.T @ rhs)
         c = np.asarray(PENALTY_STENCIL)
         self.c = c
@@ -235,12 +240,12 @@ class _Fitter:
 
     def solve(self, w: np.ndarray) -> np.ndarray:
         nc, c, m = self.nc, self.c, len(self.c)
-        ab = self.btb.copy()  # rows: ab[3 - k, j] = A[j - k, j] for the inner unknowns 1..nc-2
-        full = np.zeros((4, nc))  # DᵀWD on all coefficients, same storage
-        for k in range(4):
+        ab = self.btb.copy()  # ab[_BW - k, j] = A[j - k, j] for the inner unknowns 1..nc-2
+        full = np.zeros((_BW + 1, nc))  # DᵀWD on all coefficients, same storage
+        for k in range(m):
             for q in range(m - k):
                 # rows r couple coefficient r+q with r+q+k with weight w_r c_q c_{q+k}
-                full[3 - k, q + k : q + k + len(w)] += w * c[q] * c[q + k]
+                full[_BW - k, q + k : q + k + len(w)] += w * c[q] * c[q + k]
         ab += full[:, 1 : nc - 1]
         b = self.btr.copy()
         wd = w[:, None] * self.d
@@ -292,11 +297,9 @@ def _deviation(
 
 
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
-    """A clamped cubic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
+    """A clamped quintic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
 
-    Knots at the data points (a smoothing spline); the second-difference penalty starts high
-    (nearly straight) and is lowered locally, by ``WEIGHT_STEP``, wherever the spline leaves the
-    tolerance, so the fit is as smooth as the tolerance allows.
+    See the module docstring; None where no penalty down to ``MIN_WEIGHT`` fits.
     """
     chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     total = float(np.sum(chord))
@@ -310,50 +313,58 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     fitter = _Fitter(t, pts, kv)
     nw = fitter.nw
     # penalty row r couples coefficients r..r+2, whose support centres sit near t at index r
-    w = np.full(nw, START_WEIGHT)
     allowed = None
-    for _ in range(FIT_ROUNDS):
+
+    def attempt(weight: float, fine: bool):
+        """(spline, ok, worst deviation, samples' u, deviations) for one uniform penalty."""
+        nonlocal allowed
         try:
-            ctrl = fitter.solve(w)
+            ctrl = fitter.solve(np.full(nw, weight))
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(ctrl)):
             return None
-        spl = BSpline(kv, ctrl, 3)
+        spl = BSpline(kv, ctrl, DEGREE)
         dev, ts = _deviation(spl, t, pts, tol)
-        allowed_fine = False
-        if allowed is None or len(allowed) != len(ts):
-            # near the ends less: the corner blends there need the rest of the tolerance
-            from_end = np.minimum(ts, 1.0 - ts) * total
-            allowed = FIT_MARGIN * np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
+        from_end = np.minimum(ts, 1.0 - ts) * total
+        lim = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
+        ok = bool(np.all(dev <= FIT_MARGIN * lim))
         worst = float(np.max(dev))
-        if np.all(dev <= allowed):
-            # verify the intervals near the limit finely
+        if ok and fine:
             k = np.clip(np.floor(np.interp(ts, t, np.arange(n + 1))).astype(int), 0, n - 1)
             near = np.zeros(n, dtype=bool)
-            near[k[dev > 0.8 * allowed]] = True
+            near[k[dev > 0.8 * FIT_MARGIN * lim]] = True
             if np.any(near):
                 fdev, fts = _deviation(spl, t, pts, tol, only=near, fine=True)
-                from_end = np.minimum(fts, 1.0 - fts) * total
-                fallowed = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
-                if np.any(fdev > fallowed * (FIT_MARGIN + 1.0) / 2):
-                    dev, ts, allowed = fdev, fts, FIT_MARGIN * fallowed
-                    allowed_fine = True
-                else:
-                    worst = max(worst, float(np.max(fdev)))
-                    allowed_fine = False
+                f_end = np.minimum(fts, 1.0 - fts) * total
+                flim = np.where(f_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
+                ok = bool(np.all(fdev <= flim))
+                worst = max(worst, float(np.max(fdev)))
+        return ctrl, ok, worst, ts, dev
+
+    # the stiffest uniform penalty that keeps the fit within the tolerance (bisection in log w)
+    lo, hi = math.log(MIN_WEIGHT), math.log(START_WEIGHT)
+    best = attempt(START_WEIGHT, True)
+    if best is None:
+        return None
+    if not best[1]:
+        best = attempt(MIN_WEIGHT, True)
+        if best is None or not best[1]:
+            return None
+        for _ in range(FIT_ROUNDS):
+            mid = 0.5 * (lo + hi)
+            res = attempt(math.exp(mid), False)
+            if res is not None and res[1]:
+                lo = mid
             else:
-                allowed_fine = False
-        if np.all(dev <= allowed) and not allowed_fine:
-            try:
-                return FittedSpline(kv, ctrl, n, worst, ts, dev)
-            except Exception:  # noqa: BLE001 - a degenerate fit stays as lines
-                return None
-        # lower the penalty smoothly around the rows where the fit leaves the tolerance
-        viol = np.zeros(nw)
-        bad_i = np.floor(ts[dev > 0.98 * allowed] * spans).astype(int)
-        np.add.at(viol, np.clip(bad_i, 0, nw - 1), 1.0)
-        spread = gaussian_filter1d(np.minimum(viol, 1.0), KERNEL_WIDTH, mode="constant")
-        spread *= math.sqrt(2.0 * math.pi) * KERNEL_WIDTH  # an isolated row counts fully
-        w = w * np.exp(math.log(WEIGHT_STEP) * np.minimum(spread, 1.0))
-    return None
+                hi = mid
+            if hi - lo < math.log(1.0 / WEIGHT_STEP):
+                break
+        res = attempt(math.exp(lo), True)
+        if res is not None and res[1]:
+            best = res
+    ctrl, _, worst, ts, dev = best
+    try:
+        return FittedSpline(kv, ctrl, n, worst, ts, dev)
+    except Exception:  # noqa: BLE001 - a degenerate fit stays as lines
+        return None
