@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.config import MachineConfig, load_machine, machine_to_dict
 from cnc_emu.errors import ConfigError
 from cnc_emu.gcode.program import Program
 from cnc_emu.geometry.path import Path, PathEvent
@@ -109,6 +109,10 @@ class Controller:
         self._events: list[EventRecord] = []
         self._next_event = 0
         self._stop_started: int | None = None
+        self._servo: Any = None  # real time with a link: the servo process (ServoProcess)
+        self.queue_lead_s = 0.1  # real time: setpoints queued ahead of the servo [s]
+        self.low_water_s = 0.03  # real time: below this with no plan ready: underrun [s]
+        self.producer_stall: Callable[[], None] | None = None  # tests: slows the producer
 
     # -- set-up ---------------------------------------------------------------------------------
     def load(self, program_or_path: Program | str | FsPath | Path) -> Path:
@@ -145,10 +149,12 @@ class Controller:
             feed_at=feed_at,
             max_feed=m.max_feed,
         )
-        # the first chunk before the drives start their clock; in real time the whole plan, so
-        # that no planning (which holds the GIL for long stretches) runs between periods
-        while self._plan_more() and self.realtime:
-            pass
+        if self.realtime and self.link != "none":
+            self._start_servo()
+            self.state = RunState.RUNNING
+            return
+        # the first chunk before the drives start their clock
+        self._plan_more()
         if self.link != "none":
             from cnc_emu.link.master import CspMaster
 
@@ -245,11 +251,17 @@ class Controller:
         return self.state in (RunState.DONE, RunState.ABORTED, RunState.FAULT)
 
     def step_window(self, max_ticks: int | None = None) -> TelemetryWindow | None:
-        """Produce (and stream, with a link) the next window of setpoints; None when finished."""
+        """Produce (and stream, with a link) the next window of setpoints; None when finished.
+
+        In real time with a link, the window returned is the oldest one the servo process has
+        executed (with its feedback); the setpoints after it are already queued.
+        """
         if self.finished:
             return None
         if self.state is RunState.IDLE:
             self.start()
+        if self._servo is not None:
+            return self._step_servo(max_ticks)
         self._apply_commands()
         max_ticks = max_ticks or self._window
         tl = self.timeline
@@ -359,6 +371,222 @@ class Controller:
         if self._master is not None:
             self._master.close()
 
+    # -- real time: the servo process fed through shared memory --------------------------------
+    def _start_servo(self) -> None:
+        """Plan the first chunk, start the servo process and queue setpoints ahead of it."""
+        from cnc_emu.link.capacity import check_period, link_budget
+        from cnc_emu.link.servo import ServoProcess
+        from cnc_emu.link.spec import parse_inject, parse_link_spec
+
+        m = self.machine
+        assert self.path is not None
+        nodes = (1, 2, 3)[: max(1, len(m.axis_names))]
+        spec = parse_link_spec(self.link)
+        # refuse a period the link can't carry before anything starts (the servo checks too)
+        check_period(link_budget(spec, len(nodes), m.period, m.drives.heartbeat_ms))
+        inject = self.inject
+        if inject is not None and not hasattr(inject, "active"):
+            inject = parse_inject(inject)
+        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=True)
+        self._plan_more()
+        lead = max(int(round(self.queue_lead_s / m.period)), 20)
+        self._lead = lead
+        self._low_water = max(int(round(self.low_water_s / m.period)), 5)
+        self._cut_margin = max(int(round(0.01 / m.period)), 5)
+        params = {
+            "machine": (machine_to_dict(m), m.source, m.name),  # MachineConfig won't pickle
+            "link": str(spec),
+            "nodes": nodes,
+            "initial_position_mm": np.asarray(self.path.segments[0].curve.start, dtype=float),
+            "inject": inject,
+            "log_path": None if self.log_path is None else str(self.log_path),
+        }
+        srv = ServoProcess(params, capacity=max(4 * lead, 1024))
+        self._servo = srv
+        self._pending: collections.deque[tuple[Setpoints, int]] = collections.deque()
+        self._unpushed: np.ndarray = np.empty((0, 3))
+        self._produced = 0  # setpoints produced (sequence index of the next one)
+        self._fb_rows: list[np.ndarray] = []
+        self._fb_have = 0  # feedback rows taken
+        self._fb_used = 0  # feedback rows given to returned windows
+        self._latency: list[np.ndarray] = []
+        self._producing = True
+        self._fill()  # the first setpoints are queued before the cycle starts
+        srv.start()
+        try:
+            srv.wait_started()
+        except BaseException:
+            srv.stop()
+            self._servo = None
+            raise
+        self._master = _ServoView(srv, nodes, self)
+
+    def _fill(self) -> None:
+        """Queue setpoints until the lead is reached (or planning has nothing ready)."""
+        srv = self._servo
+        while True:
+            if len(self._unpushed):
+                n = srv.push(self._unpushed)
+                self._unpushed = self._unpushed[n:]
+                if len(self._unpushed):
+                    return
+            if not self._producing or srv.published - srv.consumed >= self._lead:
+                return
+            sp = self._produce_rt()
+            if sp is None:
+                return
+            if len(sp) == 0:
+                continue
+            self._pending.append((sp, self._produced))
+            self._produced += len(sp)
+            self._unpushed = sp.xyz
+
+    def _produce_rt(self) -> Setpoints | None:
+        """The next window, or None when waiting for the planner or at the end."""
+        self._apply_commands()
+        tl = self.timeline
+        ticks = tl.next_ticks(self._window or 10)
+        while ticks is None and tl.phase is not Phase.DONE:
+            if not tl.finished:
+                assert self._chunks is not None
+                if not self._chunks.ready():
+                    self._check_underrun()
+                    if tl.phase is not Phase.STOPPING:
+                        return None  # the planner is still at it
+                elif not self._plan_more():
+                    tl.finished = True
+            else:
+                tl.finished = True
+            ticks = tl.next_ticks(self._window or 10)
+        if ticks is None:
+            self._producing = False
+            self._servo.end()
+            return None
+        seg, u, xyz = self.interp.map_s(ticks.s, ticks.v, ticks.a)
+        return Setpoints(ticks.k, ticks.t, ticks.s, ticks.v, ticks.a, ticks.j, seg, u, xyz)
+
+    def _check_underrun(self) -> None:
+        """No plan ready: with the queue below the low-water mark, stop along the path."""
+        srv = self._servo
+        depth = srv.published - srv.consumed
+        if depth >= self._low_water or self.fault is not None:
+            return
+        from cnc_emu.link.faults import FaultKind
+
+        T = self.machine.period
+        msg = (
+            f"underrun: the planner fell behind (setpoint queue {depth * T * 1e3:.3g} ms < "
+            f"low-water {self._low_water * T * 1e3:.3g} ms with no plan ready); controlled stop"
+        )
+        k = srv.consumed
+        self.fault = FaultRecord(FaultKind.UNDERRUN, msg, k, k * T, period_s=T)
+        srv.request_fault(FaultKind.UNDERRUN)
+        tl = self.timeline
+        tl.stop(path_aware=False)  # the plan ahead is not there: at the tangential limits
+        self._stop_started = tl.k_next
+        self.state = RunState.STOPPING
+
+    def _step_servo(self, max_ticks: int | None) -> TelemetryWindow | None:
+        srv = self._servo
+        while True:
+            alive = srv.alive  # before the last feedback is taken
+            srv.poll()
+            rows = srv.take_feedback()
+            if len(rows):
+                self._fb_rows.append(rows)
+                self._fb_have += len(rows)
+                self._latency.append(rows[:, 8])
+            if srv.fault is not None and self.fault is None:
+                self._servo_fault(srv.fault)
+            elif srv.error and self.fault is None:
+                self._servo_fault(None)
+            if not alive and self._producing:
+                self._producing = False  # the servo process is gone (its fault is recorded)
+                if self.fault is None:
+                    self._servo_fault(None)
+            if self._producing:
+                self._fill()
+            if self.producer_stall is not None:
+                self.producer_stall()
+            if self._pending:
+                sp, seq0 = self._pending[0]
+                done = self._fb_have >= seq0 + len(sp)
+                gone = not alive or (srv.dry and not self._producing)
+                if done or (gone and self._fb_have >= seq0):
+                    self._pending.popleft()
+                    return self._window_from(sp, seq0)
+            elif not self._producing:
+                srv.stop()
+                self._finish()
+                return None
+            time.sleep(0.001)
+
+    def _window_from(self, sp: Setpoints, seq0: int) -> TelemetryWindow:
+        rows = np.concatenate(self._fb_rows) if self._fb_rows else np.empty((0, 16))
+        n = min(len(sp), self._fb_have - seq0)
+        lo = seq0 - self._fb_used
+        block = rows[lo : lo + n]
+        self._fb_rows = [rows[lo + n :]]
+        self._fb_used = seq0 + n
+        if n < len(sp):  # the servo stopped before these setpoints (fault, underrun)
+            sp = _head(sp, n)
+        actual = block[:, 4:7].copy()
+        fe = block[:, 7].copy()
+        self._parts.append(sp)
+        self._actual.append(actual)
+        self._fe.append(fe)
+        self._collect_events(sp)
+        tl = self.timeline
+        if tl.phase is Phase.HELD and self.state is RunState.HOLDING:
+            self.state = RunState.HELD
+        lines = self._lines[sp.segment]
+        frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
+        chord = self._live_chord(sp) if self.live_metrics and len(sp) else None
+        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac, chord)
+
+    def _servo_fault(self, fault: Any) -> None:
+        """A fault the servo latched: drop the queued setpoints beyond a margin, stop there."""
+        from cnc_emu.link.faults import FaultKind
+
+        srv = self._servo
+        T = self.machine.period
+        if fault is None:
+            message = srv.error or "the servo process ended during the run"
+            kind, k = FaultKind.LINK_ERROR, srv.consumed
+        else:
+            kind, message, k = fault
+            k = srv.consumed if k is None else int(k)
+        stopping = self.state is RunState.STOPPING
+        inj = runinfo.injected_onset(self.inject, kind)
+        self.fault = FaultRecord(kind, message, k, k * T, inj[0], inj[1], period_s=T)
+        self.state = RunState.STOPPING
+        if srv.dry:  # the servo stopped by itself: nothing more to send
+            self._producing = False
+            srv.end()
+        if stopping or not self._producing:
+            return
+        cut = srv.cut(self._cut_margin)
+        tl = self.timeline
+        if cut is not None:
+            keep: collections.deque[tuple[Setpoints, int]] = collections.deque()
+            for sp, seq0 in self._pending:
+                if seq0 >= cut:
+                    break
+                if seq0 + len(sp) > cut:
+                    sp = _head(sp, cut - seq0)
+                keep.append((sp, seq0))
+            self._pending = keep
+            self._produced = cut
+            self._unpushed = np.empty((0, 3))
+            last, _ = keep[-1]
+            i = len(last) - 1
+            tl.rewind(
+                int(last.k[i]) + 1, (float(last.s[i]), float(last.feed[i]), float(last.accel[i]))
+            )
+            self.interp.reset()
+        tl.stop()
+        self._stop_started = tl.k_next
+
     # -- results --------------------------------------------------------------------------------
     def result(self, metrics: bool = True) -> RunResult:
         """The RunResult of what ran so far (normally after the run finished)."""
@@ -401,6 +629,71 @@ class Controller:
         )
 
 
+class _ServoView:
+    """What the controller's callers read of a master, for a master in the servo process."""
+
+    def __init__(self, servo: Any, nodes: tuple[int, ...], ctl: Controller) -> None:
+        self._servo = servo
+        self.nodes = nodes
+        self._ctl = ctl
+        self.rt_scheduling = bool(servo.info.get("rt_scheduling", False))
+
+    @property
+    def fault_message(self) -> str:
+        f = self._servo.fault
+        return f[1] if f is not None else ""
+
+    @property
+    def statuswords(self) -> tuple[int, ...]:
+        """The statuswords of the last period the servo ran."""
+        rows = self._ctl._fb_rows
+        last = next((r for r in reversed(rows) if len(r)), None)
+        if last is None:
+            return (0,) * len(self.nodes)
+        return tuple(int(v) for v in last[-1, 12 : 12 + len(self.nodes)])
+
+    @property
+    def lateness(self) -> tuple[float, int, int]:
+        """(SYNC late [µs] of the last period, late TPDOs so far, queue depth [setpoints])."""
+        rows = self._ctl._fb_rows
+        last = next((r for r in reversed(rows) if len(r)), None)
+        late = self._servo.counters()["frames_late"]
+        if last is None:
+            return 0.0, late, self._servo.published - self._servo.consumed
+        return float(last[-1, 8]), late, int(last[-1, 10])
+
+    @property
+    def stats(self) -> Any:
+        """The servo's final LinkStats, or live ones while it runs."""
+        final = self._servo.final
+        if final is not None:
+            return final["stats"]
+        from cnc_emu.link.records import LinkStats
+
+        c = self._servo.counters()
+        lat = np.concatenate(self._ctl._latency) if self._ctl._latency else np.zeros(1)
+        if len(lat) == 0:
+            lat = np.zeros(1)
+        return LinkStats(
+            link=self._ctl.link,
+            periods=self._ctl._fb_have,
+            frames_sent=c["frames_sent"],
+            frames_received=c["frames_received"],
+            frames_lost=c["frames_lost"],
+            frames_late=c["frames_late"],
+            deadline_misses=c["deadline_misses"],
+            period_jitter_p50_us=float(np.percentile(lat, 50)),
+            period_jitter_p99_us=float(np.percentile(lat, 99)),
+            period_jitter_max_us=float(np.max(lat)),
+            max_following_error_mm=0.0,
+            fault=self._servo.fault[0].value if self._servo.fault is not None else None,
+            wall_time_s=0.0,
+        )
+
+    def close(self) -> None:
+        self._servo.stop()
+
+
 _END = object()
 
 
@@ -431,6 +724,10 @@ class _ChunkFeed:
             self._q.put(_END)
         except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
             self._q.put(exc)
+
+    def ready(self) -> bool:
+        """True when `next()` returns without waiting for the planner."""
+        return self._q is None or not self._q.empty()
 
     def next(self) -> Any:
         """The next chunk, or None at the end (a planner error is raised here)."""

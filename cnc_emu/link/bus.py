@@ -295,14 +295,16 @@ def open_bus(kind: str, channel: str, **kwargs: object) -> can.BusABC:
     """
     try:
         if kind == "virtual":
-            return FastVirtualBus(channel=channel, preserve_timestamps=True)
+            name = channel.partition(",")[0]  # ",bitrate=N" only sets the link budget
+            return FastVirtualBus(channel=name, preserve_timestamps=True)
         if kind == "socketcan":
             if not socketcan_supported():
                 raise LinkError(
                     "this kernel has no SocketCAN (AF_CAN); on Linux: sudo modprobe vcan; "
                     "sudo ip link add dev vcan0 type vcan; sudo ip link set up vcan0"
                 )
-            return can.Bus(interface="socketcan", channel=channel, **kwargs)
+            iface = channel.partition(",")[0]  # the bitrate is the interface's (ip link)
+            return can.Bus(interface="socketcan", channel=iface, **kwargs)
         if kind == "slcan":
             port, _, opts = channel.partition(",")
             extra: dict[str, object] = dict(kwargs)

@@ -22,6 +22,7 @@ class FaultKind(enum.Enum):
     NMT_STATE = "nmt_state"  # a drive rebooted or left NMT OPERATIONAL
     BAD_SETPOINT = "bad_setpoint"  # NaN or a jump larger than vmax·T: clamped
     LINK_ERROR = "link_error"  # the transport failed (serial line closed, ...)
+    UNDERRUN = "underrun"  # real time: the setpoint queue ran (nearly) dry
 
 
 class FaultInjector:

@@ -59,6 +59,7 @@ from canopen.emcy import EmcyError
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import LinkError
+from cnc_emu.link.capacity import check_period, link_budget
 from cnc_emu.link.detect import FaultDetection
 from cnc_emu.link.faults import FaultInjector, FaultKind
 from cnc_emu.link.records import LinkStats, PeriodFeedback
@@ -104,6 +105,8 @@ class CspMaster(StartupSteps, FaultDetection):
         rt_priority: int = 20,
         drives_in_thread: bool = False,
         cpu: int | None = -1,
+        can_bitrate: int | None = None,
+        serial_baud: int | None = None,
     ) -> None:
         self.machine = machine
         self.spec = parse_link_spec(link)
@@ -151,6 +154,7 @@ class CspMaster(StartupSteps, FaultDetection):
         self._frames_received = 0
         self._frames_lost = 0
         self._frames_late = 0
+        self._late_before = 0
         self._misses = 0
         self._latency_us: list[float] = []
         self._max_fe = 0.0
@@ -162,6 +166,14 @@ class CspMaster(StartupSteps, FaultDetection):
         self.cpu = cpu
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
         self._closed = False
+        self.budget = link_budget(
+            self.spec,
+            len(self.nodes),
+            self.T,
+            machine.drives.heartbeat_ms,
+            can_bitrate=can_bitrate,
+            serial_baud=serial_baud,
+        )
         self._hb_timeout = max(2.5 * machine.drives.heartbeat_ms / 1000.0, 3.0 * self.T)
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -179,6 +191,10 @@ class CspMaster(StartupSteps, FaultDetection):
             raise LinkError(f"initial position must be finite, got {pos}")
         self._last_target = pos.copy()
         self._prev_target = pos.copy()
+        if self.spec.kind is not LinkKind.NONE and (
+            self.realtime or not self.spec.in_process_drives
+        ):
+            check_period(self.budget)  # before the link is opened: no motion yet
         self._wall0 = time.perf_counter()
         try:
             self._link = open_link(
@@ -245,8 +261,15 @@ class CspMaster(StartupSteps, FaultDetection):
                 self._log.close()
 
     # -- the cyclic period --------------------------------------------------------------------
-    def step(self, target_mm: Sequence[float] | np.ndarray) -> PeriodFeedback:
-        """One period: validate, RPDO1 to each node, SYNC, collect TPDO1 -> PeriodFeedback."""
+    def report_fault(self, kind: FaultKind, message: str) -> None:
+        """Latch a fault found outside the link (the servo loop's setpoint queue, ...)."""
+        self._latch(kind, message, self._k)
+
+    def step(self, target_mm: Sequence[float] | np.ndarray, queue_depth: int = 0) -> PeriodFeedback:
+        """One period: validate, RPDO1 to each node, SYNC, collect TPDO1 -> PeriodFeedback.
+
+        `queue_depth` (setpoints queued behind this one, real time) goes into the run log.
+        """
         if not self._cyclic:
             raise LinkError("CspMaster.step() before start() (or after close())")
         k = self._k
@@ -282,12 +305,14 @@ class CspMaster(StartupSteps, FaultDetection):
         self._k = k + 1
         self._sim_t += self.T
         sws = tuple(self._sw)
+        late = self._frames_late - self._late_before
+        self._late_before = self._frames_late
         fb = PeriodFeedback(
-            k, t, target, actual, sws, fe, self.fault, self.fault_message, latency_us
+            k, t, target, actual, sws, fe, self.fault, self.fault_message, latency_us, late
         )
         if self._log is not None:
             fault = self.fault.value if self.fault is not None else ""
-            self._log.record(k, t, target, actual, fe, sws, fault)
+            self._log.record(k, t, target, actual, fe, sws, fault, (latency_us, late, queue_depth))
         return fb
 
     def _validate(self, target: np.ndarray) -> tuple[np.ndarray, str]:

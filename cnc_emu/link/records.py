@@ -22,6 +22,7 @@ class PeriodFeedback:
     fault: FaultKind | None  # latched fault, None while healthy
     message: str = ""  # what the fault is
     latency_us: float = 0.0  # real time: SYNC sent this late after its schedule
+    late_tpdos: int = 0  # TPDOs of earlier periods that arrived during this one
 
 
 @dataclass(frozen=True, slots=True)

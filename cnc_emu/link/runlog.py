@@ -1,7 +1,10 @@
 """Run log: every setpoint sent and every feedback received, written incrementally.
 
 CSV (``.csv``): a header, then one row per period ``k,t,x_cmd,y_cmd,z_cmd,x_act,y_act,z_act,
-following_error_mm,sw_<node>...,fault``; positions with 9 decimals (1 nm). Rows are flushed to the
+following_error_mm,sw_<node>...,fault,sync_late_us,late_tpdos,queue_depth``; positions with 9
+decimals (1 nm). The lateness columns: how late the period's SYNC left after its schedule
+[µs] (0 in lockstep), TPDOs of earlier periods that arrived during it, and the setpoints queued
+behind it in the servo loop's queue (real time; 0 in lockstep). Rows are flushed to the
 OS every `flush_every` periods and on close, so a crash keeps everything up to the last flush
 and an exception handled by `CspMaster.close()` keeps everything.
 NPZ (``.npz``): the same columns as arrays, rewritten atomically at each flush.
@@ -32,10 +35,10 @@ class RunLog:
             + [f"{a}_act" for a in AXES]
             + ["following_error_mm"]
             + [f"sw_{n}" for n in self.nodes]
-            + ["fault"]
+            + ["fault", "sync_late_us", "late_tpdos", "queue_depth"]
         )
         self._npz = self.path.suffix.lower() == ".npz"
-        self._fmt = "%d" + ",%.9f" * 8 + ",%d" * len(self.nodes) + ",%s\n"
+        self._fmt = "%d" + ",%.9f" * 8 + ",%d" * len(self.nodes) + ",%s,%.1f,%d,%d\n"
         self._rows: list[tuple] = []
         self._pending: list[str] = []
         self._file: IO[str] | None = None
@@ -54,16 +57,17 @@ class RunLog:
         following_error_mm: float,
         statuswords: Sequence[int],
         fault: str,
+        lateness: tuple[float, int, int] = (0.0, 0, 0),
     ) -> None:
-        """Append one period (flushed every `flush_every` periods)."""
+        """Append one period (flushed every `flush_every` periods).
+
+        `lateness`: (SYNC late [µs], late TPDOs, queue depth) of the period.
+        """
+        row = (k, t, *cmd_mm, *act_mm, following_error_mm, *statuswords, fault or "", *lateness)
         if self._npz:
-            self._rows.append(
-                (k, t, *cmd_mm, *act_mm, following_error_mm, *statuswords, fault or "")
-            )
+            self._rows.append(row)
         else:
-            self._pending.append(
-                self._fmt % (k, t, *cmd_mm, *act_mm, following_error_mm, *statuswords, fault or "")
-            )
+            self._pending.append(self._fmt % row)
         if self._npz:
             due = len(self._rows) - self.rows_written >= 20 * self.flush_every
         else:
