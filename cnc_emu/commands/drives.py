@@ -56,6 +56,13 @@ def register(subparsers: Any) -> None:
         metavar="N",
         help="serve with SCHED_FIFO priority N (best effort; for real-time runs)",
     )
+    p.add_argument(
+        "--cpu",
+        type=int,
+        default=None,
+        metavar="N",
+        help="pin the drives to CPU N (-1: the highest allowed; best effort)",
+    )
     p.set_defaults(func=run)
 
 
@@ -83,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _stop)
     try:
-        host.serve_forever(exit_on_reset=True, rt_priority=args.rt_priority)
+        host.serve_forever(exit_on_reset=True, rt_priority=args.rt_priority, cpu=args.cpu)
     except KeyboardInterrupt:
         pass
     except (can.CanError, OSError) as exc:  # the master closed the line

@@ -156,15 +156,26 @@ class DriveHost:
         `rt_priority` > 0 asks for SCHED_FIFO at that priority for the serving thread, `cpu`
         pins it to one CPU (both best effort: ignored where not permitted).
         """
-        if rt_priority > 0:
-            set_fifo_priority(rt_priority)
-        if cpu is not None:
-            pin_to_cpu(cpu)
+        runtime = None
+        if rt_priority > 0 and threading.current_thread() is threading.main_thread():
+            # a process of its own (cnc-emu drives): no gen-2 collections, FIFO, pinned
+            from cnc_emu.link.runtime import RealtimeRuntime
+
+            runtime = RealtimeRuntime(rt_priority, cpu)
+        else:
+            if rt_priority > 0:
+                set_fifo_priority(rt_priority)
+            if cpu is not None:
+                pin_to_cpu(cpu)
         t0 = time.monotonic()
-        while not self._stop.is_set():
-            self.poll(time.monotonic() - t0, timeout=poll_s)
-            if exit_on_reset and self.all_reset:
-                return
+        try:
+            while not self._stop.is_set():
+                self.poll(time.monotonic() - t0, timeout=poll_s)
+                if exit_on_reset and self.all_reset:
+                    return
+        finally:
+            if runtime is not None:
+                runtime.restore()
 
     def start_thread(self, rt_priority: int = 0, cpu: int | None = None) -> None:
         """Serve in a daemon thread (real-time runs)."""

@@ -107,6 +107,7 @@ class CspMaster(StartupSteps, FaultDetection):
         cpu: int | None = -1,
         can_bitrate: int | None = None,
         serial_baud: int | None = None,
+        drives_cpu: int | None = -1,
     ) -> None:
         self.machine = machine
         self.spec = parse_link_spec(link)
@@ -164,6 +165,7 @@ class CspMaster(StartupSteps, FaultDetection):
         self.rt_priority = int(rt_priority)
         self.drives_in_thread = bool(drives_in_thread)
         self.cpu = cpu
+        self.drives_cpu = drives_cpu
         self.rt_scheduling = False  # SCHED_FIFO granted for the real-time loop
         self._closed = False
         self.budget = link_budget(
@@ -203,6 +205,7 @@ class CspMaster(StartupSteps, FaultDetection):
                 self.nodes,
                 pos[: len(self.nodes)],
                 rt_priority=self.rt_priority if self.realtime else 0,
+                drives_cpu=self.drives_cpu if self.realtime else None,
             )
             self._synchronous = self._link.host is not None
             if self._synchronous:

@@ -136,10 +136,12 @@ def open_link(
     nodes: Sequence[int] = (1, 2, 3),
     initial_position_mm: Sequence[float] | None = None,
     rt_priority: int = 0,
+    drives_cpu: int | None = None,
 ) -> Link:
     """Open `spec` for a master of `machine`; start in-process or separate drives as needed.
 
-    `rt_priority` > 0 asks a separate drives process for SCHED_FIFO (real-time runs).
+    `rt_priority` > 0 asks a separate drives process for SCHED_FIFO (real-time runs), and
+    `drives_cpu` pins it to that CPU (-1: the highest allowed; None: not pinned).
     """
     spec = parse_link_spec(spec)
     kind = spec.kind
@@ -158,11 +160,15 @@ def open_link(
         return Link(spec, open_bus("socketcan", spec.channel or ""))
     if kind is LinkKind.SLCAN:
         return Link(spec, open_bus("slcan", spec.channel or ""))
-    return _open_serial_pty(spec, machine, nodes, rt_priority)
+    return _open_serial_pty(spec, machine, nodes, rt_priority, drives_cpu)
 
 
 def _open_serial_pty(
-    spec: LinkSpec, machine: MachineConfig, nodes: Sequence[int], rt_priority: int
+    spec: LinkSpec,
+    machine: MachineConfig,
+    nodes: Sequence[int],
+    rt_priority: int,
+    drives_cpu: int | None = None,
 ) -> Link:
     master_fd, slave_fd = os.openpty()
     tty.setraw(slave_fd)  # no echo, no line editing before the drives open the port
@@ -182,6 +188,8 @@ def _open_serial_pty(
     ]
     if rt_priority > 0:
         cmd += ["--rt-priority", str(int(rt_priority))]
+    if drives_cpu is not None:
+        cmd += ["--cpu", str(int(drives_cpu))]
     try:
         process = subprocess.Popen(
             cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fd
