@@ -112,6 +112,7 @@ class Controller:
         self._servo: Any = None  # real time with a link: the servo process (ServoProcess)
         self.queue_lead_s = 0.1  # real time: setpoints queued ahead of the servo [s]
         self.low_water_s = 0.03  # real time: below this with no plan ready: underrun [s]
+        self.start_horizon_s = 0.5  # real time: planned motion [s] before the servo starts
         self.producer_stall: Callable[[], None] | None = None  # tests: slows the producer
 
     # -- set-up ---------------------------------------------------------------------------------
@@ -388,7 +389,9 @@ class Controller:
         if inject is not None and not hasattr(inject, "active"):
             inject = parse_inject(inject)
         self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=True)
-        self._plan_more()
+        # motion starts with a planned horizon, so the planner starts ahead of the servo
+        while self._plan_more() and self.timeline.loaded_end < self.start_horizon_s:
+            pass
         lead = max(int(round(self.queue_lead_s / m.period)), 20)
         self._lead = lead
         self._low_water = max(int(round(self.low_water_s / m.period)), 5)
