@@ -41,7 +41,7 @@ def _max_axis_step(xyz: np.ndarray) -> np.ndarray:
     return np.abs(np.diff(xyz, axis=0)).max(axis=0)
 
 
-# -- the ring -------------------------------------------------------------------------------------
+# -- the ring ----
 def test_ring_publishes_only_what_fits_and_in_order():
     ring = SetpointRing(8)
     try:
@@ -68,7 +68,7 @@ def test_ring_header_starts_clean():
         ring.close()
 
 
-# -- link capacity --------------------------------------------------------------------------------
+# -- link capacity ----
 def test_can_frame_bits_from_the_frame_layout():
     # SOF, 11-bit id, RTR, IDE, r0, DLC (19 bits) + data + CRC 15 are stuffed (worst case one
     # bit per 4 after the first); CRC delimiter, ACK 2, EOF 7 and the 3-bit interframe space
@@ -123,7 +123,7 @@ def test_the_period_suggested_by_the_refusal_is_accepted():
     check_period(link_budget(link, 3, suggested))
 
 
-# -- real time through the servo process ------------------------------------------------------------
+# -- real time through the servo process ----
 @pytest.mark.timeout(180)
 def test_realtime_split_streams_the_lockstep_setpoints(star_machine, tmp_path):
     """The split does not change the setpoints: real time sends what lockstep sends."""
@@ -240,7 +240,7 @@ def test_killing_the_drives_process_gives_bus_silent_within_3_periods(tmp_path):
     assert int(rows[-1]["k"]) >= r.fault.detected_period
 
 
-# -- socketcan: the same code path as serial-pty, another bus ---------------------------------------
+# -- socketcan: the same code path as serial-pty, another bus ----
 def test_socketcan_runs_the_serial_pty_code_path(star_machine, monkeypatch):
     """``cnc-emu drives --link socketcan:vcan0`` + ``--link socketcan:vcan0``: the bus is the
     only difference from serial-pty (here a virtual channel stands in for vcan0, since this
