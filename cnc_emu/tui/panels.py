@@ -102,8 +102,14 @@ class StatusPanel(Static):
         out.append(f"{link.frames_per_s:,.0f} frames/s  jitter p99 {jit}\n")
         out.append(
             f" frames sent {link.frames_sent:,}  lost {link.frames_lost}"
-            f"  deadline misses {link.deadline_misses}\n"
+            f"  deadline misses {link.deadline_misses}"
         )
+        if link.queue_ms is not None:  # real time: the servo process's lateness and queue
+            late = "--" if link.sync_late_us is None else f"{link.sync_late_us:.0f} µs"
+            out.append(
+                f"  late SYNC {late}  late TPDOs {link.late_tpdos}  queue {link.queue_ms:.0f} ms"
+            )
+        out.append("\n")
         if link.drives:
             out.append(" 402:", style="dim")
             for d in link.drives:

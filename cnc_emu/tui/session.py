@@ -225,8 +225,17 @@ class _Feed:
             frames_per_s=st.frames_sent / self._t_end if self._t_end > 0 else 0.0,
             drives=drives,
             faults=tuple(faults),
+            **self._lateness(master),
         )
         return self._link
+
+    def _lateness(self, master: Any) -> dict[str, Any]:
+        lateness = getattr(master, "lateness", None)  # the servo process's master only
+        if lateness is None:
+            return {}
+        late_us, late_tpdos, depth = lateness
+        period_ms = self.ctl.machine.period * 1e3
+        return {"sync_late_us": late_us, "late_tpdos": late_tpdos, "queue_ms": depth * period_ms}
 
 
 class _Chords:

@@ -76,6 +76,10 @@ class LinkStatus:
     frames_per_s: float = 0.0
     drives: tuple[DriveStatus, ...] = ()
     faults: tuple[str, ...] = ()
+    # real time (servo process): lateness of the last period and the setpoint queue
+    sync_late_us: float | None = None  # the last SYNC left this late after its schedule
+    late_tpdos: int = 0  # TPDOs that arrived after their period, so far
+    queue_ms: float | None = None  # setpoints queued ahead of the servo [ms]
 
 
 @dataclass(frozen=True, slots=True)

@@ -95,3 +95,17 @@ def test_program_view_error_row_and_follow_current_line() -> None:
             assert text.strip().startswith("180 N180")
 
     asyncio.run(go())
+
+
+def test_status_line_shows_the_servo_lateness_in_real_time_only() -> None:
+    from cnc_emu.tui.panels import StatusPanel
+    from cnc_emu.tui.telemetry_ring import LinkStatus, RunState
+
+    shown: list = []
+    panel = StatusPanel()
+    panel.update = shown.append  # type: ignore[method-assign]
+    rt = LinkStatus(kind="serial-pty", queue_ms=100.0, sync_late_us=12.4, late_tpdos=3)
+    panel.show(RunState.RUNNING, rt)
+    panel.show(RunState.RUNNING, LinkStatus(kind="virtual"))  # lockstep: no servo queue
+    assert "late SYNC 12 µs  late TPDOs 3  queue 100 ms" in str(shown[0])
+    assert "late SYNC" not in str(shown[1])
