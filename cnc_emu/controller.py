@@ -112,7 +112,7 @@ class Controller:
         self._servo: Any = None  # real time with a link: the servo process (ServoProcess)
         self.queue_lead_s = 0.1  # real time: setpoints queued ahead of the servo [s]
         self.low_water_s = 0.03  # real time: below this with no plan ready: underrun [s]
-        self.start_horizon_s = 0.5  # real time: planned motion [s] before the servo starts
+        self.start_horizon_s = 5.0  # real time: planned motion [s] before the servo starts
         self.producer_stall: Callable[[], None] | None = None  # tests: slows the producer
 
     # -- set-up ---------------------------------------------------------------------------------

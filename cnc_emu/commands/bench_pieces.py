@@ -314,6 +314,67 @@ def piece_realtime(quick: bool) -> list[Figure]:
     ]
 
 
+def piece_realtime_pipeline(quick: bool) -> list[Figure]:
+    """The whole pipeline in real time at 1 ms (servo process, virtual bus): fan, dense CAM."""
+    fn = _helper("cnc_emu.link.bench", "realtime_pipeline")
+    root = Path(__file__).resolve().parents[2] / "gcode_samples"
+    cases = (
+        ("fan", root / "fan.ngc", "paper-fan", 3.0 if quick else None),
+        ("dense CAM (cam_part.ngc)", root / "cam_part.ngc", "default", 3.0 if quick else 30.0),
+    )
+    figs = []
+    for label, program, machine, seconds in cases:
+        if not program.is_file():
+            continue
+        d = fn(str(program), machine, seconds)
+        span = "whole program" if seconds is None else f"first {seconds:g} s"
+        group = f"real time 1 ms, full pipeline, {label}, virtual bus, {span}"
+        sched = "SCHED_FIFO" if d["rt_scheduling"] else "normal scheduling"
+        note = f"{int(d['periods'])} periods; {sched}; {d['state']}"
+        if d["fault_kind"]:
+            note += f" ({d['fault_kind']})"
+        figs += [
+            Figure(group, "jitter p99", d["period_jitter_p99_us"], "µs", note="target ≤ 300 µs"),
+            Figure(group, "jitter max", d["period_jitter_max_us"], "µs"),
+            Figure(group, "deadline misses", d["deadline_miss_pct"], "%", note=note),
+            Figure(group, "frames lost", d["frames_lost"], "count"),
+        ]
+    return figs
+
+
+def piece_serial_pty(quick: bool) -> list[Figure]:
+    """serial-pty (slcan, drives process) in real time: 1 ms, then longer periods until one
+    holds; and the round trip of the pty itself (its capacity on this machine)."""
+    fn = _helper("cnc_emu.link.bench", "serial_pty_realtime")
+    rtt_fn = _helper("cnc_emu.link.bench", "pty_round_trip")
+    seconds = 1.0 if quick else 60.0
+    figs = []
+    for period in (0.001, 0.002, 0.005, 0.01):
+        d = fn(seconds, period)
+        group = f"serial-pty real time, 3 drives, {period * 1e3:g} ms, {seconds:g} s"
+        held = "held" if not d["fault"] else f"fault {d['fault']}"
+        note = f"{held}; {int(d['frames_late'])} late; " + (
+            "SCHED_FIFO" if d["rt_scheduling"] else "normal scheduling"
+        )
+        figs += [
+            Figure(group, "seconds before a fault", d["held_s"], "s", note=note),
+            Figure(group, "frames lost", d["frames_lost"], "count"),
+            Figure(group, "jitter p99", d["period_jitter_p99_us"], "µs"),
+        ]
+        if not d["fault"]:
+            break
+    r = rtt_fn(500 if quick else 10_000)
+    group = f"pty round trip, 2 SCHED_FIFO processes, {int(r['samples'])} lines at 1 kHz"
+    for q in ("p50", "p99", "p999", "max"):
+        figs.append(
+            Figure(group, f"{q}", r[f"pty_{q}_us"], "µs", r[f"socketpair_{q}_us"], "socketpair")
+        )
+    figs.append(
+        Figure(group, "round trips > 1 ms", r["pty_over_1ms"], "count", r["socketpair_over_1ms"])
+    )
+    return figs
+
+
 # ---------------------------------------------------------------------------------------------
 # whole pipeline: time to first setpoint, peak memory
 
@@ -420,6 +481,8 @@ PIECES: list[tuple[str, Callable[[bool], list[Figure]]]] = [
     ("offline interpolation", piece_interpolation),
     ("lockstep, 3 drives", piece_lockstep),
     ("real time 1 kHz", piece_realtime),
+    ("real time, full pipeline", piece_realtime_pipeline),
+    ("serial-pty real time", piece_serial_pty),
     ("time to first setpoint", piece_first_setpoint),
     ("peak memory", piece_memory),
 ]

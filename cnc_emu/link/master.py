@@ -107,7 +107,7 @@ class CspMaster(StartupSteps, FaultDetection):
         cpu: int | None = -1,
         can_bitrate: int | None = None,
         serial_baud: int | None = None,
-        drives_cpu: int | None = -1,
+        drives_cpu: int | None = None,
     ) -> None:
         self.machine = machine
         self.spec = parse_link_spec(link)

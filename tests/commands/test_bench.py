@@ -112,6 +112,13 @@ def test_bench_quick_json_end_to_end() -> None:
     assert one("lockstep", "real-time factor, full pipeline (star, tfss)")["ours"] > 0
     for name in ("jitter p50", "jitter p99", "jitter max", "deadline misses", "frames lost"):
         assert one("real time 1 kHz", name)["ours"] >= 0
+    for prog in ("fan", "dense CAM"):
+        group = f"real time 1 ms, full pipeline, {prog}"
+        for name in ("jitter p99", "jitter max", "deadline misses", "frames lost"):
+            assert one(group, name)["ours"] >= 0
+    pty = [f for (g, n), f in by.items() if g.startswith("serial-pty real time")]
+    assert pty and pty[0]["group"].startswith("serial-pty real time, 3 drives, 1 ms")
+    assert one("pty round trip", "p99")["peer_name"] == "socketpair"
     mem = one("peak memory", "peak RSS (full run, tfss, link none)")
     assert 10 < mem["ours"] < 8192
     parser = one("G-code interpreter", "lines/s, CAM program 5000 lines (G0–G3 + G6.2)")

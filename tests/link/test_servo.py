@@ -165,7 +165,16 @@ def test_planner_behind_gives_underrun_and_a_stop_along_the_path(tmp_path, monke
     monkeypatch.setattr(controller, "_get_planner", lambda name: _SlowPlanner(real, 3.0))
     log = tmp_path / "under.csv"
     machine = load_machine("default")
-    r = run_program(CAM, machine, link="virtual", realtime=True, log_path=log, metrics=False)
+    ctl = Controller(machine, link="virtual", realtime=True, log_path=log)
+    ctl.start_horizon_s = 0.5  # start after 2 chunks: the third is late
+    ctl.load(CAM)
+    try:
+        ctl.start()
+        for _ in ctl.windows():
+            pass
+    finally:
+        ctl.close()
+    r = ctl.result(metrics=False)
     assert r.fault is not None and r.fault.kind is FaultKind.UNDERRUN
     assert "planner fell behind" in r.fault.message and "low-water" in r.fault.message
     sp = r.setpoints
