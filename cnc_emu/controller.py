@@ -129,7 +129,8 @@ class Controller:
             raise ConfigError("fault injection needs a link (--inject with --link none)")
         m = self.machine
         self._planner = _get_planner(self.planner_name)
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
+        servo = self.realtime and self.link != "none"  # planned ahead by a thread
+        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=servo)
         self.interp = Interpolator(self.path, m, self.mapper_name)
         self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
@@ -371,6 +372,10 @@ class Controller:
         """Disable the drives and flush the run log (safe to call twice)."""
         if self._master is not None:
             self._master.close()
+        elif self._servo is not None:  # start-up failed after the servo was created
+            self._servo.stop()
+        if self._chunks is not None:
+            self._chunks.close()
 
     # -- real time: the servo process fed through shared memory --------------------------------
     def _start_servo(self) -> None:
@@ -388,7 +393,6 @@ class Controller:
         inject = self.inject
         if inject is not None and not hasattr(inject, "active"):
             inject = parse_inject(inject)
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=True)
         # motion starts with a planned horizon, so the planner starts ahead of the servo
         while self._plan_more() and self.timeline.loaded_end < self.start_horizon_s:
             pass
@@ -513,9 +517,9 @@ class Controller:
                 self.producer_stall()
             if self._pending:
                 sp, seq0 = self._pending[0]
-                done = self._fb_have >= seq0 + len(sp)
+                done = min(self._fb_have, srv.consumed) >= seq0 + len(sp)
                 gone = not alive or (srv.dry and not self._producing)
-                if done or (gone and self._fb_have >= seq0):
+                if done or gone:  # gone: the servo ended before these setpoints
                     self._pending.popleft()
                     return self._window_from(sp, seq0)
             elif not self._producing:
@@ -526,11 +530,12 @@ class Controller:
 
     def _window_from(self, sp: Setpoints, seq0: int) -> TelemetryWindow:
         rows = np.concatenate(self._fb_rows) if self._fb_rows else np.empty((0, 16))
-        n = min(len(sp), self._fb_have - seq0)
-        lo = seq0 - self._fb_used
+        fed = min(self._fb_have, self._servo.consumed)  # after an underrun the servo coasts
+        n = max(0, min(len(sp), fed - seq0))
+        lo = max(0, seq0 - self._fb_used)
         block = rows[lo : lo + n]
         self._fb_rows = [rows[lo + n :]]
-        self._fb_used = seq0 + n
+        self._fb_used = max(self._fb_used, seq0 + n)
         if n < len(sp):  # the servo stopped before these setpoints (fault, underrun)
             sp = _head(sp, n)
         actual = block[:, 4:7].copy()
@@ -707,6 +712,7 @@ class _ChunkFeed:
         self.planning_time_s = 0.0
         self._it = chunks
         self._q: queue.Queue[Any] | None = queue.Queue(maxsize=depth) if ahead else None
+        self._closed = False
         if self._q is not None:
             threading.Thread(target=self._worker, name="planner", daemon=True).start()
 
@@ -722,11 +728,24 @@ class _ChunkFeed:
     def _worker(self) -> None:
         assert self._q is not None
         try:
-            while (item := self._take()) is not _END:
-                self._q.put(item)
-            self._q.put(_END)
+            while not self._closed and (item := self._take()) is not _END:
+                self._put(item)
+            self._put(_END)
         except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
-            self._q.put(exc)
+            self._put(exc)
+
+    def _put(self, item: Any) -> None:
+        assert self._q is not None
+        while not self._closed:
+            try:
+                self._q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def close(self) -> None:
+        """Stop planning ahead (the worker ends after the chunk it is planning)."""
+        self._closed = True
 
     def ready(self) -> bool:
         """True when `next()` returns without waiting for the planner."""

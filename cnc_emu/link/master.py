@@ -27,7 +27,13 @@ to one CPU (-1: the highest allowed; None: no pinning) so that a stall of one (v
 delays both ends alike instead of starving the drives; `drives_in_thread=False` (default) polls
 in-process drives in the master's thread in real time too (the default: on this VM a stalled
 virtual CPU starves a separate drives thread and loses TPDOs); `max_missed` periods without a
-TPDO make a fault.
+TPDO make a fault; `drives_cpu` pins a separate drives process (serial-pty) in real time (None:
+not pinned); `can_bitrate` / `serial_baud` set the link budget where the link spec does not
+(:mod:`cnc_emu.link.capacity`: start() refuses a period the link cannot carry, before it opens
+the link, for every link but the lockstep in-process virtual bus).
+
+In a real-time run of the controller this master runs in the servo process
+(:mod:`cnc_emu.link.servo`); `step(target, queue_depth)` logs the queue depth of each period.
 
 Clocks: lockstep (default) uses simulated time; with in-process drives (`virtual`) they are
 polled in this thread right after each SYNC, so runs are deterministic bit for bit. With a

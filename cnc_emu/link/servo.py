@@ -304,6 +304,9 @@ class ServoProcess:
         self.final: dict[str, Any] | None = None
         self.fault: tuple[FaultKind, str, int | None] | None = None
         self.error = ""
+        self._counters: dict[str, int] = {}
+        self._published = self._consumed = 0
+        self._dry = False
         ctx = mp.get_context("spawn")  # no fork of a process with threads (the TUI, planner)
         self._conn, child = ctx.Pipe()
         self.process = ctx.Process(
@@ -382,17 +385,20 @@ class ServoProcess:
     @property
     def consumed(self) -> int:
         """Setpoints the servo has read."""
-        return int(self.ring.header[READ])
+        h = self.ring.header
+        return self._consumed if h is None else int(h[READ])
 
     @property
     def published(self) -> int:
         """Setpoints published."""
-        return int(self.ring.header[WRITE])
+        h = self.ring.header
+        return self._published if h is None else int(h[WRITE])
 
     @property
     def dry(self) -> bool:
         """True once the servo ran out of setpoints and stopped by itself."""
-        return bool(self.ring.header[DRY])
+        h = self.ring.header
+        return self._dry if h is None else bool(h[DRY])
 
     def request_fault(self, kind: FaultKind) -> None:
         """Ask the servo to latch `kind` (found by the producer) in the master and run log."""
@@ -419,15 +425,18 @@ class ServoProcess:
         return None
 
     def counters(self) -> dict[str, int]:
-        """Live link counters of the servo."""
+        """Live link counters of the servo (the last ones once stopped)."""
         h = self.ring.header
-        return {
+        if h is None:
+            return self._counters
+        self._counters = {
             "frames_sent": int(h[SENT]),
             "frames_received": int(h[RECEIVED]),
             "frames_lost": int(h[LOST]),
             "frames_late": int(h[LATE]),
             "deadline_misses": int(h[MISSES]),
         }
+        return self._counters
 
     def stop(self, timeout_s: float = 10.0) -> None:
         """Stop the cycle now (if still running), wait for the final report, release memory."""
@@ -446,4 +455,8 @@ class ServoProcess:
             self._conn.close()
         except OSError:
             pass
-        self.ring.close()
+        if self.ring.header is not None:
+            self._published, self._consumed = self.published, self.consumed
+            self._dry = self.dry
+            self.counters()
+            self.ring.close()
