@@ -370,7 +370,14 @@ def piece_serial_pty(quick: bool) -> list[Figure]:
             Figure(group, f"{q}", r[f"pty_{q}_us"], "µs", r[f"socketpair_{q}_us"], "socketpair")
         )
     figs.append(
-        Figure(group, "round trips > 1 ms", r["pty_over_1ms"], "count", r["socketpair_over_1ms"])
+        Figure(
+            group,
+            "round trips > 1 ms",
+            r["pty_over_1ms"],
+            "count",
+            r["socketpair_over_1ms"],
+            "socketpair",
+        )
     )
     return figs
 
