@@ -18,6 +18,14 @@ Feed hold, resume and override act by time scaling of the planned profile along 
 smooth ramps (see :mod:`cnc_emu.interpolation.timeline`); abort and link or drive faults make a
 controlled stop along the path, never faster than the plan at any point of it. The setpoint
 stream never jumps by more than vmax·T and never carries NaN (the link validates it too).
+
+Real time with a link: the CANopen cycle runs in a servo process (:mod:`cnc_emu.link.servo`)
+that takes one setpoint per period from a shared-memory ring; this process plans (a planner
+thread, ahead) and interpolates, keeps the ring ``queue_lead_s`` ahead, and returns each window
+once the servo has run it (with its feedback). Motion starts with ``start_horizon_s`` planned. No
+plan ready with the queue under ``low_water_s``: an UNDERRUN fault and a stop along the path.
+After a fault the queued setpoints beyond a 10 ms margin are replaced by the controlled stop.
+Lockstep runs never start the servo process.
 """
 
 from __future__ import annotations
@@ -110,7 +118,7 @@ class Controller:
         self._next_event = 0
         self._stop_started: int | None = None
         self._servo: Any = None  # real time with a link: the servo process (ServoProcess)
-        self.queue_lead_s = 0.1  # real time: setpoints queued ahead of the servo [s]
+        self.queue_lead_s = 0.2  # real time: setpoints queued ahead of the servo [s]
         self.low_water_s = 0.03  # real time: below this with no plan ready: underrun [s]
         self.start_horizon_s = 5.0  # real time: planned motion [s] before the servo starts
         self.producer_stall: Callable[[], None] | None = None  # tests: slows the producer
@@ -521,14 +529,17 @@ class Controller:
                 gone = not alive or (srv.dry and not self._producing)
                 if done or gone:  # gone: the servo ended before these setpoints
                     self._pending.popleft()
-                    return self._window_from(sp, seq0)
+                    win = self._window_from(sp, seq0)
+                    if win is not None:
+                        return win
+                    continue
             elif not self._producing:
                 srv.stop()
                 self._finish()
                 return None
             time.sleep(0.001)
 
-    def _window_from(self, sp: Setpoints, seq0: int) -> TelemetryWindow:
+    def _window_from(self, sp: Setpoints, seq0: int) -> TelemetryWindow | None:
         rows = np.concatenate(self._fb_rows) if self._fb_rows else np.empty((0, 16))
         fed = min(self._fb_have, self._servo.consumed)  # after an underrun the servo coasts
         n = max(0, min(len(sp), fed - seq0))
@@ -537,6 +548,8 @@ class Controller:
         self._fb_rows = [rows[lo + n :]]
         self._fb_used = max(self._fb_used, seq0 + n)
         if n < len(sp):  # the servo stopped before these setpoints (fault, underrun)
+            if n == 0:
+                return None
             sp = _head(sp, n)
         actual = block[:, 4:7].copy()
         fe = block[:, 7].copy()
