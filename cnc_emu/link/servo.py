@@ -23,6 +23,9 @@ at the machine's acceleration and then holds; later setpoints are ignored. (The 
 a planner that falls behind earlier, while setpoints are still queued, and stops along the path;
 see :class:`cnc_emu.controller.Controller`.)
 
+If the controller's process dies, the servo notices within 64 periods (its parent changes),
+latches LINK_ERROR, stops the same way and exits, keeping the run log.
+
 Cut (for a controlled stop after a fault): the producer asks to drop the setpoints from ``c``
 on (``CUT = c``); at its next period the servo accepts (``WRITE = c``, ``CUT_ACK = c``) if it has
 not read slot ``c`` yet, else refuses (``CUT_ACK = -2``) and the producer asks again further on.
@@ -32,6 +35,7 @@ from __future__ import annotations
 
 import math
 import multiprocessing as mp
+import os
 import time
 from multiprocessing import shared_memory
 from typing import Any
@@ -219,7 +223,19 @@ def _cycle(master: Any, ring: SetpointRing, conn: Any) -> None:
     n_nodes = len(master.nodes)
     c_miss = _FB["deadline_miss"]
     k = 0
+    ppid = os.getppid()
+    orphan = False
     while not h[STOP]:
+        if k % 64 == 0 and not orphan and os.getppid() != ppid:
+            orphan = True  # the controller's process died: stop by ourselves, then exit
+            if not dry:
+                dry = True
+                h[DRY] = 1
+                master.report_fault(
+                    FaultKind.LINK_ERROR,
+                    "the controller process ended during the run; stopping along the last "
+                    "direction",
+                )
         cut = int(h[CUT])
         if cut >= 0 and int(h[CUT_ACK]) != cut:
             if int(h[READ]) <= cut <= int(h[WRITE]):
@@ -272,9 +288,17 @@ def _cycle(master: Any, ring: SetpointRing, conn: Any) -> None:
         h[FB] = k
         if fb.fault is not None and reported is None:
             reported = fb.fault
-            conn.send(("fault", (fb.fault, master.fault_message, master.fault_period)))
-        if dry and h[END] and not np.any(last != prev):
-            break  # stopped by itself and the producer is done
+            _send(conn, ("fault", (fb.fault, master.fault_message, master.fault_period)))
+        if dry and (h[END] or orphan) and not np.any(last != prev):
+            break  # stopped by itself and the producer is done (or gone)
+
+
+def _send(conn: Any, msg: tuple[str, Any]) -> None:
+    """Report to the producer; a producer that is gone does not stop the loop."""
+    try:
+        conn.send(msg)
+    except OSError:
+        pass
 
 
 def _coast(last: np.ndarray, prev: np.ndarray, decel: float, out: np.ndarray) -> None:

@@ -296,3 +296,48 @@ def test_socketcan_runs_the_serial_pty_code_path(star_machine, monkeypatch):
     assert not drives.is_alive()
     assert opened == ["vcan0", "vcan0"]  # the master's bus and the drives' bus
     assert np.array_equal(results["socketcan:vcan0"], results["serial-pty"])
+
+
+_ORPHAN_SCRIPT = """
+import sys
+from cnc_emu.controller import Controller
+if __name__ == "__main__":
+    ctl = Controller("paper-fan", link="virtual", realtime=True, log_path=sys.argv[1])
+    ctl.load("gcode_samples/fan.ngc")
+    ctl.start()
+    print(ctl._servo.process.pid, flush=True)
+    for _ in ctl.windows():
+        pass
+"""
+
+
+@pytest.mark.timeout(240)
+def test_servo_stops_and_exits_when_the_controller_process_dies(tmp_path):
+    import subprocess
+    import sys
+
+    log = tmp_path / "orphan.csv"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _ORPHAN_SCRIPT, str(log)], stdout=subprocess.PIPE, text=True
+    )
+    servo_pid = int(proc.stdout.readline())
+    while not log.exists() or len(_log_rows(log)) < 100:  # the cycle runs (log flushed)
+        time.sleep(0.05)
+    proc.kill()
+    proc.wait()
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        try:
+            os.kill(servo_pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.05)
+    else:
+        os.kill(servo_pid, signal.SIGKILL)
+        pytest.fail("the servo process outlived its controller")
+    rows = _log_rows(log)
+    assert rows[-1]["fault"] == "link_error"
+    cmd = np.array([[float(x[f"{a}_cmd"]) for a in "xyz"] for x in rows])
+    assert np.array_equal(cmd[-1], cmd[-2])  # at rest
+    vmax_T = np.array(load_machine("paper-fan").axis_array("max_velocity")) * 0.001
+    assert np.all(_max_axis_step(cmd) <= vmax_T * (1 + 1e-9))
