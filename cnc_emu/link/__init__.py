@@ -7,7 +7,9 @@ Public API::
 
 Links: ``virtual`` (in-process drives), ``virtual:NAME``, ``socketcan:IFACE``, ``slcan:PORT``,
 ``serial-pty`` (drives in a separate process on a pseudo-terminal, slcan protocol), ``none``.
-See `cnc_emu.link.master` for the per-period protocol, clocks and fault detection.
+See `cnc_emu.link.master` for the per-period protocol, clocks and fault detection,
+`cnc_emu.link.servo` for the real-time servo process and its shared-memory setpoint ring, and
+`cnc_emu.link.capacity` for the link budget checked before start.
 """
 
 from cnc_emu.link.spec import (
