@@ -19,12 +19,22 @@ Feed hold, resume and override act by time scaling of the planned profile along 
 smooth ramps (see :mod:`cnc_emu.interpolation.timeline`); abort and link or drive faults make a
 controlled stop along the path, never faster than the plan at any point of it. The setpoint
 stream never jumps by more than vmax·T and never carries NaN (the link validates it too).
+
+Real time with a link: the CANopen cycle runs in a servo process (:mod:`cnc_emu.link.servo`)
+that takes one setpoint per period from a shared-memory ring; this process plans (a planner
+thread, ahead) and interpolates, keeps the ring ``queue_lead_s`` ahead, and returns each window
+once the servo has run it (with its feedback). Motion starts with ``start_horizon_s`` planned. No
+plan ready with the queue under ``low_water_s``: an UNDERRUN fault and a stop along the path.
+After a fault the queued setpoints beyond a 10 ms margin are replaced by the controlled stop.
+Lockstep runs never start the servo process.
 """
 
 from __future__ import annotations
 
 import collections
 import dataclasses
+import queue
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path as FsPath
@@ -32,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.config import MachineConfig, load_machine, machine_to_dict
 from cnc_emu.errors import ConfigError
 from cnc_emu.gcode.program import Program
 from cnc_emu.geometry.path import Path, PathEvent
@@ -110,6 +120,11 @@ class Controller:
         self._events: list[EventRecord] = []
         self._next_event = 0
         self._stop_started: int | None = None
+        self._servo: Any = None  # real time with a link: the servo process (ServoProcess)
+        self.queue_lead_s = 0.2  # real time: setpoints queued ahead of the servo [s]
+        self.low_water_s = 0.03  # real time: below this with no plan ready: underrun [s]
+        self.start_horizon_s = 5.0  # real time: planned motion [s] before the servo starts
+        self.producer_stall: Callable[[], None] | None = None  # tests: slows the producer
 
     # -- set-up ---------------------------------------------------------------------------------
     def load(self, program_or_path: Program | str | FsPath | Path) -> Path:
@@ -125,7 +140,8 @@ class Controller:
             raise ConfigError("fault injection needs a link (--inject with --link none)")
         m = self.machine
         self._planner = get_planner(self.planner_name)
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m))
+        servo = self.realtime and self.link != "none"  # planned ahead by a thread
+        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=servo)
         self.interp = Interpolator(self.path, m, self.mapper_name)
         self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
@@ -146,10 +162,12 @@ class Controller:
             feed_at=feed_at,
             max_feed=m.max_feed,
         )
-        # the first chunk before the drives start their clock; in real time the whole plan, so
-        # that no planning (which holds the GIL for long stretches) runs between periods
-        while self._plan_more() and self.realtime:
-            pass
+        if self.realtime and self.link != "none":
+            self._start_servo()
+            self.state = RunState.RUNNING
+            return
+        # the first chunk before the drives start their clock
+        self._plan_more()
         if self.link != "none":
             from cnc_emu.link.master import CspMaster
 
@@ -226,8 +244,7 @@ class Controller:
     def plan_all(self) -> Any:
         """Plan the rest of the program now; the whole planned FeedProfile so far (for display).
 
-        Chunks are joined end to start (global time from 0). The joined profile carries no
-        ``stats`` and no stage-one bound: those stay with each chunk (``timeline.chunks``).
+        Chunks are joined end to start (global time from 0); ``stats`` of the first chunk.
         """
         if self._chunks is None:
             self.start()
@@ -247,11 +264,17 @@ class Controller:
         return self.state in (RunState.DONE, RunState.ABORTED, RunState.FAULT)
 
     def step_window(self, max_ticks: int | None = None) -> TelemetryWindow | None:
-        """Produce (and stream, with a link) the next window of setpoints; None when finished."""
+        """Produce (and stream, with a link) the next window of setpoints; None when finished.
+
+        In real time with a link, the window returned is the oldest one the servo process has
+        executed (with its feedback); the setpoints after it are already queued.
+        """
         if self.finished:
             return None
         if self.state is RunState.IDLE:
             self.start()
+        if self._servo is not None:
+            return self._step_servo(max_ticks)
         self._apply_commands()
         max_ticks = max_ticks or self._window
         tl = self.timeline
@@ -360,6 +383,233 @@ class Controller:
         """Disable the drives and flush the run log (safe to call twice)."""
         if self._master is not None:
             self._master.close()
+        elif self._servo is not None:  # start-up failed after the servo was created
+            self._servo.stop()
+        if self._chunks is not None:
+            self._chunks.close()
+
+    # -- real time: the servo process fed through shared memory --------------------------------
+    def _start_servo(self) -> None:
+        """Plan the first chunk, start the servo process and queue setpoints ahead of it."""
+        from cnc_emu.link.capacity import check_period, link_budget
+        from cnc_emu.link.servo import ServoProcess
+        from cnc_emu.link.spec import parse_inject, parse_link_spec
+
+        m = self.machine
+        assert self.path is not None
+        nodes = (1, 2, 3)[: max(1, len(m.axis_names))]
+        spec = parse_link_spec(self.link)
+        # refuse a period the link can't carry before anything starts (the servo checks too)
+        check_period(link_budget(spec, len(nodes), m.period, m.drives.heartbeat_ms))
+        inject = self.inject
+        if inject is not None and not hasattr(inject, "active"):
+            inject = parse_inject(inject)
+        # motion starts with a planned horizon, so the planner starts ahead of the servo
+        while self._plan_more() and self.timeline.loaded_end < self.start_horizon_s:
+            pass
+        lead = max(int(round(self.queue_lead_s / m.period)), 20)
+        self._lead = lead
+        self._low_water = max(int(round(self.low_water_s / m.period)), 5)
+        self._cut_margin = max(int(round(0.01 / m.period)), 5)
+        params = {
+            "machine": (machine_to_dict(m), m.source, m.name),  # MachineConfig won't pickle
+            "link": str(spec),
+            "nodes": nodes,
+            "initial_position_mm": np.asarray(self.path.segments[0].curve.start, dtype=float),
+            "inject": inject,
+            "log_path": None if self.log_path is None else str(self.log_path),
+        }
+        srv = ServoProcess(params, capacity=max(4 * lead, 1024))
+        self._servo = srv
+        self._pending: collections.deque[tuple[Setpoints, int]] = collections.deque()
+        self._unpushed: np.ndarray = np.empty((0, 3))
+        self._produced = 0  # setpoints produced (sequence index of the next one)
+        self._fb_rows: list[np.ndarray] = []
+        self._fb_have = 0  # feedback rows taken
+        self._fb_used = 0  # feedback rows given to returned windows
+        self._latency: list[np.ndarray] = []
+        self._producing = True
+        self._fill()  # the first setpoints are queued before the cycle starts
+        srv.start()
+        try:
+            srv.wait_started()
+        except BaseException:
+            srv.stop()
+            self._servo = None
+            raise
+        self._master = _ServoView(srv, nodes, self)
+
+    def _fill(self) -> None:
+        """Queue setpoints until the lead is reached (or planning has nothing ready)."""
+        srv = self._servo
+        while True:
+            if len(self._unpushed):
+                n = srv.push(self._unpushed)
+                self._unpushed = self._unpushed[n:]
+                if len(self._unpushed):
+                    return
+            if not self._producing or srv.published - srv.consumed >= self._lead:
+                return
+            sp = self._produce_rt()
+            if sp is None:
+                return
+            if len(sp) == 0:
+                continue
+            self._pending.append((sp, self._produced))
+            self._produced += len(sp)
+            self._unpushed = sp.xyz
+
+    def _produce_rt(self) -> Setpoints | None:
+        """The next window, or None when waiting for the planner or at the end."""
+        self._apply_commands()
+        tl = self.timeline
+        ticks = tl.next_ticks(self._window or 10)
+        while ticks is None and tl.phase is not Phase.DONE:
+            if not tl.finished:
+                assert self._chunks is not None
+                if not self._chunks.ready():
+                    self._check_underrun()
+                    if tl.phase is not Phase.STOPPING:
+                        return None  # the planner is still at it
+                elif not self._plan_more():
+                    tl.finished = True
+            else:
+                tl.finished = True
+            ticks = tl.next_ticks(self._window or 10)
+        if ticks is None:
+            self._producing = False
+            self._servo.end()
+            return None
+        seg, u, xyz = self.interp.map_s(ticks.s, ticks.v, ticks.a)
+        return Setpoints(ticks.k, ticks.t, ticks.s, ticks.v, ticks.a, ticks.j, seg, u, xyz)
+
+    def _check_underrun(self) -> None:
+        """No plan ready: with the queue below the low-water mark, stop along the path."""
+        srv = self._servo
+        depth = srv.published - srv.consumed
+        if depth >= self._low_water or self.fault is not None:
+            return
+        from cnc_emu.link.faults import FaultKind
+
+        T = self.machine.period
+        msg = (
+            f"underrun: the planner fell behind (setpoint queue {depth * T * 1e3:.3g} ms < "
+            f"low-water {self._low_water * T * 1e3:.3g} ms with no plan ready); controlled stop"
+        )
+        k = srv.consumed
+        self.fault = FaultRecord(FaultKind.UNDERRUN, msg, k, k * T, period_s=T)
+        srv.request_fault(FaultKind.UNDERRUN)
+        tl = self.timeline
+        tl.stop(path_aware=False)  # the plan ahead is not there: at the tangential limits
+        self._stop_started = tl.k_next
+        self.state = RunState.STOPPING
+
+    def _step_servo(self, max_ticks: int | None) -> TelemetryWindow | None:
+        srv = self._servo
+        while True:
+            alive = srv.alive  # before the last feedback is taken
+            srv.poll()
+            rows = srv.take_feedback()
+            if len(rows):
+                self._fb_rows.append(rows)
+                self._fb_have += len(rows)
+                self._latency.append(rows[:, 8])
+            if srv.fault is not None and self.fault is None:
+                self._servo_fault(srv.fault)
+            elif srv.error and self.fault is None:
+                self._servo_fault(None)
+            if not alive and self._producing:
+                self._producing = False  # the servo process is gone (its fault is recorded)
+                if self.fault is None:
+                    self._servo_fault(None)
+            if self._producing:
+                self._fill()
+            if self.producer_stall is not None:
+                self.producer_stall()
+            if self._pending:
+                sp, seq0 = self._pending[0]
+                done = min(self._fb_have, srv.consumed) >= seq0 + len(sp)
+                gone = not alive or (srv.dry and not self._producing)
+                if done or gone:  # gone: the servo ended before these setpoints
+                    self._pending.popleft()
+                    win = self._window_from(sp, seq0)
+                    if win is not None:
+                        return win
+                    continue
+            elif not self._producing:
+                srv.stop()
+                self._finish()
+                return None
+            time.sleep(0.001)
+
+    def _window_from(self, sp: Setpoints, seq0: int) -> TelemetryWindow | None:
+        rows = np.concatenate(self._fb_rows) if self._fb_rows else np.empty((0, 16))
+        fed = min(self._fb_have, self._servo.consumed)  # after an underrun the servo coasts
+        n = max(0, min(len(sp), fed - seq0))
+        lo = max(0, seq0 - self._fb_used)
+        block = rows[lo : lo + n]
+        self._fb_rows = [rows[lo + n :]]
+        self._fb_used = max(self._fb_used, seq0 + n)
+        if n < len(sp):  # the servo stopped before these setpoints (fault, underrun)
+            if n == 0:
+                return None
+            sp = _head(sp, n)
+        actual = block[:, 4:7].copy()
+        fe = block[:, 7].copy()
+        self._parts.append(sp)
+        self._actual.append(actual)
+        self._fe.append(fe)
+        self._collect_events(sp)
+        tl = self.timeline
+        if tl.phase is Phase.HELD and self.state is RunState.HOLDING:
+            self.state = RunState.HELD
+        lines = self._lines[sp.segment]
+        frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
+        chord = self._live_chord(sp) if self.live_metrics and len(sp) else None
+        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac, chord)
+
+    def _servo_fault(self, fault: Any) -> None:
+        """A fault the servo latched: drop the queued setpoints beyond a margin, stop there."""
+        from cnc_emu.link.faults import FaultKind
+
+        srv = self._servo
+        T = self.machine.period
+        if fault is None:
+            message = srv.error or "the servo process ended during the run"
+            kind, k = FaultKind.LINK_ERROR, srv.consumed
+        else:
+            kind, message, k = fault
+            k = srv.consumed if k is None else int(k)
+        stopping = self.state is RunState.STOPPING
+        inj = runinfo.injected_onset(self.inject, kind)
+        self.fault = FaultRecord(kind, message, k, k * T, inj[0], inj[1], period_s=T)
+        self.state = RunState.STOPPING
+        if srv.dry:  # the servo stopped by itself: nothing more to send
+            self._producing = False
+            srv.end()
+        if stopping or not self._producing:
+            return
+        cut = srv.cut(self._cut_margin)
+        tl = self.timeline
+        if cut is not None:
+            keep: collections.deque[tuple[Setpoints, int]] = collections.deque()
+            for sp, seq0 in self._pending:
+                if seq0 >= cut:
+                    break
+                if seq0 + len(sp) > cut:
+                    sp = _head(sp, cut - seq0)
+                keep.append((sp, seq0))
+            self._pending = keep
+            self._produced = cut
+            self._unpushed = np.empty((0, 3))
+            last, _ = keep[-1]
+            i = len(last) - 1
+            tl.rewind(
+                int(last.k[i]) + 1, (float(last.s[i]), float(last.feed[i]), float(last.accel[i]))
+            )
+            self.interp.reset()
+        tl.stop()
+        self._stop_started = tl.k_next
 
     # -- results --------------------------------------------------------------------------------
     def result(self, metrics: bool = True) -> RunResult:
@@ -403,22 +653,126 @@ class Controller:
         )
 
 
-class _ChunkFeed:
-    """Planned chunks in order, planned on demand; keeps the wall time spent in the planner."""
+class _ServoView:
+    """What the controller's callers read of a master, for a master in the servo process."""
 
-    def __init__(self, chunks: Iterator[Any]) -> None:
+    def __init__(self, servo: Any, nodes: tuple[int, ...], ctl: Controller) -> None:
+        self._servo = servo
+        self.nodes = nodes
+        self._ctl = ctl
+        self.rt_scheduling = bool(servo.info.get("rt_scheduling", False))
+
+    @property
+    def fault_message(self) -> str:
+        f = self._servo.fault
+        return f[1] if f is not None else ""
+
+    @property
+    def statuswords(self) -> tuple[int, ...]:
+        """The statuswords of the last period the servo ran."""
+        rows = self._ctl._fb_rows
+        last = next((r for r in reversed(rows) if len(r)), None)
+        if last is None:
+            return (0,) * len(self.nodes)
+        return tuple(int(v) for v in last[-1, 12 : 12 + len(self.nodes)])
+
+    @property
+    def lateness(self) -> tuple[float, int, int]:
+        """(SYNC late [µs] of the last period, late TPDOs so far, queue depth [setpoints])."""
+        rows = self._ctl._fb_rows
+        last = next((r for r in reversed(rows) if len(r)), None)
+        late = self._servo.counters()["frames_late"]
+        if last is None:
+            return 0.0, late, self._servo.published - self._servo.consumed
+        return float(last[-1, 8]), late, int(last[-1, 10])
+
+    @property
+    def stats(self) -> Any:
+        """The servo's final LinkStats, or live ones while it runs."""
+        final = self._servo.final
+        if final is not None:
+            return final["stats"]
+        from cnc_emu.link.records import LinkStats
+
+        c = self._servo.counters()
+        lat = np.concatenate(self._ctl._latency) if self._ctl._latency else np.zeros(1)
+        if len(lat) == 0:
+            lat = np.zeros(1)
+        return LinkStats(
+            link=self._ctl.link,
+            periods=self._ctl._fb_have,
+            frames_sent=c["frames_sent"],
+            frames_received=c["frames_received"],
+            frames_lost=c["frames_lost"],
+            frames_late=c["frames_late"],
+            deadline_misses=c["deadline_misses"],
+            period_jitter_p50_us=float(np.percentile(lat, 50)),
+            period_jitter_p99_us=float(np.percentile(lat, 99)),
+            period_jitter_max_us=float(np.max(lat)),
+            max_following_error_mm=0.0,
+            fault=self._servo.fault[0].value if self._servo.fault is not None else None,
+            wall_time_s=0.0,
+        )
+
+    def close(self) -> None:
+        self._servo.stop()
+
+
+_END = object()
+
+
+class _ChunkFeed:
+    """Planned chunks in order; in real time planned ahead by a worker thread."""
+
+    def __init__(self, chunks: Iterator[Any], ahead: bool, depth: int = 8) -> None:
         self.planning_time_s = 0.0
         self._it = chunks
+        self._q: queue.Queue[Any] | None = queue.Queue(maxsize=depth) if ahead else None
+        self._closed = False
+        if self._q is not None:
+            threading.Thread(target=self._worker, name="planner", daemon=True).start()
 
-    def next(self) -> Any:
-        """The next chunk, or None at the end (a planner error is raised here)."""
+    def _take(self) -> Any:
         t0 = time.perf_counter()
         try:
             return next(self._it)
         except StopIteration:
-            return None
+            return _END
         finally:
             self.planning_time_s += time.perf_counter() - t0
+
+    def _worker(self) -> None:
+        assert self._q is not None
+        try:
+            while not self._closed and (item := self._take()) is not _END:
+                self._put(item)
+            self._put(_END)
+        except BaseException as exc:  # noqa: BLE001 - handed to the consumer, raised there
+            self._put(exc)
+
+    def _put(self, item: Any) -> None:
+        assert self._q is not None
+        while not self._closed:
+            try:
+                self._q.put(item, timeout=0.1)
+                return
+            except queue.Full:
+                continue
+
+    def close(self) -> None:
+        """Stop planning ahead (the worker ends after the chunk it is planning)."""
+        self._closed = True
+
+    def ready(self) -> bool:
+        """True when `next()` returns without waiting for the planner."""
+        return self._q is None or not self._q.empty()
+
+    def next(self) -> Any:
+        """The next chunk, or None at the end (a planner error is raised here)."""
+        item = self._take() if self._q is None else self._q.get()
+        if isinstance(item, BaseException):
+            raise item
+        return None if item is _END else item
 
 
 def _tail(sp: Setpoints, n: int) -> Setpoints:
