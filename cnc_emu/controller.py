@@ -39,6 +39,7 @@ from cnc_emu.geometry.path import Path, PathEvent
 from cnc_emu.interpolation.interpolator import Interpolator, Setpoints
 from cnc_emu.interpolation.timeline import Phase, Timeline
 from cnc_emu.telemetry import runinfo
+from cnc_emu.telemetry.limits import LimitMonitor
 from cnc_emu.telemetry.records import (
     EventRecord,
     FaultRecord,
@@ -85,7 +86,14 @@ class Controller:
         inject: Any = None,
         log_path: str | FsPath | None = None,
         live_metrics: bool = False,
+        strict_limits: bool = False,
     ) -> None:
+        """``strict_limits``: a setpoint that breaks a machine limit (run-time verifier,
+        :mod:`cnc_emu.telemetry.limits`) is not sent; the run makes a controlled stop from the
+        setpoint before it and ends in FAULT with the reason (kind ``LIMIT_VIOLATION``)."""
+        self.strict_limits = strict_limits
+        self.limits: LimitMonitor | None = None
+        self.axis_check_unconverged = 0  # planned windows whose axis check did not converge
         self.live_metrics = live_metrics  # chord error per window (for a live display)
         self.machine = load_machine(machine) if isinstance(machine, str) else machine
         self.planner_name = planner
@@ -126,6 +134,7 @@ class Controller:
         self._planner = _get_planner(self.planner_name)
         self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
         self.interp = Interpolator(self.path, m, self.mapper_name)
+        self.limits = LimitMonitor(self.path, m)
         self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
         j_lim = min([m.max_jerk] + [ax.max_jerk for ax in m.axes.values()])
@@ -220,6 +229,10 @@ class Controller:
             self.timeline.finished = True
             return False
         self.timeline.add_chunk(chunk)
+        if self.limits is not None:
+            self.limits.add_bound(chunk.bound_s, chunk.bound_v)
+        if chunk.stats.get("axis_check_ratio") is not None:
+            self.axis_check_unconverged += 1
         return True
 
     def plan_all(self) -> Any:
@@ -263,6 +276,7 @@ class Controller:
             return None
         seg, u, xyz = self.interp.map_s(ticks.s, ticks.v, ticks.a)
         sp = Setpoints(ticks.k, ticks.t, ticks.s, ticks.v, ticks.a, ticks.j, seg, u, xyz)
+        sp = self._verify(sp, ticks.rate)
         actual = fe = None
         if self._master is not None:
             sp, actual, fe = self._stream(sp)
@@ -278,7 +292,51 @@ class Controller:
         lines = self._lines[sp.segment]
         frac = float(sp.s[-1] / self.path.length) if len(sp) else 1.0
         chord = self._live_chord(sp) if self.live_metrics else None
-        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac, chord)
+        broken = self.limits.total if self.limits is not None else 0
+        return TelemetryWindow(sp, actual, fe, self.state, tl.rate, lines, frac, chord, broken)
+
+    def _verify(self, sp: Setpoints, rate: np.ndarray) -> Setpoints:
+        """The run-time limit check of the window; with ``strict_limits`` the first offending
+        setpoint and everything after it are dropped and a controlled stop starts there."""
+        mon = self.limits
+        if mon is None or len(sp) == 0:
+            return sp
+        before = mon.snapshot() if self.strict_limits else None
+        chk = mon.check(sp, rate)
+        if (
+            not chk.violations
+            or not self.strict_limits
+            or self.fault is not None
+            or self.state is RunState.STOPPING
+        ):
+            return sp
+        i = int(chk.first_index or 0)
+        assert before is not None
+        mon.restore(before)
+        head = _head(sp, i)
+        mon.check(head, rate[:i] if np.ndim(rate) else rate)
+        mon.count(chk.kind, chk.ratio)
+        if i > 0:
+            state = (float(sp.s[i - 1]), float(sp.feed[i - 1]), float(sp.accel[i - 1]))
+        elif self._parts and len(self._parts[-1]):
+            last = self._parts[-1]
+            state = (float(last.s[-1]), float(last.feed[-1]), float(last.accel[-1]))
+        else:
+            state = (float(sp.s[0]), 0.0, 0.0)
+        tl = self.timeline
+        tl.rewind(int(sp.k[i]), state)
+        self.interp.reset()
+        tl.stop()
+        self._stop_started = int(sp.k[i])
+        self.fault = FaultRecord(
+            kind="LIMIT_VIOLATION",
+            message=chk.reason,
+            detected_period=int(sp.k[i]),
+            detected_t=float(sp.t[i]),
+            period_s=self.machine.period,
+        )
+        self.state = RunState.STOPPING
+        return head
 
     def _live_chord(self, sp: Setpoints) -> np.ndarray:
         """Chord error of each setpoint of the window to the one before it (0 for the first)."""
@@ -382,6 +440,9 @@ class Controller:
             machining_time_s=machining,
             metrics=metrics,
         )
+        if self.limits is not None:
+            summary.update(self.limits.summary())
+        summary["axis_check_unconverged"] = int(self.axis_check_unconverged)
         summary["state"] = self.state.value
         if self.fault is not None:
             summary["fault"] = getattr(self.fault.kind, "name", str(self.fault.kind)).lower()
@@ -477,13 +538,16 @@ def run_program(
     log_path: str | FsPath | None = None,
     progress: ProgressFn | None = None,
     metrics: bool = True,
+    strict_limits: bool = False,
 ) -> RunResult:
     """Plan, interpolate and (with a link) stream a whole program; the result keeps a fault.
 
     On a link or drive fault the controller stops along the path and the result carries a
     :class:`FaultRecord` (``result.raise_for_fault()`` raises DriveFaultError or LinkError).
     """
-    ctl = Controller(machine, planner, mapper, link, realtime, inject, log_path)
+    ctl = Controller(
+        machine, planner, mapper, link, realtime, inject, log_path, strict_limits=strict_limits
+    )
     ctl.load(program_or_path)
     try:
         ctl.start()

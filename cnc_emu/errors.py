@@ -47,6 +47,15 @@ class PlanningError(CncEmuError, RuntimeError):
     """A planner failed, or its output violates the FeedProfile contract."""
 
 
+class PlanningWarning(UserWarning):
+    """A planner result that holds but did not reach its own target (e.g. an axis check that
+    did not converge); the run-time limit verifier measures what the setpoints do."""
+
+
+class LimitViolationError(CncEmuError, RuntimeError):
+    """A run with ``--strict-limits`` stopped because a setpoint broke a machine limit."""
+
+
 class InfeasibleError(PlanningError):
     """The limit set admits no motion (for example a zero or negative bound)."""
 

@@ -85,6 +85,7 @@ class ScdPlanner(Planner):
                 "windows": stats.windows,
                 "grid_points": stats.grid_points,
                 "check_rounds": stats.check_rounds,
+                "axis_check_unconverged": int(stats.extra.get("axis_check_unconverged", 0)),
             },
         )
 

@@ -141,5 +141,6 @@ def _with_stats(
             "windows": stats.windows,
             "grid_points": stats.grid_points,
             "check_rounds": stats.check_rounds,
+            "axis_check_unconverged": int(stats.extra.get("axis_check_unconverged", 0)),
         },
     )

@@ -21,6 +21,8 @@ ROWS = (
     ("mean contour error", "mean_contour_error_mm", 1e3, "µm", "{:.2f}"),
     ("max contour error", "max_contour_error_mm", 1e3, "µm", "{:.2f}"),
     ("max following error", "max_following_error_mm", 1e3, "µm", "{:.2f}"),
+    ("limit violations", "limit_violations", 1.0, "", "{:.0f}"),
+    ("worst limit ratio", "worst_limit_ratio", 1.0, "", "{:.3f}"),
 )
 
 
@@ -64,6 +66,7 @@ def run_all(args: argparse.Namespace, machine: Any) -> dict[str, Any]:
             link=args.link,
             realtime=args.realtime,
             inject=args.inject,
+            strict_limits=getattr(args, "strict_limits", False),
         )
     return results
 
@@ -94,6 +97,11 @@ def main(args: argparse.Namespace) -> int:
         Console().print(table)
         if args.plot:
             Console().print(f"plot written to {args.plot}")
+    from cnc_emu.commands.run import print_limit_warnings
+
+    err = Console(stderr=True)
+    for name, summ in summaries.items():
+        print_limit_warnings(summ, err, label=name)
     faults = [r for r in results.values() if r.fault is not None]
     if faults:
         faults[0].raise_for_fault()

@@ -32,6 +32,11 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--realtime", action="store_true", help="pace the periods by the wall clock")
     p.add_argument("--inject", default=None, metavar="SPEC", help="faults, e.g. drop=0.01")
+    p.add_argument(
+        "--strict-limits",
+        action="store_true",
+        help="a setpoint over a machine limit is not sent: controlled stop with the reason",
+    )
 
 
 def register(sub: Any) -> None:
@@ -61,6 +66,7 @@ def main(args: argparse.Namespace) -> int:
         write_summary_json(args.summary_json, result.summary)
     if not args.quiet:
         console.print(summary_table(result.summary, machine))
+    print_limit_warnings(result.summary, Console(stderr=True), label=args.planner)
     result.raise_for_fault()
     return 0
 
@@ -77,6 +83,7 @@ def _run_with_progress(args: argparse.Namespace, machine: Any, console: Any) -> 
         realtime=args.realtime,
         inject=args.inject,
         log_path=getattr(args, "log", None),
+        strict_limits=getattr(args, "strict_limits", False),
     )
     if getattr(args, "quiet", False) or not console.is_terminal:
         return run_program(args.program, machine, **kwargs)
@@ -94,6 +101,20 @@ def _run_with_progress(args: argparse.Namespace, machine: Any, console: Any) -> 
             prog.update(task, completed=frac, t=t)
 
         return run_program(args.program, machine, progress=progress, **kwargs)
+
+
+def print_limit_warnings(summary: dict[str, Any], console: Any, label: str = "") -> bool:
+    """Warn (on the console's stderr side) about every limit the run broke; True if any."""
+    from cnc_emu.telemetry.limits import warning_lines
+
+    lines = warning_lines(summary)
+    unconverged = int(summary.get("axis_check_unconverged", 0) or 0)
+    if unconverged:
+        lines.append(f"planner: axis check did not converge in {unconverged} window(s)")
+    who = f"{label}: " if label else ""
+    for line in lines:
+        console.print(f"[bold yellow]warning:[/] {who}limit broken: {line}", highlight=False)
+    return bool(lines)
 
 
 def summary_table(summary: dict[str, Any], machine: Any) -> Any:
@@ -125,6 +146,11 @@ def summary_table(summary: dict[str, Any], machine: Any) -> Any:
                 f"{summary['max_axis_jerk']:.0f} mm/s³ ({summary['axis_jerk_ratio']:.3f}×)",
             ),
         ]
+    if "limit_violations" in summary:
+        n = int(summary["limit_violations"])
+        worst = float(summary.get("worst_limit_ratio", 0.0))
+        text = f"{n} (worst {worst:.3f}×)"
+        rows.append(("limit violations", f"[red]{text}" if n else text))
     if "link" in summary:
         rows += [
             ("link", str(summary["link"])),

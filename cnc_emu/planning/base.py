@@ -181,5 +181,6 @@ def in_global_time(chunks: Iterable[FeedProfile]) -> Iterator[FeedProfile]:
             j=chunk.j,
             bound_s=chunk.bound_s,
             bound_v=chunk.bound_v,
+            stats=chunk.stats,
         )
         t_global += chunk.duration

@@ -9,21 +9,25 @@ with the previous window's stage-one value. Where the window is longer than the 
 this gives the same profile as planning the run at once, and the first chunk only needs the first
 window.
 
-Each window: grid → stage one (bound on the feed) → stage two (JMEI bells) → check of the axis
-acceleration and jerk implied by the profile on the grid geometry; where a limit is exceeded the
-bound is lowered locally and the window re-planned (a few rounds at most).
+Each window: grid → stage one (bound on the feed, including every axis' ``max_velocity``:
+v·|T_k| ≤ V_k) → stage two (JMEI bells) → check of the axis acceleration and jerk implied by the
+profile on the grid geometry; where a limit is exceeded the bound is lowered locally and the
+window re-planned (``CHECK_ROUNDS`` at most). A window whose check has not converged by then
+says so: a :class:`~cnc_emu.errors.PlanningWarning`, ``axis_check_unconverged`` in the stats and
+``axis_check_ratio`` in the chunk's stats (the run-time verifier then measures the setpoints).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.errors import PlanningError
+from cnc_emu.errors import PlanningError, PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, jmei, probe_profile
@@ -40,6 +44,8 @@ CHECK_TARGET = 0.97  # axis accel and jerk may use this share of their limits (m
 REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
+AXIS_VELOCITY_MARGIN = 1e-3  # the tangent turns ≤ 0.04 rad between grid points: |T_k| varies
+# by less than this between neighbours beyond the larger of the two
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +123,22 @@ def axis_excess(
     return s, ratio
 
 
+def axis_velocity_cap(grid: PathGrid, machine: MachineConfig) -> np.ndarray:
+    """[mm/s] (L,) the feed at which the fastest axis reaches its ``max_velocity``: v·|T_k| ≤ V_k,
+    with |T_k| the largest of the point and its neighbours (the bound holds between points)."""
+    vl = np.asarray(machine.axis_array("max_velocity"), dtype=float)
+    t = np.abs(grid.t1)
+    if len(t) > 1:
+        t = np.maximum(t, np.maximum(np.vstack((t[1:], t[-1:])), np.vstack((t[:1], t[:-1]))))
+    with np.errstate(divide="ignore"):
+        cap = np.min(vl / np.maximum(t, 1e-300), axis=1)
+    return cap * (1.0 - AXIS_VELOCITY_MARGIN)
+
+
+def _with_axis_velocity(grid: PathGrid, machine: MachineConfig) -> PathGrid:
+    return replace(grid, vmax=np.minimum(grid.vmax, axis_velocity_cap(grid, machine)))
+
+
 def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> tuple[np.ndarray, np.ndarray]:
     """(sub-interval count, grading) per interval whose stage-one feed changes too much for the
     piecewise-linear α between points; ramps from rest are graded (equal feed steps)."""
@@ -144,6 +166,7 @@ def plan_window(
     sh = shares or Shares()
     am, jm = tangential_limits(machine, sh)
     stats = WindowStats(windows=1)
+    grid = _with_axis_velocity(grid, machine)
     so = stage_one(grid, machine, alpha_start, grid.vmax)
     stats.stage_one_solve_s += so.solve_time_s
     v_scale = float(np.max(grid.v_feed))
@@ -152,12 +175,14 @@ def plan_window(
         if not np.any(split > 1):
             break
         grid = refine_grid(path, machine, grid, split, grading, geo_jerk=sh.geo_jerk)
+        grid = _with_axis_velocity(grid, machine)
         so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
     stats.grid_points = grid.size
     first = so
     vmax = grid.vmax.copy()
     res: JmeiResult | None = None
+    worst = 0.0
     for rnd in range(CHECK_ROUNDS):
         if rnd > 0:
             so = stage_one(grid, machine, alpha_start, vmax)
@@ -174,7 +199,20 @@ def plan_window(
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
         over = ratio > CHECK_TARGET
+        worst = float(np.max(ratio, initial=0.0))
         if not np.any(over):
+            break
+        if rnd == CHECK_ROUNDS - 1:
+            stats.extra["axis_check_unconverged"] = 1
+            stats.extra["axis_check_ratio"] = worst
+            at = float(s_bad[int(np.argmax(ratio))])
+            warnings.warn(
+                f"axis check did not converge in {CHECK_ROUNDS} rounds: the profile reaches "
+                f"{worst:.3f}× an axis limit (target {CHECK_TARGET}) at s={at:.6g} mm"
+                + (" (the window's committed start)" if at - grid.s[0] < 1e-3 + 1e-9 else ""),
+                PlanningWarning,
+                stacklevel=2,
+            )
             break
         # lower the bound around each offending sample (grid points within a period's travel)
         prof_s, prof_v = res.profile.s, res.profile.v
@@ -279,13 +317,22 @@ def plan_chunks(
             )
             total.stage_one_solve_s += st.stage_one_solve_s
             total.check_rounds = max(total.check_rounds, st.check_rounds)
+            unconverged = "axis_check_unconverged" in st.extra
+            if unconverged:
+                total.extra["axis_check_unconverged"] = (
+                    total.extra.get("axis_check_unconverged", 0) + 1
+                )
+                total.extra["axis_check_ratio"] = max(
+                    total.extra.get("axis_check_ratio", 0.0), st.extra["axis_check_ratio"]
+                )
+            note = {"axis_check_ratio": st.extra["axis_check_ratio"]} if unconverged else {}
             total.windows += 1
             total.grid_points += st.grid_points
             prof = res.profile
             window_end = float(path.s_start[e + 1])
             if e >= b:
                 _count(total, res, so, grid, s_commit, np.inf)
-                yield _with_bound(prof, grid, so, s_commit, np.inf)
+                yield _with_bound(prof, grid, so, s_commit, np.inf, note)
                 break
             # commit up to the last corner at least `guard` before the window end
             ok = np.flatnonzero((res.corner_s <= window_end - guard) & (res.corner_s > s_commit))
@@ -297,7 +344,7 @@ def plan_chunks(
             n_pieces = int(res.corner_piece[k])
             s_next = float(res.corner_s[k])
             _count(total, res, so, grid, s_commit, s_next)
-            yield _with_bound(_slice_profile(prof, n_pieces), grid, so, s_commit, s_next)
+            yield _with_bound(_slice_profile(prof, n_pieces), grid, so, s_commit, s_next, note)
             s_commit = s_next
             v_c = float(res.corner_v[k])
             gi = int(np.searchsorted(grid.s, s_commit - 1e-9))
@@ -350,10 +397,19 @@ def _count(total: WindowStats, res: JmeiResult, so: StageOne, grid: PathGrid, s0
         total.mttp_time_s += traversal_time(grid.s[sel], so.v[sel] ** 2)
 
 
-def _with_bound(prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1) -> FeedProfile:
+def _with_bound(
+    prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1, stats: dict | None = None
+) -> FeedProfile:
     sel = (grid.s >= s0 - 1e-9) & (grid.s <= s1 + 1e-9)
     return FeedProfile(
-        t=prof.t, s=prof.s, v=prof.v, a=prof.a, j=prof.j, bound_s=grid.s[sel], bound_v=so.v[sel]
+        t=prof.t,
+        s=prof.s,
+        v=prof.v,
+        a=prof.a,
+        j=prof.j,
+        bound_s=grid.s[sel],
+        bound_v=so.v[sel],
+        stats=dict(stats or {}),
     )
 
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.errors import DriveFaultError, LinkError
+from cnc_emu.errors import DriveFaultError, LimitViolationError, LinkError
 from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.interpolator import Setpoints
 
@@ -45,13 +45,15 @@ class FaultRecord:
             return None
         return (self.detected_t - self.injected_t) / self.period_s
 
-    def error(self) -> DriveFaultError | LinkError:
+    def error(self) -> DriveFaultError | LinkError | LimitViolationError:
         """The exception that reports this fault."""
         kind = getattr(self.kind, "name", str(self.kind))
         text = f"{kind.lower()}: {self.message} (detected at t={self.detected_t:.4f} s, "
         text += f"stopped in {self.stop_periods} periods)"
         if kind in ("DRIVE_FAULT", "FOLLOWING_ERROR"):
             return DriveFaultError(text)
+        if kind == "LIMIT_VIOLATION":
+            return LimitViolationError(text)
         return LinkError(text)
 
 
@@ -74,6 +76,7 @@ class TelemetryWindow:
     line: np.ndarray  # (n,) source line of each setpoint's segment
     fraction: float  # of the path length done
     chord_error: np.ndarray | None = None  # [mm] (n,) to the previous setpoint (live_metrics)
+    limit_violations: int = 0  # setpoints over a machine limit so far (run-time verifier)
 
 
 @dataclass(frozen=True, slots=True)

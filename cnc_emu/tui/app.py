@@ -107,6 +107,7 @@ class CncEmuApp(App[int]):
         self.query_one("#dro").border_title = "DRO"
         self.query_one("#status").border_title = "status"
         self.session.warm_up()
+        self.session.on_limits = self._limits_broken
         self._redraw_all()
         self.set_interval(1.0 / self.refresh_hz, self._poll)
         if self.initial_program is not None:
@@ -219,6 +220,11 @@ class CncEmuApp(App[int]):
         except CncEmuError as exc:
             outcome = RunOutcome(state=RunState.FAULT, summary={}, message=str(exc))
         self.call_from_thread(self._run_finished, outcome)
+
+    def _limits_broken(self, lines: list[str]) -> None:
+        """The run-time verifier found a setpoint over a machine limit (from the run's thread)."""
+        text = "limit broken: " + "; ".join(lines)
+        self.call_from_thread(self.notify, text, severity="warning", timeout=8)
 
     def _run_finished(self, outcome: RunOutcome) -> None:
         self._poll()

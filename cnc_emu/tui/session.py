@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -108,9 +109,13 @@ class _Engine:
             ctl.start()
             feed.begin()
             self.conn.send(("link", feed.link_status(force=True)))
+            broken = 0
             while (win := ctl.step_window(opts["window_ticks"])) is not None:
                 while self.conn.poll():
                     self._command(self.conn.recv())
+                if win.limit_violations > broken and ctl.limits is not None:
+                    broken = win.limit_violations  # the run-time verifier found a broken limit
+                    self.conn.send(("limits", ctl.limits.broken()))
                 if not len(win.setpoints):
                     continue
                 arrays = feed.arrays(win)
@@ -277,6 +282,8 @@ class Session:
         self.link_kind = link
         self.lockstep = lockstep
         self.window_ticks = 50  # periods per controller window (50 ms at T = 1 ms)
+        # called (from the run's thread) with the broken-limit lines when they change
+        self.on_limits: Callable[[list[str]], None] | None = None
         self.path: Path | None = None
         self.program: Any = None
         self.pause_at: float | None = None
@@ -452,6 +459,9 @@ class Session:
                         ring.push_many(samples_from_arrays(msg[1]), msg[2])
                     elif msg[0] == "link":
                         ring.set_link(msg[1])
+                    elif msg[0] == "limits":
+                        if self.on_limits is not None:
+                            self.on_limits(list(msg[1]))
                     elif msg[0] == "paused":
                         self.paused.set()
                     elif msg[0] == "resumed":

@@ -186,3 +186,30 @@ def test_compare_table(program, capsys):
         "scd",
     ):
         assert label in out
+
+
+def test_compare_warns_about_broken_limits(program, capsys):
+    rc = main(
+        ["compare", str(program), "--planners", "tfss,cte", "--machine", "paper-star"]
+        + ["--link", "none"]
+    )
+    assert rc == 0
+    cap = capsys.readouterr()
+    assert "limit violations" in cap.out and "worst limit ratio" in cap.out
+    assert "cte: limit broken: axis_jerk" in cap.err
+    assert "tfss: limit broken" not in cap.err
+
+
+def test_run_strict_limits_is_a_controlled_stop(program, tmp_path, capsys):
+    out = tmp_path / "s.json"
+    args = ["run", str(program), "--machine", "paper-star", "--link", "none", "--planner", "cte"]
+    assert main(args + ["--summary-json", str(out), "--quiet"]) == 0  # warned, not stopped
+    assert "limit broken" in capsys.readouterr().err
+    assert json.loads(out.read_text())["state"] == "done"
+    rc = main(args + ["--summary-json", str(out), "--quiet", "--strict-limits"])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "limit_violation" in err and "stopped in" in err
+    summary = json.loads(out.read_text())
+    assert summary["state"] == "fault" and summary["fault"] == "limit_violation"
+    assert summary["limit_violations"] >= 1
