@@ -221,9 +221,9 @@ class CncEmuApp(App[int]):
             outcome = RunOutcome(state=RunState.FAULT, summary={}, message=str(exc))
         self.call_from_thread(self._run_finished, outcome)
 
-    def _limits_broken(self, lines: list[str]) -> None:
-        """The run-time verifier found a setpoint over a machine limit (from the run's thread)."""
-        text = "limit broken: " + "; ".join(lines)
+    def _limits_broken(self, kinds: list[str]) -> None:
+        """The run-time verifier found setpoints over a machine limit (from the run's thread)."""
+        text = f"limit broken: {', '.join(kinds)} (counts in the run summary)"
         self.call_from_thread(self.notify, text, severity="warning", timeout=8)
 
     def _run_finished(self, outcome: RunOutcome) -> None:

@@ -109,13 +109,16 @@ class _Engine:
             ctl.start()
             feed.begin()
             self.conn.send(("link", feed.link_status(force=True)))
-            broken = 0
+            broken: set[str] = set()
             while (win := ctl.step_window(opts["window_ticks"])) is not None:
                 while self.conn.poll():
                     self._command(self.conn.recv())
-                if win.limit_violations > broken and ctl.limits is not None:
-                    broken = win.limit_violations  # the run-time verifier found a broken limit
-                    self.conn.send(("limits", ctl.limits.broken()))
+                if win.limit_violations and ctl.limits is not None:
+                    # the run-time verifier found a broken limit: say so once per kind
+                    kinds = {k for k, n in ctl.limits.counts.items() if n}
+                    if kinds - broken:
+                        self.conn.send(("limits", sorted(kinds - broken)))
+                        broken |= kinds
                 if not len(win.setpoints):
                     continue
                 arrays = feed.arrays(win)
@@ -282,7 +285,7 @@ class Session:
         self.link_kind = link
         self.lockstep = lockstep
         self.window_ticks = 50  # periods per controller window (50 ms at T = 1 ms)
-        # called (from the run's thread) with the broken-limit lines when they change
+        # called (from the run's thread) with the limit kinds a run breaks for the first time
         self.on_limits: Callable[[list[str]], None] | None = None
         self.path: Path | None = None
         self.program: Any = None
