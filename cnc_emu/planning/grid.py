@@ -294,10 +294,31 @@ def refine_grid(
     u_l = np.repeat(u_li, reps)
     u_m = u_l + frac * (np.repeat(u_ri, reps) - u_l)
     new = {k: [] for k in ("s", "seg", "u", "t1", "t2", "t3", "vmax", "v_feed")}
-    for k in np.unique(seg_l):
-        sel = seg_l == k
+    uniq = np.unique(seg_l)
+    lines = [int(k) for k in uniq if isinstance(path.segments[int(k)].curve, Line)]
+    if lines:
+        # lines, all at once: u is the arc length, C_s the direction, no curvature (the bound is
+        # the programmed feed)
+        keys = np.asarray(lines)
+        sel = np.isin(seg_l, keys)
+        ix = np.searchsorted(keys, seg_l[sel])
+        direction = np.array([path.segments[k].curve.direction for k in lines])
+        feed = np.array([path.segments[k].feed for k in lines])
+        um = u_m[sel]
+        new["s"].append(path.s_start[seg_l[sel]] + um)
+        new["seg"].append(seg_l[sel])
+        new["u"].append(um)
+        new["t1"].append(direction[ix])
+        new["t2"].append(np.zeros((len(um), 3)))
+        new["t3"].append(np.zeros((len(um), 3)))
+        new["vmax"].append(feed[ix])
+        new["v_feed"].append(feed[ix])
+    for k in uniq:
         seg = path.segments[int(k)]
         c = seg.curve
+        if isinstance(c, Line):
+            continue
+        sel = seg_l == k
         um = u_m[sel]
         c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
         s_loc = c.arc_length_between(np.full(len(um), c.interval[0]), um)

@@ -162,13 +162,98 @@ def span_pieces(v1: float, v2: float, vp: float, dist: float, am: float, jm: flo
     return Pieces(np.concatenate((tr.dt, c.dt)), np.concatenate((tr.j, c.j)))
 
 
+def _transition_slots(va: np.ndarray, vb: np.ndarray, am: float, jm: float):
+    """(dt, j) of the transitions va → vb as three slots each (jerk +J, 0, −J; zero-length slots
+    where a transition has two substages or none), shape (n, 3)."""
+    dv = vb - va
+    sgn = np.where(dv >= 0.0, 1.0, -1.0)
+    adv = np.abs(dv)
+    three = adv > am * am / jm
+    tj = np.where(three, am / jm, np.sqrt(adv / jm))
+    ta = np.where(three, np.maximum(adv / am - am / jm, 0.0), 0.0)
+    tj = np.where(adv > 0.0, tj, 0.0)
+    dt = np.column_stack((tj, ta, tj))
+    jj = sgn[:, None] * np.array([jm, 0.0, -jm])[None, :]
+    return dt, jj
+
+
 def build_profile(
     s_c: np.ndarray, v_c: np.ndarray, peaks: np.ndarray, am: float, jm: float
 ) -> tuple[FeedProfile, np.ndarray]:
     """Concatenate the span bells into one FeedProfile (global s, t from 0).
 
     Also returns, for each corner, the index of the piece boundary where the profile reaches it.
+    Every span is laid out in nine slots (cruise low before, up to the peak, cruise at the peak,
+    down, cruise low after; :func:`span_pieces` says which are used) and integrated from its
+    corner state slot by slot for all spans at once.
     """
+    s_c = np.asarray(s_c, dtype=float)
+    v_c = np.asarray(v_c, dtype=float)
+    n = len(s_c) - 1
+    v1, v2 = v_c[:-1], v_c[1:]
+    vp = np.asarray(peaks, dtype=float).copy()
+    dist = np.diff(s_c)
+    hi = np.maximum(v1, v2)
+    low = np.minimum(v1, v2)
+    bell = vp > hi * (1.0 + 1e-12) + 1e-12
+    d_tr = transition_distance(v1, v2, am, jm)
+    cruise = dist - d_tr
+    no_cruise = ~bell & ((cruise <= 0.0) | (low <= V_EPS))
+    # cannot cruise at rest: a bell with a tiny peak instead
+    tiny = no_cruise & (low <= V_EPS) & (cruise > 1e-12 * np.maximum(dist, 1.0))
+    if np.any(tiny):
+        vp[tiny] = reachable_peak(v1[tiny], v2[tiny], dist[tiny], hi[tiny] * 4 + 1.0, am, jm)
+        bell = bell | tiny
+    plain = ~bell & ~no_cruise  # cruise at the lower speed, transition at the higher end
+    dt = np.zeros((n, 9))
+    jj = np.zeros((n, 9))
+    # slots 1–3: up to the peak (bell) or the one transition v1 → v2
+    up_to = np.where(bell, vp, v2)
+    dt[:, 1:4], jj[:, 1:4] = _transition_slots(v1, up_to, am, jm)
+    # slots 5–7: down from the peak (bells only)
+    d_dt, d_j = _transition_slots(vp, v2, am, jm)
+    dt[:, 5:8] = np.where(bell[:, None], d_dt, 0.0)
+    jj[:, 5:8] = np.where(bell[:, None], d_j, 0.0)
+    d_bell = transition_distance(v1, vp, am, jm) + transition_distance(vp, v2, am, jm)
+    mid = dist - d_bell
+    with np.errstate(divide="ignore", invalid="ignore"):
+        dt[:, 4] = np.where(bell & (mid > 0.0) & (vp > 0.0), mid / np.maximum(vp, 1e-300), 0.0)
+        t_low = np.where(plain, cruise / np.maximum(low, 1e-300), 0.0)
+    dt[:, 0] = np.where(v1 < v2, t_low, 0.0)
+    dt[:, 8] = np.where(v1 < v2, 0.0, t_low)
+    dt[dist <= 0.0] = 0.0
+    keep = dt > 1e-11
+    dt = np.where(keep, dt, 0.0)
+    # integrate all spans slot by slot from their corner state (s, v, a = 0)
+    S, V, A = s_c[:-1].copy(), v1.copy(), np.zeros(n)
+    s0, v0, a0 = np.empty((n, 9)), np.empty((n, 9)), np.empty((n, 9))
+    for k in range(9):
+        h, j = dt[:, k], jj[:, k]
+        s0[:, k], v0[:, k], a0[:, k] = S, V, A
+        S = S + h * (V + h * (A / 2.0 + h * j / 6.0))
+        V = V + h * (A + h * j / 2.0)
+        A = A + h * j
+    counts = np.sum(keep, axis=1)
+    anchors = np.concatenate(([0], np.cumsum(counts))).astype(int)
+    flat = keep.ravel()
+    d = dt.ravel()[flat]
+    s = np.concatenate((s0.ravel()[flat], s_c[-1:]))
+    v = np.concatenate((v0.ravel()[flat], v_c[-1:]))
+    a = a0.ravel()[flat]
+    # snap the corner states (a = 0 at corners by construction)
+    ok = anchors <= len(d)
+    s[anchors[ok]] = s_c[ok]
+    v[anchors[ok]] = v_c[ok]
+    t = np.concatenate(([0.0], np.cumsum(d)))
+    prof = FeedProfile(t=t, s=s, v=np.maximum(v, 0.0), a=a, j=jj.ravel()[flat])
+    return prof, anchors
+
+
+def build_profile_reference(
+    s_c: np.ndarray, v_c: np.ndarray, peaks: np.ndarray, am: float, jm: float
+) -> tuple[FeedProfile, np.ndarray]:
+    """:func:`build_profile` span by span with :func:`span_pieces` (the reference of the
+    vectorized version, kept for the tests)."""
     dts, js = [], []
     anchors = [0]  # piece boundary at each corner, to snap s exactly
     count = 0

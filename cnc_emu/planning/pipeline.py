@@ -292,15 +292,23 @@ def plan_chunks(
         seg = a
         s_commit = float(path.s_start[a])
         v_c, alpha_c = 0.0, 0.0
-        prev: PathGrid | None = None
+        base: PathGrid | None = None  # unrefined grid of the run's segments from the commit on
+        head: PathGrid | None = None  # the committed corner's point of the last (refined) grid
         while True:
             # the window: whole segments from `seg` until long enough past the commit point
             e = seg
             while e < b and path.s_start[e + 1] - s_commit < win_len:
                 e += 1
-            grid = build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=sh.geo_jerk)
-            if prev is not None:
-                grid = _stitch(prev, grid, s_commit, float(path.s_start[prev.last_segment + 1]))
+            if base is not None and e < base.last_segment:
+                # shorter than what is built (after a longer look-ahead): this window's own grid
+                grid = build_grid(
+                    path, machine, seg, e, min_points=min_points, geo_jerk=sh.geo_jerk
+                )
+            else:
+                base = _extend(path, machine, base, seg, e, s_commit, min_points, sh.geo_jerk)
+                grid = base
+            if head is not None:
+                grid = _after(head, grid, s_commit)
             t0 = time.perf_counter()
             res, so, st, grid = plan_window(
                 path,
@@ -350,34 +358,78 @@ def plan_chunks(
             gi = int(np.searchsorted(grid.s, s_commit - 1e-9))
             alpha_c = float(so.v[gi] ** 2)
             seg = int(grid.seg[gi])
-            prev = grid
+            head = _take(grid, np.array([gi]))
             win_len = window_factor * d_stop
         dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
         if dwell > 0:
             yield _dwell(float(path.s_start[b + 1]), dwell)
 
 
-def _stitch(prev: PathGrid, fresh: PathGrid, s_commit: float, s_split: float) -> PathGrid:
-    """The next window's grid: the previous (refined) points from the commit point up to the end
-    of the previous window's segments, then the fresh points from there on."""
-    a = (prev.s >= s_commit - 1e-9) & (prev.s < s_split - 1e-9)
-    b = fresh.s >= s_split - 1e-9
+def _take(g: PathGrid, sel: np.ndarray) -> PathGrid:
+    """The grid points ``sel`` (an index array or a mask) of ``g``."""
+    seg = g.seg[sel]
+    return PathGrid(
+        s=g.s[sel],
+        seg=seg,
+        u=g.u[sel],
+        t1=g.t1[sel],
+        t2=g.t2[sel],
+        t3=g.t3[sel],
+        vmax=g.vmax[sel],
+        v_feed=g.v_feed[sel],
+        first_segment=int(seg[0]) if len(seg) else g.first_segment,
+        last_segment=g.last_segment,
+    )
 
-    def cat(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return np.concatenate((x[a], y[b]))
+
+def _cat(a: PathGrid, b: PathGrid) -> PathGrid:
+    def c(name: str) -> np.ndarray:
+        return np.concatenate((getattr(a, name), getattr(b, name)))
 
     return PathGrid(
-        s=cat(prev.s, fresh.s),
-        seg=cat(prev.seg, fresh.seg),
-        u=cat(prev.u, fresh.u),
-        t1=cat(prev.t1, fresh.t1),
-        t2=cat(prev.t2, fresh.t2),
-        t3=cat(prev.t3, fresh.t3),
-        vmax=cat(prev.vmax, fresh.vmax),
-        v_feed=cat(prev.v_feed, fresh.v_feed),
-        first_segment=int(prev.seg[a][0]) if np.any(a) else fresh.first_segment,
-        last_segment=fresh.last_segment,
+        s=c("s"),
+        seg=c("seg"),
+        u=c("u"),
+        t1=c("t1"),
+        t2=c("t2"),
+        t3=c("t3"),
+        vmax=c("vmax"),
+        v_feed=c("v_feed"),
+        first_segment=a.first_segment if a.size else b.first_segment,
+        last_segment=b.last_segment,
     )
+
+
+def _extend(
+    path: Path,
+    machine: MachineConfig,
+    base: PathGrid | None,
+    seg: int,
+    e: int,
+    s_commit: float,
+    min_points: int,
+    geo_jerk: float,
+) -> PathGrid:
+    """The unrefined grid of segments ``seg..e``: what is built already (from the commit point
+    on) and the new segments only. The last built segment is built again with the new ones, for
+    the bounds and the cap of the junction after it; its points before that junction are kept."""
+    if base is None or base.last_segment < seg:
+        return build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=geo_jerk)
+    keep = base.s >= s_commit - 1e-9
+    if e == base.last_segment:
+        return _take(base, keep)
+    fresh = build_grid(
+        path, machine, base.last_segment, e, min_points=min_points, geo_jerk=geo_jerk
+    )
+    s_split = float(path.s_start[base.last_segment + 1])
+    old = _take(base, keep & (base.s < s_split - 1e-9))
+    return _cat(old, _take(fresh, fresh.s >= s_split - 1e-9))
+
+
+def _after(head: PathGrid, grid: PathGrid, s_commit: float) -> PathGrid:
+    """The window's grid: the committed corner's point (from the refined grid it was found on),
+    then the unrefined points after it (refinement is not carried into the next window)."""
+    return _cat(head, _take(grid, grid.s > s_commit + 1e-9))
 
 
 def _count(total: WindowStats, res: JmeiResult, so: StageOne, grid: PathGrid, s0, s1) -> None:

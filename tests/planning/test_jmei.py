@@ -79,3 +79,30 @@ def test_bells_stay_under_the_bound_with_continuous_feed_and_acceleration() -> N
     # passes the sharp corner close to its speed (not stopping, not above)
     k = np.argmin(np.abs(ss - 60.0))
     assert 10.0 < vv[k] <= 15.0 * (1 + 1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_vectorized_build_profile_matches_the_span_by_span_reference(seed):
+    """Consistent random corners (reachability scan), peaks by Algorithm 2: same pieces, same
+    anchors, states equal to round-off."""
+    from cnc_emu.planning.jmei import build_profile, build_profile_reference, scan_reachable
+    from cnc_emu.planning.scurve import reachable_peak
+
+    rng = np.random.default_rng(seed)
+    for trial in range(200):
+        n = int(rng.integers(1, 30))
+        steps = rng.uniform(0, 5, n) * (rng.random(n) > 0.05)
+        s_c = np.concatenate(([0.0], np.cumsum(steps)))
+        v_c = rng.uniform(0, 200, n + 1) * (rng.random(n + 1) > 0.2)
+        am, jm = 2500.0, 50000.0
+        v_c, _ = scan_reachable(v_c, np.diff(s_c), am, jm)
+        fm = np.maximum(v_c[:-1], v_c[1:]) * rng.uniform(1, 2, n)
+        pk = reachable_peak(v_c[:-1], v_c[1:], np.diff(s_c), fm, am, jm)
+        ref, ref_anchors = build_profile_reference(s_c, v_c, pk, am, jm)
+        vec, anchors = build_profile(s_c, v_c, pk, am, jm)
+        case = f"seed {seed} trial {trial}: s_c={s_c.tolist()} v_c={v_c.tolist()}"
+        assert np.array_equal(anchors, ref_anchors), case
+        for f in ("t", "s", "v", "a", "j"):
+            x, y = getattr(ref, f), getattr(vec, f)
+            assert x.shape == y.shape, case
+            assert np.allclose(x, y, rtol=1e-12, atol=1e-9), f"{f}: {case}"
