@@ -46,6 +46,21 @@ class DrivesConfig:
     heartbeat_ms: int = 100  # [ms] producer heartbeat time
 
 
+JERK_MODES = ("axis", "tangential")
+
+
+@dataclass(frozen=True, slots=True)
+class PlanningConfig:
+    """``[planning]``: how the planners bound the jerk.
+
+    ``jerk = "axis"`` (default): every axis' jerk within its ``max_jerk`` (and the tangential jerk
+    within ``machine.max_jerk``). ``jerk = "tangential"``: the paper's setting, only the tangential
+    jerk is bounded, by ``machine.max_jerk``; the axis jerk is then reported, not bounded.
+    """
+
+    jerk: str = "axis"
+
+
 @dataclass(frozen=True, slots=True)
 class MachineConfig:
     period: float  # [s] interpolation / SYNC period T
@@ -57,6 +72,7 @@ class MachineConfig:
     tracking_error: float  # [mm] CTE planner bound
     axes: Mapping[str, AxisConfig]
     drives: DrivesConfig = field(default_factory=DrivesConfig)
+    planning: PlanningConfig = field(default_factory=PlanningConfig)
     name: str = "custom"
     source: str = "<memory>"
 
@@ -124,8 +140,10 @@ def machine_from_dict(
 ) -> MachineConfig:
     """Validate a parsed TOML document and build a MachineConfig."""
     for k in data:
-        if k not in ("machine", "axes", "drives"):
-            raise ConfigError("unknown table (known: machine, axes, drives)", file=file, key=k)
+        if k not in ("machine", "axes", "drives", "planning"):
+            raise ConfigError(
+                "unknown table (known: machine, axes, drives, planning)", file=file, key=k
+            )
     if "machine" not in data:
         raise ConfigError("missing required table", file=file, key="machine")
     if "axes" not in data or not data["axes"]:
@@ -177,9 +195,26 @@ def machine_from_dict(
                 num = int(num)
             dvals[k] = num
         drives = DrivesConfig(**dvals)
+    planning = PlanningConfig()
+    if "planning" in data:
+        pl = data["planning"]
+        _check_keys(pl, ("jerk",), (), "planning", file)
+        if "jerk" in pl:
+            if pl["jerk"] not in JERK_MODES:
+                raise ConfigError(
+                    f"expected one of {', '.join(JERK_MODES)}, got {pl['jerk']!r}",
+                    file=file,
+                    key="planning.jerk",
+                )
+            planning = PlanningConfig(jerk=pl["jerk"])
     ordered = {a: axes[a] for a in AXIS_NAMES if a in axes}
     return MachineConfig(
-        **mvals, axes=MappingProxyType(ordered), drives=drives, name=name, source=file
+        **mvals,
+        axes=MappingProxyType(ordered),
+        drives=drives,
+        planning=planning,
+        name=name,
+        source=file,
     )
 
 
@@ -219,6 +254,7 @@ def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
     out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}
     out["axes"] = {a: dataclasses.asdict(c) for a, c in machine.axes.items()}
     out["drives"] = dataclasses.asdict(machine.drives)
+    out["planning"] = dataclasses.asdict(machine.planning)
     return out
 
 

@@ -91,10 +91,12 @@ class TfssPlanner(Planner):
         mttp: str = "reach",
         window_factor: float = 4.0,
         shares: Shares | None = None,
-        merge: str = "paper",
+        merge: str = "scan",
     ) -> None:
-        """``merge``: "paper" (Algorithm 1, severe overlaps merged to the lower speed) or "scan"
-        (only the higher corner is lowered, to the speed reachable from the other)."""
+        """``merge``: "scan" (default: only the higher corner of a severe overlap is lowered, to
+        the speed reachable from the other; monotone in the limits) or "paper" (Algorithm 1:
+        both take the lower speed, re-evaluated backwards, which can lower a whole run of
+        corners to the slowest one, so that raising a limit can make the plan slower)."""
         if mttp not in MTTP_SOLVERS:
             raise PlanningError(f"unknown MTTP solver {mttp!r} (known: {', '.join(MTTP_SOLVERS)})")
         if merge not in ("paper", "scan"):
@@ -123,6 +125,18 @@ class TfssPlanner(Planner):
             stats_out=stats,
             shares=self.shares,
         )
+
+
+class TfssPaperPlanner(TfssPlanner):
+    """TFSS with the paper's Algorithm 1 corner merge (``merge="paper"``), for `compare`."""
+
+    name = "tfss-paper"
+    description = "TFSS with the paper's Algorithm 1 corner merge (not monotone in the limits)"
+
+    def __init__(
+        self, mttp: str = "reach", window_factor: float = 4.0, shares: Shares | None = None
+    ) -> None:
+        super().__init__(mttp, window_factor, shares, merge="paper")
 
 
 def _with_stats(

@@ -88,3 +88,20 @@ def test_overrides():
         with_overrides(m, {"machine.nope": 1})
     with pytest.raises(ConfigError):
         with_overrides(m, {"machine.max_feed": -1})
+
+
+def test_planning_jerk_mode_table():
+    from cnc_emu.config import load_machine, machine_from_dict, machine_to_dict, with_overrides
+
+    m = load_machine("paper-fan")
+    assert m.planning.jerk == "axis"  # the default
+    data = machine_to_dict(m)
+    data["planning"] = {"jerk": "tangential"}
+    assert machine_from_dict(data).planning.jerk == "tangential"
+    assert with_overrides(m, {"planning.jerk": "tangential"}).planning.jerk == "tangential"
+    data["planning"] = {"jerk": "both"}
+    with pytest.raises(ConfigError, match="planning.jerk"):
+        machine_from_dict(data, file="m.toml")
+    data["planning"] = {"jerks": "axis"}
+    with pytest.raises(ConfigError, match="planning.jerks"):
+        machine_from_dict(data, file="m.toml")

@@ -29,7 +29,11 @@ ROWS = (
 def register(sub: Any) -> None:
     p = sub.add_parser("compare", help="planners side by side: the paper's Table 1 and Fig. 5")
     p.add_argument("program", help="G-code file")
-    p.add_argument("--planners", default="tfss,scd,cte", help="comma-separated planner names")
+    p.add_argument(
+        "--planners",
+        default="tfss,tfss-paper,scd,cte",
+        help="comma-separated planner names (tfss-paper: TFSS with the paper's Algorithm 1 merge)",
+    )
     add_run_args(p)
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write the Fig. 5 plot")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")

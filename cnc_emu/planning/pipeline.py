@@ -19,6 +19,7 @@ says so: a :class:`~cnc_emu.errors.PlanningWarning`, ``axis_check_unconverged`` 
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from collections.abc import Callable, Iterator
@@ -88,15 +89,28 @@ class Shares:
     geo_jerk: float = GEO_JERK_SHARE
 
 
+def axis_jerk_bounded(machine: MachineConfig) -> bool:
+    """False with ``[planning] jerk = "tangential"`` (the paper's setting)."""
+    return machine.planning.jerk != "tangential"
+
+
+def geo_jerk_share(machine: MachineConfig, shares: Shares) -> float:
+    """Share of the axis jerk for the v³ terms in stage one (∞: not bounded)."""
+    return shares.geo_jerk if axis_jerk_bounded(machine) else math.inf
+
+
 def tangential_limits(machine: MachineConfig, shares: Shares | None = None) -> tuple[float, float]:
-    """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits."""
+    """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits
+    (the jerk only with ``jerk = "axis"``; with "tangential" J_m is ``machine.max_jerk``)."""
     sh = shares or Shares()
     a_ax = float(np.min(machine.axis_array("max_accel")))
     j_ax = float(np.min(machine.axis_array("max_jerk")))
-    return (
-        min(machine.max_accel, sh.accel * a_ax),
-        min(machine.max_jerk, sh.tan_jerk * j_ax),
+    jm = (
+        min(machine.max_jerk, sh.tan_jerk * j_ax)
+        if axis_jerk_bounded(machine)
+        else machine.max_jerk
     )
+    return (min(machine.max_accel, sh.accel * a_ax), jm)
 
 
 def stopping_distance(v: float, machine: MachineConfig, shares: Shares | None = None) -> float:
@@ -119,7 +133,9 @@ def axis_excess(
     jerk = t3 * vv**3 + 3.0 * t2 * (vv * a[:, None]) + t1 * j[:, None]
     al = np.asarray(machine.axis_array("max_accel"))
     jl = np.asarray(machine.axis_array("max_jerk"))
-    ratio = np.maximum(np.max(np.abs(acc) / al, axis=1), np.max(np.abs(jerk) / jl, axis=1))
+    ratio = np.max(np.abs(acc) / al, axis=1)
+    if axis_jerk_bounded(machine):
+        ratio = np.maximum(ratio, np.max(np.abs(jerk) / jl, axis=1))
     return s, ratio
 
 
@@ -174,7 +190,9 @@ def plan_window(
         split, grading = _needs_split(grid, so.v, v_scale)
         if not np.any(split > 1):
             break
-        grid = refine_grid(path, machine, grid, split, grading, geo_jerk=sh.geo_jerk)
+        grid = refine_grid(
+            path, machine, grid, split, grading, geo_jerk=geo_jerk_share(machine, sh)
+        )
         grid = _with_axis_velocity(grid, machine)
         so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
@@ -286,6 +304,7 @@ def plan_chunks(
     win_len = window_factor * d_stop
     guard = 2.0 * d_stop
     total = stats_out if stats_out is not None else WindowStats()
+    geo = geo_jerk_share(machine, sh)
     if path.start_dwell_s > 0:
         yield _dwell(0.0, path.start_dwell_s)
     for a, b in _runs(path):
@@ -301,11 +320,9 @@ def plan_chunks(
                 e += 1
             if base is not None and e < base.last_segment:
                 # shorter than what is built (after a longer look-ahead): this window's own grid
-                grid = build_grid(
-                    path, machine, seg, e, min_points=min_points, geo_jerk=sh.geo_jerk
-                )
+                grid = build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=geo)
             else:
-                base = _extend(path, machine, base, seg, e, s_commit, min_points, sh.geo_jerk)
+                base = _extend(path, machine, base, seg, e, s_commit, min_points, geo)
                 grid = base
             if head is not None:
                 grid = _after(head, grid, s_commit)

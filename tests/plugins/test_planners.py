@@ -182,3 +182,28 @@ def test_planners_are_deterministic(name: str) -> None:
     b = get_planner(name).plan(path, STAR)
     for field in ("t", "s", "v", "a", "j"):
         assert np.array_equal(getattr(a, field), getattr(b, field)), field
+
+
+def test_tangential_jerk_mode_bounds_only_the_tangential_jerk():
+    """[planning] jerk = "tangential" (the paper's setting): |j_t| ≤ machine.max_jerk and the
+    axis jerk is not bounded (the fan then breaks it, and the verifier reports it)."""
+    from pathlib import Path as FsPath
+
+    from cnc_emu.config import with_overrides
+    from cnc_emu.controller import load_path, run_program
+    from cnc_emu.planning.verify import check_profile as measure
+
+    fan = FsPath(__file__).resolve().parents[2] / "gcode_samples" / "fan.ngc"
+    axis = load_machine("paper-fan")
+    tang = with_overrides(axis, {"planning.jerk": "tangential"})
+    path = load_path(fan, axis)
+    for name in ("tfss", "scd"):
+        p_axis = get_planner(name).plan(path, axis)
+        p_tang = get_planner(name).plan(path, tang)
+        chk = measure(p_tang, path, tang.period)
+        assert chk.tangential_jerk <= tang.max_jerk * 1.01, name
+        assert chk.axis_accel.max() <= max(tang.axis_array("max_accel")) * 1.001, name
+        assert p_tang.duration < 0.8 * p_axis.duration, name  # the axis jerk no longer binds
+    r = run_program(path, tang, planner="tfss", metrics=False)
+    assert r.summary["limit_violations_axis_jerk"] > 0  # reported, not bounded
+    assert r.summary["limit_violations_axis_accel"] == 0
