@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from cnc_emu.config import MachineConfig, load_machine
+from cnc_emu.geometry import Curve, Nurbs, Path, PathSegment, SegmentKind
 from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach, traversal_time
 from cnc_emu.planning.samples import star_nurbs
 from cnc_emu.planning.scurve import (
@@ -30,9 +31,26 @@ from cnc_emu.planning.scurve import (
 
 def star_problem(grid_points: int, machine: MachineConfig | None = None) -> MttpProblem:
     """Eq. 14 for the star on L uniform interior points of m ∈ [0, 1] plus both ends."""
+    return curve_problem(star_nurbs(), grid_points, machine)
+
+
+def random_curve(seed: int, n_points: int = 9) -> Nurbs:
+    """A clamped planar cubic NURBS with random control points (±60 mm), weights and knots:
+    curves the planners were not tuned on."""
+    rng = np.random.default_rng(seed)
+    pts = np.column_stack(
+        [rng.uniform(-60, 60, n_points), rng.uniform(-60, 60, n_points), np.zeros(n_points)]
+    )
+    w = rng.uniform(0.5, 3.0, n_points)
+    inner = np.sort(rng.uniform(0.05, 0.95, n_points - 4))
+    return Nurbs(3, np.concatenate([np.zeros(4), inner, np.ones(4)]), pts, w)
+
+
+def curve_problem(c: Curve, grid_points: int, machine: MachineConfig | None = None) -> MttpProblem:
+    """Eq. 14 for curve ``c`` on L uniform interior points of its parameter plus both ends."""
     m = machine or load_machine("paper-star")
-    c = star_nurbs()
-    u = np.linspace(0.0, 1.0, grid_points + 2)
+    u0, u1 = c.interval
+    u = np.linspace(u0, u1, grid_points + 2)
     _, d1, d2, _ = c.derivatives(u, 3)
     sp = np.linalg.norm(d1, axis=1)
     cr = np.linalg.norm(np.cross(d1, d2), axis=1)
@@ -44,13 +62,15 @@ def star_problem(grid_points: int, machine: MachineConfig | None = None) -> Mttp
     return MttpProblem(p=u, d1=d1, d2=d2, a_lo=-a_hi, a_hi=a_hi, alpha_max=amax)
 
 
-def _toppra(prob: MttpProblem) -> tuple[float, float]:
-    """(solve time [s], traversal time [s]) of toppra/seidel on ``prob``."""
+def _toppra(prob: MttpProblem, curve: Curve | None = None) -> tuple[float, float]:
+    """(solve time [s], traversal time [s]) of toppra/seidel on ``prob`` (of ``curve``, default
+    the star)."""
     import toppra
     import toppra.algorithm as algo
     import toppra.constraint as constraint
 
-    curve = star_nurbs()
+    curve = curve or star_nurbs()
+    interval = np.array(curve.interval, dtype=float)
 
     class _Path(toppra.interpolator.AbstractGeometricPath):
         def __call__(self, path_positions, order=0):
@@ -64,7 +84,7 @@ def _toppra(prob: MttpProblem) -> tuple[float, float]:
 
         @property
         def path_interval(self):
-            return np.array([0.0, 1.0])
+            return interval
 
     grid = prob.p
     bound = prob.alpha_max
@@ -186,3 +206,32 @@ def scurve_vs_ruckig(n_cases: int, seed: int = 0) -> dict[str, Any]:
         "throughput_ratio": (n_cases / t_ours) / (n_cases / t_theirs),
         "pieces_vs_closed_form_s": pieces_vs_closed,
     }
+
+
+def tfss_vs_toppra(
+    curves: dict[str, Curve], grid_points: int = 252, repeat: int = 3
+) -> dict[str, dict[str, float]]:
+    """Per curve: full TFSS planning time (grid, stage one, stage two, axis check; best of
+    ``repeat``) against toppra's solve of the same curve and limits (feed, chord error, axis
+    acceleration) on ``grid_points`` points, and both traversal times."""
+    from cnc_emu.planning import get_planner
+
+    m = load_machine("paper-star")
+    out: dict[str, dict[str, float]] = {}
+    for name, c in curves.items():
+        path = Path.from_segments([PathSegment(c, SegmentKind.FEED, m.max_feed, 1)])
+        planner = get_planner("tfss")
+        t_plan, prof = _best_of(lambda: planner.plan(path, m), repeat)  # noqa: B023
+        row = {"tfss_plan_s": t_plan, "tfss_machining_s": prof.duration}
+        try:
+            prob = curve_problem(c, grid_points, m)
+            best, tt = np.inf, np.nan
+            for _ in range(repeat):
+                dt, tt = _toppra(prob, c)
+                best = min(best, dt)
+            row["toppra_solve_s"] = best
+            row["toppra_traversal_s"] = tt
+        except ImportError:
+            pass
+        out[name] = row
+    return out

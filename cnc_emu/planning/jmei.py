@@ -313,16 +313,21 @@ def velocity_at_s(prof: FeedProfile, s_query: np.ndarray) -> np.ndarray:
     lo = np.zeros_like(sq)
     hi = h.copy()
     tau = np.where(v0 > 1e-9, np.clip((sq - s0) / np.maximum(v0, 1e-12), 0.0, h), 0.5 * h)
+    todo = np.arange(len(sq))  # safeguarded Newton on the points not converged yet
     for _ in range(60):
-        f = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * jj / 6.0)) - sq
-        lo = np.where(f < 0, tau, lo)
-        hi = np.where(f > 0, tau, hi)
-        d = v0 + tau * (a0 + tau * jj / 2.0)
-        nt = tau - f / np.maximum(d, 1e-300)
-        nt = np.where((nt <= lo) | (nt >= hi) | (d <= 1e-12), 0.5 * (lo + hi), nt)
-        done = np.abs(nt - tau) <= 1e-14 * np.maximum(h, 1e-300)
-        tau = nt
-        if np.all(done):
+        t_, s0_, v0_, a0_, j_ = tau[todo], s0[todo], v0[todo], a0[todo], jj[todo]
+        f = s0_ + t_ * (v0_ + t_ * (a0_ / 2.0 + t_ * j_ / 6.0)) - sq[todo]
+        lo_ = np.where(f < 0, t_, lo[todo])
+        hi_ = np.where(f > 0, t_, hi[todo])
+        d = v0_ + t_ * (a0_ + t_ * j_ / 2.0)
+        nt = t_ - f / np.maximum(d, 1e-300)
+        nt = np.where((nt <= lo_) | (nt >= hi_) | (d <= 1e-12), 0.5 * (lo_ + hi_), nt)
+        hit = np.abs(f) <= 2.0 * np.finfo(float).eps * np.maximum(np.abs(sq[todo]), 1.0)
+        nt = np.where(hit, t_, nt)  # already at the root (to round-off): keep it
+        done = hit | (np.abs(nt - t_) <= 1e-14 * np.maximum(h[todo], 1e-300))
+        tau[todo], lo[todo], hi[todo] = nt, lo_, hi_
+        todo = todo[~done]
+        if len(todo) == 0:
             break
     return v0 + tau * (a0 + tau * jj / 2.0)
 

@@ -121,6 +121,8 @@ def reachable_peak(
         fits = need(mid) <= dist
         a = np.where(fits, mid, a)
         b = np.where(fits, b, mid)
+        if np.all(b - a <= 4.0 * np.finfo(float).eps * b):  # converged to round-off
+            break
     return np.where(ok_hi, hi, a)
 
 
