@@ -197,6 +197,78 @@ def piece_mttp(quick: bool) -> list[Figure]:
     return figs
 
 
+def piece_tfss_planning(quick: bool) -> list[Figure]:
+    """Full TFSS planning (grid, both stages, axis check) against toppra's MTTP solve of the same
+    curve and limits at 252 points: the star and seeded random NURBS it was not tuned on."""
+    fn = _helper("cnc_emu.planning.bench", "tfss_vs_toppra")
+    from cnc_emu.planning.bench import random_curve
+    from cnc_emu.planning.samples import star_nurbs
+
+    curves = {"star": star_nurbs()}
+    for seed in (1, 2) if quick else (1, 2, 3, 4):
+        curves[f"random NURBS {seed}"] = random_curve(seed)
+    rows = fn(curves, 252, repeat=1 if quick else 3)
+    group = "TFSS planning vs toppra MTTP, 252 points"
+    figs = []
+    for name, d in rows.items():
+        peer = d.get("toppra_solve_s")
+        note = "" if peer is not None else "toppra not installed"
+        figs.append(Figure(group, f"{name}: planning time", d["tfss_plan_s"], "s", peer,
+                           "toppra", note))  # fmt: skip
+        figs.append(
+            Figure(group, f"{name}: machining time", d["tfss_machining_s"], "s",
+                   d.get("toppra_traversal_s"), "toppra",
+                   "toppra: time-optimal without a jerk bound (a lower bound)")
+        )  # fmt: skip
+    return figs
+
+
+LINUXCNC_CHIPS = Path("/usr/share/linuxcnc/ncfiles/3D_Chips.ngc")
+
+
+def planning_rate(program: Any, machine: str = "default") -> dict[str, float]:
+    """TFSS planning (wall and CPU time) of a whole program against its machining time."""
+    from cnc_emu.config import load_machine
+    from cnc_emu.controller import load_path
+    from cnc_emu.planning import get_planner
+
+    m = load_machine(machine)
+    path = load_path(program, m)
+    c0, w0 = time.process_time(), time.perf_counter()
+    prof = get_planner("tfss").plan(path, m)
+    return {
+        "wall_s": time.perf_counter() - w0,
+        "cpu_s": time.process_time() - c0,
+        "machining_s": prof.duration,
+        "segments": float(len(path.segments)),
+    }
+
+
+def piece_planning_rate(quick: bool) -> list[Figure]:
+    """Planning time against machining time: a dense G1 program (LinuxCNC's 3D_Chips.ngc, read
+    in place where installed) and the generated CAM program (lines, arcs, NURBS)."""
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_string
+
+    group = "TFSS planning time vs machining time"
+    figs = []
+    programs: list[tuple[str, Any]] = []
+    if LINUXCNC_CHIPS.is_file() and not quick:
+        programs.append(("3D_Chips.ngc (LinuxCNC, dense G1)", str(LINUXCNC_CHIPS)))
+    gen = _helper("cnc_emu.gcode.bench", "generate_cam_program")
+    n = 2_000 if quick else 20_000
+    m = load_machine("default")
+    programs.append((f"CAM program {n} blocks", parse_string(gen(n, SEED), "<cam>", m)))
+    for label, prog in programs:
+        d = planning_rate(prog)
+        note = f"{int(d['segments'])} segments; CPU {d['cpu_s']:.3g} s"
+        figs.append(
+            Figure(group, f"{label}: planning time", d["wall_s"], "s", d["machining_s"],
+                   "machining time", note)
+        )  # fmt: skip
+    return figs
+
+
 def piece_scurve(quick: bool) -> list[Figure]:
     """7-phase segment duration and throughput against ruckig on random boundary conditions."""
     fn = _helper("cnc_emu.planning.bench", "scurve_vs_ruckig")
@@ -236,6 +308,17 @@ def piece_interpolation(quick: bool) -> list[Figure]:
             return generic_figures(group, dd)
         note = f"{int(dd['setpoints'])} setpoints" if "setpoints" in dd else ""
         figs.append(Figure(group, f"setpoints/s ({mapper} mapper)", v, note=note))
+    fan = Path(__file__).resolve().parents[2] / "gcode_samples" / "fan.ngc"
+    tp = getattr(importlib.import_module("cnc_emu.interpolation.bench"), "throughput", None)
+    if fan.is_file() and tp is not None:
+        from cnc_emu.config import load_machine
+        from cnc_emu.controller import load_path
+
+        m = load_machine("paper-fan")
+        d = tp(load_path(str(fan), m), m, mapper="exact", planner="tfss", repeats=1 if quick else 3)
+        note = f"{int(d['setpoints'])} setpoints, NURBS only (fan sample)"
+        figs.append(Figure(group, "setpoints/s (exact mapper, NURBS path)",
+                           d["setpoints_per_second"], note=note))  # fmt: skip
     return figs
 
 
@@ -415,6 +498,8 @@ def piece_memory(quick: bool) -> list[Figure]:
 
 PIECES: list[tuple[str, Callable[[bool], list[Figure]]]] = [
     ("MTTP vs toppra", piece_mttp),
+    ("TFSS planning vs toppra", piece_tfss_planning),
+    ("TFSS planning vs machining time", piece_planning_rate),
     ("7-phase segment vs ruckig", piece_scurve),
     ("G-code interpreter", piece_parser),
     ("offline interpolation", piece_interpolation),

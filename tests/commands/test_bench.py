@@ -119,6 +119,11 @@ def test_bench_quick_json_end_to_end() -> None:
     if shutil.which(bench_pieces.RS274):
         rs = [f for (g, _), f in by.items() if g == "G-code interpreter" and f["peer"]]
         assert rs and rs[0]["peer_name"] == "rs274"
+    plan = one("TFSS planning vs toppra", "star: planning time")
+    assert plan["ours"] > 0 and (plan["peer"] is None or plan["peer_name"] == "toppra")
+    rate = one("TFSS planning time vs machining time", "CAM program 2000 blocks: planning time")
+    assert rate["peer_name"] == "machining time" and rate["peer"] > 10
+    assert one("offline interpolation", "setpoints/s (exact mapper, NURBS path)")["ours"] > 1e4
     trav = [f for (g, n), f in by.items() if g.startswith("MTTP") and n.endswith("traversal time")]
     assert len(trav) == 6
     if importlib.util.find_spec("toppra") is not None:
