@@ -1,0 +1,52 @@
+"""Monotonicity of TFSS in its limits (issue 11): raising a limit must not slow the plan by more
+than 0.5 %. Seeded sweeps over random NURBS the planner was not tuned on.
+
+Not achieved yet: the scan merge (the default) removes Algorithm 1's lowering of whole corner
+runs, but the bells between the bound's minima still make some plans slower when the feed or the
+axis acceleration limit is raised (README, "Monotone in the limits?"). The test is a strict xfail:
+it fails the suite as soon as the planner becomes monotone on these inputs, so the marker goes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from planner_cases import random_nurbs
+
+from cnc_emu.config import load_machine
+from cnc_emu.geometry import Path, PathSegment, SegmentKind
+from cnc_emu.planning import get_planner
+
+FACTORS = (0.7, 1.0, 1.4)
+RISE = 0.005
+
+
+def _scaled(base, kind: str, f: float):
+    if kind == "max_feed":
+        return dataclasses.replace(base, max_feed=base.max_feed * f)
+    axes = {k: dataclasses.replace(a, **{kind: getattr(a, kind) * f}) for k, a in base.axes.items()}
+    return dataclasses.replace(base, axes=axes)
+
+
+def _rises(seed: int) -> list[str]:
+    base = load_machine("paper-star")
+    curve = random_nurbs(seed, 3, 8, True)
+    out = []
+    for kind in ("max_feed", "max_accel", "max_jerk"):
+        times = []
+        for f in FACTORS:
+            m = _scaled(base, kind, f)
+            path = Path.from_segments([PathSegment(curve, SegmentKind.FEED, m.max_feed, 1)])
+            times.append(get_planner("tfss").plan(path, m).duration)
+        for (f0, t0), (f1, t1) in zip(zip(FACTORS, times), zip(FACTORS[1:], times[1:])):
+            if t1 > t0 * (1 + RISE):
+                out.append(f"seed {seed}: {kind} ×{f0} → ×{f1}: {t0:.4f} s → {t1:.4f} s")
+    return out
+
+
+@pytest.mark.xfail(strict=True, reason="TFSS is not yet monotone in max_feed / max_accel")
+def test_raising_a_limit_never_slows_the_plan():
+    rises = [r for seed in (0, 2) for r in _rises(seed)]
+    print("\n".join(rises))  # the failing inputs
+    assert not rises, rises
