@@ -17,6 +17,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from cnc_emu.errors import GeometryError
+from cnc_emu.geometry.deboor import nurbs_derivatives
 
 ArrayLike = float | Sequence[float] | np.ndarray
 
@@ -429,6 +430,7 @@ class Nurbs(Curve):
         hom = np.hstack([pts * w[:, None], w[:, None]])
         spl = BSpline(kv, hom, p, extrapolate=False)
         self._spl = [spl] + [spl.derivative(k) for k in range(1, min(3, p) + 1)]
+        self._hom = np.ascontiguousarray(hom)
         self._breaks = np.unique(inner)
 
     @property
@@ -440,16 +442,5 @@ class Nurbs(Curve):
 
     def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
         uu = np.clip(_as_u(u), 0.0, 1.0)
-        h = [
-            self._spl[k](uu) if k < len(self._spl) else np.zeros((len(uu), 4)) for k in range(n + 1)
-        ]  # each (m, 4)
-        W = [hk[:, 3:4] for hk in h]
-        A = [hk[:, :3] for hk in h]
-        C = [A[0] / W[0]]
-        if n >= 1:
-            C.append((A[1] - W[1] * C[0]) / W[0])
-        if n >= 2:
-            C.append((A[2] - 2 * W[1] * C[1] - W[2] * C[0]) / W[0])
-        if n >= 3:
-            C.append((A[3] - 3 * W[1] * C[2] - 3 * W[2] * C[1] - W[3] * C[0]) / W[0])
-        return C
+        # value and derivatives in one batched de Boor pass (scipy's BSpline without numba)
+        return list(nurbs_derivatives(self.knots, self._hom, self.degree, uu, n))

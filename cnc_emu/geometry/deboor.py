@@ -1,0 +1,172 @@
+"""Batched B-spline evaluation: value and derivatives of many parameters in one compiled pass.
+
+For each parameter u the knot span is found by bisection and the non-zero basis functions and
+their derivatives come from the triangular table of Piegl & Tiller (The NURBS Book, A2.3); the
+curve derivatives are then the basis-weighted sums of the span's control points. One pass gives
+every order at once (scipy's ``BSpline`` needs one call per derivative order, each of which finds
+the span again). Compiled with numba when it is installed (``cache=True``: compiled once per
+installation); without numba :func:`bspline_derivatives` falls back to scipy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # pragma: no cover - exercised whichever way the environment is
+    from numba import njit
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover
+    HAVE_NUMBA = False
+
+    def njit(*args: object, **kwargs: object):  # type: ignore[no-redef]  # noqa: ANN201
+        """Without numba: the plain Python function."""
+
+        def wrap(fn):  # noqa: ANN001, ANN202
+            return fn
+
+        return wrap
+
+
+@njit(cache=True, nogil=True)
+def _kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray, n: int) -> np.ndarray:
+    m = u.shape[0]
+    nc = c.shape[0]
+    dim = c.shape[1]
+    out = np.zeros((n + 1, m, dim))
+    nd = min(n, p)
+    ndu = np.empty((p + 1, p + 1))
+    left = np.empty(p + 1)
+    right = np.empty(p + 1)
+    a = np.empty((2, p + 1))
+    ders = np.empty((nd + 1, p + 1))
+    for i in range(m):
+        x = u[i]
+        # knot span k with t[k] <= x < t[k+1] (the last non-empty span at the right end)
+        if x >= t[nc]:
+            k = nc - 1
+        elif x <= t[p]:
+            k = p
+        else:
+            lo, hi = p, nc
+            while hi - lo > 1:
+                mid = (lo + hi) // 2
+                if x < t[mid]:
+                    hi = mid
+                else:
+                    lo = mid
+            k = lo
+        # basis functions and knot differences (A2.2 / A2.3)
+        ndu[0, 0] = 1.0
+        for j in range(1, p + 1):
+            left[j] = x - t[k + 1 - j]
+            right[j] = t[k + j] - x
+            saved = 0.0
+            for r in range(j):
+                ndu[j, r] = right[r + 1] + left[j - r]
+                temp = ndu[r, j - 1] / ndu[j, r]
+                ndu[r, j] = saved + right[r + 1] * temp
+                saved = left[j - r] * temp
+            ndu[j, j] = saved
+        for j in range(p + 1):
+            ders[0, j] = ndu[j, p]
+        for r in range(p + 1):
+            s1, s2 = 0, 1
+            a[0, 0] = 1.0
+            for kk in range(1, nd + 1):
+                d = 0.0
+                rk = r - kk
+                pk = p - kk
+                if r >= kk:
+                    a[s2, 0] = a[s1, 0] / ndu[pk + 1, rk]
+                    d = a[s2, 0] * ndu[rk, pk]
+                j1 = 1 if rk >= -1 else -rk
+                j2 = kk - 1 if r - 1 <= pk else p - r
+                for j in range(j1, j2 + 1):
+                    a[s2, j] = (a[s1, j] - a[s1, j - 1]) / ndu[pk + 1, rk + j]
+                    d += a[s2, j] * ndu[rk + j, pk]
+                if r <= pk:
+                    a[s2, kk] = -a[s1, kk - 1] / ndu[pk + 1, r]
+                    d += a[s2, kk] * ndu[r, pk]
+                ders[kk, r] = d
+                s1, s2 = s2, s1
+        fac = float(p)
+        for kk in range(1, nd + 1):
+            for j in range(p + 1):
+                ders[kk, j] *= fac
+            fac *= p - kk
+        for kk in range(nd + 1):
+            for j in range(p + 1):
+                w = ders[kk, j]
+                row = k - p + j
+                for q in range(dim):
+                    out[kk, i, q] += w * c[row, q]
+    return out
+
+
+@njit(cache=True, nogil=True)
+def _rational(h: np.ndarray) -> np.ndarray:
+    """Cartesian derivatives (n+1, m, 3) of a NURBS from its homogeneous ones (n+1, m, 4)."""
+    n1, m = h.shape[0], h.shape[1]
+    out = np.zeros((n1, m, 3))
+    for i in range(m):
+        w0 = h[0, i, 3]
+        for q in range(3):
+            c0 = h[0, i, q] / w0
+            out[0, i, q] = c0
+            if n1 > 1:
+                c1 = (h[1, i, q] - h[1, i, 3] * c0) / w0
+                out[1, i, q] = c1
+                if n1 > 2:
+                    c2 = (h[2, i, q] - 2.0 * h[1, i, 3] * c1 - h[2, i, 3] * c0) / w0
+                    out[2, i, q] = c2
+                    if n1 > 3:
+                        out[3, i, q] = (
+                            h[3, i, q]
+                            - 3.0 * h[1, i, 3] * c2
+                            - 3.0 * h[2, i, 3] * c1
+                            - h[3, i, 3] * c0
+                        ) / w0
+    return out
+
+
+def nurbs_derivatives(
+    knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray, n: int = 3
+) -> np.ndarray:
+    """(n+1, m, 3): a NURBS (homogeneous control points ``hom`` (N, 4): x·w, y·w, z·w, w) and
+    its first ``n`` (≤ 3) derivatives at ``u``, by the quotient rule on
+    :func:`bspline_derivatives`."""
+    h = bspline_derivatives(knots, hom, degree, u, n)
+    if HAVE_NUMBA:
+        return _rational(h)
+    out = np.zeros((n + 1, h.shape[1], 3))
+    W = h[:, :, 3:4]
+    A = h[:, :, :3]
+    out[0] = A[0] / W[0]
+    if n >= 1:
+        out[1] = (A[1] - W[1] * out[0]) / W[0]
+    if n >= 2:
+        out[2] = (A[2] - 2 * W[1] * out[1] - W[2] * out[0]) / W[0]
+    if n >= 3:
+        out[3] = (A[3] - 3 * W[1] * out[2] - 3 * W[2] * out[1] - W[3] * out[0]) / W[0]
+    return out
+
+
+def bspline_derivatives(
+    knots: np.ndarray, coeffs: np.ndarray, degree: int, u: np.ndarray, n: int = 3
+) -> np.ndarray:
+    """(n+1, m, dim): the B-spline with ``knots``, ``coeffs`` (N, dim) and ``degree`` and its
+    first ``n`` derivatives at the parameters ``u`` (clamped to the knot range); orders above the
+    degree are zero."""
+    t = np.ascontiguousarray(knots, dtype=float)
+    c = np.ascontiguousarray(coeffs, dtype=float)
+    uu = np.ascontiguousarray(np.clip(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
+    if HAVE_NUMBA:
+        return _kernel(t, c, int(degree), uu, int(n))
+    from scipy.interpolate import BSpline
+
+    spl = BSpline(t, c, int(degree), extrapolate=False)
+    out = np.zeros((n + 1, len(uu), c.shape[1]))
+    for k in range(min(n, degree) + 1):
+        out[k] = (spl if k == 0 else spl.derivative(k))(uu)
+    return out

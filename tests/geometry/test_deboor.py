@@ -1,0 +1,62 @@
+"""The batched de Boor evaluation against scipy's BSpline (seeded random splines)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.interpolate import BSpline
+
+from cnc_emu.geometry import deboor
+from cnc_emu.geometry.deboor import bspline_derivatives, nurbs_derivatives
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("compiled", [True, False])
+def test_value_and_derivatives_match_scipy(seed, compiled, monkeypatch):
+    if compiled and not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    monkeypatch.setattr(deboor, "HAVE_NUMBA", compiled)
+    rng = np.random.default_rng(seed)
+    for trial in range(60):
+        p = int(rng.integers(1, 6))
+        n_ctrl = int(rng.integers(p + 1, p + 12))
+        inner = np.sort(rng.uniform(0, 1, n_ctrl - p - 1))
+        if p == 5 and len(inner) > 1:
+            inner[1] = inner[0]  # a double knot
+        t = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+        c = rng.uniform(-5, 5, (n_ctrl, 4))
+        u = np.concatenate([rng.uniform(0, 1, 100), [0.0, 1.0], inner])
+        ours = bspline_derivatives(t, c, p, u, 3)
+        spl = BSpline(t, c, p, extrapolate=False)
+        for k in range(4):
+            ref = (spl if k == 0 else spl.derivative(k))(u) if k <= p else np.zeros((len(u), 4))
+            scale = max(1.0, float(np.max(np.abs(ref))))
+            err = float(np.max(np.abs(ours[k] - ref))) / scale
+            assert err < 1e-11, f"seed {seed} trial {trial}: degree {p}, order {k}, knots {t}"
+
+
+def test_nurbs_quotient_rule_matches_the_homogeneous_form():
+    rng = np.random.default_rng(7)
+    p, n_ctrl = 3, 9
+    t = np.concatenate([np.zeros(4), np.sort(rng.uniform(0, 1, n_ctrl - 4)), np.ones(4)])
+    pts = rng.uniform(-50, 50, (n_ctrl, 3))
+    w = rng.uniform(0.5, 3.0, n_ctrl)
+    hom = np.hstack([pts * w[:, None], w[:, None]])
+    u = rng.uniform(0, 1, 500)
+    d = nurbs_derivatives(t, hom, p, u, 3)
+    # numerical differentiation of the rational curve itself
+    spl = BSpline(t, hom, p)
+
+    def c(x):
+        h = spl(x)
+        return h[:, :3] / h[:, 3:4]
+
+    e = 1e-5
+    np.testing.assert_allclose(d[0], c(u), rtol=1e-12, atol=1e-10)
+    inside = (u > 2 * e) & (u < 1 - 2 * e)
+    fd1 = (c(u + e) - c(u - e)) / (2 * e)
+    fd2 = (c(u + e) - 2 * c(u) + c(u - e)) / e**2
+    knots_near = np.min(np.abs(u[:, None] - t[None, 4:-4]), axis=1) > 3 * e
+    sel = inside & knots_near
+    np.testing.assert_allclose(d[1][sel], fd1[sel], rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(d[2][sel], fd2[sel], rtol=1e-3, atol=1e-1)
