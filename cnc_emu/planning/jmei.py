@@ -396,7 +396,9 @@ def jmei(
         new = _limiting_points(gs, gv, cross, corner_set, stride=it >= STRIDE_AFTER)
         if not new or it == MAX_CROSS_ITER - 1:
             # the crossing sits between grid points already used as corners (or the iterations
-            # ran out): the staircase fix, safe by construction
+            # ran out): the staircase fix, safe by construction (a wider staircase resolves a
+            # crossing that moves on point by point in fewer iterations, but makes the plan
+            # slower: 4.7 % on a random NURBS with a doubling width)
             new |= _staircase(gs, gv, cross)
         corner_set |= new
         added |= new
@@ -414,7 +416,7 @@ def jmei(
     )
 
 
-def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list) -> set[int]:
+def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list, pad: int = 2) -> set[int]:
     """Make every grid point around the crossing runs a corner at the lowest bound of its
     neighbours (lowering ``gv`` in place). Then no span has a peak above its corners and every
     span's feed stays below min(gv_i, gv_i+1), which the bound (linear in v² between grid
@@ -422,7 +424,7 @@ def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list) -> set[int]:
     out: set[int] = set()
     for _, _, s_a, s_b in cross:
         ia, ib = np.searchsorted(gs, [s_a, s_b])
-        ia, ib = max(int(ia) - 2, 1), min(int(ib) + 2, len(gs) - 2)
+        ia, ib = max(int(ia) - pad, 1), min(int(ib) + pad, len(gs) - 2)
         ks = np.arange(ia, ib + 1)
         gv[ks] = np.minimum(np.minimum(gv[ks - 1], gv[ks]), gv[ks + 1])
         out |= set(ks.tolist())

@@ -341,6 +341,7 @@ def plan_chunks(
                 time.perf_counter() - t0 - st.stage_one_solve_s
             )
             total.stage_one_solve_s += st.stage_one_solve_s
+            total.corners_added += st.corners_added  # per window (the overlap counts twice)
             total.check_rounds = max(total.check_rounds, st.check_rounds)
             unconverged = "axis_check_unconverged" in st.extra
             if unconverged:
