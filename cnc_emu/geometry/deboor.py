@@ -5,30 +5,32 @@ their derivatives come from the triangular table of Piegl & Tiller (The NURBS Bo
 curve derivatives are then the basis-weighted sums of the span's control points. One pass gives
 every order at once (scipy's ``BSpline`` needs one call per derivative order, each of which finds
 the span again). Compiled with numba when it is installed (``cache=True``: compiled once per
-installation); without numba :func:`bspline_derivatives` falls back to scipy.
+installation; numba is imported on first use); without numba :func:`bspline_derivatives` falls back
+to scipy.
 """
 
 from __future__ import annotations
 
+import importlib.util
+from typing import Any
+
 import numpy as np
 
-try:  # pragma: no cover - exercised whichever way the environment is
-    from numba import njit
-
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover
-    HAVE_NUMBA = False
-
-    def njit(*args: object, **kwargs: object):  # type: ignore[no-redef]  # noqa: ANN201
-        """Without numba: the plain Python function."""
-
-        def wrap(fn):  # noqa: ANN001, ANN202
-            return fn
-
-        return wrap
+HAVE_NUMBA = importlib.util.find_spec("numba") is not None
+_COMPILED: dict[str, Any] = {}
 
 
-@njit(cache=True, nogil=True)
+def _compiled(name: str) -> Any:
+    """The numba-compiled kernel ``name`` (numba is imported on the first NURBS evaluation, not
+    with the package; ``cache=True``: compiled once per installation)."""
+    fn = _COMPILED.get(name)
+    if fn is None:
+        from numba import njit
+
+        fn = _COMPILED[name] = njit(cache=True, nogil=True)(globals()[name])
+    return fn
+
+
 def _kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray, n: int) -> np.ndarray:
     m = u.shape[0]
     nc = c.shape[0]
@@ -104,7 +106,6 @@ def _kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray, n: int) -> np.n
     return out
 
 
-@njit(cache=True, nogil=True)
 def _rational(h: np.ndarray) -> np.ndarray:
     """Cartesian derivatives (n+1, m, 3) of a NURBS from its homogeneous ones (n+1, m, 4)."""
     n1, m = h.shape[0], h.shape[1]
@@ -138,7 +139,7 @@ def nurbs_derivatives(
     :func:`bspline_derivatives`."""
     h = bspline_derivatives(knots, hom, degree, u, n)
     if HAVE_NUMBA:
-        return _rational(h)
+        return _compiled("_rational")(h)
     out = np.zeros((n + 1, h.shape[1], 3))
     W = h[:, :, 3:4]
     A = h[:, :, :3]
@@ -162,7 +163,7 @@ def bspline_derivatives(
     c = np.ascontiguousarray(coeffs, dtype=float)
     uu = np.ascontiguousarray(np.clip(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     if HAVE_NUMBA:
-        return _kernel(t, c, int(degree), uu, int(n))
+        return _compiled("_kernel")(t, c, int(degree), uu, int(n))
     from scipy.interpolate import BSpline
 
     spl = BSpline(t, c, int(degree), extrapolate=False)
