@@ -47,13 +47,22 @@ class DrivesConfig:
 
 
 SMOOTHING_MODES = ("compress", "blend", "off")
+JERK_MODES = ("axis", "tangential")
 
 
 @dataclass(frozen=True, slots=True)
 class PlanningConfig:
-    """``[planning]``: how the path is prepared for the planners."""
+    """``[planning]``: how the path is prepared for the planners and how they bound the jerk.
 
-    smoothing: str = "compress"  # G64 corners: "compress" | "blend" | "off" (geometry/smoothing)
+    ``smoothing``: G64 corners, "compress" | "blend" | "off" (``cnc_emu.geometry.smoothing``).
+
+    ``jerk = "axis"`` (default): every axis' jerk within its ``max_jerk`` (and the tangential jerk
+    within ``machine.max_jerk``). ``jerk = "tangential"``: the paper's setting, only the tangential
+    jerk is bounded, by ``machine.max_jerk``; the axis jerk is then reported, not bounded.
+    """
+
+    smoothing: str = "compress"
+    jerk: str = "axis"
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,7 +223,14 @@ def _planning(table: Mapping[str, Any], file: str) -> PlanningConfig:
             file=file,
             key="planning.smoothing",
         )
-    return PlanningConfig(smoothing=smoothing)
+    jerk = table.get("jerk", PlanningConfig().jerk)
+    if jerk not in JERK_MODES:
+        raise ConfigError(
+            f"expected one of {', '.join(JERK_MODES)}, got {jerk!r}",
+            file=file,
+            key="planning.jerk",
+        )
+    return PlanningConfig(smoothing=smoothing, jerk=jerk)
 
 
 def preset_names() -> list[str]:

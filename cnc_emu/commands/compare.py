@@ -21,13 +21,19 @@ ROWS = (
     ("mean contour error", "mean_contour_error_mm", 1e3, "µm", "{:.2f}"),
     ("max contour error", "max_contour_error_mm", 1e3, "µm", "{:.2f}"),
     ("max following error", "max_following_error_mm", 1e3, "µm", "{:.2f}"),
+    ("limit violations", "limit_violations", 1.0, "", "{:.0f}"),
+    ("worst limit ratio", "worst_limit_ratio", 1.0, "", "{:.3f}"),
 )
 
 
 def register(sub: Any) -> None:
     p = sub.add_parser("compare", help="planners side by side: the paper's Table 1 and Fig. 5")
     p.add_argument("program", help="G-code file")
-    p.add_argument("--planners", default="tfss,scd,cte", help="comma-separated planner names")
+    p.add_argument(
+        "--planners",
+        default="tfss,tfss-paper,scd,cte",
+        help="comma-separated planner names (tfss-paper: TFSS with the paper's Algorithm 1 merge)",
+    )
     add_run_args(p)
     p.add_argument("--plot", default=None, metavar="FILE.png", help="write the Fig. 5 plot")
     p.add_argument("--json", action="store_true", help="print one JSON object instead")
@@ -64,6 +70,7 @@ def run_all(args: argparse.Namespace, machine: Any) -> dict[str, Any]:
             link=args.link,
             realtime=args.realtime,
             inject=args.inject,
+            strict_limits=getattr(args, "strict_limits", False),
         )
     return results
 
@@ -94,6 +101,11 @@ def main(args: argparse.Namespace) -> int:
         Console().print(table)
         if args.plot:
             Console().print(f"plot written to {args.plot}")
+    from cnc_emu.commands.run import print_limit_warnings
+
+    err = Console(stderr=True)
+    for name, summ in summaries.items():
+        print_limit_warnings(summ, err, label=name)
     faults = [r for r in results.values() if r.fault is not None]
     if faults:
         faults[0].raise_for_fault()

@@ -8,6 +8,7 @@ the stage-one bound dashed (the paper's Fig. 7b).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from typing import Any
@@ -159,7 +160,9 @@ def run(args: argparse.Namespace) -> int:
 
     machine = load_machine(args.machine)
     if args.smoothing:
-        machine = machine.replace(planning=type(machine.planning)(smoothing=args.smoothing))
+        machine = machine.replace(
+            planning=dataclasses.replace(machine.planning, smoothing=args.smoothing)
+        )
     program = parse_file(args.file, machine)
     path = Path.from_program(program, machine)
     options = {"mttp": args.mttp} if args.mttp else {}

@@ -9,20 +9,26 @@ with the previous window's stage-one value. Where the window is longer than the 
 this gives the same profile as planning the run at once, and the first chunk only needs the first
 window.
 
-Each window: grid → stage one (bound on the feed) → stage two (JMEI bells) → check of the axis
-acceleration and jerk implied by the profile on the grid geometry; where a limit is exceeded the
-bound is lowered locally and the window re-planned (a few rounds at most).
+Each window: grid → stage one (bound on the feed, including every axis' ``max_velocity``:
+v·|T_k| ≤ V_k) → stage two (JMEI bells) → check of the axis acceleration and jerk implied by the
+profile on the grid geometry; where a limit is exceeded the bound is lowered locally and the
+window re-planned (``CHECK_ROUNDS`` at most). A window whose check has not converged by then
+says so: a :class:`~cnc_emu.errors.PlanningWarning`, ``axis_check_unconverged`` in the stats and
+``axis_check_ratio`` in the chunk's stats (the run-time verifier then measures the setpoints).
 """
 
 from __future__ import annotations
 
+import math
 import time
+import warnings
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from cnc_emu.config import MachineConfig
+from cnc_emu.errors import PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, jmei, probe_profile
@@ -39,6 +45,8 @@ CHECK_TARGET = 0.97  # axis accel and jerk may use this share of their limits (m
 REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
+AXIS_VELOCITY_MARGIN = 1e-3  # the tangent turns ≤ 0.04 rad between grid points: |T_k| varies
+# by less than this between neighbours beyond the larger of the two
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,15 +89,28 @@ class Shares:
     geo_jerk: float = GEO_JERK_SHARE
 
 
+def axis_jerk_bounded(machine: MachineConfig) -> bool:
+    """False with ``[planning] jerk = "tangential"`` (the paper's setting)."""
+    return machine.planning.jerk != "tangential"
+
+
+def geo_jerk_share(machine: MachineConfig, shares: Shares) -> float:
+    """Share of the axis jerk for the v³ terms in stage one (∞: not bounded)."""
+    return shares.geo_jerk if axis_jerk_bounded(machine) else math.inf
+
+
 def tangential_limits(machine: MachineConfig, shares: Shares | None = None) -> tuple[float, float]:
-    """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits."""
+    """(A_m, J_m) for stage two: the machine's tangential limits, capped by the axis limits
+    (the jerk only with ``jerk = "axis"``; with "tangential" J_m is ``machine.max_jerk``)."""
     sh = shares or Shares()
     a_ax = float(np.min(machine.axis_array("max_accel")))
     j_ax = float(np.min(machine.axis_array("max_jerk")))
-    return (
-        min(machine.max_accel, sh.accel * a_ax),
-        min(machine.max_jerk, sh.tan_jerk * j_ax),
+    jm = (
+        min(machine.max_jerk, sh.tan_jerk * j_ax)
+        if axis_jerk_bounded(machine)
+        else machine.max_jerk
     )
+    return (min(machine.max_accel, sh.accel * a_ax), jm)
 
 
 def stopping_distance(v: float, machine: MachineConfig, shares: Shares | None = None) -> float:
@@ -112,8 +133,26 @@ def axis_excess(
     jerk = t3 * vv**3 + 3.0 * t2 * (vv * a[:, None]) + t1 * j[:, None]
     al = np.asarray(machine.axis_array("max_accel"))
     jl = np.asarray(machine.axis_array("max_jerk"))
-    ratio = np.maximum(np.max(np.abs(acc) / al, axis=1), np.max(np.abs(jerk) / jl, axis=1))
+    ratio = np.max(np.abs(acc) / al, axis=1)
+    if axis_jerk_bounded(machine):
+        ratio = np.maximum(ratio, np.max(np.abs(jerk) / jl, axis=1))
     return s, ratio
+
+
+def axis_velocity_cap(grid: PathGrid, machine: MachineConfig) -> np.ndarray:
+    """[mm/s] (L,) the feed at which the fastest axis reaches its ``max_velocity``: v·|T_k| ≤ V_k,
+    with |T_k| the largest of the point and its neighbours (the bound holds between points)."""
+    vl = np.asarray(machine.axis_array("max_velocity"), dtype=float)
+    t = np.abs(grid.t1)
+    if len(t) > 1:
+        t = np.maximum(t, np.maximum(np.vstack((t[1:], t[-1:])), np.vstack((t[:1], t[:-1]))))
+    with np.errstate(divide="ignore"):
+        cap = np.min(vl / np.maximum(t, 1e-300), axis=1)
+    return cap * (1.0 - AXIS_VELOCITY_MARGIN)
+
+
+def _with_axis_velocity(grid: PathGrid, machine: MachineConfig) -> PathGrid:
+    return replace(grid, vmax=np.minimum(grid.vmax, axis_velocity_cap(grid, machine)))
 
 
 def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> tuple[np.ndarray, np.ndarray]:
@@ -143,6 +182,7 @@ def plan_window(
     sh = shares or Shares()
     am, jm = tangential_limits(machine, sh)
     stats = WindowStats(windows=1)
+    grid = _with_axis_velocity(grid, machine)
     so = stage_one(grid, machine, alpha_start, grid.vmax)
     stats.stage_one_solve_s += so.solve_time_s
     v_scale = float(np.max(grid.v_feed))
@@ -150,13 +190,17 @@ def plan_window(
         split, grading = _needs_split(grid, so.v, v_scale)
         if not np.any(split > 1):
             break
-        grid = refine_grid(path, machine, grid, split, grading, geo_jerk=sh.geo_jerk)
+        grid = refine_grid(
+            path, machine, grid, split, grading, geo_jerk=geo_jerk_share(machine, sh)
+        )
+        grid = _with_axis_velocity(grid, machine)
         so = stage_one(grid, machine, alpha_start, grid.vmax)
         stats.stage_one_solve_s += so.solve_time_s
     stats.grid_points = grid.size
     first = so
     vmax = grid.vmax.copy()
     res: JmeiResult | None = None
+    worst = 0.0
     for rnd in range(CHECK_ROUNDS):
         if rnd > 0:
             so = stage_one(grid, machine, alpha_start, vmax)
@@ -172,7 +216,20 @@ def plan_window(
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
         over = ratio > CHECK_TARGET
+        worst = float(np.max(ratio, initial=0.0))
         if not np.any(over):
+            break
+        if rnd == CHECK_ROUNDS - 1:
+            stats.extra["axis_check_unconverged"] = 1
+            stats.extra["axis_check_ratio"] = worst
+            at = float(s_bad[int(np.argmax(ratio))])
+            warnings.warn(
+                f"axis check did not converge in {CHECK_ROUNDS} rounds: the profile reaches "
+                f"{worst:.3f}× an axis limit (target {CHECK_TARGET}) at s={at:.6g} mm"
+                + (" (the window's committed start)" if at - grid.s[0] < 1e-3 + 1e-9 else ""),
+                PlanningWarning,
+                stacklevel=2,
+            )
             break
         # lower the bound around each offending sample (grid points within a period's travel)
         prof_s, prof_v = res.profile.s, res.profile.v
@@ -246,21 +303,28 @@ def plan_chunks(
     win_len = window_factor * d_stop
     guard = 2.0 * d_stop
     total = stats_out if stats_out is not None else WindowStats()
+    geo = geo_jerk_share(machine, sh)
     if path.start_dwell_s > 0:
         yield _dwell(0.0, path.start_dwell_s)
     for a, b in _runs(path):
         seg = a
         s_commit = float(path.s_start[a])
         v_c, alpha_c = 0.0, 0.0
-        prev: PathGrid | None = None
+        base: PathGrid | None = None  # unrefined grid of the run's segments from the commit on
+        head: PathGrid | None = None  # the committed corner's point of the last (refined) grid
         while True:
             # the window: whole segments from `seg` until long enough past the commit point
             e = seg
             while e < b and path.s_start[e + 1] - s_commit < win_len:
                 e += 1
-            grid = build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=sh.geo_jerk)
-            if prev is not None:
-                grid = _stitch(prev, grid, s_commit, float(path.s_start[prev.last_segment + 1]))
+            if base is not None and e < base.last_segment:
+                # shorter than what is built (after a longer look-ahead): this window's own grid
+                grid = build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=geo)
+            else:
+                base = _extend(path, machine, base, seg, e, s_commit, min_points, geo)
+                grid = base
+            if head is not None:
+                grid = _after(head, grid, s_commit)
             t0 = time.perf_counter()
             res, so, st, grid = plan_window(
                 path,
@@ -276,14 +340,24 @@ def plan_chunks(
                 time.perf_counter() - t0 - st.stage_one_solve_s
             )
             total.stage_one_solve_s += st.stage_one_solve_s
+            total.corners_added += st.corners_added  # per window (the overlap counts twice)
             total.check_rounds = max(total.check_rounds, st.check_rounds)
+            unconverged = "axis_check_unconverged" in st.extra
+            if unconverged:
+                total.extra["axis_check_unconverged"] = (
+                    total.extra.get("axis_check_unconverged", 0) + 1
+                )
+                total.extra["axis_check_ratio"] = max(
+                    total.extra.get("axis_check_ratio", 0.0), st.extra["axis_check_ratio"]
+                )
+            note = {"axis_check_ratio": st.extra["axis_check_ratio"]} if unconverged else {}
             total.windows += 1
             total.grid_points += st.grid_points
             prof = res.profile
             window_end = float(path.s_start[e + 1])
             if e >= b:
                 _count(total, res, so, grid, s_commit, np.inf)
-                yield _with_bound(prof, grid, so, s_commit, np.inf)
+                yield _with_bound(prof, grid, so, s_commit, np.inf, note)
                 break
             # commit up to the last corner at least `guard` before the window end
             ok = np.flatnonzero((res.corner_s <= window_end - guard) & (res.corner_s > s_commit))
@@ -295,40 +369,84 @@ def plan_chunks(
             n_pieces = int(res.corner_piece[k])
             s_next = float(res.corner_s[k])
             _count(total, res, so, grid, s_commit, s_next)
-            yield _with_bound(_slice_profile(prof, n_pieces), grid, so, s_commit, s_next)
+            yield _with_bound(_slice_profile(prof, n_pieces), grid, so, s_commit, s_next, note)
             s_commit = s_next
             v_c = float(res.corner_v[k])
             gi = int(np.searchsorted(grid.s, s_commit - 1e-9))
             alpha_c = float(so.v[gi] ** 2)
             seg = int(grid.seg[gi])
-            prev = grid
+            head = _take(grid, np.array([gi]))
             win_len = window_factor * d_stop
         dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
         if dwell > 0:
             yield _dwell(float(path.s_start[b + 1]), dwell)
 
 
-def _stitch(prev: PathGrid, fresh: PathGrid, s_commit: float, s_split: float) -> PathGrid:
-    """The next window's grid: the previous (refined) points from the commit point up to the end
-    of the previous window's segments, then the fresh points from there on."""
-    a = (prev.s >= s_commit - 1e-9) & (prev.s < s_split - 1e-9)
-    b = fresh.s >= s_split - 1e-9
+def _take(g: PathGrid, sel: np.ndarray) -> PathGrid:
+    """The grid points ``sel`` (an index array or a mask) of ``g``."""
+    seg = g.seg[sel]
+    return PathGrid(
+        s=g.s[sel],
+        seg=seg,
+        u=g.u[sel],
+        t1=g.t1[sel],
+        t2=g.t2[sel],
+        t3=g.t3[sel],
+        vmax=g.vmax[sel],
+        v_feed=g.v_feed[sel],
+        first_segment=int(seg[0]) if len(seg) else g.first_segment,
+        last_segment=g.last_segment,
+    )
 
-    def cat(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return np.concatenate((x[a], y[b]))
+
+def _cat(a: PathGrid, b: PathGrid) -> PathGrid:
+    def c(name: str) -> np.ndarray:
+        return np.concatenate((getattr(a, name), getattr(b, name)))
 
     return PathGrid(
-        s=cat(prev.s, fresh.s),
-        seg=cat(prev.seg, fresh.seg),
-        u=cat(prev.u, fresh.u),
-        t1=cat(prev.t1, fresh.t1),
-        t2=cat(prev.t2, fresh.t2),
-        t3=cat(prev.t3, fresh.t3),
-        vmax=cat(prev.vmax, fresh.vmax),
-        v_feed=cat(prev.v_feed, fresh.v_feed),
-        first_segment=int(prev.seg[a][0]) if np.any(a) else fresh.first_segment,
-        last_segment=fresh.last_segment,
+        s=c("s"),
+        seg=c("seg"),
+        u=c("u"),
+        t1=c("t1"),
+        t2=c("t2"),
+        t3=c("t3"),
+        vmax=c("vmax"),
+        v_feed=c("v_feed"),
+        first_segment=a.first_segment if a.size else b.first_segment,
+        last_segment=b.last_segment,
     )
+
+
+def _extend(
+    path: Path,
+    machine: MachineConfig,
+    base: PathGrid | None,
+    seg: int,
+    e: int,
+    s_commit: float,
+    min_points: int,
+    geo_jerk: float,
+) -> PathGrid:
+    """The unrefined grid of segments ``seg..e``: what is built already (from the commit point
+    on) and the new segments only. The last built segment is built again with the new ones, for
+    the bounds and the cap of the junction after it; its points before that junction are kept."""
+    if base is None or base.last_segment < seg:
+        return build_grid(path, machine, seg, e, min_points=min_points, geo_jerk=geo_jerk)
+    keep = base.s >= s_commit - 1e-9
+    if e == base.last_segment:
+        return _take(base, keep)
+    fresh = build_grid(
+        path, machine, base.last_segment, e, min_points=min_points, geo_jerk=geo_jerk
+    )
+    s_split = float(path.s_start[base.last_segment + 1])
+    old = _take(base, keep & (base.s < s_split - 1e-9))
+    return _cat(old, _take(fresh, fresh.s >= s_split - 1e-9))
+
+
+def _after(head: PathGrid, grid: PathGrid, s_commit: float) -> PathGrid:
+    """The window's grid: the committed corner's point (from the refined grid it was found on),
+    then the unrefined points after it (refinement is not carried into the next window)."""
+    return _cat(head, _take(grid, grid.s > s_commit + 1e-9))
 
 
 def _count(total: WindowStats, res: JmeiResult, so: StageOne, grid: PathGrid, s0, s1) -> None:
@@ -348,8 +466,17 @@ def _count(total: WindowStats, res: JmeiResult, so: StageOne, grid: PathGrid, s0
         total.mttp_time_s += traversal_time(grid.s[sel], so.v[sel] ** 2)
 
 
-def _with_bound(prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1) -> FeedProfile:
+def _with_bound(
+    prof: FeedProfile, grid: PathGrid, so: StageOne, s0, s1, stats: dict | None = None
+) -> FeedProfile:
     sel = (grid.s >= s0 - 1e-9) & (grid.s <= s1 + 1e-9)
     return FeedProfile(
-        t=prof.t, s=prof.s, v=prof.v, a=prof.a, j=prof.j, bound_s=grid.s[sel], bound_v=so.v[sel]
+        t=prof.t,
+        s=prof.s,
+        v=prof.v,
+        a=prof.a,
+        j=prof.j,
+        bound_s=grid.s[sel],
+        bound_v=so.v[sel],
+        stats=dict(stats or {}),
     )

@@ -7,6 +7,7 @@ jerk from finite differences of the setpoints (≤ 1.05× and ≤ 1.10× the lim
 by design, so only its path is checked).
 """
 
+import dataclasses
 import importlib.util
 import pathlib
 
@@ -42,7 +43,7 @@ def test_dense_program_within_tolerance_and_limits(tmp_path, name, planner, smoo
     prog = tmp_path / f"{name}.ngc"
     prog.write_text(text)
     m = load_machine("default")
-    m = m.replace(planning=type(m.planning)(smoothing=smoothing))
+    m = m.replace(planning=dataclasses.replace(m.planning, smoothing=smoothing))
     csv = tmp_path / "sp.csv"
     res = run_program(str(prog), m, planner=planner, link="none")
     from cnc_emu.telemetry.outputs import write_setpoints_csv
