@@ -49,6 +49,10 @@ LAYERS: dict[str, int] = {
 
 # (importing module, imported module): why it is still there. Remove an entry when it is fixed.
 ALLOWED: dict[tuple[str, str], str] = {
+    ("cnc_emu.link.bench", "cnc_emu.controller"): (
+        "the full-pipeline real-time bench runs the controller; bench code belongs above the "
+        "layers it measures (cnc_emu/bench/, issue 15)"
+    ),
     ("cnc_emu.link.transport", "cnc_emu.drives.host"): (
         "the virtual and serial-pty links start their in-process drives themselves (a lazy "
         "import); the fix is that whoever builds the link hands the drives host in"

@@ -214,7 +214,8 @@ class LimitMonitor:
         """Chord error per period: exact (:func:`~cnc_emu.telemetry.metrics.chord_errors`) unless
         every period stays on one curve and its midpoint (in the curve parameter) lies closer
         than ``PREFILTER`` × δ to the chord; lines have none."""
-        from cnc_emu.telemetry.metrics import _dist_to_chord, chord_errors
+        from cnc_emu.telemetry.contour import segment_distances
+        from cnc_emu.telemetry.metrics import chord_errors
 
         seg, u, x = sp.segment, sp.u, sp.xyz
         if np.any(seg[1:] != seg[:-1]):
@@ -223,7 +224,7 @@ class LimitMonitor:
         if isinstance(curve, Line):
             return np.zeros(len(sp) - 1)
         mid = curve(0.5 * (u[1:] + u[:-1]))
-        d = _dist_to_chord(mid, x[:-1], x[1:])
+        d = segment_distances(mid, x[:-1], x[1:])
         if float(np.max(d)) > PREFILTER * self.machine.chord_tolerance:
             return chord_errors(self.path, sp)
         return d

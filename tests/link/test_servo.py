@@ -161,8 +161,8 @@ class _SlowPlanner:
 def test_planner_behind_gives_underrun_and_a_stop_along_the_path(tmp_path, monkeypatch):
     import cnc_emu.controller as controller
 
-    real = controller._get_planner("tfss")
-    monkeypatch.setattr(controller, "_get_planner", lambda name: _SlowPlanner(real, 3.0))
+    real = controller.get_planner("tfss")
+    monkeypatch.setattr(controller, "get_planner", lambda name: _SlowPlanner(real, 3.0))
     log = tmp_path / "under.csv"
     machine = load_machine("default")
     ctl = Controller(machine, link="virtual", realtime=True, log_path=log)
