@@ -1,6 +1,9 @@
 """Machine configuration: TOML -> frozen dataclasses, with validation that names file and key.
 
-Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``.
+Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[axes.x.drive]`` (the
+servo axis behind each axis, `AxisDriveConfig`) and optional ``[drives]`` (the CANopen side shared
+by every drive: position units, following-error window, heartbeat). A drive whose loops would be
+unstable (gain margin below 0 dB) is rejected here, with the file and the key.
 Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
 """
 
@@ -21,28 +24,61 @@ AXIS_NAMES = ("x", "y", "z")
 
 
 @dataclass(frozen=True, slots=True)
+class AxisDriveConfig:
+    """One servo axis: ballscrew mechanics, motor, cascaded loops, feedforward, encoder.
+
+    Defaults: a typical 400 W servo motor on a 10 mm-lead ballscrew with a 60 kg table (see
+    README "Drive model" for the sources of each figure). ``[axes.x.drive]`` sets any of them.
+    """
+
+    # mechanics
+    table_mass: float = 60.0  # [kg] table + workpiece moved by the ballscrew nut
+    screw_lead: float = 10.0  # [mm/rev]
+    motor_inertia: float = 0.000067  # [kg·m²] rotor (400 W class)
+    screw_inertia: float = 0.00012  # [kg·m²] ballscrew + coupling
+    viscous_friction: float = 300.0  # [N·s/m] at the table
+    coulomb_friction: float = 40.0  # [N] at the table (guideways + nut)
+    stribeck_friction: float = 0.0  # [N] static friction above Coulomb (0 = no Stribeck)
+    stribeck_velocity: float = 1.0  # [mm/s] Stribeck velocity
+    resonance_hz: float = 0.0  # [Hz] first mechanical resonance (two-mass); 0 = rigid
+    resonance_damping: float = 0.05  # [-] damping ratio of that resonance
+    # motor and power stage
+    torque_constant: float = 0.5  # [N·m/A]
+    max_current: float = 8.0  # [A] peak current (current saturation)
+    max_torque: float = 3.8  # [N·m] drive torque limit (torque saturation)
+    # loops, at loop_rate_hz inside the SYNC period
+    loop_rate_hz: float = 8000.0  # [Hz] position/velocity loop rate (current loop modelled)
+    current_bandwidth_hz: float = 1500.0  # [Hz] closed current loop (first order)
+    velocity_bandwidth_hz: float = 120.0  # [Hz] velocity PI: Kvp = J_est·2π·f
+    velocity_integral_hz: float = 30.0  # [Hz] PI zero: Kvi = Kvp·2π·f (0 = P only)
+    velocity_filter_hz: float = 2000.0  # [Hz] first-order filter of the encoder velocity
+    position_gain: float = 60.0  # [1/s] position P gain (Kv)
+    # feedforward, from the drive's *estimates* of inertia and friction
+    velocity_feedforward: float = 1.0  # [-]
+    accel_feedforward: float = 1.0  # [-]
+    inertia_estimate: float = 0.9  # [-] estimated / true inertia
+    friction_estimate: float = 0.8  # [-] estimated / true friction (viscous and Coulomb)
+    # measurement
+    encoder_counts_per_rev: float = 1048576.0  # [counts/rev] motor encoder (20 bit)
+
+
+@dataclass(frozen=True, slots=True)
 class AxisConfig:
     max_velocity: float  # [mm/s]
     max_accel: float  # [mm/s²]
     max_jerk: float  # [mm/s³]
     min: float  # [mm] soft limit
     max: float  # [mm] soft limit
+    drive: AxisDriveConfig = field(default_factory=AxisDriveConfig)
 
 
 @dataclass(frozen=True, slots=True)
 class DrivesConfig:
-    counts_per_mm: float = 10000.0  # [counts/mm] encoder resolution
-    kp: float = 0.0  # [1/s] position gain; 0 = derived from bandwidth_hz
-    bandwidth_hz: float = 40.0  # [Hz] position-loop bandwidth
-    velocity_feedforward: float = 1.0  # [-]
-    accel_feedforward: float = 1.0  # [-]
+    """The CANopen side shared by every drive (the servo itself is per axis)."""
+
+    counts_per_mm: float = 10000.0  # [counts/mm] position unit of 0x607A / 0x6064
     following_error_window: float = 1.0  # [mm] 0x6065
     following_error_timeout: float = 0.005  # [s] 0x6066
-    inner_steps: int = 8  # position-loop steps per SYNC period
-    mass: float = 50.0  # [kg] moving mass per axis
-    viscous_friction: float = 200.0  # [N·s/m]
-    coulomb_friction: float = 20.0  # [N]
-    max_force: float = 5000.0  # [N] torque (force) saturation
     heartbeat_ms: int = 100  # [ms] producer heartbeat time
 
 
@@ -89,6 +125,57 @@ _MACHINE_REQUIRED = (
     "tracking_error",
 )
 _AXIS_REQUIRED = ("max_velocity", "max_accel", "max_jerk", "min", "max")
+_DRIVE_KEYS = tuple(f.name for f in fields(AxisDriveConfig))
+# keys that may be zero (a disabled term); every other drive key must be positive
+_DRIVE_NONNEG = (
+    "viscous_friction",
+    "coulomb_friction",
+    "stribeck_friction",
+    "resonance_hz",
+    "resonance_damping",
+    "screw_inertia",
+    "velocity_integral_hz",
+    "velocity_feedforward",
+    "accel_feedforward",
+)
+_MOVED_TO_AXES = (
+    "kp",
+    "bandwidth_hz",
+    "velocity_feedforward",
+    "accel_feedforward",
+    "inner_steps",
+    "mass",
+    "viscous_friction",
+    "coulomb_friction",
+    "max_force",
+)
+
+
+def _axis_drive(table: Any, prefix: str, file: str) -> AxisDriveConfig:
+    if not isinstance(table, Mapping):
+        raise ConfigError("expected a table", file=file, key=prefix)
+    _check_keys(table, _DRIVE_KEYS, (), prefix, file)
+    vals: dict[str, float] = {}
+    for k, v in table.items():
+        nonneg = k in _DRIVE_NONNEG
+        num = _number(v, f"{prefix}.{k}", file, positive=not nonneg)
+        if nonneg and num < 0:
+            raise ConfigError(f"must not be negative, got {num}", file=file, key=f"{prefix}.{k}")
+        vals[k] = num
+    cfg = AxisDriveConfig(**vals)
+    if cfg.current_bandwidth_hz >= 0.5 * cfg.loop_rate_hz:
+        raise ConfigError(
+            f"must be below half the loop rate ({0.5 * cfg.loop_rate_hz:g} Hz)",
+            file=file,
+            key=f"{prefix}.current_bandwidth_hz",
+        )
+    if cfg.resonance_hz >= 0.5 * cfg.loop_rate_hz:
+        raise ConfigError(
+            f"must be below half the loop rate ({0.5 * cfg.loop_rate_hz:g} Hz)",
+            file=file,
+            key=f"{prefix}.resonance_hz",
+        )
+    return cfg
 
 
 def _number(value: Any, key: str, file: str, *, positive: bool = True) -> float:
@@ -143,10 +230,12 @@ def machine_from_dict(
             )
         if not isinstance(table, Mapping):
             raise ConfigError("expected a table", file=file, key=f"axes.{ax}")
-        _check_keys(table, _AXIS_REQUIRED, _AXIS_REQUIRED, f"axes.{ax}", file)
-        vals = {}
+        _check_keys(table, (*_AXIS_REQUIRED, "drive"), _AXIS_REQUIRED, f"axes.{ax}", file)
+        vals: dict[str, Any] = {}
         for k in _AXIS_REQUIRED:
             vals[k] = _number(table[k], f"axes.{ax}.{k}", file, positive=k not in ("min", "max"))
+        if "drive" in table:
+            vals["drive"] = _axis_drive(table["drive"], f"axes.{ax}.drive", file)
         if vals["min"] >= vals["max"]:
             raise ConfigError(
                 f"min ({vals['min']}) must be below max ({vals['max']})",
@@ -158,29 +247,32 @@ def machine_from_dict(
     if "drives" in data:
         d = data["drives"]
         known = tuple(f.name for f in fields(DrivesConfig))
+        for k in d:
+            if k in _MOVED_TO_AXES:
+                raise ConfigError(
+                    "the servo parameters are per axis now: set them in [axes.AXIS.drive] "
+                    f"(known: {', '.join(_DRIVE_KEYS)})",
+                    file=file,
+                    key=f"drives.{k}",
+                )
         _check_keys(d, known, (), "drives", file)
         dvals: dict[str, Any] = {}
         for k, v in d.items():
-            nonneg = k in (
-                "kp",
-                "velocity_feedforward",
-                "accel_feedforward",
-                "viscous_friction",
-                "coulomb_friction",
-            )
-            num = _number(v, f"drives.{k}", file, positive=not nonneg)
-            if nonneg and num < 0:
-                raise ConfigError(f"must not be negative, got {num}", file=file, key=f"drives.{k}")
-            if k in ("inner_steps", "heartbeat_ms"):
+            num = _number(v, f"drives.{k}", file)
+            if k == "heartbeat_ms":
                 if num != int(num):
                     raise ConfigError("must be an integer", file=file, key=f"drives.{k}")
                 num = int(num)
             dvals[k] = num
         drives = DrivesConfig(**dvals)
     ordered = {a: axes[a] for a in AXIS_NAMES if a in axes}
-    return MachineConfig(
+    machine = MachineConfig(
         **mvals, axes=MappingProxyType(ordered), drives=drives, name=name, source=file
     )
+    from cnc_emu.drives.analysis import check_stability  # the linear model of the drives
+
+    check_stability(machine)
+    return machine
 
 
 def preset_names() -> list[str]:
@@ -225,13 +317,16 @@ def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
 def with_overrides(machine: MachineConfig, overrides: Mapping[str, Any]) -> MachineConfig:
     """Apply dotted-key overrides, e.g. ``{"machine.max_feed": 100, "axes.x.max_jerk": 1e4}``.
 
-    ``axes.*.KEY`` applies to every configured axis. The result is validated like a file.
+    ``axes.*.KEY`` and ``axes.*.drive.KEY`` apply to every configured axis. The result is
+    validated like a file.
     """
     data = machine_to_dict(machine)
     for dotted, value in overrides.items():
         parts = dotted.split(".")
         if parts[0] == "axes" and len(parts) == 3 and parts[1] == "*":
             targets = [data["axes"][a] for a in data["axes"]]
+        elif parts[0] == "axes" and len(parts) == 4 and parts[1] == "*" and parts[2] == "drive":
+            targets = [data["axes"][a]["drive"] for a in data["axes"]]
         else:
             node: Any = data
             for p in parts[:-1]:

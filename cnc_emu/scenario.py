@@ -48,7 +48,8 @@ Schema (every key not listed here is an error naming the key and the file)::
 
 Bounds are numbers, strings (for ``eq`` on text keys such as ``link``), booleans, or references
 to the machine after overrides: ``"REF"``, ``"FACTOR * REF"`` or ``"REF * FACTOR"`` where REF is
-``machine.KEY``, ``drives.KEY``, ``axes.A.KEY`` or ``axes.*.KEY`` (one bound per configured axis).
+``machine.KEY``, ``drives.KEY``, ``axes.A.KEY``, ``axes.A.drive.KEY`` or ``axes.*.KEY`` /
+``axes.*.drive.KEY`` (one bound per configured axis).
 A summary value that is a list (one value per configured axis, x y z order) or a mapping by axis
 name is checked axis by axis; a scalar summary value against a per-axis bound uses the strictest
 axis bound (the smallest for ``le``, the largest for ``ge``).
@@ -72,7 +73,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from cnc_emu.config import AxisConfig, DrivesConfig, MachineConfig, preset_names
+from cnc_emu.config import AxisConfig, AxisDriveConfig, DrivesConfig, MachineConfig, preset_names
 from cnc_emu.errors import CncEmuError, ConfigError
 
 TOP_KEYS = (
@@ -96,7 +97,8 @@ _MACHINE_FIELDS = tuple(
     for f in fields(MachineConfig)
     if f.name not in ("axes", "drives", "name", "source")  # nested or descriptive
 )
-_AXIS_FIELDS = tuple(f.name for f in fields(AxisConfig))
+_AXIS_FIELDS = tuple(f.name for f in fields(AxisConfig) if f.name != "drive")
+_AXIS_DRIVE_FIELDS = tuple(f.name for f in fields(AxisDriveConfig))
 _DRIVES_FIELDS = tuple(f.name for f in fields(DrivesConfig))
 _REF_RE = re.compile(
     r"^\s*(?:(?P<f1>[-+0-9.eE]+)\s*\*\s*)?(?P<ref>[A-Za-z_*][A-Za-z0-9_.*]*)"
@@ -148,7 +150,8 @@ class Bound:
                 raise ConfigError(
                     f"axis {a!r} is not configured", file=machine.source, key=self.ref
                 )
-            out[a] = self.factor * float(getattr(machine.axes[a], parts[2]))
+            obj = machine.axes[a].drive if parts[2] == "drive" else machine.axes[a]
+            out[a] = self.factor * float(getattr(obj, parts[-1]))
         return out if parts[1] == "*" else out[parts[1]]
 
     def text(self) -> str:
@@ -393,6 +396,8 @@ def _valid_ref(ref: str) -> bool:
         return parts[1] in _DRIVES_FIELDS
     if parts[0] == "axes" and len(parts) == 3:
         return parts[1] in ("x", "y", "z", "*") and parts[2] in _AXIS_FIELDS
+    if parts[0] == "axes" and len(parts) == 4 and parts[2] == "drive":
+        return parts[1] in ("x", "y", "z", "*") and parts[3] in _AXIS_DRIVE_FIELDS
     return False
 
 

@@ -6,21 +6,28 @@ grid, and used directly as the profile: the feed squared is linear in s on each 
 each interval is one piece of constant acceleration (the acceleration jumps between pieces, so
 the axis jerk is not bounded — as in the paper's Fig. 5e).
 
-Tracking-error model (from ``machine.drives``): position gain Kp = ``kp`` or 2π·``bandwidth_hz``;
-with velocity feedforward k_v the following error of a P position loop is about
-e ≈ (1 − k_v)·|v_k|/Kp + |a_k|/Kp². With k_v = 1 this bounds the axis acceleration by
-e_max·Kp²; with k_v < 1 half the budget goes to each term (a velocity and an acceleration bound).
+Tracking-error model: the emulated drives' own (`cnc_emu.drives.analysis.tracking_model`):
+the linear transfer function of each axis' servo (``[axes.A.drive]``) from commanded position to
+following error, simulated with the drive model, gives worst-case gains ‖g_v‖₁, ‖g_a‖₁, ‖g_j‖₁
+with |e| ≤ ‖g_a‖₁·max|a_axis| for any acceleration history (steps included: this LP's profile
+has them). The acceleration form is the one the LP can use, so each axis' acceleration is
+bounded by ``tracking_error / ‖g_a‖₁`` (when that is finite, i.e. the drive follows a ramp
+without steady error); otherwise its velocity by ``tracking_error / ‖g_v‖₁``. The jerk form
+needs a jerk constraint, which this LP does not have. Where the bound is below the axis limit
+and the LP reaches it, the bound is *active*: the stats list those stretches of the path.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
 import numpy as np
 
-from cnc_emu.config import MachineConfig
+from cnc_emu.config import AXIS_NAMES, AxisDriveConfig, MachineConfig
+from cnc_emu.drives.analysis import TrackingModel, tracking_model
 from cnc_emu.geometry import Path
 from cnc_emu.planning.base import Planner, join_chunks
 from cnc_emu.planning.grid import build_grid
@@ -29,21 +36,43 @@ from cnc_emu.planning.pipeline import _dwell, _runs
 from cnc_emu.planning.profile import FeedProfile
 
 
-def position_gain(machine: MachineConfig) -> float:
-    """Kp [1/s] of the emulated drives' position loop."""
-    d = machine.drives
-    return d.kp if d.kp > 0 else 2.0 * math.pi * d.bandwidth_hz
+@functools.lru_cache(maxsize=64)
+def _axis_model(cfg: AxisDriveConfig, period: float) -> TrackingModel:
+    return tracking_model(cfg, period)
 
 
-def tracking_limits(machine: MachineConfig) -> tuple[np.ndarray, float]:
-    """(axis acceleration bounds [mm/s²] (3,), axis velocity bound [mm/s]) from the error model."""
-    kp = position_gain(machine)
+def axis_tracking_models(machine: MachineConfig) -> dict[str, TrackingModel]:
+    """The tracking-error gains of every configured axis' drive."""
+    return {a: _axis_model(c.drive, machine.period) for a, c in machine.axes.items()}
+
+
+def tracking_limits(machine: MachineConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(axis acceleration bounds [mm/s²] (3,), axis velocity bounds [mm/s] (3,)), x y z order:
+    the axis limits tightened by ``tracking_error`` through each drive's tracking model."""
     e = machine.tracking_error
-    kv = machine.drives.velocity_feedforward
     a_ax = np.asarray(machine.axis_array("max_accel"), dtype=float)
-    if kv >= 1.0:
-        return np.minimum(a_ax, e * kp * kp), math.inf
-    return np.minimum(a_ax, 0.5 * e * kp * kp), 0.5 * e * kp / (1.0 - kv)
+    v_ax = np.full(3, math.inf)
+    models = axis_tracking_models(machine)
+    for i, name in enumerate(AXIS_NAMES):
+        tm = models.get(name)
+        if tm is None:
+            continue
+        if math.isfinite(tm.per_accel) and tm.per_accel > 0:
+            a_ax[i] = min(a_ax[i], e / tm.per_accel)
+        elif math.isfinite(tm.per_velocity) and tm.per_velocity > 0:
+            v_ax[i] = e / tm.per_velocity
+    return a_ax, v_ax
+
+
+def _active_stretches(
+    s: np.ndarray, alpha: np.ndarray, d1: np.ndarray, d2: np.ndarray, a_lim: np.ndarray, tight
+) -> np.ndarray:
+    """(L-1,) bool: grid intervals where a tracking-limited axis is at its bound (within 1 %)."""
+    ds = np.diff(s)
+    beta = np.diff(alpha) / (2.0 * ds)
+    acc = d1[:-1] * beta[:, None] + d2[:-1] * alpha[:-1, None]
+    at = np.abs(acc) >= 0.99 * a_lim[None, :]
+    return np.any(at & tight[None, :], axis=1)
 
 
 def lp_profile(s: np.ndarray, v: np.ndarray) -> FeedProfile:
@@ -69,6 +98,9 @@ class CtePlanner(Planner):
     def _plan(self, path: Path, machine: MachineConfig) -> FeedProfile:
         t0 = time.perf_counter()
         a_lim, v_lim = tracking_limits(machine)
+        tight = a_lim < np.asarray(machine.axis_array("max_accel"), dtype=float)
+        active_len = 0.0
+        stretches: list[tuple[float, float]] = []
         chunks: list[FeedProfile] = []
         solve = 0.0
         if path.start_dwell_s > 0:
@@ -78,7 +110,7 @@ class CtePlanner(Planner):
             vmax = grid.vmax.copy()
             t1 = np.abs(grid.t1)
             with np.errstate(divide="ignore"):
-                v_track = np.min(np.where(t1 > 1e-12, v_lim / t1, np.inf), axis=1)
+                v_track = np.min(np.where(t1 > 1e-12, v_lim[None, :] / t1, np.inf), axis=1)
             vmax = np.minimum(vmax, v_track)
             prob = MttpProblem(
                 p=grid.s, d1=grid.t1, d2=grid.t2, a_lo=-a_lim, a_hi=a_lim, alpha_max=vmax**2
@@ -87,6 +119,11 @@ class CtePlanner(Planner):
             solve += sol.solve_time_s
             v = np.sqrt(np.clip(sol.alpha, 0.0, vmax**2))
             v[0] = v[-1] = 0.0
+            act = _active_stretches(grid.s, v * v, grid.t1, grid.t2, a_lim, tight)
+            active_len += float(np.sum(np.diff(grid.s)[act]))
+            edges = np.flatnonzero(np.diff(np.concatenate(([0], act.astype(int), [0]))))
+            for lo, hi in zip(edges[::2], edges[1::2]):
+                stretches.append((float(grid.s[lo]), float(grid.s[hi])))
             chunks.append(dataclasses.replace(lp_profile(grid.s, v), bound_s=grid.s, bound_v=v))
             dwell = path.junctions[b].dwell_s if b < len(path.junctions) else path.end_dwell_s
             if dwell > 0:
@@ -99,7 +136,24 @@ class CtePlanner(Planner):
                 "mttp_time_s": sum(c.duration for c in chunks),
                 "mttp_solve_s": solve,
                 "planning_time_s": time.perf_counter() - t0,
-                "kp": position_gain(machine),
                 "accel_limit": a_lim.tolist(),
+                "velocity_limit": v_lim.tolist(),
+                "tracking_gain_accel": {
+                    a: tm.per_accel for a, tm in axis_tracking_models(machine).items()
+                },
+                "tracking_active_mm": active_len,
+                "tracking_active_fraction": active_len / max(path.length, 1e-300),
+                "tracking_active_stretches": _merge(stretches),
             },
         )
+
+
+def _merge(stretches: list[tuple[float, float]], gap: float = 0.5) -> list[list[float]]:
+    """Join stretches [s0, s1] closer than `gap` mm (what the stats report)."""
+    out: list[list[float]] = []
+    for lo, hi in stretches:
+        if out and lo - out[-1][1] <= gap:
+            out[-1][1] = max(out[-1][1], hi)
+        else:
+            out.append([lo, hi])
+    return out

@@ -1,5 +1,7 @@
 """Machine configuration: presets, validation errors that name file and key, overrides."""
 
+import dataclasses
+
 import pytest
 
 from cnc_emu.config import load_machine, machine_from_dict, preset_names, with_overrides
@@ -88,3 +90,39 @@ def test_overrides():
         with_overrides(m, {"machine.nope": 1})
     with pytest.raises(ConfigError):
         with_overrides(m, {"machine.max_feed": -1})
+
+
+def test_axis_drive_tables_parse_validate_and_round_trip():
+    from cnc_emu.config import AxisDriveConfig, machine_to_dict
+
+    d = _doc()
+    d["axes"]["x"]["drive"] = {"table_mass": 120.0, "resonance_hz": 80.0}
+    m = machine_from_dict(d, file="my.toml")
+    assert m.axes["x"].drive.table_mass == 120.0 and m.axes["x"].drive.resonance_hz == 80.0
+    assert m.axes["y"].drive == AxisDriveConfig()
+    assert machine_from_dict(machine_to_dict(m)) == dataclasses.replace(m, source="<memory>")
+    for table, key in (
+        ({"bogus": 1}, "axes.x.drive.bogus"),
+        ({"table_mass": 0}, "axes.x.drive.table_mass"),
+        ({"coulomb_friction": -1}, "axes.x.drive.coulomb_friction"),
+        ({"current_bandwidth_hz": 5000}, "axes.x.drive.current_bandwidth_hz"),
+        ("fast", "axes.x.drive"),
+    ):
+        d["axes"]["x"]["drive"] = table
+        with pytest.raises(ConfigError) as err:
+            machine_from_dict(d, file="my.toml")
+        assert err.value.key == key
+    d["axes"]["x"].pop("drive")
+    d["drives"] = {"mass": 50}
+    with pytest.raises(ConfigError, match=r"per axis now") as err:
+        machine_from_dict(d, file="my.toml")
+    assert err.value.key == "drives.mass"
+
+
+def test_drive_overrides_per_axis_and_for_all():
+    from cnc_emu.config import with_overrides
+
+    m = with_overrides(load_machine("default"), {"axes.*.drive.position_gain": 30.0})
+    assert {a.drive.position_gain for a in m.axes.values()} == {30.0}
+    m = with_overrides(m, {"axes.y.drive.table_mass": 90.0})
+    assert m.axes["y"].drive.table_mass == 90.0 and m.axes["x"].drive.table_mass == 60.0

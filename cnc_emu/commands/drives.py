@@ -2,8 +2,11 @@
 
     cnc-emu drives --link slcan:/dev/pts/3|virtual:CHANNEL|socketcan:vcan0 [--machine M]
                    [--nodes 1,2,3]
+    cnc-emu drives --response AXIS [--machine M] [--out FILE.png]
 
 Serves until killed (SIGINT/SIGTERM) or until every drive received NMT reset node (0x81).
+``--response AXIS`` instead writes the step and frequency response of that axis' emulated
+servo (``[axes.AXIS.drive]``) to a PNG, with its loop margins and tracking-error gain.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from typing import Any
 import can
 
 from cnc_emu.commands.common import add_machine_arg
-from cnc_emu.config import DrivesConfig, load_machine
+from cnc_emu.config import load_machine, machine_from_dict
 from cnc_emu.errors import LinkError
 
 
@@ -42,9 +45,21 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument(
         "--link",
-        required=True,
+        default=None,
         metavar="LINK",
-        help="slcan:PORT, virtual:CHANNEL or socketcan:IFACE",
+        help="slcan:PORT, virtual:CHANNEL or socketcan:IFACE (required unless --response)",
+    )
+    p.add_argument(
+        "--response",
+        default=None,
+        metavar="AXIS",
+        help="write the step and frequency response of axis AXIS (x, y, z) and exit",
+    )
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="FILE.png",
+        help="with --response: output file (default: drive-AXIS-response.png)",
     )
     add_machine_arg(p)
     p.add_argument("--nodes", type=_nodes, default=(1, 2, 3), help="node ids (x,y,z order)")
@@ -60,7 +75,11 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Serve the drives until killed or reset."""
+    """Serve the drives until killed or reset (or write one axis' response and exit)."""
+    if args.response is not None:
+        return _response(args)
+    if not args.link:
+        raise LinkError("drives need --link slcan:PORT, virtual:CHANNEL or socketcan:IFACE")
     from cnc_emu.drives.host import DriveHost
     from cnc_emu.link.bus import open_bus
     from cnc_emu.link.spec import LinkKind, parse_link_spec
@@ -70,9 +89,8 @@ def run(args: argparse.Namespace) -> int:
         raise LinkError(f"drives need slcan:PORT, virtual:CHANNEL or socketcan:IFACE, got {spec}")
     machine = load_machine(args.machine)
     if args.drives_json:
-        data = json.loads(args.drives_json)
-        machine = machine.replace(
-            period=float(data["period"]), drives=DrivesConfig(**data["drives"])
+        machine = machine_from_dict(
+            json.loads(args.drives_json), file="--drives-json", name=machine.name
         )
     bus = open_bus(spec.kind.value, spec.channel)
     host = DriveHost(bus, machine, args.nodes)
@@ -95,6 +113,29 @@ def run(args: argparse.Namespace) -> int:
         except (can.CanError, OSError):
             pass
     print(f"cnc-emu drives: {spec} stopped", file=sys.stderr)
+    return 0
+
+
+def _response(args: argparse.Namespace) -> int:
+    from cnc_emu.drives.analysis import response_figure
+    from cnc_emu.errors import ConfigError
+
+    machine = load_machine(args.machine)
+    axis = args.response.strip().lower()
+    if axis not in machine.axes:
+        raise ConfigError(
+            f"--response: axis {args.response!r} is not configured "
+            f"(axes: {', '.join(machine.axis_names)})",
+            file=machine.source,
+        )
+    out = args.out or f"drive-{axis}-response.png"
+    response_figure(
+        machine.axes[axis].drive,
+        machine.period,
+        out,
+        title=f"axis {axis} of {machine.name}: emulated servo response",
+    )
+    print(f"response of axis {axis} written to {out}")
     return 0
 
 

@@ -21,7 +21,7 @@ import can
 import canopen
 from canopen.sdo import SdoAbortedError
 
-from cnc_emu.config import DrivesConfig
+from cnc_emu.config import AxisDriveConfig, DrivesConfig
 from cnc_emu.drives.model import AxisServo
 from cnc_emu.drives.od import (
     EMULATOR_POSITION,
@@ -95,11 +95,12 @@ class EmulatedDrive:
         period_s: float,
         send: Callable[[can.Message], None],
         initial_position_mm: float = 0.0,
+        axis: AxisDriveConfig | None = None,
     ) -> None:
         self.node_id = int(node_id)
         self.cfg = cfg
         self._send = send
-        self.servo = AxisServo(cfg, period_s)
+        self.servo = AxisServo(axis or AxisDriveConfig(), period_s, cfg.counts_per_mm)
         self.servo.set_position(initial_position_mm)
         self.node = canopen.LocalNode(self.node_id, build_object_dictionary(node_id, 0))
         self.node._write_callbacks.clear()  # canopen's NmtSlave would start a heartbeat thread

@@ -15,7 +15,7 @@ from collections.abc import Callable, Iterable, Sequence
 
 import can
 
-from cnc_emu.config import MachineConfig
+from cnc_emu.config import AXIS_NAMES, AxisDriveConfig, MachineConfig
 from cnc_emu.drives.drive import EmulatedDrive
 
 
@@ -38,7 +38,8 @@ def pin_to_cpu(cpu: int) -> bool:
 
 
 class DriveHost:
-    """Emulated drives for `nodes` on `bus` (node ids 1, 2, 3 = axes x, y, z)."""
+    """Emulated drives for `nodes` on `bus` (the i-th node drives axis x, y, z in that order,
+    with that axis' ``[axes.A.drive]`` servo)."""
 
     def __init__(
         self,
@@ -60,8 +61,15 @@ class DriveHost:
         self._send_many = getattr(bus, "send_many", None)
         self._batch: list[can.Message] | None = [] if self._send_many is not None else None
         for i, node in enumerate(nodes):
+            name = AXIS_NAMES[i] if i < len(AXIS_NAMES) else None
+            axis = machine.axes[name].drive if name in machine.axes else AxisDriveConfig()
             drive = EmulatedDrive(
-                node, machine.drives, machine.period, self._send, pos[i] if i < len(pos) else 0.0
+                node,
+                machine.drives,
+                machine.period,
+                self._send,
+                pos[i] if i < len(pos) else 0.0,
+                axis=axis,
             )
             drive.routes_changed = self._rebuild_routes
             self.drives[node] = drive

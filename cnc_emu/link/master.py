@@ -431,7 +431,7 @@ class CspMaster(StartupSteps, FaultDetection):
             return
         drive = self._link.host.drives[fn.node]
         if drive.servo.external_force == 0.0:
-            drive.servo.external_force = 3.0 * self.machine.drives.max_force
+            drive.servo.external_force = 3.0 * drive.servo.max_force
 
     def _rx(self, msg: can.Message, late: bool = False) -> None:
         inj = self._injector

@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import subprocess
@@ -22,7 +21,7 @@ from typing import Any
 
 import can
 
-from cnc_emu.config import MachineConfig
+from cnc_emu.config import MachineConfig, machine_to_dict
 from cnc_emu.errors import LinkError
 from cnc_emu.link.bus import PtySlcanBus, nowait_receiver, open_bus, unique_virtual_channel
 from cnc_emu.link.spec import LinkKind, LinkSpec, parse_link_spec
@@ -126,8 +125,8 @@ class Link:
 
 
 def drives_json(machine: MachineConfig) -> str:
-    """The drive parameters and period as JSON, for a drives process."""
-    return json.dumps({"period": machine.period, "drives": dataclasses.asdict(machine.drives)})
+    """The whole machine (period, CANopen side, every axis' drive) as JSON, for a drives process."""
+    return json.dumps(machine_to_dict(machine))
 
 
 def open_link(

@@ -1,8 +1,15 @@
-"""Contour error: distance from each actual position to the commanded path.
+"""Contour error: distance from each actual position to the exact programmed path.
 
-The commanded path is the polyline through the setpoints (1 kHz setpoints lie within the
-chord tolerance of the programmed curve, so the polyline is that curve to within δ).
-`polyline_distances` is exact (the global minimum over every segment) and vectorized:
+`contour_errors` measures against the path's own curves (lines, arcs, NURBS), not against
+the polyline of the setpoints: every actual point is first matched to the nearest point of a
+dense polyline sampled *on* the curves, then that curve parameter is refined by Newton's
+method on ``(C(u) - q)·C'(u) = 0`` (the foot of the perpendicular), and the distance is the
+smaller of the refined and the starting point's distance (both are points of the curve, so the
+result is never below the true distance, and it is above it by far less than the sampling
+polyline's sagitta). The same code serves every planner: it only needs the Path.
+
+`polyline_distances` (used for the dense polyline and for plain point sets) is exact (the
+global minimum over every segment) and vectorized:
 
 1. an upper bound per point: the nearest vertex, or a segment near the same period (the
    actual position trails its setpoint by about one period);
@@ -13,6 +20,7 @@ chord tolerance of the programmed curve, so the polyline is that curve to within
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -91,12 +99,92 @@ def _refine(
     np.minimum.at(out, own, d)
 
 
-def contour_errors(path: Any, setpoints: Any, actual: np.ndarray) -> np.ndarray:
-    """[mm] distance of each actual position (n, 3) to the polyline of the setpoints.
+def _sample_path(path: Any, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points (m, 3), segment index (m,), curve parameter (m,)) every ≤ `step` mm of arc."""
+    pts, seg, par = [], [], []
+    for i, sg in enumerate(path.segments):
+        c = sg.curve
+        length = float(c.length)
+        n = max(2, int(math.ceil(length / step)) + 1)
+        u = c.u_at_length(np.linspace(0.0, length, n))
+        brk = np.asarray(c.breakpoints(), dtype=float)
+        if len(brk):  # knots: where a NURBS may turn fastest
+            u = np.unique(np.concatenate((u, brk)))
+        pts.append(c(u))
+        seg.append(np.full(len(u), i))
+        par.append(u)
+    return np.concatenate(pts), np.concatenate(seg), np.concatenate(par)
 
-    `setpoints` is an (m, 3) array or an object with an ``xyz`` (m, 3) attribute (the
-    interpolator's Setpoints); `path` is accepted for the controller's call signature and not
-    needed (the setpoints are within the chord tolerance of it).
+
+def _nearest_vertex_pair(poly: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(index of the nearest polyline segment's start, fraction along it) for each point,
+    among the segments that touch one of the point's nearest vertices."""
+    tree = cKDTree(poly)
+    kk = min(8, len(poly))  # several: coincident vertices (junctions, closed curves)
+    _, jj = tree.query(pts, k=kk)
+    jj = jj.reshape(len(pts), kk)
+    m = len(poly) - 1
+    best_i = np.minimum(jj[:, 0], m - 1)
+    best_t = np.zeros(len(pts))
+    best_d = np.full(len(pts), np.inf)
+    for i in [c for col in jj.T for c in (col - 1, col)]:
+        ok = (i >= 0) & (i < m)
+        ii = np.where(ok, i, 0)
+        a, b = poly[ii], poly[ii + 1]
+        ab = b - a
+        den = np.einsum("ij,ij->i", ab, ab)
+        t = np.divide(
+            np.einsum("ij,ij->i", pts - a, ab), den, out=np.zeros(len(pts)), where=den > 0
+        )
+        t = np.clip(t, 0.0, 1.0)
+        d = np.linalg.norm(pts - a - t[:, None] * ab, axis=1)
+        better = ok & (d < best_d)
+        best_i = np.where(better, ii, best_i)
+        best_t = np.where(better, t, best_t)
+        best_d = np.where(better, d, best_d)
+    return best_i, best_t
+
+
+def path_distances(path: Any, pts: np.ndarray, step: float = 0.05, iters: int = 6) -> np.ndarray:
+    """[mm] distance from every point (n, 3) to the exact curves of `path` (a geometry Path)."""
+    pts = np.asarray(pts, dtype=float)
+    if len(pts) == 0:
+        return np.zeros(0)
+    poly, seg, par = _sample_path(path, step)
+    if len(poly) < 2:
+        return np.linalg.norm(pts - poly[:1], axis=1)
+    i, t = _nearest_vertex_pair(poly, pts)
+    # start on the curve of the nearer vertex of the matched polyline segment
+    same = seg[i] == seg[i + 1]
+    u0 = np.where(same, par[i] + t * (par[i + 1] - par[i]), np.where(t < 0.5, par[i], par[i + 1]))
+    s0 = np.where(same | (t < 0.5), seg[i], seg[i + 1])
+    out = np.empty(len(pts))
+    for k in np.unique(s0):
+        sel = np.flatnonzero(s0 == k)
+        c = path.segments[int(k)].curve
+        lo, hi = c.interval
+        q = pts[sel]
+        u = np.clip(u0[sel], lo, hi)
+        d_start = np.linalg.norm(c(u) - q, axis=1)
+        for _ in range(iters):
+            p, d1, d2 = c.derivatives(u, 2)
+            r = p - q
+            f = np.einsum("ij,ij->i", r, d1)
+            fp = np.einsum("ij,ij->i", d1, d1) + np.einsum("ij,ij->i", r, d2)
+            step_u = np.divide(f, fp, out=np.zeros_like(f), where=fp > 0)
+            u = np.clip(u - step_u, lo, hi)
+        d_newton = np.linalg.norm(c(u) - q, axis=1)
+        out[sel] = np.minimum(d_start, d_newton)
+    return out
+
+
+def contour_errors(path: Any, setpoints: Any, actual: np.ndarray) -> np.ndarray:
+    """[mm] distance of each actual position (n, 3) to the exact programmed path.
+
+    `path` is the run's geometry Path; without one (None) the distance is to the polyline of
+    `setpoints` (an (m, 3) array or an object with an ``xyz`` (m, 3) attribute).
     """
+    if path is not None and getattr(path, "segments", None):
+        return path_distances(path, np.asarray(actual, dtype=float))
     poly = getattr(setpoints, "xyz", setpoints)
     return polyline_distances(np.asarray(poly, dtype=float), np.asarray(actual, dtype=float))

@@ -1,4 +1,6 @@
-"""The paper's Fig. 5 for several planners: path, feed, axis velocity/accel/jerk, chord error.
+"""The paper's Fig. 5 for several planners: path, feed, axis velocity/accel/jerk, chord error,
+and, when the drives ran, the contour error (distance of the actual position to the exact
+programmed path) over time and along the path.
 
 matplotlib with the Agg backend (no display needed).
 """
@@ -16,8 +18,9 @@ AXIS_STYLES = {"x": "-", "y": "--", "z": ":"}
 
 
 def compare_figure(results: Mapping[str, Any], machine: Any, out: str | Path, title: str = ""):
-    """Write a 3×2 PNG: (a) path, (b) feed, (c) axis velocity, (d) axis acceleration,
-    (e) axis jerk, (f) chord error with the tolerance line; one color per planner.
+    """Write a 4×2 PNG: (a) path, (b) feed, (c) axis velocity, (d) axis acceleration,
+    (e) axis jerk, (f) chord error with the tolerance line, (g) contour error over time and
+    (h) contour error along the path (when the drives ran); one color per planner.
 
     ``results`` maps a planner name to its RunResult (setpoints and metrics).
     """
@@ -26,8 +29,8 @@ def compare_figure(results: Mapping[str, Any], machine: Any, out: str | Path, ti
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axs = plt.subplots(3, 2, figsize=(13, 11), constrained_layout=True)
-    ax_path, ax_feed, ax_vel, ax_acc, ax_jerk, ax_chord = axs.ravel()
+    fig, axs = plt.subplots(4, 2, figsize=(13, 14.5), constrained_layout=True)
+    ax_path, ax_feed, ax_vel, ax_acc, ax_jerk, ax_chord, ax_ct, ax_cs = axs.ravel()
     axes = [(i, a) for i, a in enumerate("xyz") if a in machine.axes]
     moving_axes = []
     for res in results.values():
@@ -55,6 +58,13 @@ def compare_figure(results: Mapping[str, Any], machine: Any, out: str | Path, ti
             ax_acc.plot(ta, met.axis_accel[:, i], st, color=c, lw=1.0, label=lab)
             ax_jerk.plot(tj, met.axis_jerk[:, i], st, color=c, lw=0.9, label=lab)
         ax_chord.plot(tc, met.chord_error * 1e3, color=c, lw=1.0, label=name)
+        ce = getattr(res, "extra", {}).get("contour_error")
+        if ce is not None and len(ce):
+            m = min(len(ce), len(t))
+            peak = float(np.max(ce)) * 1e3
+            lab = f"{name} (max {peak:.3g} µm)"
+            ax_ct.plot(t[:m], ce[:m] * 1e3, color=c, lw=0.9, label=lab)
+            ax_cs.plot(sp.s[:m], ce[:m] * 1e3, color=c, lw=0.9, label=lab)
     lim_v = min(machine.axis_array("max_velocity"))
     lim_a = min(machine.axis_array("max_accel"))
     lim_j = min(machine.axis_array("max_jerk"))
@@ -70,6 +80,11 @@ def compare_figure(results: Mapping[str, Any], machine: Any, out: str | Path, ti
     ax_acc.set(title="(d) axis acceleration", xlabel="time (s)", ylabel="mm/s²")
     ax_jerk.set(title="(e) axis jerk", xlabel="time (s)", ylabel="mm/s³")
     ax_chord.set(title="(f) chord error", xlabel="time (s)", ylabel="µm")
+    ax_ct.set(title="(g) contour error (actual to exact path)", xlabel="time (s)", ylabel="µm")
+    ax_cs.set(title="(h) contour error along the path", xlabel="arc length (mm)", ylabel="µm")
+    if not any(getattr(r, "extra", {}).get("contour_error") is not None for r in results.values()):
+        for ax in (ax_ct, ax_cs):
+            ax.text(0.5, 0.5, "no drives (link none)", ha="center", transform=ax.transAxes)
     jmax = max(
         (float(np.max(np.abs(r.metrics.axis_jerk))) for r in results.values() if r.metrics),
         default=lim_j,
@@ -83,8 +98,9 @@ def compare_figure(results: Mapping[str, Any], machine: Any, out: str | Path, ti
     if cmax > 5 * machine.chord_tolerance:
         ax_chord.set_ylim(0, 5 * machine.chord_tolerance * 1e3)
         ax_chord.text(0.01, 0.9, f"clipped: peak {cmax * 1e3:.3g} µm", transform=ax_chord.transAxes)
-    for ax in (ax_feed, ax_chord):
-        ax.legend(fontsize=8, loc="upper right")
+    for ax in (ax_feed, ax_chord, ax_ct, ax_cs):
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="upper right")
     for ax in (ax_vel, ax_acc, ax_jerk):
         ax.legend(fontsize=7, loc="upper right", ncol=len(results))
     for ax in axs.ravel()[1:]:

@@ -1,4 +1,5 @@
-"""Contour error: exact distance to the setpoint polyline, against a brute-force oracle."""
+"""Contour error: exact distance to the setpoint polyline (brute-force oracle) and to the exact
+programmed path (closed-form distance to an arc)."""
 
 from __future__ import annotations
 
@@ -58,3 +59,38 @@ def test_contour_errors_accepts_setpoints_object():
 
     d = contour_errors(None, Sp(), np.array([[0.5, 0.2, 0.0]]))
     assert np.allclose(d, [0.2])
+
+
+def _path(text: str):
+    from cnc_emu.config import load_machine
+    from cnc_emu.controller import load_path
+    from cnc_emu.gcode import parse_string
+
+    machine = load_machine("default")
+    return load_path(parse_string(text, machine=machine), machine)
+
+
+@settings(max_examples=20, deadline=None, print_blob=True)
+@given(
+    phi=st.floats(0.05, 3.0),
+    d=st.floats(-0.2, 0.2),
+    z=st.floats(-0.1, 0.1),
+)
+def test_exact_path_distance_to_an_arc(phi, d, z):
+    """Points at radius R + d beside a G2 arc: the distance is hypot(d, z), exactly."""
+    from cnc_emu.telemetry.contour import path_distances
+
+    path = _path("G21 G90 G17\nG0 X10 Y0 Z0\nG3 X-10 Y0 I-10 J0 F600\nM2\n")
+    r = 10.0 + d
+    q = np.array([[r * np.cos(phi), r * np.sin(phi), z]])
+    got = path_distances(path, q)[0]
+    assert abs(got - np.hypot(d, z)) < 1e-9, f"phi={phi} d={d} z={z}"
+
+
+def test_exact_path_is_not_the_setpoint_polyline():
+    """Between two coarse setpoints on an arc the polyline cuts inside; the path does not."""
+    path = _path("G21 G90 G17\nG0 X10 Y0 Z0\nG3 X-10 Y0 I-10 J0 F600\nM2\n")
+    sp = np.array([[10 * np.cos(a), 10 * np.sin(a), 0.0] for a in np.linspace(0, np.pi, 7)])
+    mid = np.array([[10 * np.cos(np.pi / 12), 10 * np.sin(np.pi / 12), 0.0]])  # on the arc
+    assert contour_errors(path, sp, mid)[0] < 1e-9
+    assert contour_errors(None, sp, mid)[0] > 0.05  # the chord's sagitta
