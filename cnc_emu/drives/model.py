@@ -294,6 +294,19 @@ def _run_period(
     return tripped
 
 
+_WARM = False
+
+
+def warm_up() -> None:
+    """Load (or compile) the kernel now, not at the first SYNC: a drive must answer in time."""
+    global _WARM
+    if not _WARM:
+        st = np.zeros(N_STATE)
+        pr = ServoParams.from_config(AxisDriveConfig()).vector(1.25e-4)
+        _run_period(st, pr, 0.0, 0.0, 0.0, 0.0, 1, 1.25e-4, True, False, 0.0, 1.0, 1.0)
+        _WARM = True
+
+
 class AxisServo:
     """One axis: mechanics, encoder and cascaded loops, advanced one SYNC period at a time.
 
@@ -321,6 +334,7 @@ class AxisServo:
         self.fe_window = 1.0 * self.cpm  # [counts]
         self.fe_timeout = 0.005  # [s]
         self.set_period(period_s)
+        warm_up()
 
     @property
     def x(self) -> float:
