@@ -4,7 +4,7 @@ Runs every program × planner × mapper × variant in lockstep (simulated time) 
 per run: the inputs, the status, and every summary JSON key. A variant is one combination of the
 ``--vary`` values (the cartesian product over all ``--vary`` options); each KEY is a dotted
 machine key as in ``config.with_overrides`` (``machine.max_feed``, ``axes.*.max_jerk``,
-``drives.bandwidth_hz``).
+``axes.*.drive.velocity_bandwidth_hz``).
 
 Runs execute in a ``concurrent.futures.ProcessPoolExecutor`` (``--workers N``) or, with
 ``--scheduler ADDRESS``, on a Dask distributed cluster through ``Client.get_executor()`` (same
