@@ -19,7 +19,7 @@ from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import RunState
 
 SIZE = (100, 30)
-FREEZE_T = 0.4  # [s] simulated time of the running screenshot (before the drives fault)
+FREEZE_T = 0.3  # [s] simulated time of the running screenshot (before the drives fault at 0.44 s)
 
 
 def _app(session: Session, program: Path) -> CncEmuApp:
