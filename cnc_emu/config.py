@@ -1,10 +1,10 @@
 """Machine configuration: TOML -> frozen dataclasses, with validation that names file and key.
 
 Schema (contract, docs/contracts.md): ``[machine]``, ``[axes.x|y|z]``, optional
-``[axes.x.drive]`` (the servo axis behind each axis, `AxisDriveConfig`) and optional ``[drives]`` (the CANopen side shared
-by every drive: position units, following-error window, heartbeat). A drive whose loops would be
-unstable (gain margin below 0 dB) is rejected here, with the file and the key. Optional
-``[planning]``: G64 smoothing and the jerk mode (`PlanningConfig`).
+``[axes.x.drive]`` (the servo axis behind each axis, `AxisDriveConfig`), optional ``[drives]``
+(the CANopen side shared by every drive: position units, following-error window, heartbeat) and
+optional ``[planning]`` (G64 smoothing and the jerk mode, `PlanningConfig`). A drive whose loops
+would be unstable (gain margin below 0 dB) is rejected here, with the file and the key.
 Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
 """
 
