@@ -557,10 +557,62 @@ def piece_memory(quick: bool) -> list[Figure]:
     return [Figure(group, "peak RSS (full run, tfss, link none)", d["peak_mib"], "MiB", note=note)]
 
 
+def dense_program_times(text: str, machine: str = "hsc") -> list[tuple[str, str, float, float]]:
+    """(smoothing, planner, machining time, planning time) of one G-code program."""
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_string
+    from cnc_emu.geometry import Path as GPath
+    from cnc_emu.planning import get_planner
+
+    m = load_machine(machine)
+    prog = parse_string(text, "<dense>", m)
+    out = []
+    for smoothing in ("compress", "blend", "off"):
+        t0 = time.perf_counter()
+        path = GPath.from_program(prog, m, smoothing=smoothing)
+        t_path = time.perf_counter() - t0
+        for planner in ("tfss", "scd", "cte"):
+            t0 = time.perf_counter()
+            prof = get_planner(planner).plan(path, m)
+            out.append((smoothing, planner, prof.duration, t_path + time.perf_counter() - t0))
+    return out
+
+
+def piece_dense(quick: bool) -> list[Figure]:
+    """Dense G1 programs under G64 on the `hsc` machine: machining time per planner and
+    smoothing mode, against the same planner with smoothing off; path and planning time beside."""
+    from cnc_emu.gcode.samples import pocket_program, raster_program
+
+    programs = [
+        ("pocket (G1 chords)", pocket_program(radius=8.0 if quick else 20.0)),
+        ("raster surface", raster_program(size=12.0 if quick else 40.0)),
+    ]
+    if LINUXCNC_CHIPS.is_file() and not quick:
+        programs.append(("3D_Chips.ngc", LINUXCNC_CHIPS.read_text()))
+    figs = []
+    for label, text in programs:
+        rows = dense_program_times(text)
+        off = {p: t for s, p, t, _ in rows if s == "off"}
+        for smoothing, planner, t, t_plan in rows:
+            figs.append(
+                Figure(
+                    f"dense G64 program: {label}",
+                    f"{planner}, smoothing {smoothing}: machining time",
+                    t,
+                    "s",
+                    None if smoothing == "off" else off[planner],
+                    "" if smoothing == "off" else f"{planner}, smoothing off",
+                    f"path + planning {t_plan:.3g} s",
+                )
+            )
+    return figs
+
+
 PIECES: list[tuple[str, Callable[[bool], list[Figure]]]] = [
     ("MTTP vs toppra", piece_mttp),
     ("TFSS planning vs toppra", piece_tfss_planning),
     ("TFSS planning vs machining time", piece_planning_rate),
+    ("dense G64 programs", piece_dense),
     ("7-phase segment vs ruckig", piece_scurve),
     ("G-code interpreter", piece_parser),
     ("offline interpolation", piece_interpolation),
