@@ -59,6 +59,9 @@ class MachineConfig:
     drives: DrivesConfig = field(default_factory=DrivesConfig)
     name: str = "custom"
     source: str = "<memory>"
+    tool_table: str | None = None  # path of a LinuxCNC tool.tbl (absolute once loaded)
+    tool_table_units: str = "mm"  # length units of the tool table: "mm" or "inch"
+    subroutine_path: tuple[str, ...] = ()  # directories searched by ``o<name> call``
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -88,6 +91,7 @@ _MACHINE_REQUIRED = (
     "corner_tolerance",
     "tracking_error",
 )
+_MACHINE_OPTIONAL = ("tool_table", "tool_table_units", "subroutine_path")
 _AXIS_REQUIRED = ("max_velocity", "max_accel", "max_jerk", "min", "max")
 
 
@@ -119,6 +123,34 @@ def _check_keys(
             raise ConfigError("missing required key", file=file, key=f"{prefix}.{k}")
 
 
+def _interpreter_keys(m: Mapping[str, Any], file: str) -> dict[str, Any]:
+    """The optional interpreter keys of ``[machine]``; paths are made relative to the TOML."""
+    base = Path(file).parent if Path(file).is_file() else Path.cwd()
+    out: dict[str, Any] = {}
+    if "tool_table" in m:
+        v = m["tool_table"]
+        if not isinstance(v, str) or not v:
+            raise ConfigError("expected a file name", file=file, key="machine.tool_table")
+        out["tool_table"] = str(base / v)
+    if "tool_table_units" in m:
+        v = m["tool_table_units"]
+        if v not in ("mm", "inch"):
+            raise ConfigError(
+                f"expected 'mm' or 'inch', got {v!r}", file=file, key="machine.tool_table_units"
+            )
+        out["tool_table_units"] = v
+    if "subroutine_path" in m:
+        v = m["subroutine_path"]
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(d, str) and d for d in v):
+            raise ConfigError(
+                "expected a list of directory names", file=file, key="machine.subroutine_path"
+            )
+        out["subroutine_path"] = tuple(str(base / d) for d in v)
+    return out
+
+
 def machine_from_dict(
     data: Mapping[str, Any], *, file: str = "<memory>", name: str = "custom"
 ) -> MachineConfig:
@@ -131,8 +163,9 @@ def machine_from_dict(
     if "axes" not in data or not data["axes"]:
         raise ConfigError("missing required table (at least one axis)", file=file, key="axes")
     m = data["machine"]
-    _check_keys(m, _MACHINE_REQUIRED, _MACHINE_REQUIRED, "machine", file)
-    mvals = {k: _number(m[k], f"machine.{k}", file) for k in _MACHINE_REQUIRED}
+    _check_keys(m, _MACHINE_REQUIRED + _MACHINE_OPTIONAL, _MACHINE_REQUIRED, "machine", file)
+    mvals: dict[str, Any] = {k: _number(m[k], f"machine.{k}", file) for k in _MACHINE_REQUIRED}
+    mvals.update(_interpreter_keys(m, file))
     if not 0.000125 - 1e-12 <= mvals["period"] <= 0.010 + 1e-12:
         raise ConfigError("must be between 0.000125 and 0.01 s", file=file, key="machine.period")
     axes: dict[str, AxisConfig] = {}
@@ -217,6 +250,12 @@ def load_machine(name_or_path: str | Path = "default") -> MachineConfig:
 def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
     """The TOML document of a MachineConfig (inverse of machine_from_dict)."""
     out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}
+    if machine.tool_table is not None:
+        out["machine"]["tool_table"] = machine.tool_table
+    if machine.tool_table_units != "mm":
+        out["machine"]["tool_table_units"] = machine.tool_table_units
+    if machine.subroutine_path:
+        out["machine"]["subroutine_path"] = list(machine.subroutine_path)
     out["axes"] = {a: dataclasses.asdict(c) for a, c in machine.axes.items()}
     out["drives"] = dataclasses.asdict(machine.drives)
     return out

@@ -94,7 +94,8 @@ _OPS = ("le", "ge", "eq", "between")
 _MACHINE_FIELDS = tuple(
     f.name
     for f in fields(MachineConfig)
-    if f.name not in ("axes", "drives", "name", "source")  # nested or descriptive
+    if f.name
+    not in ("axes", "drives", "name", "source", "tool_table", "tool_table_units", "subroutine_path")
 )
 _AXIS_FIELDS = tuple(f.name for f in fields(AxisConfig))
 _DRIVES_FIELDS = tuple(f.name for f in fields(DrivesConfig))

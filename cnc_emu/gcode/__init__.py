@@ -18,7 +18,9 @@ and stored positions (#5161.., #5181.., #5211.., #5221..) are kept in mm.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import GcodeError
@@ -33,6 +35,7 @@ from cnc_emu.gcode.program import (
     Program,
     RapidMove,
 )
+from cnc_emu.gcode.tools import Tool, ToolTable
 
 __all__ = [
     "ArcMove",
@@ -44,9 +47,28 @@ __all__ = [
     "PathMode",
     "Program",
     "RapidMove",
+    "Tool",
+    "ToolTable",
     "parse_file",
     "parse_string",
+    "tool_table_for",
 ]
+
+
+def tool_table_for(
+    machine: MachineConfig | None,
+    tool_table: ToolTable | str | Path | None = None,
+    tool_table_units: str | None = None,
+) -> ToolTable | None:
+    """The tool table to use: ``tool_table`` if given (a table or a file), else the machine's."""
+    if isinstance(tool_table, ToolTable):
+        return tool_table
+    units = tool_table_units or (machine.tool_table_units if machine is not None else "mm")
+    if tool_table is None and machine is not None and machine.tool_table is not None:
+        tool_table = machine.tool_table
+    if tool_table is None:
+        return None
+    return ToolTable.load(tool_table, units)
 
 
 def parse_string(
@@ -57,6 +79,9 @@ def parse_string(
     max_loop_iterations: int | None = None,
     block_delete: bool = False,
     require_end: bool = False,
+    tool_table: ToolTable | str | Path | None = None,
+    tool_table_units: str | None = None,
+    subroutine_path: Sequence[str | Path] | None = None,
 ) -> Program:
     """Interpret G-code text; soft limits are checked when a machine config is given.
 
@@ -64,6 +89,11 @@ def parse_string(
     are skipped (off by default, as in LinuxCNC and rs274). ``require_end`` applies LinuxCNC's
     rule that a program ends with M2/M30 or a closing ``%`` ("File ended with no percent sign
     or program end"); by default the end of the text also ends the program.
+
+    ``tool_table`` (a :class:`ToolTable` or a ``tool.tbl`` file read in ``tool_table_units``)
+    overrides the machine's ``tool_table``; with neither, only tool 0 exists. ``o<name> call``
+    of a subroutine not defined in the text loads ``name.ngc`` from the program's directory,
+    then from ``subroutine_path`` (default: the machine's ``subroutine_path``).
     """
     from cnc_emu.gcode.interpreter import Interpreter
 
@@ -74,12 +104,12 @@ def parse_string(
         max_loop_iterations=max_loop_iterations,
         block_delete=block_delete,
         require_end=require_end,
+        tools=tool_table_for(machine, tool_table, tool_table_units),
+        subroutine_path=subroutine_path,
     ).run()
 
 
-def parse_file(
-    path: str | Path, machine: MachineConfig | None = None, **kwargs: int | bool | None
-) -> Program:
+def parse_file(path: str | Path, machine: MachineConfig | None = None, **kwargs: Any) -> Program:
     """Read and interpret a G-code file (UTF-8; undecodable bytes are a GcodeError)."""
     p = Path(path)
     try:
@@ -96,4 +126,4 @@ def parse_file(
         raise GcodeError(
             "Bad character used (not UTF-8)", file=str(path), line=line, col=col
         ) from None
-    return parse_string(text, str(path), machine, **kwargs)  # type: ignore[arg-type]
+    return parse_string(text, str(path), machine, **kwargs)

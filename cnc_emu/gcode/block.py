@@ -24,6 +24,8 @@ from cnc_emu.gcode.modal import (
 from cnc_emu.gcode.moves import AXES, AXIS_SET, INCH, BlockError, MotionMixin
 from cnc_emu.gcode.nurbs_modes import NurbsModes
 from cnc_emu.gcode.program import Dwell, Event, EventKind, PathMode
+from cnc_emu.gcode.tooling import ToolMixin
+from cnc_emu.gcode.tools import ToolTable
 
 __all__ = ["BlockError", "BlockExecutor"]
 _FAST_OK = frozenset("XYZFN")
@@ -35,14 +37,19 @@ _READ_CHECKED = {
     "S": "Negative spindle speed used",
     "T": "Negative tool id (tool not found)",
 }
+_READ_MIN = {"H": "Negative h word used"}  # below -1 (-1 reads as "no H")
 ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")  # D, H: rejected as unused below
 
 
-class BlockExecutor(MotionMixin):
+class BlockExecutor(MotionMixin, ToolMixin):
     """Modal state machine of the interpreter; appends canonical items to ``items``."""
 
-    def __init__(self, params: Params, machine: MachineConfig | None) -> None:
+    def __init__(
+        self, params: Params, machine: MachineConfig | None, tools: ToolTable | None = None
+    ) -> None:
         self.params = params
+        self.tools = tools.copy() if tools is not None else ToolTable()  # G10 L1 writes here
+        self.has_table = tools is not None
         self.items: list = []
         self.limits = SoftLimits(machine)
         absent = set(self.limits.absent_axes)  # words for these take the checked slow path
@@ -52,6 +59,7 @@ class BlockExecutor(MotionMixin):
         self.pos = [0.0, 0.0, 0.0]  # [mm] machine coordinates
         self.g5x = [0.0, 0.0, 0.0]  # [mm] active G54.. offset
         self.g92 = [0.0, 0.0, 0.0]  # [mm]
+        self.tlo = [0.0, 0.0, 0.0]  # [mm] tool length offset (G43..)
         self.coord_system = 1
         self.unit = 1.0  # mm per program unit
         self.incremental = False
@@ -74,6 +82,7 @@ class BlockExecutor(MotionMixin):
             for j in range(3):
                 params.num.setdefault(k + j, 0.0)
         params.num[5220] = 1.0
+        self.update_tool_params()
 
     # -- parameters the interpreter exposes --------------------------------------------------------
     def special_param(self, name: str) -> float | None:
@@ -99,12 +108,13 @@ class BlockExecutor(MotionMixin):
 
     @property
     def _off(self) -> tuple[float, float, float]:
-        a, b = self.g5x, self.g92
-        return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+        a, b, t = self.g5x, self.g92, self.tlo
+        return (a[0] + b[0] + t[0], a[1] + b[1] + t[1], a[2] + b[2] + t[2])
 
     def program_pos(self) -> list[float]:
         """Current position in program coordinates and units."""
-        return [(self.pos[i] - self.g5x[i] - self.g92[i]) / self.unit for i in range(3)]
+        off = self._off
+        return [(self.pos[i] - off[i]) / self.unit for i in range(3)]
 
     # -- entry points ------------------------------------------------------------------------------
     def execute_fast(self, words: list[tuple[str, str]], line: int) -> None:
@@ -130,6 +140,8 @@ class BlockExecutor(MotionMixin):
                 v = w[letter] = float(num)
                 if v < 0.0 and letter in _READ_CHECKED:
                     raise BlockError(_READ_CHECKED[letter], letter)
+                if v < -1.0 and letter in _READ_MIN:
+                    raise BlockError(_READ_MIN[letter], letter)
         if not g and not m and self.nurbs.active and "K" in w and self._nurbs_ok.issuperset(w):
             self.nurbs.continue_block(w, {}, line)
             return
@@ -165,6 +177,8 @@ class BlockExecutor(MotionMixin):
                 w[letter] = v
                 if v < 0.0 and letter in _READ_CHECKED:
                     raise BlockError(_READ_CHECKED[letter], col=col)
+                if v < -1.0 and letter in _READ_MIN:
+                    raise BlockError(_READ_MIN[letter], col=col)
         settings = []
         for target, value, col in pl.assigns:
             try:
@@ -255,16 +269,10 @@ class BlockExecutor(MotionMixin):
             if self.spindle != "off" and 7 not in mgroups:
                 self._event(line, EventKind.SPINDLE, {"state": self.spindle, "speed": self.speed})
         if "T" in w:
-            t = w["T"]
-            if t < 0:
-                raise BlockError("Negative tool id (tool not found)", "T")
-            if t != round(t):
-                raise BlockError("Tool number must be an integer", "T")
-            self.selected_tool = int(t)
-            self._event(line, EventKind.TOOL, {"select": self.selected_tool})
-        if mgroups.get(6) == 6:
-            self.tool = self.selected_tool
-            self._event(line, EventKind.TOOL, {"change": self.tool})
+            self.select_tool(w["T"], line)
+        tc = mgroups.get(6)
+        if tc is not None:
+            self.change_tool(tc, w, line)
         sp = mgroups.get(7)
         if sp is not None:
             self.spindle = {3: "cw", 4: "ccw", 5: "off"}[sp]
@@ -287,6 +295,9 @@ class BlockExecutor(MotionMixin):
         units = groups.get(6)
         if units is not None:
             self.unit = INCH if units == 200 else 1.0
+        tl = groups.get(8)
+        if tl is not None:
+            self.tool_length(tl, w)
         cs = groups.get(12)
         if cs is not None:
             self._select_coord_system(COORD_SYSTEMS[cs])
@@ -326,7 +337,12 @@ class BlockExecutor(MotionMixin):
         has_axes = not AXIS_SET.isdisjoint(w)
         g0 = groups.get(0)
         if not strict:
-            if motion_code is None and has_axes and g0 not in (100, 280, 300, 920):
+            if (
+                motion_code is None
+                and has_axes
+                and g0 not in (100, 280, 300, 920)
+                and groups.get(8) != 431
+            ):
                 motion_code = self.motion if self.motion != 800 else None
             return motion_code
         if motion_code == 800 and has_axes:
@@ -334,7 +350,7 @@ class BlockExecutor(MotionMixin):
         g0_uses_axes = g0 in (100, 280, 300, 920)
         if g0_uses_axes and motion_code is not None and has_axes:
             raise BlockError("Cannot use two g codes that both use axis values", "G")
-        if motion_code is None and has_axes and not g0_uses_axes:
+        if motion_code is None and has_axes and not g0_uses_axes and groups.get(8) != 431:
             if self.motion is None:
                 raise BlockError("Cannot use axis values without a g code that uses them", "X")
             if self.motion == 800:
@@ -374,13 +390,13 @@ class BlockExecutor(MotionMixin):
                 "M98 or NURBS code",
                 "L",
             )
-        if "Q" in w and not (g0 == 100 or blend or motion == 50):
+        if "Q" in w and not (g0 == 100 or blend or motion == 50 or mgroups.get(6) == 61):
             raise BlockError(
                 "Q word with no G5, G10, G64, G73, G76, G83, M19, M66, M67, M68 or user M code "
                 "that uses it",
                 "Q",
             )
-        if "H" in w and groups.get(8) != 430:
+        if "H" in w and groups.get(8) not in (430, 432):
             raise BlockError("H word with no G43 or G76 to use it", "H")
         if "D" in w:
             raise BlockError(

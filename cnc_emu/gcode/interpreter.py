@@ -9,6 +9,8 @@ program that fails.
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
+from pathlib import Path
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import GcodeError
@@ -26,6 +28,7 @@ from cnc_emu.gcode.lexer import (
     lex_line,
 )
 from cnc_emu.gcode.program import Program
+from cnc_emu.gcode.tools import ToolTable
 
 cam_match = CAM_LINE.fullmatch
 _OLINE = re.compile(r"[ \t]*(?:/[ \t]*)?(?:[nN][ \t\d.]*)?[oO]")
@@ -44,6 +47,8 @@ class Interpreter:
         max_call_depth: int | None = None,
         block_delete: bool = False,
         require_end: bool = False,
+        tools: ToolTable | None = None,
+        subroutine_path: Sequence[str | Path] | None = None,
     ) -> None:
         self.file = file
         self.block_delete = block_delete
@@ -52,7 +57,7 @@ class Interpreter:
         self.max_loops = max_loop_iterations or control.MAX_LOOP_ITERATIONS
         self.max_depth = max_call_depth or control.MAX_CALL_DEPTH
         self.params = Params(self._special)
-        self.block = BlockExecutor(self.params, machine)
+        self.block = BlockExecutor(self.params, machine, tools)
         self._cache: dict[int, ParsedLine] = {}
         owords: dict[int, OWord] = {}
         for idx, raw in enumerate(self.lines):

@@ -49,7 +49,7 @@ for _code in (70, 80):
 
 # Known to LinuxCNC but outside this interpreter's scope: rejected with a clear message.
 G_UNSUPPORTED = frozenset(
-    {330, 331, 760, 730, 171, 181, 191, 950, 410, 420, 411, 421, 431, 432, 960, 520}
+    {330, 331, 760, 730, 171, 181, 191, 950, 410, 420, 411, 421, 960, 520}
     | set(range(810, 900, 10))
     | {382, 383, 384, 385}
 )
@@ -61,6 +61,7 @@ M_GROUPS: dict[int, int] = {
     30: 4,
     60: 4,
     6: 6,
+    61: 6,
     3: 7,
     4: 7,
     5: 7,

@@ -182,7 +182,7 @@ class MotionMixin:
                 raise BlockError("All axes missing with G52 or G92", "G", 92.0)
             for i, a in enumerate(AXES):
                 if a in w:
-                    self.g92[i] = self.pos[i] - self.g5x[i] - w[a] * self.unit
+                    self.g92[i] = self.pos[i] - self.g5x[i] - self.tlo[i] - w[a] * self.unit
                 num[5211 + i] = self.g92[i]
             num[5210] = 1.0
         elif code == 921:
@@ -201,8 +201,11 @@ class MotionMixin:
         if "L" not in w:
             raise BlockError("Line number missing with G10", "G", 10.0)
         lv = w["L"]
+        if lv in (1.0, 10.0, 11.0):
+            self.g10_tool(int(lv), w)
+            return
         if lv not in (2.0, 20.0):
-            raise BlockError(f"G10 L{lv:g} is not supported (only L2 and L20)", "L")
+            raise BlockError(f"G10 L{lv:g} is not supported (only L1, L2, L10, L11 and L20)", "L")
         p = w.get("P")
         if p is None or p != round(p) or not 0 <= p <= 9:
             raise BlockError(f"P value out of range (0-9) with G10 L{int(lv)}", "P")
@@ -215,7 +218,7 @@ class MotionMixin:
             if a in w:
                 v = w[a] * self.unit
                 if lv == 20.0:
-                    v = self.pos[i] - self.g92[i] - v
+                    v = self.pos[i] - self.g92[i] - self.tlo[i] - v
                 num[base + i] = v
         if n == self.coord_system:
             self._select_coord_system(n)
@@ -234,7 +237,7 @@ class MotionMixin:
             elif self.incremental:
                 end[i] = pos[i] + v * u
             else:
-                off = self.g5x[i] + self.g92[i]
+                off = self.g5x[i] + self.g92[i] + self.tlo[i]
                 end[i] = v * u + off if off else v * u  # keeps -0.0 as LinuxCNC prints it
         return end
 
@@ -351,7 +354,7 @@ class MotionMixin:
                     for let in (l1, l2):
                         if let not in w:
                             raise BlockError(f"{let} word missing in absolute center arc", "G")
-                    off = [self.g5x[k] + self.g92[k] for k in range(3)]
+                    off = self._off
                     c1 = w[l1] * u + off[i1]
                     c2 = w[l2] * u + off[i2]
                 abs_tol = (0.02 if u == 1.0 else 0.002 * INCH) * math.sqrt(2.0)
@@ -391,7 +394,7 @@ class MotionMixin:
 
     def _arc_detail(self, plane: Plane, start, end, c1: float, c2: float) -> str:
         i1, i2, _ = plane.value
-        off = [self.g5x[k] + self.g92[k] for k in range(3)]
+        off = self._off
         u = self.unit
         a1, a2 = AXES[i1], AXES[i2]
 

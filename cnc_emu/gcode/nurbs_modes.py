@@ -148,7 +148,7 @@ class NurbsModes:
             for i, a in enumerate(AXES):
                 if a in w:
                     v = w[a] * ex.unit
-                    p[i] = prev[i] + v if ex.incremental else v + ex.g5x[i] + ex.g92[i]
+                    p[i] = prev[i] + v if ex.incremental else v + ex.g5x[i] + ex.g92[i] + ex.tlo[i]
             self._add_point(st, p, w, line)
             return
         k = w["K"]
@@ -318,5 +318,5 @@ class NurbsModes:
 
 
 def _fmt(ex: BlockExecutor, p: list[float]) -> str:
-    prog = [(p[i] - ex.g5x[i] - ex.g92[i]) / ex.unit for i in range(3)]
+    prog = [(p[i] - ex.g5x[i] - ex.g92[i] - ex.tlo[i]) / ex.unit for i in range(3)]
     return ", ".join(f"{a}{v:.4f}" for a, v in zip(AXES, prog))

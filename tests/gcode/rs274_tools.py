@@ -2,8 +2,9 @@
 
 Not a test module: ``record()`` writes the fixtures (``python tests/gcode/rs274_tools.py``), and
 the agreement tests import ``canon_moves``/``compare`` from here. rs274 prints positions in
-program coordinates and program units; offsets come as SET_G5X_OFFSET / SET_G92_OFFSET lines, so
-machine mm = (position + g5x + g92) x units.
+program coordinates and program units; offsets come as SET_G5X_OFFSET / SET_G92_OFFSET /
+USE_TOOL_LENGTH_OFFSET lines, so machine mm = (position + g5x + g92 + tool offset) x units.
+rs274 reads the tool table (``TOOL_TABLE``) in inches, so cnc-emu reads it with units "inch".
 """
 
 from __future__ import annotations
@@ -90,6 +91,7 @@ def canon_moves(
     scale = 1.0
     g5x = [0.0, 0.0, 0.0]
     g92 = [0.0, 0.0, 0.0]
+    tlo = [0.0, 0.0, 0.0]
     feed = 0.0  # program units per minute
     plane = "XY"
     pos = [0.0, 0.0, 0.0]
@@ -107,13 +109,16 @@ def canon_moves(
         elif name == "SET_G92_OFFSET":
             v = _floats(args)
             g92 = [v[0] * scale, v[1] * scale, v[2] * scale]
+        elif name == "USE_TOOL_LENGTH_OFFSET":
+            v = [float(a) for a in args.replace(",", " ").split()]
+            tlo = [v[0] * scale, v[1] * scale, v[2] * scale]
         elif name == "SET_FEED_RATE":
             feed = _floats(args)[0]
         elif name == "SELECT_PLANE":
             plane = args.replace("CANON_PLANE_", "").strip()
         elif name in ("STRAIGHT_TRAVERSE", "STRAIGHT_FEED"):
             v = _floats(args)
-            end = [v[k] * scale + g5x[k] + g92[k] for k in range(3)]
+            end = [v[k] * scale + g5x[k] + g92[k] + tlo[k] for k in range(3)]
             if max(abs(end[k] - pos[k]) for k in range(3)) <= 0.5e-4 * scale + 1e-9:
                 continue  # zero-length within rs274's print resolution
             kind = "rapid" if name == "STRAIGHT_TRAVERSE" else "line"
@@ -130,8 +135,8 @@ def canon_moves(
             center = [0.0, 0.0, 0.0]
             end[idx[0]], end[idx[1]], end[idx[2]] = e1, e2, e3
             center[idx[0]], center[idx[1]] = c1, c2
-            end = [end[k] * scale + g5x[k] + g92[k] for k in range(3)]
-            center = [center[k] * scale + g5x[k] + g92[k] for k in range(3)]
+            end = [end[k] * scale + g5x[k] + g92[k] + tlo[k] for k in range(3)]
+            center = [center[k] * scale + g5x[k] + g92[k] + tlo[k] for k in range(3)]
             center[idx[2]] = pos[idx[2]]
             moves.append(
                 CanonMove(
@@ -152,14 +157,20 @@ def canon_moves(
     return moves
 
 
-def record() -> None:
-    """Re-record every fixture ``rs274/NAME.rs274.json`` from the installed rs274."""
-    for prog in sorted(PROGRAMS.glob("*.ngc")):
+def record(patterns: list[str] | None = None) -> None:
+    """Re-record the fixtures ``rs274/NAME.rs274.json`` from the installed rs274.
+
+    ``patterns`` (glob patterns of NAME, e.g. ``tool_*``) limit it; by default every fixture.
+    """
+    progs = sorted(PROGRAMS.glob("*.ngc"))
+    if patterns:
+        progs = [p for p in progs if any(p.match(f"{pat}.ngc") for pat in patterns)]
+    for prog in progs:
         data = run_rs274(prog)
         (PROGRAMS / f"{prog.stem}.rs274.json").write_text(json.dumps(data, indent=1) + "\n")
         print(prog.name, "rc", data["rc"], data["error"])
 
 
 if __name__ == "__main__":
-    record()
+    record(sys.argv[1:])
     sys.exit(0)

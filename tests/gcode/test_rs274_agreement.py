@@ -14,7 +14,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from rs274_tools import PROGRAMS, CanonMove, canon_moves, run_rs274
+from rs274_tools import PROGRAMS, TOOL_TABLE, CanonMove, canon_moves, run_rs274
 
 from cnc_emu.errors import GcodeError
 from cnc_emu.gcode import parse_file
@@ -26,11 +26,12 @@ DIFFERENT_WORDING = {
     "err_48": "rs274 reports an internal conversion failure for a missing operand",
 }
 FIXTURES = sorted(PROGRAMS.glob("*.ngc"))
+TOOLS = {"tool_table": TOOL_TABLE, "tool_table_units": "inch"}  # rs274 reads inches
 
 
 def _ours(program: Path) -> list[CanonMove]:
     out: list[CanonMove] = []
-    for it in parse_file(program, require_end=True).items:
+    for it in parse_file(program, require_end=True, **TOOLS).items:
         if isinstance(it, RapidMove):
             out.append(CanonMove("rapid", it.end, None))
         elif isinstance(it, LineMove):
@@ -54,7 +55,7 @@ def check_agreement(program: Path, ref: dict) -> None:
     """Assert that our interpretation of ``program`` agrees with rs274's result ``ref``."""
     if ref["rc"] != 0:
         with pytest.raises(GcodeError) as info:
-            parse_file(program, require_end=True)
+            parse_file(program, require_end=True, **TOOLS)
         err = info.value
         assert err.line >= 1 and err.col >= 1
         lines = program.read_text().splitlines()
@@ -64,7 +65,9 @@ def check_agreement(program: Path, ref: dict) -> None:
         return
     ours = _ours(program)
     ends = [
-        it.end for it in parse_file(program, require_end=True).motions if isinstance(it, NurbsMove)
+        it.end
+        for it in parse_file(program, require_end=True, **TOOLS).motions
+        if isinstance(it, NurbsMove)
     ]
     theirs = canon_moves(ref["canon"], ends)
     assert [m.kind for m in ours] == [m.kind for m in theirs], (ours, theirs)
