@@ -247,6 +247,23 @@ def load_machine(name_or_path: str | Path = "default") -> MachineConfig:
     return machine_from_dict(data, file=file, name=name)
 
 
+def with_tool_table(
+    machine: MachineConfig, tool_table: str | Path | None, units: str | None = None
+) -> MachineConfig:
+    """The machine with another tool table and/or table units (``--tool-table``, ...)."""
+    changes: dict[str, Any] = {}
+    if tool_table is not None:
+        p = Path(tool_table)
+        if not p.is_file():
+            raise ConfigError("no such tool table file", file=str(tool_table), key="tool_table")
+        changes["tool_table"] = str(p.resolve())
+    if units is not None:
+        if units not in ("mm", "inch"):
+            raise ConfigError(f"expected 'mm' or 'inch', got {units!r}", key="tool_table_units")
+        changes["tool_table_units"] = units
+    return dataclasses.replace(machine, **changes) if changes else machine
+
+
 def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
     """The TOML document of a MachineConfig (inverse of machine_from_dict)."""
     out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from cnc_emu.config import MachineConfig, load_machine, with_overrides
+from cnc_emu.config import MachineConfig, load_machine, with_overrides, with_tool_table
 from cnc_emu.errors import CncEmuError, ConfigError
 from cnc_emu.expectations import evaluate, evaluate_outcome
 from cnc_emu.scenario import Outcome, Scenario, load_scenario
@@ -109,16 +109,19 @@ def run_scenario(
     *,
     runner: RunFn | None = None,
     base_dir: Path | None = None,
+    tool_table: str | Path | None = None,
+    tool_table_units: str | None = None,
 ) -> ScenarioResult:
     """Run every planner × mapper of a scenario and evaluate its expectations.
 
     `runner` defaults to :func:`cnc_emu.controller.run_program` (same signature); tests may
     inject another. Errors in the scenario file raise ConfigError; an error raised by a run is
     recorded in its CaseResult (``error``) unless the scenario expects a fault and the error
-    is a drive or link fault, which then counts as the fault.
+    is a drive or link fault, which then counts as the fault. ``tool_table`` and
+    ``tool_table_units`` override the machine's (``check --tool-table``).
     """
     scenario = source if isinstance(source, Scenario) else load_scenario(source, base_dir=base_dir)
-    machine = scenario_machine(scenario)
+    machine = with_tool_table(scenario_machine(scenario), tool_table, tool_table_units)
     if not scenario.program.is_file():
         raise ConfigError(
             f"no such program {scenario.program}", file=scenario.source, key="program"

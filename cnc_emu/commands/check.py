@@ -17,6 +17,7 @@ from pathlib import Path
 from rich.console import Console
 from rich.table import Table
 
+from cnc_emu.commands.common import add_tool_table_args
 from cnc_emu.testing import ScenarioResult, run_scenario
 
 
@@ -29,6 +30,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("scenarios", nargs="+", metavar="SCENARIO.toml", help="scenario files")
+    add_tool_table_args(p)
     p.add_argument("--junit", metavar="FILE.xml", help="write a JUnit XML report")
     p.add_argument("--quiet", action="store_true", help="print only failing rows and the verdict")
     p.set_defaults(func=main)
@@ -41,7 +43,9 @@ def main(args: argparse.Namespace) -> int:
         console.width = 140  # logs and pipes get readable rows, not 80 columns
     results = []
     for path in args.scenarios:
-        res = run_scenario(Path(path))
+        res = run_scenario(
+            Path(path), tool_table=args.tool_table, tool_table_units=args.tool_table_units
+        )
         results.append(res)
         if args.quiet and res.passed:
             n = sum(len(c.outcomes) for c in res.cases)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def add_machine_arg(p: argparse.ArgumentParser) -> None:
@@ -11,4 +12,30 @@ def add_machine_arg(p: argparse.ArgumentParser) -> None:
         default="default",
         metavar="NAME|PATH",
         help="machine preset name (default, paper-star, paper-fan) or path to a TOML file",
+    )
+
+
+def add_tool_table_args(p: argparse.ArgumentParser) -> None:
+    """``--tool-table FILE`` and ``--tool-table-units mm|inch`` (override the machine TOML)."""
+    p.add_argument(
+        "--tool-table",
+        default=None,
+        metavar="FILE",
+        help="LinuxCNC tool table (tool.tbl format); overrides the machine's tool_table",
+    )
+    p.add_argument(
+        "--tool-table-units",
+        default=None,
+        choices=("mm", "inch"),
+        help="length units of the tool table (default: the machine's, else mm)",
+    )
+
+
+def machine_from_args(args: argparse.Namespace) -> Any:
+    """``load_machine(args.machine)`` with the tool table options applied."""
+    from cnc_emu.config import load_machine, with_tool_table
+
+    machine = load_machine(args.machine)
+    return with_tool_table(
+        machine, getattr(args, "tool_table", None), getattr(args, "tool_table_units", None)
     )

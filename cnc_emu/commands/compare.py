@@ -72,10 +72,10 @@ def main(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from cnc_emu.config import load_machine
+    from cnc_emu.commands.common import machine_from_args
     from cnc_emu.telemetry.outputs import summary_json
 
-    machine = load_machine(args.machine)
+    machine = machine_from_args(args)
     results = run_all(args, machine)
     summaries = {k: r.summary for k, r in results.items()}
     if args.plot:

@@ -8,7 +8,7 @@ import os
 import sys
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 
 
 def item_to_dict(item: Any) -> dict[str, Any]:
@@ -40,10 +40,10 @@ def item_to_dict(item: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cnc_emu.config import load_machine
+    from cnc_emu.commands.common import machine_from_args
     from cnc_emu.gcode import parse_file
 
-    machine = load_machine(args.machine)
+    machine = machine_from_args(args)
     program = parse_file(args.file, machine, require_end=args.strict)
     write = sys.stdout.write
     try:
@@ -69,6 +69,7 @@ def register(subparsers: Any) -> None:
     )
     p.add_argument("file", metavar="FILE", help="G-code program (.ngc)")
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument(
         "--strict",
         action="store_true",

@@ -12,7 +12,7 @@ import json
 import time
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 
 
 def register(subparsers: Any) -> None:
@@ -25,6 +25,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("file", metavar="FILE", help="G-code program")
     p.add_argument("--planner", default="tfss", help="planner plugin name (see `cnc-emu plugins`)")
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument(
         "--mttp",
         choices=("reach", "lp", "lp-rbf"),
@@ -81,12 +82,12 @@ def plot_feed(profile, path: str, title: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from cnc_emu.config import load_machine
+    from cnc_emu.commands.common import machine_from_args
     from cnc_emu.gcode import parse_file
     from cnc_emu.geometry import Path
     from cnc_emu.planning import get_planner
 
-    machine = load_machine(args.machine)
+    machine = machine_from_args(args)
     program = parse_file(args.file, machine)
     path = Path.from_program(program, machine)
     options = {"mttp": args.mttp} if args.mttp else {}

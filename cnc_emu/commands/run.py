@@ -6,7 +6,7 @@ import argparse
 import importlib.util
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 
 
 def _link_available() -> bool:
@@ -22,6 +22,7 @@ DEFAULT_LINK = "virtual" if _link_available() else "none"
 def add_run_args(p: argparse.ArgumentParser) -> None:
     """Options shared by `run` and `compare`."""
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument("--mapper", default="exact", help="parameter mapper (default: exact)")
     p.add_argument(
         "--link",
@@ -49,11 +50,11 @@ def register(sub: Any) -> None:
 def main(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from cnc_emu.config import load_machine
+    from cnc_emu.commands.common import machine_from_args
     from cnc_emu.telemetry.outputs import write_setpoints_csv, write_summary_json
 
     console = Console(stderr=False)
-    machine = load_machine(args.machine)
+    machine = machine_from_args(args)
     result = _run_with_progress(args, machine, console)
     if args.setpoints:
         write_setpoints_csv(args.setpoints, result.setpoints, result.actual)

@@ -31,7 +31,7 @@ from typing import Any
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 from cnc_emu.errors import CncEmuError, ConfigError
 from cnc_emu.telemetry.runinfo import LINK_KEYS, SUMMARY_KEYS
 
@@ -51,6 +51,8 @@ class SweepCase:
     machine: str
     overrides: tuple[tuple[str, float], ...] = ()
     link: str = "none"
+    tool_table: str | None = None  # --tool-table: overrides the machine's
+    tool_table_units: str | None = None
 
 
 def parse_vary(spec: str) -> tuple[str, tuple[float, ...]]:
@@ -79,6 +81,8 @@ def build_cases(
     *,
     mappers: Sequence[str] = ("exact",),
     link: str = "none",
+    tool_table: str | None = None,
+    tool_table_units: str | None = None,
 ) -> list[SweepCase]:
     """Every program × planner × mapper × variant, in that nesting order."""
     keys = [k for k, _ in varies]
@@ -96,6 +100,8 @@ def build_cases(
                 machine=machine,
                 overrides=tuple(zip(keys, variant)),
                 link=link,
+                tool_table=tool_table,
+                tool_table_units=tool_table_units,
             )
         )
     return cases
@@ -103,7 +109,7 @@ def build_cases(
 
 def run_case(case: SweepCase) -> dict[str, Any]:
     """Run one case with the real pipeline; never raises for a CncEmuError (status 'error')."""
-    from cnc_emu.config import load_machine, with_overrides
+    from cnc_emu.config import load_machine, with_overrides, with_tool_table
     from cnc_emu.controller import run_program
 
     row = _input_row(case)
@@ -112,6 +118,7 @@ def run_case(case: SweepCase) -> dict[str, Any]:
         machine = load_machine(case.machine)
         if case.overrides:
             machine = with_overrides(machine, dict(case.overrides))
+        machine = with_tool_table(machine, case.tool_table, case.tool_table_units)
         result = run_program(
             case.program, machine, planner=case.planner, mapper=case.mapper, link=case.link
         )
@@ -249,6 +256,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--planners", default="tfss", help="comma-separated planner names")
     p.add_argument("--mappers", default="exact", help="comma-separated mapper names")
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument(
         "--vary",
         action="append",
@@ -287,7 +295,14 @@ def main(args: argparse.Namespace) -> int:
         if not Path(prog).is_file():
             raise ConfigError("no such program", file=prog)
     cases = build_cases(
-        args.programs, planners, args.machine, varies, mappers=mappers, link=args.link
+        args.programs,
+        planners,
+        args.machine,
+        varies,
+        mappers=mappers,
+        link=args.link,
+        tool_table=args.tool_table,
+        tool_table_units=args.tool_table_units,
     )
     console = Console(stderr=True)
     with ExitStack() as stack:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,6 +18,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("program", nargs="?", type=Path, help="G-code file to load at start")
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument("--planner", default="tfss", help="planner plugin (default: tfss)")
     p.add_argument("--mapper", default="exact", help="parameter mapper plugin (default: exact)")
     p.add_argument(
@@ -47,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
         mapper=args.mapper,
         link=args.link,
         lockstep=args.lockstep,
+        tool_table=args.tool_table,
+        tool_table_units=args.tool_table_units,
     )
     app = CncEmuApp(session, args.program)
     return int(app.run() or 0)

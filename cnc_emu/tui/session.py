@@ -267,11 +267,13 @@ class Session:
         mapper: str = "exact",
         link: str = "virtual",
         lockstep: bool = False,
+        tool_table: str | None = None,
+        tool_table_units: str | None = None,
     ) -> None:
-        from cnc_emu.config import load_machine
+        from cnc_emu.config import load_machine, with_tool_table
 
         self.machine_name = machine
-        self.machine = load_machine(machine)
+        self.machine = with_tool_table(load_machine(machine), tool_table, tool_table_units)
         self.planner = planner
         self.mapper = mapper
         self.link_kind = link
