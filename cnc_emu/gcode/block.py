@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.gcode.control import Params
+from cnc_emu.gcode.cycles import CycleMixin
 from cnc_emu.gcode.expr import ExprError
 from cnc_emu.gcode.lexer import ParsedLine, evaluate
 from cnc_emu.gcode.limits import SoftLimits
 from cnc_emu.gcode.modal import (
     COORD_SYSTEMS,
+    CYCLES,
     G_GROUPS,
     G_UNSUPPORTED,
     M_GROUPS,
@@ -41,7 +43,7 @@ _READ_MIN = {"H": "Negative h word used"}  # below -1 (-1 reads as "no H")
 ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")  # D, H: rejected as unused below
 
 
-class BlockExecutor(MotionMixin, ToolMixin):
+class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
     """Modal state machine of the interpreter; appends canonical items to ``items``."""
 
     def __init__(
@@ -77,6 +79,9 @@ class BlockExecutor(MotionMixin, ToolMixin):
         self.path_mode = PathMode.BLEND
         self.blend_tol: float | None = None
         self.ended = False
+        self.retract_r_plane = True  # G99, rs274's start-up retract mode (G98: False)
+        self.cycle_r = self.cycle_cc = self.cycle_p = self.cycle_q = 0.0  # sticky cycle words
+        self.cycle_il: float | None = None  # G98's initial level (program units)
         self.nurbs = NurbsModes(self)
         for k in range(5221, 5221 + 20 * 9, 20):
             for j in range(3):
@@ -224,6 +229,10 @@ class BlockExecutor(MotionMixin, ToolMixin):
             if abs(v * 10.0 - code) > 1e-6 or code not in G_GROUPS:
                 raise BlockError("Unknown g code used", "G", v)
             grp = G_GROUPS[code]
+            if grp == 1 and 800 in (code, groups.get(1)) and 1 in groups:
+                # LinuxCNC lets G80 share a block with another motion code, which wins
+                groups[1] = code if code != 800 else groups[1]
+                continue
             if grp in groups:
                 raise BlockError("Two g codes used from same modal group", "G", v)
             if code in G_UNSUPPORTED:
@@ -304,6 +313,9 @@ class BlockExecutor(MotionMixin, ToolMixin):
         pm = groups.get(13)
         if pm is not None:
             self._path_control(pm, w)
+        rm = groups.get(10)
+        if rm is not None:
+            self.retract_r_plane = rm == 990
         dm = groups.get(3)
         if dm is not None:
             self.incremental = dm == 910
@@ -368,13 +380,17 @@ class BlockExecutor(MotionMixin, ToolMixin):
         g0 = groups.get(0)
         arc = motion in (20, 30)
         blend = groups.get(13) == 640
-        if "P" in w and not (arc or motion in (50, 52, 62) or g0 in (40, 100) or blend):
+        cycle = motion in CYCLES
+        dwell_cycle = motion in (820, 860, 880, 890)
+        if "P" in w and not (
+            arc or motion in (50, 52, 62) or g0 in (40, 100) or blend or dwell_cycle
+        ):
             raise BlockError(
                 "P word with no G2 G3 G4 G10 G64 G5 G5.2 G76 G82 G86 G88 G89 or M50 M51 M52 M53 "
                 "M62 M63 M64 M65 M66 M98 or user M code to use it",
                 "P",
             )
-        if "R" in w and not (arc or motion == 62 or g0 == 100):
+        if "R" in w and not (arc or motion == 62 or g0 == 100 or cycle):
             raise BlockError("R word with no g code that uses it", "R")
         if "I" in w and not (arc or motion in (50, 51) or g0 == 100):
             raise BlockError(
@@ -384,13 +400,15 @@ class BlockExecutor(MotionMixin, ToolMixin):
             raise BlockError("J word with no G2, G3, G5, G5.1, G10, G76 or G87 to use it", "J")
         if "K" in w and not (arc or motion == 62):
             raise BlockError("K word with no G2, G3, G33, G33.1, G76, or G87 to use it", "K")
-        if "L" in w and not (g0 == 100 or motion == 52):
+        if "L" in w and not (g0 == 100 or motion == 52 or cycle):
             raise BlockError(
                 "L word with no G10, cutter compensation, canned cycle, digital/analog input, "
                 "M98 or NURBS code",
                 "L",
             )
-        if "Q" in w and not (g0 == 100 or blend or motion == 50 or mgroups.get(6) == 61):
+        if "Q" in w and not (
+            g0 == 100 or blend or motion in (50, 730, 830) or mgroups.get(6) == 61
+        ):
             raise BlockError(
                 "Q word with no G5, G10, G64, G73, G76, G83, M19, M66, M67, M68 or user M code "
                 "that uses it",

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from cnc_emu.gcode.arcs import ArcSpecError, arc_bounds, center_from_radius, check_center, sweep
-from cnc_emu.gcode.modal import Plane
+from cnc_emu.gcode.modal import CYCLES, Plane
 from cnc_emu.gcode.program import ArcMove, LineMove, PathMode, RapidMove
 
 INCH = 25.4
@@ -245,6 +245,8 @@ class MotionMixin:
         nurbs = self.nurbs
         if code not in (52, 53):
             nurbs.check_closed(line, code)
+        if code not in CYCLES:
+            self.cycle_il = None
         if code == 800:
             self.motion = 800
             return
@@ -269,6 +271,9 @@ class MotionMixin:
         elif code == 62:
             nurbs.fanuc_start(w, line)
             self.motion = 62
+        else:  # canned cycles (block.py admits only the supported ones)
+            self._cycle(code, w, line)
+            self.motion = code
 
     def _rapid(self, end: list[float], line: int) -> None:
         start = self.pos
