@@ -40,7 +40,7 @@ _READ_CHECKED = {
     "T": "Negative tool id (tool not found)",
 }
 _READ_MIN = {"H": "Negative h word used"}  # below -1 (-1 reads as "no H")
-ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ")  # D, H: rejected as unused below
+ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ@^")  # D, H: rejected as unused below
 
 
 class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
@@ -250,6 +250,8 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
             mgroups[grp] = code
             if grp == 8:
                 coolant.add(code)
+        if "@" in w or "^" in w:
+            self._polar(w, groups)
         self.check_machine_axes(w)
         nurbs = self.nurbs
         if nurbs.active and nurbs.consumes(w, groups, mgroups):

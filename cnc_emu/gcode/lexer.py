@@ -89,7 +89,7 @@ _KEYWORDS = (
     "break",
     "continue",
 )
-WORD_LETTERS = frozenset("abcdefghijklmpqrstxyz")  # u, v, w: no such axes (bad character)
+WORD_LETTERS = frozenset("abcdefghijklmpqrstxyz@^")  # u, v, w: no such axes; @ ^ polar
 _FUNCTION_INITIALS = frozenset(name[0] for name in FUNCTIONS)
 
 

@@ -158,6 +158,35 @@ class MotionMixin:
                 z = w["Z"] * u + oz if oz else w["Z"] * u
         self._feed_move([x, y, z], w, line)
 
+    # -- polar coordinates -----------------------------------------------------------------------
+    def _polar(self, w: dict[str, float], groups: dict[int, int]) -> None:
+        """Replace LinuxCNC's polar words @ (radius) and ^ (angle, degrees) by X and Y.
+
+        Always in the XY plane, about the program origin. With G91 both add to the current
+        point's radius and angle; an @ without ^ keeps the current angle.
+        """
+        letter = "@" if "@" in w else "^"
+        if groups.get(0) in (100, 280, 300, 920) or groups.get(8) == 431:
+            raise BlockError("Polar coordinates can only be used for motion", letter)
+        for a in ("X", "Y"):
+            if a in w:
+                raise BlockError(f"Cannot specify both polar coordinate and {a} word", letter)
+        cx, cy, _ = self.program_pos()
+        if "^" not in w and cx == 0.0 and cy == 0.0:
+            raise BlockError("Must specify angle in polar coordinate if at the origin", "@")
+        radius = math.hypot(cx, cy)
+        angle = math.degrees(math.atan2(cy, cx))
+        incremental = groups[3] == 910 if 3 in groups else self.incremental  # G91 of this block
+        if incremental:
+            radius += w.pop("@", 0.0)
+            angle += w.pop("^", 0.0)
+        else:
+            radius = w.pop("@", radius)
+            angle = w.pop("^", angle)
+        x = radius * math.cos(math.radians(angle))
+        y = radius * math.sin(math.radians(angle))
+        w["X"], w["Y"] = (x - cx, y - cy) if incremental else (x, y)
+
     # -- group 0 -----------------------------------------------------------------------------------
     def _nonmodal(self, code: int, w: dict[str, float], line: int) -> None:
         num = self.params.num
