@@ -107,6 +107,19 @@ def skipped_duplicate(index: ControlIndex, label: str, start: int, stop: int) ->
 class ControlIndex:
     """Matching partners of O-word lines, built once from the lexed O-word lines of a file."""
 
+    def merge(self, other: ControlIndex, offset: int) -> None:
+        """Add the index of a subroutine file whose lines start at index ``offset``."""
+        for label, idx in other.subs.items():
+            self.subs.setdefault(label, idx + offset)
+        for mine, theirs in (
+            (self.partner, other.partner),
+            (self.endif, other.endif),
+            (self.loop_of, other.loop_of),
+        ):
+            mine.update({k + offset: v + offset for k, v in theirs.items()})
+        self.dowhile_end.update(k + offset for k in other.dowhile_end)
+        self.errors.update({k + offset: v for k, v in other.errors.items()})
+
     def __init__(self, owords: dict[int, OWord], lines: list[str] | None = None) -> None:
         self.subs: dict[str, int] = {}  # label -> index of its 'sub' line
         self.partner: dict[int, int] = {}  # if->next branch, while->endwhile, do->while, ...

@@ -54,29 +54,73 @@ class Interpreter:
         self.block_delete = block_delete
         self.require_end = require_end
         self.lines = text.splitlines()
+        self.main_len = len(self.lines)  # subroutine files are appended after the program
+        self.segments: list[tuple[int, str]] = [(0, file)]  # (first line index, file name)
+        if subroutine_path is None and machine is not None:
+            subroutine_path = machine.subroutine_path
+        self.sub_path = [Path(d) for d in subroutine_path or ()]
         self.max_loops = max_loop_iterations or control.MAX_LOOP_ITERATIONS
         self.max_depth = max_call_depth or control.MAX_CALL_DEPTH
         self.params = Params(self._special)
         self.block = BlockExecutor(self.params, machine, tools)
         self._cache: dict[int, ParsedLine] = {}
+        self.index = ControlIndex(self._owords(self.lines), self.lines)
+
+    def _owords(self, lines: list[str]) -> dict[int, OWord]:
         owords: dict[int, OWord] = {}
-        for idx, raw in enumerate(self.lines):
+        for idx, raw in enumerate(lines):
             if "o" in raw or "O" in raw:
                 if _OLINE.match(raw):
                     try:
                         pl = lex_line(raw)
                     except LexError:
                         continue  # reported if and when the line executes
-                    if pl.oword is not None and not (pl.deleted and block_delete):
+                    if pl.oword is not None and not (pl.deleted and self.block_delete):
                         owords[idx] = pl.oword
-        self.index = ControlIndex(owords, self.lines)
+        return owords
+
+    def _load_sub_file(self, label: str) -> int:
+        """Append ``label.ngc`` (program directory, then the subroutine path); its sub's index."""
+        dirs = list(self.sub_path)
+        here = Path(self.segments[0][1])
+        if here.is_file():
+            dirs.insert(0, here.resolve().parent)
+        for d in dirs:
+            path = d / f"{label}.ngc"
+            if path.is_file():
+                break
+        else:
+            where = ", ".join(str(d) for d in dirs) or "no directory (no program file, no path)"
+            raise BlockError(f"Subroutine o<{label}> not defined (no {label}.ngc in {where})")
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            why = exc.strerror if isinstance(exc, OSError) else "not UTF-8"
+            raise BlockError(f"Cannot read subroutine file {path}: {why}") from None
+        new = text.splitlines()
+        offset = len(self.lines)
+        self.lines.extend(new)
+        self.segments.append((offset, str(path)))
+        sub_index = ControlIndex(self._owords(new), new)
+        if label not in sub_index.subs:
+            raise BlockError(f"Subroutine file {path} does not define o<{label}> sub")
+        self.index.merge(sub_index, offset)
+        return self.index.subs[label]
+
+    def _where(self, idx: int) -> tuple[str, int]:
+        """File and 1-based line of a line index (the program, or an appended subroutine file)."""
+        for start, file in reversed(self.segments):
+            if idx >= start:
+                return file, idx - start + 1
+        return self.file, idx + 1
 
     def _special(self, name: str) -> float | None:
         return self.block.special_param(name)
 
     # -- errors ---------------------------------------------------------------------------------
     def _error(self, idx: int, message: str, col: int = 1) -> GcodeError:
-        return GcodeError(message, file=self.file, line=idx + 1, col=max(col, 1))
+        file, line = self._where(idx)
+        return GcodeError(message, file=file, line=line, col=max(col, 1))
 
     def _located(self, pc: int, exc: BlockError) -> GcodeError:
         """A GcodeError for a BlockError raised while running line index ``pc``."""
@@ -107,7 +151,7 @@ class Interpreter:
     def run(self) -> Program:
         """Interpret the whole program; return the validated canonical Program."""
         pc = 0
-        n = len(self.lines)
+        n = self.main_len
         lines = self.lines
         cache = self._cache
         executed = 0
@@ -115,7 +159,7 @@ class Interpreter:
         percent_open = percent_closed = False
         first_content = True
         blk = self.block
-        while pc < n:
+        while pc < n or (pc < len(lines) and len(self.params.frames) > 1):
             executed += 1
             if executed > control.MAX_EXECUTED_BLOCKS:
                 raise self._error(pc, "Program executes too many blocks (runaway loop?)")
@@ -200,7 +244,7 @@ class Interpreter:
             pc += 1
         last = min(pc, n - 1) if n else 0
         if self.require_end and not blk.ended and not percent_closed:
-            if percent_open or not any(line.strip() for line in self.lines):
+            if percent_open or not any(line.strip() for line in self.lines[:n]):
                 raise self._error(max(n - 1, 0), "File ended with no percent sign")
             raise self._error(max(n - 1, 0), "File ended with no percent sign or program end")
         if len(self.params.frames) > 1 and not blk.ended:
@@ -262,7 +306,8 @@ class Interpreter:
         if kw == "call":
             start = idx.subs.get(ow.label)
             if start is None:
-                raise BlockError(f"Subroutine o<{ow.label}> not defined")
+                start = self._load_sub_file(ow.label)
+                idx = self.index
             self._partner(start, f"endsub for o<{ow.label}> sub")
             if len(self.params.frames) > self.max_depth:
                 raise BlockError(f"Too many nested subroutine calls (limit {self.max_depth})")

@@ -22,6 +22,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 PROGRAMS = HERE / "rs274"
 TOOL_TABLE = HERE.parent / "fixtures" / "rs274_tools.tbl"
+SUB_PATH = PROGRAMS / "lib"  # subroutine files found through the path (SUBROUTINE_PATH)
+SUB_PREFIX = "sub_"  # rs274/sub_*.ngc are subroutine files next to the programs, not programs
 _CALL = re.compile(r"^\s*\d+\s+N\S*\s+([A-Z_0-9]+)\((.*)\)\s*$")
 
 
@@ -45,12 +47,15 @@ def run_rs274(program: Path) -> dict:
     for _attempt in range(4):  # rs274 occasionally dies from a signal on a loaded machine
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "out.txt"
-            proc = subprocess.run(
-                [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), str(program), str(out)],
+            ini = Path(tmp) / "rs274.ini"
+            ini.write_text(f"[RS274NGC]\nSUBROUTINE_PATH = {SUB_PATH}\n")
+            cmd = [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), "-i", str(ini)]
+            proc = subprocess.run(  # rs274 finds subroutine files in its working directory
+                [*cmd, str(program.resolve()), str(out)],
                 capture_output=True,
                 text=True,
                 timeout=60,
-                cwd=tmp,
+                cwd=program.resolve().parent,
             )
             canon = out.read_text().splitlines() if out.exists() else []
         if proc.returncode >= 0:
@@ -162,7 +167,7 @@ def record(patterns: list[str] | None = None) -> None:
 
     ``patterns`` (glob patterns of NAME, e.g. ``tool_*``) limit it; by default every fixture.
     """
-    progs = sorted(PROGRAMS.glob("*.ngc"))
+    progs = [p for p in sorted(PROGRAMS.glob("*.ngc")) if not p.stem.startswith(SUB_PREFIX)]
     if patterns:
         progs = [p for p in progs if any(p.match(f"{pat}.ngc") for pat in patterns)]
     for prog in progs:

@@ -14,7 +14,15 @@ import shutil
 from pathlib import Path
 
 import pytest
-from rs274_tools import PROGRAMS, TOOL_TABLE, CanonMove, canon_moves, run_rs274
+from rs274_tools import (
+    PROGRAMS,
+    SUB_PATH,
+    SUB_PREFIX,
+    TOOL_TABLE,
+    CanonMove,
+    canon_moves,
+    run_rs274,
+)
 
 from cnc_emu.errors import GcodeError
 from cnc_emu.gcode import parse_file
@@ -25,8 +33,12 @@ TOL = 1e-4
 DIFFERENT_WORDING = {
     "err_48": "rs274 reports an internal conversion failure for a missing operand",
 }
-FIXTURES = sorted(PROGRAMS.glob("*.ngc"))
-TOOLS = {"tool_table": TOOL_TABLE, "tool_table_units": "inch"}  # rs274 reads inches
+FIXTURES = [p for p in sorted(PROGRAMS.glob("*.ngc")) if not p.stem.startswith(SUB_PREFIX)]
+TOOLS = {  # rs274 reads the tool table in inches
+    "tool_table": TOOL_TABLE,
+    "tool_table_units": "inch",
+    "subroutine_path": [SUB_PATH],
+}
 
 
 def _ours(program: Path) -> list[CanonMove]:
@@ -58,7 +70,7 @@ def check_agreement(program: Path, ref: dict) -> None:
             parse_file(program, require_end=True, **TOOLS)
         err = info.value
         assert err.line >= 1 and err.col >= 1
-        lines = program.read_text().splitlines()
+        lines = Path(err.file).read_text().splitlines()  # the program or a subroutine file
         assert lines[err.line - 1].strip() == ref["error_text"].strip(), (err, ref)
         if program.stem not in DIFFERENT_WORDING:
             assert err.message.lower() == ref["error"].lower(), (err.message, ref["error"])
