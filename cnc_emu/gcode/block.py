@@ -82,6 +82,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
         self.retract_r_plane = True  # G99, rs274's start-up retract mode (G98: False)
         self.cycle_r = self.cycle_cc = self.cycle_p = self.cycle_q = 0.0  # sticky cycle words
         self.cycle_il: float | None = None  # G98's initial level (program units)
+        self.cycle_polar: tuple[float, float] | None = None  # G91 @ ^ increments of a cycle
         self.nurbs = NurbsModes(self)
         for k in range(5221, 5221 + 20 * 9, 20):
             for j in range(3):

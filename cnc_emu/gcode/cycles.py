@@ -6,7 +6,7 @@ at (Z, X) along Y; in G19 at (Y, Z) along X. The expansion follows LinuxCNC's ``
 
 - R (retract plane) and the bottom are sticky while the same cycle stays active, as are P (dwell)
   and Q (peck); L repeats the cycle (with G91 each repeat moves by the X/Y increment).
-- G91: the bottom is relative to R.
+- G91: the bottom is relative to R; polar words (@, ^) turn and stretch each repeat.
 - G98 retracts to the initial level: the height where the first block of the cycles started
   (kept across a change of cycle, forgotten at G80 or any other motion); with G91, R is relative
   to that level.
@@ -23,6 +23,8 @@ G87 are not supported.
 """
 
 from __future__ import annotations
+
+import math
 
 from cnc_emu.gcode.modal import Plane
 from cnc_emu.gcode.moves import BlockError
@@ -117,6 +119,7 @@ class CycleMixin:
             q = qw
         if code in (860, 880) and self.spindle == "off":
             raise BlockError(f"Spindle not turning in {_P_CYCLES[code]}", "G", code / 10.0)
+        polar, self.cycle_polar = self.cycle_polar, None
         rapid_delta = _RAPID_DELTA_INCH * (25.4 if self.unit == 1.0 else 1.0)
         saved_mode = (self.path_mode, self.blend_tol)
         self.path_mode, self.blend_tol = PathMode.EXACT_PATH, None
@@ -130,6 +133,17 @@ class CycleMixin:
             for _ in range(repeats):
                 a += inc_a
                 b += inc_b
+                if polar is not None:
+                    if a == 0.0 and b == 0.0:
+                        raise BlockError(
+                            "Incremental motion with polar coordinates is indeterminate when at "
+                            "the origin",
+                            "G",
+                            code / 10.0,
+                        )
+                    radius = math.hypot(a, b) + polar[0]
+                    theta = math.atan2(b, a) + math.radians(polar[1])
+                    a, b = radius * math.cos(theta), radius * math.sin(theta)
                 self._rapid(self._cycle_point(a, b, height), line)
                 if height != r:
                     self._rapid(self._cycle_point(a, b, r), line)

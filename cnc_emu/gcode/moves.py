@@ -163,7 +163,8 @@ class MotionMixin:
         """Replace LinuxCNC's polar words @ (radius) and ^ (angle, degrees) by X and Y.
 
         Always in the XY plane, about the program origin. With G91 both add to the current
-        point's radius and angle; an @ without ^ keeps the current angle.
+        point's radius and angle; an @ without ^ keeps the current angle. A G91 canned cycle
+        applies the increments at each repeat (``cycle_polar``).
         """
         letter = "@" if "@" in w else "^"
         if groups.get(0) in (100, 280, 300, 920) or groups.get(8) == 431:
@@ -177,6 +178,16 @@ class MotionMixin:
         radius = math.hypot(cx, cy)
         angle = math.degrees(math.atan2(cy, cx))
         incremental = groups[3] == 910 if 3 in groups else self.incremental  # G91 of this block
+        if incremental and cx == 0.0 and cy == 0.0:
+            raise BlockError(
+                "Incremental motion with polar coordinates is indeterminate when at the origin",
+                letter,
+            )
+        if incremental and groups.get(1, self.motion) in CYCLES and self.plane is Plane.XY:
+            # LinuxCNC turns each repeat of a G91 cycle by the angle and grows its radius
+            self.cycle_polar = (w.pop("@", 0.0), w.pop("^", 0.0))
+            w["X"] = w["Y"] = 0.0
+            return
         if incremental:
             radius += w.pop("@", 0.0)
             angle += w.pop("^", 0.0)

@@ -39,7 +39,7 @@ class CanonMove:
     scale: float = 1.0  # mm per printed unit (rs274 prints 4 decimals in program units)
 
 
-def run_rs274(program: Path) -> dict:
+def run_rs274(program: Path, tool_table: Path = TOOL_TABLE) -> dict:
     """Run rs274 on ``program``; return {"rc", "canon", "error", "error_text"}."""
     exe = shutil.which("rs274")
     if exe is None:
@@ -49,7 +49,7 @@ def run_rs274(program: Path) -> dict:
             out = Path(tmp) / "out.txt"
             ini = Path(tmp) / "rs274.ini"
             ini.write_text(f"[RS274NGC]\nSUBROUTINE_PATH = {SUB_PATH}\n")
-            cmd = [exe, "-g", "-n", "2", "-t", str(TOOL_TABLE), "-i", str(ini)]
+            cmd = [exe, "-g", "-n", "2", "-t", str(tool_table), "-i", str(ini)]
             proc = subprocess.run(  # rs274 finds subroutine files in its working directory
                 [*cmd, str(program.resolve()), str(out)],
                 capture_output=True,
