@@ -9,6 +9,7 @@ path control, distance mode, G10/G28/G30/G92, motion, stops.
 from __future__ import annotations
 
 from cnc_emu.config import MachineConfig
+from cnc_emu.gcode.compensation import CompMixin
 from cnc_emu.gcode.control import Params
 from cnc_emu.gcode.cycles import CycleMixin
 from cnc_emu.gcode.expr import ExprError
@@ -43,7 +44,7 @@ _READ_MIN = {"H": "Negative h word used"}  # below -1 (-1 reads as "no H")
 ALLOWED_LETTERS = frozenset("DFGHIJKLMNPQRSTXYZ@^")  # D, H: rejected as unused below
 
 
-class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
+class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
     """Modal state machine of the interpreter; appends canonical items to ``items``."""
 
     def __init__(
@@ -84,6 +85,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
         self.cycle_il: float | None = None  # G98's initial level (program units)
         self.cycle_polar: tuple[float, float] | None = None  # G91 @ ^ increments of a cycle
         self.nurbs = NurbsModes(self)
+        self.comp_reset()
         for k in range(5221, 5221 + 20 * 9, 20):
             for j in range(3):
                 params.num.setdefault(k + j, 0.0)
@@ -151,7 +153,13 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
         if not g and not m and self.nurbs.active and "K" in w and self._nurbs_ok.issuperset(w):
             self.nurbs.continue_block(w, {}, line)
             return
-        if not m and w and self._fast_ok.issuperset(w) and self.nurbs.idle:
+        if (
+            not m
+            and w
+            and self._fast_ok.issuperset(w)
+            and self.nurbs.idle
+            and not (self.comp_side or self.comp_exit)
+        ):
             if not g:
                 if self.motion == 10:
                     self._fast_line(w, line)
@@ -205,8 +213,9 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
             self._block(w, g, m, line, pl.messages)
 
     def finish(self, line: int) -> None:
-        """End of program text: no NURBS definition may be left open."""
+        """End of program text: no NURBS definition may be left open, no gouge unreported."""
         self.nurbs.check_closed(line)
+        self.comp_flush()
 
     # -- the general block -------------------------------------------------------------------------
     def _block(
@@ -263,6 +272,8 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
         if "K" in w and self.motion == 62 and 1 not in groups and self.plane is Plane.XY:
             raise BlockError("G6.2 NURBS: K word after the curve is complete (too many knots)", "K")
         self._check_word_use(w, groups, mgroups, self._motion_to_be(w, groups, strict=False))
+        if self.comp_side and groups.get(7) != 400:
+            self._comp_rules(w, groups, mgroups)
         for msg in messages:
             self._event(line, EventKind.MESSAGE, {"text": msg})
         # feed mode, F, S, T
@@ -307,6 +318,9 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
         units = groups.get(6)
         if units is not None:
             self.unit = INCH if units == 200 else 1.0
+        cc = groups.get(7)
+        if cc is not None:
+            self.cutter_comp(cc, w)
         tl = groups.get(8)
         if tl is not None:
             self.tool_length(tl, w)
@@ -338,6 +352,8 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
                 self._event(line, EventKind.PAUSE, {"optional": True})
             else:
                 self.nurbs.check_closed(line)
+                self.comp_flush()
+                self.comp_reset()  # M2/M30 turn compensation off, as LinuxCNC's reset
                 self._event(line, EventKind.PROGRAM_END, {"code": f"M{stop}"})
                 self.ended = True
 
@@ -403,7 +419,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
             raise BlockError("J word with no G2, G3, G5, G5.1, G10, G76 or G87 to use it", "J")
         if "K" in w and not (arc or motion == 62):
             raise BlockError("K word with no G2, G3, G33, G33.1, G76, or G87 to use it", "K")
-        if "L" in w and not (g0 == 100 or motion == 52 or cycle):
+        if "L" in w and not (g0 == 100 or motion == 52 or cycle or groups.get(7) in (411, 421)):
             raise BlockError(
                 "L word with no G10, cutter compensation, canned cycle, digital/analog input, "
                 "M98 or NURBS code",
@@ -419,10 +435,39 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin):
             )
         if "H" in w and groups.get(8) not in (430, 432):
             raise BlockError("H word with no G43 or G76 to use it", "H")
-        if "D" in w:
+        if "D" in w and groups.get(7) not in (410, 420, 411, 421):
             raise BlockError(
                 "D word with no G41, G41.1, G42, G42.1, G71, G71.1, G71.2 or G96 to use it", "D"
             )
+
+    def _comp_rules(
+        self, w: dict[str, float], groups: dict[int, int], mgroups: dict[int, int]
+    ) -> None:
+        """What LinuxCNC refuses while cutter radius compensation stays on in this block."""
+        g0 = groups.get(0)
+        if 2 in groups:
+            raise BlockError("Cannot change planes with cutter radius compensation on", "G")
+        if 12 in groups:
+            raise BlockError(
+                "Cannot change coordinate systems with cutter radius compensation on", "G"
+            )
+        if 8 in groups:
+            raise BlockError("Cannot change tool offset with cutter radius compensation on", "G")
+        if 10 in groups:
+            raise BlockError("Cannot change retract mode with cutter radius compensation on", "G")
+        if mgroups.get(6) is not None:
+            raise BlockError("Cannot change tools with cutter radius compensation on", "M")
+        if g0 in (280, 300):
+            raise BlockError("Cannot use g28 or g30 with cutter radius comp", "G", g0 / 10.0)
+        if g0 == 530:
+            raise BlockError("Cannot use g53 with cutter radius comp", "G", 53.0)
+        if g0 in (920, 921, 922, 923) or (g0 == 100 and w.get("L") in (2.0, 20.0)):
+            raise BlockError("Cannot change axis offsets with cutter radius comp", "G")
+        motion = self._motion_to_be(w, groups, strict=False)
+        if motion in CYCLES:
+            raise BlockError("Cannot use canned cycles with cutter compensation on", "G")
+        if motion in (50, 51, 52, 53, 62):
+            raise BlockError("Cannot convert spline with cutter radius compensation", "G")
 
     def check_machine_axes(self, w: dict[str, float]) -> None:
         """An axis that the machine config does not have cannot be programmed."""

@@ -101,7 +101,7 @@ class MotionMixin:
         is open, the machine lacks an axis, or no G1 is active.
         """
         g1, xs, ys, zs, fs = groups
-        if not self._cam_ok or not self.nurbs.idle:
+        if not self._cam_ok or not self.nurbs.idle or self.comp_side or self.comp_exit:
             return False
         if g1 is None and self.motion != 10:
             return False
@@ -289,6 +289,22 @@ class MotionMixin:
             self.cycle_il = None
         if code == 800:
             self.motion = 800
+            return
+        if self.comp_exit:
+            if code in (20, 30):
+                raise BlockError(
+                    "The move just after exiting cutter compensation mode must be straight, "
+                    "not an arc",
+                    "G",
+                )
+            self.comp_exit = False
+        if self.comp_side and code in (0, 10, 20, 30):
+            if code in (0, 10):
+                self.motion = code
+                self.comp_line(code == 0, w, line)
+            else:
+                self.comp_arc(code == 30, w, line)
+                self.motion = code
             return
         if code in (0, 10):
             if g53 and self.incremental:
