@@ -392,7 +392,7 @@ class CompMixin:
         return x
 
     def _comp_move_corner(self, old: tuple[float, float], new: tuple[float, float]) -> None:
-        """Move the queued moves ending at ``old`` (and starting there, after the first) to ``new``."""
+        """Move the queued moves ending at ``old`` to ``new`` (starts too, but the first)."""
         i1, i2, _ = self.plane.value
 
         def moved(p: tuple) -> tuple:

@@ -37,7 +37,7 @@ def err(text: str) -> GcodeError:
         ("G4", "Dwell time missing with G4", 1),
         ("G92", "All axes missing with G52 or G92", 1),
         ("S-1", "Negative spindle speed used", 1),
-        ("G41 X1", "G41 is not supported by this interpreter", 1),
+        ("G33 X1 K1", "G33 is not supported by this interpreter", 1),
         ("G0 A1", "Axis A is not supported (only X, Y, Z)", 4),
     ],
 )
