@@ -3,9 +3,10 @@
 ``CompMixin`` is mixed into :class:`cnc_emu.gcode.block.BlockExecutor`. While compensation is on,
 the interpreter keeps the programmed (uncompensated) point and emits the tool's path:
 
-- The entry move (the first move with motion in the plane) runs straight from the current point
-  to the programmed end point offset by the radius, perpendicular to that move; it must be
-  longer than the radius. An arc as the entry move is rejected (a deliberate difference).
+- The entry move (the first move with motion in the plane) runs from the current point to the
+  programmed end point offset by the radius: a line (perpendicular offset of its end; the move
+  must be longer than the radius) or an arc about a new center on the line from the programmed
+  center to the offset end (the programmed radius must be larger than the tool's).
 - Later lines and arcs are offset by the radius to the left (G41) or the right (G42); an arc's
   radius grows or shrinks and must stay positive.
 - A convex corner is joined by an arc about the programmed corner (a straight rapid for G0); at
@@ -184,10 +185,6 @@ class CompMixin:
     def comp_arc(self, ccw: bool, w: dict[str, float], line: int) -> None:
         """G2/G3 under compensation: the programmed arc, then its offset."""
         self.comp_flush()
-        if self.comp_first:
-            raise BlockError(
-                "Cutter compensation entry move must be a straight move (cnc-emu)", "G"
-            )
         i1, i2, i3 = self.plane.value
         saved_pos, n_items = self.pos, len(self.items)
         self.pos = list(self.comp_prog)
@@ -213,8 +210,30 @@ class CompMixin:
         d1 = (-u1[1] * sgn, u1[0] * sgn)
         s = (c[0] + r2 * u0[0], c[1] + r2 * u0[1])
         e = (c[0] + r2 * u1[0], c[1] + r2 * u1[1])
-        start = self._comp_corner(d0, s, ("arc", s, c, r2, ccw), False, w, line)
-        if abs(prog_arc.turns) == 1 and math.hypot(start[0] - s[0], start[1] - s[1]) > _TOUCH:
+        entry = self.comp_first
+        if entry:  # entry arc: from here to the offset end, about a new center
+            if radius <= self.comp_radius:
+                raise BlockError(
+                    "Radius of cutter compensation entry arc is not greater than the tool radius",
+                    "G",
+                )
+            here = (self.pos[i1], self.pos[i2])
+            v = (c[0] - here[0], c[1] - here[1])
+            den = 2.0 * (v[0] * u1[0] + v[1] * u1[1] + r2)
+            if abs(den) < _EPS:
+                raise BlockError(
+                    "Radius of cutter compensation entry arc is not greater than the tool radius",
+                    "G",
+                )
+            t = (r2 * r2 - v[0] * v[0] - v[1] * v[1]) / den
+            c = (c[0] + t * u1[0], c[1] + t * u1[1])
+            r2 = abs(r2 - t)
+            start = here
+            self.comp_first = False
+        else:
+            start = self._comp_corner(d0, s, ("arc", s, c, r2, ccw), False, w, line)
+        moved = math.hypot(start[0] - s[0], start[1] - s[1]) > _TOUCH
+        if abs(prog_arc.turns) == 1 and moved and not entry:
             full = _sweep(c, s, e, ccw) or 2.0 * math.pi
             if _sweep(c, start, e, ccw) > full + 1e-9:
                 raise BlockError(self._gouge_message(), "G")
@@ -259,7 +278,7 @@ class CompMixin:
         p1 = (end[i1], end[i2])
         dist = math.hypot(p1[0] - c[0], p1[1] - c[1])
         r = self.comp_radius
-        if dist <= r:
+        if dist <= r * (1.0 - 1e-12) or dist == 0.0:  # a tie within rounding is accepted
             raise BlockError(
                 "Length of cutter compensation entry move is not greater than the tool radius", "G"
             )
@@ -306,6 +325,17 @@ class CompMixin:
         turn = _cross(self.comp_dir, d_new)
         dot = self.comp_dir[0] * d_new[0] + self.comp_dir[1] * d_new[1]
         concave = self.comp_side * turn > 1e-12
+        if abs(turn) <= 1e-12 and dot < 0:
+            # a reversal: LinuxCNC meets a previous arc's offset where it can, else goes round
+            concave = False
+            if self.comp_prev and self.comp_prev[0] == "arc":
+                try:
+                    x = self._comp_meet(c, new_geom)
+                except BlockError:
+                    x = None
+                if x is not None:
+                    self._comp_move_corner(c, x)
+                    return x
         if not concave and abs(turn) <= 1e-12 and dot > 0:
             concave = True  # parallel but shifted (an arc's offset meets a line): intersect
         if not concave:
@@ -375,21 +405,17 @@ class CompMixin:
                     "gouging",
                     "G",
                 )
-        if not pts:
-            raise BlockError(self._gouge_message(), "G")
-        x = min(pts, key=lambda q: math.hypot(q[0] - c[0], q[1] - c[1]))
         # the previous offset move must not be run backwards past its start
         if prev[0] == "line":
             start, dp = prev[4], prev[2]
-            if (x[0] - start[0]) * dp[0] + (x[1] - start[1]) * dp[1] <= 0.0:
-                raise BlockError(self._gouge_message(), "G")
+            pts = [q for q in pts if (q[0] - start[0]) * dp[0] + (q[1] - start[1]) * dp[1] > 0.0]
         else:
             start, center, ccw = prev[1], prev[2], prev[4]
             full = _sweep(center, start, c, ccw) or 2.0 * math.pi
-            part = _sweep(center, start, x, ccw)
-            if part <= 0.0 or part > full + 1e-9:
-                raise BlockError(self._gouge_message(), "G")
-        return x
+            pts = [q for q in pts if 0.0 < _sweep(center, start, q, ccw) <= full + 1e-9]
+        if not pts:
+            raise BlockError(self._gouge_message(), "G")
+        return min(pts, key=lambda q: math.hypot(q[0] - c[0], q[1] - c[1]))
 
     def _comp_move_corner(self, old: tuple[float, float], new: tuple[float, float]) -> None:
         """Move the queued moves ending at ``old`` to ``new`` (starts too, but the first)."""

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -50,12 +51,15 @@ def run_rs274(program: Path, tool_table: Path = TOOL_TABLE) -> dict:
             ini = Path(tmp) / "rs274.ini"
             ini.write_text(f"[RS274NGC]\nSUBROUTINE_PATH = {SUB_PATH}\n")
             cmd = [exe, "-g", "-n", "2", "-t", str(tool_table), "-i", str(ini)]
-            proc = subprocess.run(  # rs274 finds subroutine files in its working directory
+            # rs274 finds subroutine files in its working directory, and keeps the tool table
+            # in $HOME/.tool.mmap: a private HOME keeps concurrent runs from sharing it
+            proc = subprocess.run(
                 [*cmd, str(program.resolve()), str(out)],
                 capture_output=True,
                 text=True,
                 timeout=60,
                 cwd=program.resolve().parent,
+                env={**os.environ, "HOME": tmp},
             )
             canon = out.read_text().splitlines() if out.exists() else []
         if proc.returncode >= 0:
