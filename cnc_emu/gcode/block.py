@@ -401,6 +401,14 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
         blend = groups.get(13) == 640
         cycle = motion in CYCLES
         dwell_cycle = motion in (820, 860, 880, 890)
+        if groups.get(1) in CYCLES and AXIS_SET.isdisjoint(w):
+            raise BlockError("All axes missing with motion code", "G", groups[1] / 10.0)
+        if "L" in w and not (g0 == 100 or motion == 52 or cycle or groups.get(7) in (411, 421)):
+            raise BlockError(
+                "L word with no G10, cutter compensation, canned cycle, digital/analog input, "
+                "M98 or NURBS code",
+                "L",
+            )
         if "P" in w and not (
             arc or motion in (50, 52, 62) or g0 in (40, 100) or blend or dwell_cycle
         ):
@@ -409,8 +417,6 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
                 "M62 M63 M64 M65 M66 M98 or user M code to use it",
                 "P",
             )
-        if "R" in w and not (arc or motion == 62 or g0 == 100 or cycle):
-            raise BlockError("R word with no g code that uses it", "R")
         if "I" in w and not (arc or motion in (50, 51) or g0 == 100):
             raise BlockError(
                 "I word with no G2, G3, G5, G5.1, G10, G33.1, G76, or G87 to use it", "I"
@@ -419,12 +425,6 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
             raise BlockError("J word with no G2, G3, G5, G5.1, G10, G76 or G87 to use it", "J")
         if "K" in w and not (arc or motion == 62):
             raise BlockError("K word with no G2, G3, G33, G33.1, G76, or G87 to use it", "K")
-        if "L" in w and not (g0 == 100 or motion == 52 or cycle or groups.get(7) in (411, 421)):
-            raise BlockError(
-                "L word with no G10, cutter compensation, canned cycle, digital/analog input, "
-                "M98 or NURBS code",
-                "L",
-            )
         if "Q" in w and not (
             g0 == 100 or blend or motion in (50, 730, 830) or mgroups.get(6) == 61
         ):
@@ -439,6 +439,8 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
             raise BlockError(
                 "D word with no G41, G41.1, G42, G42.1, G71, G71.1, G71.2 or G96 to use it", "D"
             )
+        if "R" in w and not (arc or motion == 62 or g0 == 100 or cycle):
+            raise BlockError("R word with no g code that uses it", "R")
 
     def _comp_rules(
         self, w: dict[str, float], groups: dict[int, int], mgroups: dict[int, int]

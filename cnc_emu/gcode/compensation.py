@@ -9,6 +9,7 @@ the interpreter keeps the programmed (uncompensated) point and emits the tool's 
   center to the offset end (the programmed radius must be larger than the tool's).
 - Later lines and arcs are offset by the radius to the left (G41) or the right (G42); an arc's
   radius grows or shrinks and must stay positive.
+- A corner of less than 0.05 rad is joined straight, as LinuxCNC does.
 - A convex corner is joined by an arc about the programmed corner (a straight rapid for G0); at
   a concave corner the end of the previous move (and of any moves along the normal axis queued
   after it) is moved back to where the two offset paths meet. If they do not meet within the
@@ -30,6 +31,7 @@ from cnc_emu.gcode.program import ArcMove, LineMove, RapidMove
 
 _EPS = 1e-9
 _TOUCH = 1e-7  # [mm] offset points this close are the same point
+_SMALL_CORNER = 0.05  # [rad] LinuxCNC's TOLERANCE_CONCAVE_CORNER: smaller corners join straight
 
 
 def _unit(x: float, y: float) -> tuple[float, float]:
@@ -91,6 +93,7 @@ class CompMixin:
         self.comp_pending: list[int] = []  # items ending at the current corner
         self.comp_prev: tuple = ()  # geometry of the last offset move in the plane
         self.comp_bad = ""  # a gouge in the last move, reported when it is flushed
+        self.comp_met = False
 
     # -- modes ------------------------------------------------------------------------------------
     def cutter_comp(self, code: int, w: dict[str, float]) -> None:
@@ -165,16 +168,21 @@ class CompMixin:
         r = self.comp_radius
         s = (p0[0] + r * n[0], p0[1] + r * n[1])
         e = (p1[0] + r * n[0], p1[1] + r * n[1])
-        start = self._comp_corner(d, s, ("line", s, d, "", s), rapid, w, line)
+        kind = "rapid" if rapid else "line"
+        start = self._comp_corner(d, s, ("line", s, d, kind, s, False), rapid, w, line)
         reversed_move = (e[0] - start[0]) * d[0] + (e[1] - start[1]) * d[1] <= 0.0
         target = list(end)
         target[i1], target[i2] = e
         self._comp_emit_straight(rapid, target, w, line)
-        self.comp_prev = ("line", start, d, "rapid" if rapid else "line", start)
+        kind = "rapid" if rapid else "line"
+        run = d  # the direction actually run (a straight-joined corner bends it)
+        if not reversed_move:
+            run = _unit(e[0] - start[0], e[1] - start[1])
+        self.comp_prev = ("line", start, run, kind, start, False)
         self.comp_dir = d
         self.comp_prog = end
         if reversed_move:  # LinuxCNC finds it when the next move (or G40) flushes this one
-            self.comp_bad = self._gouge_message()
+            self.comp_bad = self._gouge_message(kind)
 
     def comp_flush(self) -> None:
         """Raise the gouge found in the last queued move (the next move or G40 flushes it)."""
@@ -232,11 +240,10 @@ class CompMixin:
             self.comp_first = False
         else:
             start = self._comp_corner(d0, s, ("arc", s, c, r2, ccw), False, w, line)
-        moved = math.hypot(start[0] - s[0], start[1] - s[1]) > _TOUCH
-        if abs(prog_arc.turns) == 1 and moved and not entry:
+        if abs(prog_arc.turns) == 1 and self.comp_met and not entry:
             full = _sweep(c, s, e, ccw) or 2.0 * math.pi
             if _sweep(c, start, e, ccw) > full + 1e-9:
-                raise BlockError(self._gouge_message(), "G")
+                raise BlockError(self._gouge_message("arc"), "G")
         begin = list(self.pos)
         target = list(prog_arc.end)
         target[i1], target[i2] = e
@@ -262,8 +269,11 @@ class CompMixin:
         self.comp_prog = list(prog_arc.end)
 
     # -- pieces -----------------------------------------------------------------------------------
-    def _gouge_message(self) -> str:
-        kind = self.comp_prev[3] if self.comp_prev and self.comp_prev[0] == "line" else "arc"
+    def _gouge_message(self, kind: str | None = None) -> str:
+        """LinuxCNC's message for a move that the compensated tool cannot reach (default: the
+        previous move)."""
+        if kind is None:
+            kind = self.comp_prev[3] if self.comp_prev and self.comp_prev[0] == "line" else "arc"
         if kind == "rapid":
             return (
                 "Straight traverse in concave corner cannot be reached by the tool without gouging"
@@ -290,7 +300,7 @@ class CompMixin:
         self._comp_emit_straight(rapid, target, w, line)
         self.comp_first = False
         # the corner with the next move is where the offset line through e (along d) meets it
-        self.comp_prev = ("line", e, d, "rapid" if rapid else "line", c)
+        self.comp_prev = ("line", e, d, "rapid" if rapid else "line", c, True)
         self.comp_dir = d
         self.comp_prog = end
 
@@ -320,10 +330,16 @@ class CompMixin:
         """Join the previous offset move to the new one's start ``s``; the new start point."""
         i1, i2, _ = self.plane.value
         c = (self.pos[i1], self.pos[i2])
+        self.comp_met = False  # True when the corner moved the previous end (concave)
         if math.hypot(s[0] - c[0], s[1] - c[1]) <= _TOUCH or self.comp_dir is None:
             return c
         turn = _cross(self.comp_dir, d_new)
         dot = self.comp_dir[0] * d_new[0] + self.comp_dir[1] * d_new[1]
+        if abs(turn) > 1e-12 or dot > 0:
+            # LinuxCNC: corners within TOLERANCE_CONCAVE_CORNER (0.05 rad) are joined straight
+            beta = -self.comp_side * math.atan2(turn, dot)  # > 0: convex
+            if abs(beta) <= _SMALL_CORNER:
+                return c
         concave = self.comp_side * turn > 1e-12
         if abs(turn) <= 1e-12 and dot < 0:
             # a reversal: LinuxCNC meets a previous arc's offset where it can, else goes round
@@ -335,6 +351,7 @@ class CompMixin:
                     x = None
                 if x is not None:
                     self._comp_move_corner(c, x)
+                    self.comp_met = True
                     return x
         if not concave and abs(turn) <= 1e-12 and dot > 0:
             concave = True  # parallel but shifted (an arc's offset meets a line): intersect
@@ -371,6 +388,7 @@ class CompMixin:
             return s
         x = self._comp_meet(c, new_geom)
         self._comp_move_corner(c, x)
+        self.comp_met = True
         return x
 
     def _comp_meet(self, c: tuple[float, float], new_geom: tuple) -> tuple[float, float]:
@@ -389,6 +407,8 @@ class CompMixin:
             pts = [(p[0] + t * dp[0], p[1] + t * dp[1])]
         elif prev[0] == "line":
             pts = _line_circle(prev[1], prev[2], new_geom[2], new_geom[3])
+            if not pts:
+                raise BlockError(self._gouge_message("arc"), "G")
         elif new_geom[0] == "line":
             pts = _line_circle(new_geom[1], new_geom[2], prev[2], prev[3])
             if not pts:
@@ -408,7 +428,10 @@ class CompMixin:
         # the previous offset move must not be run backwards past its start
         if prev[0] == "line":
             start, dp = prev[4], prev[2]
-            pts = [q for q in pts if (q[0] - start[0]) * dp[0] + (q[1] - start[1]) * dp[1] > 0.0]
+            if not prev[5]:  # LinuxCNC does not check the entry move here
+                pts = [
+                    q for q in pts if (q[0] - start[0]) * dp[0] + (q[1] - start[1]) * dp[1] > 0.0
+                ]
         else:
             start, center, ccw = prev[1], prev[2], prev[4]
             full = _sweep(center, start, c, ccw) or 2.0 * math.pi

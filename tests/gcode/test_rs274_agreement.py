@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import random
 import shutil
 from pathlib import Path
 
@@ -141,3 +142,42 @@ def test_random_programs_agree_with_live_rs274(tmp_path_factory: pytest.TempPath
         check_agreement(path, run_rs274(path))
 
     check()
+
+
+def _random_cycle_program(rng: random.Random) -> str:
+    """Canned cycles with random words: planes, G90/G91, G98/G99, sticky and missing words."""
+    lines = ["G21 G90 G17 F300", "G0 X-30 Y-30 Z5", rng.choice(["G98", "G99"])]
+    if rng.random() < 0.3:
+        lines.append(rng.choice(["G18", "G19"]))
+    if rng.random() < 0.3:
+        lines.append("G91")
+    for _ in range(rng.randint(1, 5)):
+        code = rng.choice(["G81", "G82", "G83", "G73", "G85", "G89", ""])
+        words = [f"{a}{rng.randint(-20, 20)}" for a in "XYZ" if rng.random() < 0.6]
+        if rng.random() < 0.7:
+            words.append(f"R{rng.randint(-5, 10)}")
+        if code in ("G82", "G89") or rng.random() < 0.1:
+            words.append(f"P{rng.choice([0.1, 0.5, 1])}")
+        if code in ("G83", "G73") or rng.random() < 0.1:
+            words.append(f"Q{rng.choice([0.5, 1.5, 3])}")
+        if rng.random() < 0.3:
+            words.append(f"L{rng.randint(1, 4)}")
+        if rng.random() < 0.2:
+            words.append(rng.choice(["G98", "G99"]))
+        lines.append(" ".join([code, *words]).strip())
+        if rng.random() < 0.15:
+            lines.append(f"G0 X{rng.randint(-5, 5)}")
+    return "\n".join([*lines, "G80", "M2"]) + "\n"
+
+
+@pytest.mark.skipif(shutil.which("rs274") is None, reason="LinuxCNC rs274 not installed")
+def test_random_canned_cycles_agree_with_live_rs274(tmp_path: Path) -> None:
+    """Differential test: 60 seeded random canned-cycle programs, rs274 as the oracle."""
+    rng = random.Random(12)
+    for k in range(60):
+        path = tmp_path / f"cycles_{k}.ngc"
+        path.write_text(_random_cycle_program(rng))
+        try:
+            check_agreement(path, run_rs274(path))
+        except AssertionError as exc:
+            raise AssertionError(f"program {k}:\n{path.read_text()}\n{exc}") from None
