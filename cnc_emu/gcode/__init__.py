@@ -9,11 +9,16 @@ flow via :mod:`control`) -> :mod:`block` / :mod:`moves` (modal state, offsets, m
 LinuxCNC's order of execution) -> :mod:`nurbs_modes` (G6.2, G5.2/G5.3, G5, G5.1) and
 :mod:`limits` (soft limits: lines by end point, arcs by extent, NURBS by the curve).
 
+:mod:`tooling` (tool table of :mod:`tools`: T, M6, M61, G43.., G10 L1/L10/L11, #5400..),
+:mod:`cycles` (canned cycles), :mod:`compensation` (cutter radius compensation), polar words
+(@, ^) in :mod:`moves`, and subroutine files loaded by the :mod:`interpreter`.
+
 Deliberate differences from LinuxCNC: zero-length moves are dropped; a program may end at the
 end of the text unless ``require_end=True``; a G5.2 definition left open by another motion is an
-error (LinuxCNC drops it silently); A/B/C/U/V/W axes, cutter compensation, canned cycles and
-G33/G76 are rejected; G43 is accepted with a zero tool length (there is no tool table); offsets
-and stored positions (#5161.., #5181.., #5211.., #5221..) are kept in mm.
+error (LinuxCNC drops it silently); A/B/C/U/V/W axes, G33/G76, G84/G87 and the lathe cycles are
+rejected; without a tool table T/M6/M61 take any number but G43 H and G41 D need the tool; G88
+retracts with a rapid after its pause (LinuxCNC leaves that to the operator); offsets and stored
+positions (#5161.., #5181.., #5211.., #5221..) are kept in mm. The README lists them all.
 """
 
 from __future__ import annotations
