@@ -298,6 +298,16 @@ class MotionMixin:
                     "G",
                 )
             self.comp_exit = False
+            if code in (0, 10) and not g53:
+                # the exit move ends at the programmed point: axes it does not name keep their
+                # programmed (uncompensated) values, as in LinuxCNC
+                end = self.comp_target(w)
+                self.motion = code
+                if code == 0:
+                    self._rapid(end, line)
+                else:
+                    self._feed_move(end, w, line)
+                return
         if self.comp_side and code in (0, 10, 20, 30):
             if code in (0, 10):
                 self.motion = code
