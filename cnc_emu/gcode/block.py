@@ -86,6 +86,8 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
         self.cycle_polar: tuple[float, float] | None = None  # G91 @ ^ increments of a cycle
         self.nurbs = NurbsModes(self)
         self.comp_reset()
+        self.diameter_mode = False  # G7: X words are diameters (lathe); G8: radius (default)
+        self.css = False  # G96 constant surface speed
         for k in range(5221, 5221 + 20 * 9, 20):
             for j in range(3):
                 params.num.setdefault(k + j, 0.0)
@@ -158,7 +160,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
             and w
             and self._fast_ok.issuperset(w)
             and self.nurbs.idle
-            and not (self.comp_side or self.comp_exit)
+            and not (self.comp_side or self.comp_exit or self.diameter_mode)
         ):
             if not g:
                 if self.motion == 10:
@@ -260,6 +262,11 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
             mgroups[grp] = code
             if grp == 8:
                 coolant.add(code)
+        lathe = groups.get(15)
+        if lathe is not None:
+            self.diameter_mode = lathe == 70
+        if self.diameter_mode and "X" in w and not (groups.get(0) == 100 and w.get("L", 0) < 2):
+            w["X"] = w["X"] / 2.0  # G7: the X word is a diameter (LinuxCNC halves it)
         if "@" in w or "^" in w:
             self._polar(w, groups)
         self.check_machine_axes(w)
@@ -285,12 +292,20 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
                 self.feed = 0.0
         if "F" in w:
             self._set_feed(w["F"])
+        sm = groups.get(14)
+        if sm is not None:
+            self.css = sm == 960
         if "S" in w:
             if w["S"] < 0:
                 raise BlockError("Negative spindle speed used", "S")
             self.speed = w["S"]
-            if self.spindle != "off" and 7 not in mgroups:
+            if self.spindle != "off" and 7 not in mgroups and sm is None:
                 self._event(line, EventKind.SPINDLE, {"state": self.spindle, "speed": self.speed})
+        if sm is not None:  # G96 S surface speed [m/min or ft/min], D max rpm; G97 S rpm
+            data = {"state": self.spindle, "speed": self.speed, "css": self.css}
+            if self.css and "D" in w:
+                data["max_rpm"] = w["D"]
+            self._event(line, EventKind.SPINDLE, data)
         if "T" in w:
             self.select_tool(w["T"], line)
         tc = mgroups.get(6)
@@ -435,7 +450,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin):
             )
         if "H" in w and groups.get(8) not in (430, 432):
             raise BlockError("H word with no G43 or G76 to use it", "H")
-        if "D" in w and groups.get(7) not in (410, 420, 411, 421):
+        if "D" in w and groups.get(7) not in (410, 420, 411, 421) and groups.get(14) != 960:
             raise BlockError(
                 "D word with no G41, G41.1, G42, G42.1, G71, G71.1, G71.2 or G96 to use it", "D"
             )

@@ -49,7 +49,7 @@ for _code in (70, 80):
 
 # Known to LinuxCNC but outside this interpreter's scope: rejected with a clear message.
 G_UNSUPPORTED = frozenset(
-    {330, 331, 760, 171, 181, 191, 950, 960, 520}
+    {330, 331, 760, 171, 181, 191, 950, 520}
     | {840, 870}  # G84 tapping needs the spindle; G87 back boring
     | {382, 383, 384, 385}
 )

@@ -101,7 +101,13 @@ class MotionMixin:
         is open, the machine lacks an axis, or no G1 is active.
         """
         g1, xs, ys, zs, fs = groups
-        if not self._cam_ok or not self.nurbs.idle or self.comp_side or self.comp_exit:
+        if (
+            not self._cam_ok
+            or not self.nurbs.idle
+            or self.comp_side
+            or self.comp_exit
+            or self.diameter_mode
+        ):
             return False
         if g1 is None and self.motion != 10:
             return False

@@ -50,3 +50,14 @@ def test_spindle_synchronised_cycles_are_rejected_clearly(code: str) -> None:
     with pytest.raises(GcodeError) as info:
         parse_string(f"G21 F100 S100 M3\n{code} X1 Y1 Z-1 R1\n", "c.ngc")
     assert info.value.line == 2 and "not supported" in info.value.message
+
+
+def test_g96_g97_are_spindle_events_and_g7_halves_x() -> None:
+    prog = parse_string("G21 G18 G7 F100\nG96 D2500 S120 M3\nG0 X50 Z2\nG97 S800\nG8 G0 X50\n")
+    css = [it.data for it in prog.items if isinstance(it, Event) and "css" in it.data]
+    assert css == [
+        {"state": "off", "speed": 120.0, "css": True, "max_rpm": 2500.0},  # M3 comes after S
+        {"state": "cw", "speed": 800.0, "css": False},
+    ]
+    rapids = [it.end for it in prog.items if isinstance(it, RapidMove)]
+    assert rapids == [(25.0, 0.0, 2.0), (50.0, 0.0, 2.0)]  # G7: diameter 50; G8: radius 50
