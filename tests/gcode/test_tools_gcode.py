@@ -121,3 +121,37 @@ def test_parse_command_takes_tool_table_options(tmp_path: Path) -> None:
     assert rapid["end"][2] == pytest.approx(5 + 12.7)
     out = subprocess.run(cmd[:-2], capture_output=True, text=True)
     assert out.returncode == 2 and "p.ngc:2:5: Requested tool 5 not found" in out.stderr
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["parse", "p.ngc"],
+        ["plan", "p.ngc"],
+        ["run", "p.ngc"],
+        ["compare", "p.ngc"],
+        ["tui", "p.ngc"],
+        ["check", "s.toml"],
+        ["sweep", "p.ngc", "--out", "o.csv"],
+    ],
+)
+def test_every_command_takes_the_tool_table_options(argv: list[str]) -> None:
+    from cnc_emu.cli import build_parser
+
+    args = build_parser().parse_args([*argv, "--tool-table", "t.tbl", "--tool-table-units", "inch"])
+    assert (args.tool_table, args.tool_table_units) == ("t.tbl", "inch")
+
+
+def test_sweep_cases_carry_the_tool_table(tmp_path: Path) -> None:
+    from cnc_emu.commands.sweep import build_cases, run_case
+
+    (tmp_path / "t.tbl").write_text("T5 P5 Z1\n")
+    prog = tmp_path / "p.ngc"
+    prog.write_text("G21 T5 M6\nG43 H5\nG1 X1 Z1 F600\nM2\n")
+    kw = {"link": "none", "tool_table": str(tmp_path / "t.tbl"), "tool_table_units": "mm"}
+    (case,) = build_cases([str(prog)], ["tfss"], "default", **kw)
+    assert case.tool_table == str(tmp_path / "t.tbl")
+    assert run_case(case)["status"] == "ok"
+    (bare,) = build_cases([str(prog)], ["tfss"], "default", link="none")
+    row = run_case(bare)
+    assert row["status"] == "error" and "Requested tool 5 not found" in row["error"]
