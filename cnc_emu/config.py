@@ -1,6 +1,8 @@
 """Machine configuration: TOML -> frozen dataclasses, with validation that names file and key.
 
-Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``.
+Schema (DESIGN.md, contract): ``[machine]``, ``[axes.x|y|z]``, optional ``[drives]``. The
+interpreter's optional ``[machine]`` keys: ``tool_table`` (a LinuxCNC tool.tbl, relative to the
+TOML), ``tool_table_units`` ("mm" or "inch") and ``subroutine_path`` (directories).
 Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
 """
 
