@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 
+from cnc_emu.gcode.arcs import arc_bounds, sweep
 from cnc_emu.gcode.modal import Plane
 from cnc_emu.gcode.moves import BlockError
 from cnc_emu.gcode.program import ArcMove, LineMove, RapidMove
@@ -371,6 +372,13 @@ class CompMixin:
             )
             normal = {Plane.XY: (0.0, 0.0, 1.0), Plane.XZ: (0.0, 1.0, 0.0)}[self.plane]
             length = self.comp_radius * math.pi
+            total = sweep(c[0], c[1], s[0], s[1], corner[0], corner[1], -self.comp_side)
+            (lo1, hi1), (lo2, hi2) = arc_bounds(
+                c[0], c[1], corner[0], corner[1], self.comp_radius, total
+            )
+            lo, hi = list(self.pos), list(self.pos)
+            lo[i1], hi[i1], lo[i2], hi[i2] = lo1, hi1, lo2, hi2
+            self.limits.check_box(lo, hi, line, "Circular")
             self.items.append(
                 ArcMove(
                     line=line,

@@ -61,3 +61,17 @@ def test_g96_g97_are_spindle_events_and_g7_halves_x() -> None:
     ]
     rapids = [it.end for it in prog.items if isinstance(it, RapidMove)]
     assert rapids == [(25.0, 0.0, 2.0), (50.0, 0.0, 2.0)]  # G7: diameter 50; G8: radius 50
+
+
+def test_compensation_corner_arc_is_checked_against_the_soft_limits() -> None:
+    from cnc_emu.config import load_machine
+
+    machine = load_machine("default")
+    xmax = machine.axes["x"].max
+    # a reversal 2 mm inside the X limit: every line ends inside, but the tool goes round the
+    # end on an arc of radius 3 that bulges 1 mm past the limit
+    text = f"G21 F300\nG0 X{xmax - 20} Y0\nG41.1 D6\nG1 X{xmax - 10} Y0\nG1 X{xmax - 2}\n"
+    parse_string(text, "ok.ngc", machine)
+    with pytest.raises(GcodeError) as info:
+        parse_string(text + f"G1 X{xmax - 10}\n", "lim.ngc", machine)
+    assert info.value.line == 6 and "limit" in info.value.message
