@@ -336,26 +336,17 @@ class CompMixin:
             return c
         turn = _cross(self.comp_dir, d_new)
         dot = self.comp_dir[0] * d_new[0] + self.comp_dir[1] * d_new[1]
-        if abs(turn) > 1e-12 or dot > 0:
-            # LinuxCNC: corners within TOLERANCE_CONCAVE_CORNER (0.05 rad) are joined straight
-            beta = -self.comp_side * math.atan2(turn, dot)  # > 0: convex
-            if abs(beta) <= _SMALL_CORNER:
-                return c
-        concave = self.comp_side * turn > 1e-12
-        if abs(turn) <= 1e-12 and dot < 0:
-            # a reversal: LinuxCNC meets a previous arc's offset where it can, else goes round
-            concave = False
-            if self.comp_prev and self.comp_prev[0] == "arc":
-                try:
-                    x = self._comp_meet(c, new_geom)
-                except BlockError:
-                    x = None
-                if x is not None:
-                    self._comp_move_corner(c, x)
-                    self.comp_met = True
-                    return x
-        if not concave and abs(turn) <= 1e-12 and dot > 0:
-            concave = True  # parallel but shifted (an arc's offset meets a line): intersect
+        # LinuxCNC's corner angle: beta > 0 convex (the tool outside), in (-pi + small, pi + small]
+        beta = -self.comp_side * math.atan2(turn, dot)
+        if beta <= -math.pi + _SMALL_CORNER:
+            beta += 2.0 * math.pi  # nearly reversed on the inside: goes round, as LinuxCNC
+        if abs(beta) <= _SMALL_CORNER:
+            return c  # within TOLERANCE_CONCAVE_CORNER: joined straight
+        concave = beta < -_SMALL_CORNER
+        prev = self.comp_prev
+        if not concave and beta > math.pi - _SMALL_CORNER and prev and prev[0] == "arc":
+            # LinuxCNC's "h" shape: an arc turning towards the tool side, then back along it
+            concave = prev[4] == (self.comp_side < 0)
         if not concave:
             corner = (self.comp_prog[i1], self.comp_prog[i2])
             target = list(self.pos)

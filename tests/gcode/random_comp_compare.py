@@ -13,6 +13,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+import pytest
 from rs274_tools import run_rs274
 from test_rs274_agreement import check_agreement
 
@@ -58,7 +59,7 @@ def main(seed: int = 1, n: int = 60) -> int:
             path.write_text(random_comp_program(rng))
             try:
                 check_agreement(path, run_rs274(path))
-            except (AssertionError, Exception) as exc:  # noqa: BLE001 - report every kind
+            except (Exception, pytest.fail.Exception) as exc:  # every kind of disagreement
                 bad += 1
                 text = path.read_text().replace("\n", " | ")
                 print(f"differs: {text}\n   {type(exc).__name__}: {str(exc)[:200]}")
