@@ -4,7 +4,9 @@ Schema (contract, docs/contracts.md): ``[machine]``, ``[axes.x|y|z]``, optional
 ``[axes.x.drive]`` (the servo axis behind each axis, `AxisDriveConfig`), optional ``[drives]``
 (the CANopen side shared by every drive: position units, following-error window, heartbeat) and
 optional ``[planning]`` (G64 smoothing and the jerk mode, `PlanningConfig`). A drive whose loops
-would be unstable (gain margin below 0 dB) is rejected here, with the file and the key.
+would be unstable (gain margin below 0 dB) is rejected here, with the file and the key. The
+interpreter's optional ``[machine]`` keys: ``tool_table`` (a LinuxCNC tool.tbl, relative to the
+TOML), ``tool_table_units`` ("mm" or "inch") and ``subroutine_path`` (directories).
 Bundled presets live in ``cnc_emu/presets/NAME.toml`` and are found by name.
 """
 
@@ -116,6 +118,9 @@ class MachineConfig:
     planning: PlanningConfig = field(default_factory=PlanningConfig)
     name: str = "custom"
     source: str = "<memory>"
+    tool_table: str | None = None  # path of a LinuxCNC tool.tbl (absolute once loaded)
+    tool_table_units: str = "mm"  # length units of the tool table: "mm" or "inch"
+    subroutine_path: tuple[str, ...] = ()  # directories searched by ``o<name> call``
 
     @property
     def axis_names(self) -> tuple[str, ...]:
@@ -145,6 +150,7 @@ _MACHINE_REQUIRED = (
     "corner_tolerance",
     "tracking_error",
 )
+_MACHINE_OPTIONAL = ("tool_table", "tool_table_units", "subroutine_path")
 _AXIS_REQUIRED = ("max_velocity", "max_accel", "max_jerk", "min", "max")
 _DRIVE_KEYS = tuple(f.name for f in fields(AxisDriveConfig))
 # keys that may be zero (a disabled term); every other drive key must be positive
@@ -227,6 +233,34 @@ def _check_keys(
             raise ConfigError("missing required key", file=file, key=f"{prefix}.{k}")
 
 
+def _interpreter_keys(m: Mapping[str, Any], file: str) -> dict[str, Any]:
+    """The optional interpreter keys of ``[machine]``; paths are made relative to the TOML."""
+    base = Path(file).parent if Path(file).is_file() else Path.cwd()
+    out: dict[str, Any] = {}
+    if "tool_table" in m:
+        v = m["tool_table"]
+        if not isinstance(v, str) or not v:
+            raise ConfigError("expected a file name", file=file, key="machine.tool_table")
+        out["tool_table"] = str(base / v)
+    if "tool_table_units" in m:
+        v = m["tool_table_units"]
+        if v not in ("mm", "inch"):
+            raise ConfigError(
+                f"expected 'mm' or 'inch', got {v!r}", file=file, key="machine.tool_table_units"
+            )
+        out["tool_table_units"] = v
+    if "subroutine_path" in m:
+        v = m["subroutine_path"]
+        if isinstance(v, str):
+            v = [v]
+        if not isinstance(v, list) or not all(isinstance(d, str) and d for d in v):
+            raise ConfigError(
+                "expected a list of directory names", file=file, key="machine.subroutine_path"
+            )
+        out["subroutine_path"] = tuple(str(base / d) for d in v)
+    return out
+
+
 def machine_from_dict(
     data: Mapping[str, Any], *, file: str = "<memory>", name: str = "custom"
 ) -> MachineConfig:
@@ -241,8 +275,9 @@ def machine_from_dict(
     if "axes" not in data or not data["axes"]:
         raise ConfigError("missing required table (at least one axis)", file=file, key="axes")
     m = data["machine"]
-    _check_keys(m, _MACHINE_REQUIRED, _MACHINE_REQUIRED, "machine", file)
-    mvals = {k: _number(m[k], f"machine.{k}", file) for k in _MACHINE_REQUIRED}
+    _check_keys(m, _MACHINE_REQUIRED + _MACHINE_OPTIONAL, _MACHINE_REQUIRED, "machine", file)
+    mvals: dict[str, Any] = {k: _number(m[k], f"machine.{k}", file) for k in _MACHINE_REQUIRED}
+    mvals.update(_interpreter_keys(m, file))
     if not 0.000125 - 1e-12 <= mvals["period"] <= 0.010 + 1e-12:
         raise ConfigError("must be between 0.000125 and 0.01 s", file=file, key="machine.period")
     axes: dict[str, AxisConfig] = {}
@@ -357,9 +392,32 @@ def load_machine(name_or_path: str | Path = "default") -> MachineConfig:
     return machine_from_dict(data, file=file, name=name)
 
 
+def with_tool_table(
+    machine: MachineConfig, tool_table: str | Path | None, units: str | None = None
+) -> MachineConfig:
+    """The machine with another tool table and/or table units (``--tool-table``, ...)."""
+    changes: dict[str, Any] = {}
+    if tool_table is not None:
+        p = Path(tool_table)
+        if not p.is_file():
+            raise ConfigError("no such tool table file", file=str(tool_table), key="tool_table")
+        changes["tool_table"] = str(p.resolve())
+    if units is not None:
+        if units not in ("mm", "inch"):
+            raise ConfigError(f"expected 'mm' or 'inch', got {units!r}", key="tool_table_units")
+        changes["tool_table_units"] = units
+    return dataclasses.replace(machine, **changes) if changes else machine
+
+
 def machine_to_dict(machine: MachineConfig) -> dict[str, Any]:
     """The TOML document of a MachineConfig (inverse of machine_from_dict)."""
     out: dict[str, Any] = {"machine": {k: getattr(machine, k) for k in _MACHINE_REQUIRED}}
+    if machine.tool_table is not None:
+        out["machine"]["tool_table"] = machine.tool_table
+    if machine.tool_table_units != "mm":
+        out["machine"]["tool_table_units"] = machine.tool_table_units
+    if machine.subroutine_path:
+        out["machine"]["subroutine_path"] = list(machine.subroutine_path)
     out["axes"] = {a: dataclasses.asdict(c) for a, c in machine.axes.items()}
     out["drives"] = dataclasses.asdict(machine.drives)
     out["planning"] = dataclasses.asdict(machine.planning)

@@ -95,7 +95,17 @@ _OPS = ("le", "ge", "eq", "between")
 _MACHINE_FIELDS = tuple(
     f.name
     for f in fields(MachineConfig)
-    if f.name not in ("axes", "drives", "planning", "name", "source")  # nested or descriptive
+    if f.name
+    not in (
+        "axes",
+        "drives",
+        "planning",
+        "name",
+        "source",
+        "tool_table",
+        "tool_table_units",
+        "subroutine_path",
+    )  # nested or descriptive
 )
 _AXIS_FIELDS = tuple(f.name for f in fields(AxisConfig) if f.name != "drive")
 _AXIS_DRIVE_FIELDS = tuple(f.name for f in fields(AxisDriveConfig))

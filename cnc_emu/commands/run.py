@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg
+from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
 
 DEFAULT_LINK = "virtual"
 
@@ -16,6 +16,7 @@ DEFAULT_LINK = "virtual"
 def add_run_args(p: argparse.ArgumentParser) -> None:
     """Options shared by `run` and `compare`."""
     add_machine_arg(p)
+    add_tool_table_args(p)
     p.add_argument("--mapper", default="exact", help="parameter mapper (default: exact)")
     p.add_argument(
         "--link",
@@ -48,11 +49,11 @@ def register(sub: Any) -> None:
 def main(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from cnc_emu.config import load_machine
+    from cnc_emu.commands.common import machine_from_args
     from cnc_emu.telemetry.outputs import write_setpoints_csv, write_summary_json
 
     console = Console(stderr=False)
-    machine = load_machine(args.machine)
+    machine = machine_from_args(args)
     result = _run_with_progress(args, machine, console)
     if args.setpoints:
         write_setpoints_csv(args.setpoints, result.setpoints, result.actual)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 
 from cnc_emu.gcode.arcs import ArcSpecError, arc_bounds, center_from_radius, check_center, sweep
-from cnc_emu.gcode.modal import Plane
+from cnc_emu.gcode.modal import CYCLES, Plane
 from cnc_emu.gcode.program import ArcMove, LineMove, PathMode, RapidMove
 
 INCH = 25.4
@@ -103,7 +103,13 @@ class MotionMixin:
         is open, the machine lacks an axis, or no G1 is active.
         """
         g1, xs, ys, zs, fs = groups
-        if not self._cam_ok or not self.nurbs.idle:
+        if (
+            not self._cam_ok
+            or not self.nurbs.idle
+            or self.comp_side
+            or self.comp_exit
+            or self.diameter_mode
+        ):
             return False
         if g1 is None and self.motion != 10:
             return False
@@ -160,6 +166,46 @@ class MotionMixin:
                 z = w["Z"] * u + oz if oz else w["Z"] * u
         self._feed_move([x, y, z], w, line)
 
+    # -- polar coordinates -----------------------------------------------------------------------
+    def _polar(self, w: dict[str, float], groups: dict[int, int]) -> None:
+        """Replace LinuxCNC's polar words @ (radius) and ^ (angle, degrees) by X and Y.
+
+        Always in the XY plane, about the program origin. With G91 both add to the current
+        point's radius and angle; an @ without ^ keeps the current angle. A G91 canned cycle
+        applies the increments at each repeat (``cycle_polar``).
+        """
+        letter = "@" if "@" in w else "^"
+        if groups.get(0) in (100, 280, 300, 920) or groups.get(8) == 431:
+            raise BlockError("Polar coordinates can only be used for motion", letter)
+        for a in ("X", "Y"):
+            if a in w:
+                raise BlockError(f"Cannot specify both polar coordinate and {a} word", letter)
+        cx, cy, _ = self.program_pos()
+        if "^" not in w and cx == 0.0 and cy == 0.0:
+            raise BlockError("Must specify angle in polar coordinate if at the origin", "@")
+        radius = math.hypot(cx, cy)
+        angle = math.degrees(math.atan2(cy, cx))
+        incremental = groups[3] == 910 if 3 in groups else self.incremental  # G91 of this block
+        if incremental and cx == 0.0 and cy == 0.0:
+            raise BlockError(
+                "Incremental motion with polar coordinates is indeterminate when at the origin",
+                letter,
+            )
+        if incremental and groups.get(1, self.motion) in CYCLES and self.plane is Plane.XY:
+            # LinuxCNC turns each repeat of a G91 cycle by the angle and grows its radius
+            self.cycle_polar = (w.pop("@", 0.0), w.pop("^", 0.0))
+            w["X"] = w["Y"] = 0.0
+            return
+        if incremental:
+            radius += w.pop("@", 0.0)
+            angle += w.pop("^", 0.0)
+        else:
+            radius = w.pop("@", radius)
+            angle = w.pop("^", angle)
+        x = radius * math.cos(math.radians(angle))
+        y = radius * math.sin(math.radians(angle))
+        w["X"], w["Y"] = (x - cx, y - cy) if incremental else (x, y)
+
     # -- group 0 -----------------------------------------------------------------------------------
     def _nonmodal(self, code: int, w: dict[str, float], line: int) -> None:
         num = self.params.num
@@ -184,7 +230,7 @@ class MotionMixin:
                 raise BlockError("All axes missing with G52 or G92", "G", 92.0)
             for i, a in enumerate(AXES):
                 if a in w:
-                    self.g92[i] = self.pos[i] - self.g5x[i] - w[a] * self.unit
+                    self.g92[i] = self.pos[i] - self.g5x[i] - self.tlo[i] - w[a] * self.unit
                 num[5211 + i] = self.g92[i]
             num[5210] = 1.0
         elif code == 921:
@@ -203,8 +249,11 @@ class MotionMixin:
         if "L" not in w:
             raise BlockError("Line number missing with G10", "G", 10.0)
         lv = w["L"]
+        if lv in (1.0, 10.0, 11.0):
+            self.g10_tool(int(lv), w)
+            return
         if lv not in (2.0, 20.0):
-            raise BlockError(f"G10 L{lv:g} is not supported (only L2 and L20)", "L")
+            raise BlockError(f"G10 L{lv:g} is not supported (only L1, L2, L10, L11 and L20)", "L")
         p = w.get("P")
         if p is None or p != round(p) or not 0 <= p <= 9:
             raise BlockError(f"P value out of range (0-9) with G10 L{int(lv)}", "P")
@@ -217,7 +266,7 @@ class MotionMixin:
             if a in w:
                 v = w[a] * self.unit
                 if lv == 20.0:
-                    v = self.pos[i] - self.g92[i] - v
+                    v = self.pos[i] - self.g92[i] - self.tlo[i] - v
                 num[base + i] = v
         if n == self.coord_system:
             self._select_coord_system(n)
@@ -236,7 +285,7 @@ class MotionMixin:
             elif self.incremental:
                 end[i] = pos[i] + v * u
             else:
-                off = self.g5x[i] + self.g92[i]
+                off = self.g5x[i] + self.g92[i] + self.tlo[i]
                 end[i] = v * u + off if off else v * u  # keeps -0.0 as LinuxCNC prints it
         return end
 
@@ -244,8 +293,36 @@ class MotionMixin:
         nurbs = self.nurbs
         if code not in (52, 53):
             nurbs.check_closed(line, code)
+        if code not in CYCLES:
+            self.cycle_il = None
         if code == 800:
             self.motion = 800
+            return
+        if self.comp_exit:
+            if code in (20, 30):
+                raise BlockError(
+                    "The move just after exiting cutter compensation mode must be straight, "
+                    "not an arc",
+                    "G",
+                )
+            self.comp_exit = False
+            if code in (0, 10) and not g53:
+                # the exit move ends at the programmed point: axes it does not name keep their
+                # programmed (uncompensated) values, as in LinuxCNC
+                end = self.comp_target(w)
+                self.motion = code
+                if code == 0:
+                    self._rapid(end, line)
+                else:
+                    self._feed_move(end, w, line)
+                return
+        if self.comp_side and code in (0, 10, 20, 30):
+            if code in (0, 10):
+                self.motion = code
+                self.comp_line(code == 0, w, line)
+            else:
+                self.comp_arc(code == 30, w, line)
+                self.motion = code
             return
         if code in (0, 10):
             if g53 and self.incremental:
@@ -268,6 +345,9 @@ class MotionMixin:
         elif code == 62:
             nurbs.fanuc_start(w, line)
             self.motion = 62
+        else:  # canned cycles (block.py admits only the supported ones)
+            self._cycle(code, w, line)
+            self.motion = code
 
     def _rapid(self, end: list[float], line: int) -> None:
         start = self.pos
@@ -355,7 +435,7 @@ class MotionMixin:
                     for let in (l1, l2):
                         if let not in w:
                             raise BlockError(f"{let} word missing in absolute center arc", "G")
-                    off = [self.g5x[k] + self.g92[k] for k in range(3)]
+                    off = self._off
                     c1 = w[l1] * u + off[i1]
                     c2 = w[l2] * u + off[i2]
                 abs_tol = (0.02 if u == 1.0 else 0.002 * INCH) * math.sqrt(2.0)
@@ -395,7 +475,7 @@ class MotionMixin:
 
     def _arc_detail(self, plane: Plane, start, end, c1: float, c2: float) -> str:
         i1, i2, _ = plane.value
-        off = [self.g5x[k] + self.g92[k] for k in range(3)]
+        off = self._off
         u = self.unit
         a1, a2 = AXES[i1], AXES[i2]
 
