@@ -26,7 +26,7 @@ import collections
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -116,15 +116,21 @@ class Controller:
         self.path = load_path(program_or_path, self.machine)
         return self.path
 
-    def start(self) -> None:
-        """Start planning and, with a link, bring the drives up at the path start."""
+    def start(self, chunks: Iterable[Any] | None = None) -> None:
+        """Start planning and, with a link, bring the drives up at the path start.
+
+        ``chunks``: the planned chunks (``plan_iter`` of this path and machine) from elsewhere,
+        e.g. a planner in another process; only the first is waited for, the rest are taken as
+        the motion reaches them (in real time too: pulling a chunk must be cheap).
+        """
         if self.path is None:
             raise RuntimeError("Controller.start() before load()")
         if self.inject and self.link == "none":
             raise ConfigError("fault injection needs a link (--inject with --link none)")
         m = self.machine
         self._planner = _get_planner(self.planner_name)
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=False)
+        source = self._planner.plan_iter(self.path, m) if chunks is None else iter(chunks)
+        self._chunks = _ChunkFeed(source, ahead=False)
         self.interp = Interpolator(self.path, m, self.mapper_name)
         self._lines = np.array([seg.line for seg in self.path.segments])
         a_lim = min([m.max_accel] + [ax.max_accel for ax in m.axes.values()])
@@ -147,7 +153,7 @@ class Controller:
         )
         # the first chunk before the drives start their clock; in real time the whole plan, so
         # that no planning (which holds the GIL for long stretches) runs between periods
-        while self._plan_more() and self.realtime:
+        while self._plan_more() and self.realtime and chunks is None:
             pass
         if self.link != "none":
             from cnc_emu.link.master import CspMaster

@@ -7,8 +7,10 @@ thread worker waits on it and pushes its telemetry into a `TelemetryRing`, which
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
+import numpy as np
 from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding
@@ -17,6 +19,7 @@ from textual.reactive import reactive
 from textual.widgets import Footer, Static
 
 from cnc_emu.errors import CncEmuError
+from cnc_emu.tui.backplot import Backplot, Toolpath
 from cnc_emu.tui.panels import ChordPlot, Dro, DroView, FeedPlot, FollowPlot, StatusPanel
 from cnc_emu.tui.program_view import ProgramView
 from cnc_emu.tui.screens import ChoiceScreen, FilePicker, SummaryScreen, TableScreen, picker_root
@@ -25,6 +28,7 @@ from cnc_emu.tui.telemetry_ring import (
     History,
     LinkStatus,
     LoadResult,
+    PlanGrowth,
     PlanView,
     RunOutcome,
     RunState,
@@ -53,6 +57,14 @@ class CncEmuApp(App[int]):
         Binding("plus,equals_sign", "override(1)", "Feed+"),
         Binding("minus", "override(-1)", "Feed-"),
         Binding("c", "compare", "Compare"),
+        Binding("v", "backplot('next_view')", "View"),
+        Binding("z", "backplot('zoom(1)')", "Zoom+"),
+        Binding("Z", "backplot('zoom(-1)')", "Zoom-", show=False),
+        Binding("0", "backplot('fit')", "Fit", show=False),
+        Binding("h", "backplot('pan(-1,0)')", "Pan", show=False),
+        Binding("l", "backplot('pan(1,0)')", "Pan", show=False),
+        Binding("k", "backplot('pan(0,1)')", "Pan", show=False),
+        Binding("j", "backplot('pan(0,-1)')", "Pan", show=False),
         Binding("r", "rerun", "Re-run", show=False),
         Binding("q", "quit", "Quit"),
     ]
@@ -86,6 +98,10 @@ class CncEmuApp(App[int]):
         self.redraws = 0  # plot refreshes, for tests and the refresh-rate check
         self._start_after_plan = False
         self._shown_link = self.link
+        self.toolpath: Toolpath | None = None
+        self._plotted_plan: tuple[float, bool] | None = None
+        self._plan_dirty = False  # the plan grew since the plots were drawn
+        self._plan_drawn = 0.0
 
     # ----------------------------------------------------------------- layout
     def compose(self) -> ComposeResult:
@@ -95,17 +111,26 @@ class CncEmuApp(App[int]):
                 yield ProgramView(id="program")
                 yield Dro(id="dro")
             with Vertical(id="right"):
-                yield FeedPlot(id="feed")
+                with Horizontal(id="upper"):
+                    yield Backplot(id="backplot")
+                    yield FeedPlot(id="feed")
                 with Horizontal(id="lower"):
                     yield ChordPlot(id="chord")
                     yield FollowPlot(id="follow")
                 yield StatusPanel(id="status")
         yield Footer()
 
+    def on_resize(self) -> None:
+        """Below 80×24 the screen drops the error plots and narrows the program pane."""
+        small = self.size.width < 80 or self.size.height < 24
+        self.screen.set_class(small, "small")
+
     def on_mount(self) -> None:
+        self.on_resize()
         self.query_one("#program").border_title = "program"
         self.query_one("#dro").border_title = "DRO"
         self.query_one("#status").border_title = "status"
+        self.query_one("#backplot").border_title = "backplot"
         self.session.warm_up()
         self._redraw_all()
         self.set_interval(1.0 / self.refresh_hz, self._poll)
@@ -124,12 +149,17 @@ class CncEmuApp(App[int]):
         result = self.session.load(Path(path))
         self.loaded = result
         self.plan = None
+        self.toolpath = None
+        self._plotted_plan = None
         self.last_sample = None
         self.history.clear()
         self.outcome = None
         self.ring = TelemetryRing(link=LinkStatus(kind=self.session.link_kind))
         self.link = self._shown_link = LinkStatus(kind=self.session.link_kind)
         self.query_one(ProgramView).set_source(result.lines, result.error)
+        self.query_one(Backplot).set_path(None, self.session.machine.max_feed)
+        if result.error is None:
+            self._toolpath_worker(result.program)
         if result.error is not None:
             self.state = RunState.ERROR
             self.message = f"{result.error_text} — run refused"
@@ -144,27 +174,73 @@ class CncEmuApp(App[int]):
             return
         self.state = RunState.PLANNING
         self.plan = None
+        self._plotted_plan = None
         self.message = f"planning {self.loaded.path.name} with {self.session.planner}…"
         self._redraw_text()
         self._plan_worker()
 
+    @work(thread=True, exclusive=True, group="toolpath")
+    def _toolpath_worker(self, program: object) -> None:
+        path = self.session.toolpath(program)
+        self.call_from_thread(self._toolpath_ready, program, path)
+        try:
+            self.session.preload(program)
+        except CncEmuError:
+            pass  # the run sends the program itself
+
+    def _toolpath_ready(self, program: object, toolpath: Toolpath) -> None:
+        if self.loaded is None or self.loaded.program is not program:
+            return  # another program was opened meanwhile
+        self.toolpath = toolpath
+        bp = self.query_one(Backplot)
+        bp.set_path(toolpath, self.session.machine.max_feed)
+        if self.plan is not None:
+            bp.set_plan(self.plan.grid_s, np.asarray(self.plan.planned_v), self.plan.planned_mm)
+
+    def action_backplot(self, action: str) -> None:
+        """Forward a view action (next_view, zoom(n), fit, pan(dx,dy)) to the backplot."""
+        self.call_later(self.query_one(Backplot).run_action, action)
+
     @work(thread=True, exclusive=True, group="plan")
     def _plan_worker(self) -> None:
+        def grew(growth: PlanGrowth) -> None:
+            self.call_from_thread(self._plan_grew, growth.view())
+
         try:
-            plan = self.session.plan()
+            growth = self.session.plan_stream(grew)
         except CncEmuError as exc:
-            self.call_from_thread(self._plan_failed, str(exc))
+            if str(exc) != "plan cancelled":
+                self.call_from_thread(self._plan_failed, str(exc))
             return
-        self.call_from_thread(self._planned, plan)
+        self.call_from_thread(self._planned, growth.view())
+
+    def _plan_grew(self, plan: PlanView) -> None:
+        """One more chunk planned: the preview grows; the run may start from the first one."""
+        if plan.planner != self.session.planner or plan.mapper != self.session.mapper:
+            return  # a newer choice is being planned
+        self.plan = plan
+        first = self.state is RunState.PLANNING
+        if first:
+            self.state = RunState.READY
+        if not self.state.active:
+            self.message = f"planning {plan.fraction * 100:.0f} % — s: start now"
+        self._plan_dirty = True
+        if first:
+            self._redraw_all()
+        if self._start_after_plan:
+            self._start_after_plan = False
+            self.action_start()
 
     def _planned(self, plan: PlanView) -> None:
         if plan.planner != self.session.planner or plan.mapper != self.session.mapper:
             return  # a newer choice is being planned
         self.plan = plan
-        self.state = RunState.READY
-        self.message = (
-            f"{plan.planner}: {plan.length_mm:.2f} mm in {plan.duration_s:.3f} s — s: start"
-        )
+        if self.state is RunState.PLANNING:
+            self.state = RunState.READY
+        if not self.state.active:
+            self.message = (
+                f"{plan.planner}: {plan.length_mm:.2f} mm in {plan.duration_s:.3f} s — s: start"
+            )
         self._redraw_all()
         if self._start_after_plan:
             self._start_after_plan = False
@@ -335,7 +411,9 @@ class CncEmuApp(App[int]):
             self.query_one(ProgramView).current_line = samples[-1].line
             if self.state is RunState.HOLDING and samples[-1].feed <= 1e-9:
                 self.state = RunState.HELD
-        if samples:
+        now = time.monotonic()
+        if samples or (self._plan_dirty and now - self._plan_drawn > 0.5):
+            self._plan_dirty, self._plan_drawn = False, now
             self._redraw_all()
         elif self.state.active or link != self._shown_link:
             self._redraw_text()  # no new data: the plots stand, the status may move on
@@ -375,10 +453,25 @@ class CncEmuApp(App[int]):
         planned = (plan.planned_t, plan.planned_v) if plan else None
         bound = (plan.bound_t, plan.bound_v) if plan and plan.bound_t else None
         self.query_one(FeedPlot).draw_feed(self.history, planned, bound)
+        self._redraw_backplot()
         tol = self.session.chord_tolerance_mm
         self.query_one(ChordPlot).draw_chord(self.history, tol)
         self.query_one(FollowPlot).draw_following(self.history, self.session.axis_names)
         self.redraws += 1
+
+    def _redraw_backplot(self) -> None:
+        bp = self.query_one(Backplot)
+        plan = self.plan
+        if plan is not None and (plan.planned_mm, plan.complete) != self._plotted_plan:
+            self._plotted_plan = (plan.planned_mm, plan.complete)
+            bp.set_plan(plan.grid_s, np.asarray(plan.planned_v), plan.planned_mm)
+        tp = self.toolpath
+        if len(self.history) and tp is not None:
+            s_now = float(self.history.column("s")[-1])
+            seg = int(np.clip(np.searchsorted(tp.s, s_now, side="right") - 1, 0, len(tp.seg) - 1))
+            bp.set_run(self.history.xyz, self.history.feed, int(tp.seg[seg]))
+        elif not len(self.history):
+            bp.clear_run()
 
     def on_unmount(self) -> None:
         """Never leave a worker behind: stop any run, then (if owned) the controller process."""

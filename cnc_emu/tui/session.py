@@ -9,11 +9,13 @@ records in the ring buffer the UI polls. A change in the controller's API is abs
 
 from __future__ import annotations
 
+import collections
 import multiprocessing as mp
 import sys
 import threading
 import time
 import traceback
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +27,7 @@ from cnc_emu.tui.telemetry_ring import (
     DriveStatus,
     LinkStatus,
     LoadResult,
+    PlanGrowth,
     PlanView,
     RunOutcome,
     RunState,
@@ -47,17 +50,10 @@ class _Engine:
         self.ctl: Any = None
         self.pause_at: float | None = None
         self.frozen = False
-
-    def plan(self, program: Any, machine: str, planner: str, mapper: str) -> PlanView:
-        from cnc_emu.config import load_machine
-        from cnc_emu.controller import load_path
-        from cnc_emu.planning import get_planner
-
-        m = load_machine(machine)
-        path = load_path(program, m)
-        t0 = time.perf_counter()
-        profile = get_planner(planner).plan(path, m)
-        return plan_view(profile, planner, mapper, time.perf_counter() - t0)
+        self.loaded: Any = None  # the Path of the last 'load' (built before the run is asked)
+        self.pending: collections.deque[Any] = collections.deque()  # chunks not yet taken
+        self.plan_done = True
+        self.plan_error = ""
 
     def compare(self, program: Any, machine: str, planners: list[str], mapper: str, link: str):
         from cnc_emu.commands.compare import compare_table
@@ -85,9 +81,33 @@ class _Engine:
         elif kind == "release":
             self.pause_at = msg[1]
             self.frozen = False
+        elif kind == "chunk":
+            self.pending.append(msg[1])
+        elif kind == "chunks_end":
+            self.plan_done = True
+        elif kind == "plan_error":
+            self.plan_error, self.plan_done = msg[1], True
 
-    def run(self, program: Any, opts: dict[str, Any]) -> None:
-        """Run to the end, sending ('win', arrays, link) messages, then ('end', ...)."""
+    def _chunks(self) -> Iterator[Any]:
+        """The planned chunks the parent forwards from the planner process, as the controller
+        asks for them: waits (applying any command) only if the planner is behind."""
+        while True:
+            if self.pending:
+                yield self.pending.popleft()
+            elif self.plan_done:
+                if self.plan_error:
+                    raise errors.PlanningError(self.plan_error)
+                return
+            else:
+                self._command(self.conn.recv())
+
+    def run(
+        self, program: Any, opts: dict[str, Any], chunks: list | None = None, done: bool = True
+    ) -> None:
+        """Run to the end, sending ('win', arrays, link) messages, then ('end', ...).
+
+        `chunks`: the plan so far from the parent's planner process (more follow as 'chunk'
+        messages until 'chunks_end' when not `done`); None: the controller plans itself."""
         from cnc_emu.controller import Controller
 
         lockstep = bool(opts["lockstep"])
@@ -98,14 +118,19 @@ class _Engine:
             opts["link"],
             realtime=not lockstep,
         )
-        ctl.load(program)
+        ctl.load(self.loaded if program is None else program)
         self.ctl = ctl
         self.pause_at = opts.get("pause_at")
         feed = _Feed(ctl, opts["link"], lockstep)
         try:
             if opts.get("override", 1.0) != 1.0:
                 ctl.set_feed_override(opts["override"])
-            ctl.start()
+            if chunks is None:
+                ctl.start()
+            else:
+                self.pending = collections.deque(chunks)
+                self.plan_done, self.plan_error = done, ""
+                ctl.start(chunks=self._chunks())
             feed.begin()
             self.conn.send(("link", feed.link_status(force=True)))
             while (win := ctl.step_window(opts["window_ticks"])) is not None:
@@ -138,6 +163,7 @@ def _serve(conn: Any) -> None:
     """Entry point of the child process: serve requests until 'quit' or the pipe closes."""
     engine = _Engine(conn)
     import cnc_emu.controller  # noqa: F401  (warm up: the first request need not wait for it)
+    import cnc_emu.link.master  # noqa: F401  (python-can and the drives: the first run's start)
     import cnc_emu.telemetry.metrics  # noqa: F401
 
     while True:
@@ -149,17 +175,61 @@ def _serve(conn: Any) -> None:
         try:
             if kind == "quit":
                 return
-            if kind == "plan":
-                conn.send(("plan", engine.plan(*msg[1:])))
+            if kind == "load":
+                from cnc_emu.config import load_machine
+                from cnc_emu.controller import load_path
+
+                engine.loaded = load_path(msg[1], load_machine(msg[2]))
             elif kind == "compare":
                 conn.send(("compare", engine.compare(*msg[1:])))
             elif kind == "run":
-                engine.run(msg[1], msg[2])
+                engine.run(*msg[1:])
             # live commands that arrive after a run ended are stale: ignore them
         except CncEmuError as exc:
             conn.send(("error", type(exc).__name__, str(exc)))
         except Exception:  # report the crash to the UI instead of dying silently
             conn.send(("error", "CncEmuError", traceback.format_exc(limit=8)))
+
+
+def _serve_planner(conn: Any) -> None:
+    """Entry point of the planner process: ('plan', gen, program, machine, planner) requests,
+    answered chunk by chunk with ('chunk', gen, FeedProfile), then ('planned', gen, seconds).
+    A newer request arriving between two chunks abandons the plan (('cancelled', gen))."""
+    import os
+
+    from cnc_emu.config import load_machine
+    from cnc_emu.controller import load_path
+    from cnc_emu.planning import get_planner
+
+    try:  # the planner yields the CPU to the control loop and the UI: it only has to keep ahead
+        os.nice(10)
+    except OSError:
+        pass
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg[0] == "quit":
+            return
+        if msg[0] != "plan":
+            continue
+        _, gen, program, machine, planner = msg
+        try:
+            m = load_machine(machine)
+            path = load_path(program, m)
+            t0 = time.perf_counter()
+            for chunk in get_planner(planner).plan_iter(path, m):
+                conn.send(("chunk", gen, chunk))
+                if conn.poll():
+                    conn.send(("cancelled", gen))
+                    break
+            else:
+                conn.send(("planned", gen, time.perf_counter() - t0))
+        except CncEmuError as exc:
+            conn.send(("error", type(exc).__name__, str(exc), gen))
+        except Exception:  # report the crash to the UI instead of dying silently
+            conn.send(("error", "CncEmuError", traceback.format_exc(limit=8), gen))
 
 
 class _Feed:
@@ -249,6 +319,24 @@ class _Chords:
         return chord
 
 
+def _start_process(target: Callable[[Any], None], name: str) -> tuple[Any, Any]:
+    """A spawned child running `target(conn)`, and the parent's end of its pipe."""
+    ctx = mp.get_context("spawn")
+    parent, child = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=target, args=(child,), name=name, daemon=True)
+    # Textual replaces sys.stdout/stderr with objects without a file descriptor, which
+    # multiprocessing would hand to its helper process: start with the real ones.
+    saved = sys.stdout, sys.stderr
+    try:
+        sys.stdout = sys.__stdout__ or saved[0]
+        sys.stderr = sys.__stderr__ or saved[1]
+        proc.start()
+    finally:
+        sys.stdout, sys.stderr = saved
+    child.close()
+    return proc, parent
+
+
 # =============================================================================== parent side
 class Session:
     """Machine, planner, mapper and link choices, and the program they apply to.
@@ -287,6 +375,19 @@ class Session:
         self._send_lock = threading.Lock()
         self._spawn_lock = threading.Lock()
         self._running = False
+        # the planner process: plans stream from it chunk by chunk while the engine runs
+        self._pproc: Any = None
+        self._pconn: Any = None
+        self._plan_request = threading.Lock()  # one plan stream at a time
+        self._plan_lock = threading.Lock()  # chunks, key, done flag and forwarding
+        self._plan_gen = 0
+        self._plan_key: tuple | None = None  # (program, machine, planner) the chunks are of
+        self._plan_chunks: list[Any] = []
+        self._plan_done = False
+        self._plan_error = ""
+        self._forward = False  # a run is consuming the plan: forward new chunks to it
+        self._path_of: tuple[Any, Any] = (None, None)  # (program, its Path)
+        self._engine_has: Any = None  # the program whose Path the engine has built
 
     # ----------------------------------------------------------------- machine facts
     @property
@@ -313,9 +414,15 @@ class Session:
 
     # ----------------------------------------------------------------- the child process
     def warm_up(self) -> None:
-        """Start the controller process now, so that it has imported everything by the time
-        the first plan is asked for (does not block)."""
+        """Start the controller and planner processes now, so that they have imported
+        everything by the time the first plan is asked for (does not block)."""
         self._ensure_engine()
+        self._ensure_planner()
+
+    def _ensure_planner(self) -> None:
+        with self._spawn_lock:
+            if self._pproc is None or not self._pproc.is_alive():
+                self._pproc, self._pconn = _start_process(_serve_planner, "cnc-emu-planner")
 
     def _ensure_engine(self) -> None:
         with self._spawn_lock:
@@ -323,20 +430,8 @@ class Session:
                 self._spawn()
 
     def _spawn(self) -> None:
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe(duplex=True)
-        proc = ctx.Process(target=_serve, args=(child,), name="cnc-emu-controller", daemon=True)
-        # Textual replaces sys.stdout/stderr with objects without a file descriptor, which
-        # multiprocessing would hand to its helper process: start with the real ones.
-        saved = sys.stdout, sys.stderr
-        try:
-            sys.stdout = sys.__stdout__ or saved[0]
-            sys.stderr = sys.__stderr__ or saved[1]
-            proc.start()
-        finally:
-            sys.stdout, sys.stderr = saved
-        child.close()
-        self._proc, self._conn = proc, parent
+        self._proc, self._conn = _start_process(_serve, "cnc-emu-controller")
+        self._engine_has = None
 
     def _send(self, msg: tuple) -> None:
         with self._send_lock:
@@ -367,7 +462,19 @@ class Session:
                     return got[1]
 
     def close(self) -> None:
-        """Stop the controller process (safe to call twice)."""
+        """Stop the controller and planner processes (safe to call twice)."""
+        pproc, pconn = self._pproc, self._pconn
+        self._pproc = None
+        if pproc is not None:
+            try:
+                pconn.send(("quit",))
+            except (OSError, ValueError):
+                pass
+            pproc.join(timeout=2.0)
+            if pproc.is_alive():
+                pproc.terminate()
+                pproc.join(timeout=1.0)
+            pconn.close()
         proc, conn = self._proc, self._conn
         self._proc = None
         if proc is None:
@@ -405,14 +512,115 @@ class Session:
         self.program = program
         return LoadResult(path, lines, None, program)
 
-    def plan(self) -> PlanView:
-        """Plan the whole loaded program with the current planner (the feed-plot preview).
+    def path_of(self, program: Any = None) -> Any:
+        """The geometry Path of `program` (default: the loaded one), built once."""
+        program = program or self.program
+        prog, path = self._path_of
+        if prog is not program:
+            from cnc_emu.controller import load_path
 
-        The controller plans again, window by window, as it runs, so the first setpoint does
-        not wait for the whole plan.
+            path = load_path(program, self.machine)
+            self._path_of = (program, path)
+        return path
+
+    def preload(self, program: Any = None) -> None:
+        """Have the controller process build `program`'s Path now, before a run asks for it
+        (worker thread; the run then starts without interpreting or sending the program)."""
+        program = program or self.program
+        if program is None or self._engine_has is program:
+            return
+        with self._request:
+            self._ensure_engine()
+            self._send(("load", program, self.machine_name))
+            self._engine_has = program
+
+    def toolpath(self, program: Any = None) -> Any:
+        """The loaded program's path sampled for the backplot (a `backplot.Toolpath`)."""
+        from cnc_emu.tui.backplot import sample_path
+
+        return sample_path(self.path_of(program))
+
+    def plan(self) -> PlanView:
+        """Plan the whole loaded program with the current planner (the feed-plot preview)."""
+        return self.plan_stream().view()
+
+    def plan_stream(self, on_chunk: Callable[[PlanGrowth], None] | None = None) -> PlanGrowth:
+        """Plan the loaded program in the planner process, chunk by chunk (worker thread).
+
+        `on_chunk(growth)` is called after each chunk. A run started meanwhile takes the chunks
+        planned so far and then each new one as it comes, so motion starts from the first
+        window. A newer `plan_stream` call abandons this one (CncEmuError "plan cancelled").
         """
-        msg = ("plan", self.program, self.machine_name, self.planner, self.mapper)
-        return self._ask(msg, "plan")
+        if self.program is None:
+            raise CncEmuError("no valid program loaded")
+        program, key = self.program, (id(self.program), self.machine_name, self.planner)
+        with self._plan_lock:
+            self._plan_gen += 1
+            gen = self._plan_gen
+        self._ensure_planner()
+        if self._plan_request.locked():
+            self._psend(("cancel",))
+
+        growth = PlanGrowth(self.planner, self.mapper, self.path_of(program).length)
+        with self._plan_request:
+            with self._plan_lock:
+                if gen != self._plan_gen:
+                    raise CncEmuError("plan cancelled")
+                self._plan_key, self._plan_chunks = key, []
+                self._plan_done, self._plan_error = False, ""
+            self._psend(("plan", gen, program, self.machine_name, self.planner))
+            while True:
+                try:
+                    msg = self._pconn.recv()
+                except (EOFError, OSError) as exc:
+                    self._pproc = None
+                    self._end_plan(gen, "the planner process died")
+                    raise CncEmuError("the planner process died") from exc
+                if (msg[-1] if msg[0] == "error" else msg[1]) != gen:
+                    continue  # the tail of an abandoned plan
+                if msg[0] == "chunk":
+                    with self._plan_lock:
+                        self._plan_chunks.append(msg[2])
+                        if self._forward:
+                            self._send(("chunk", msg[2]))
+                    growth.add(msg[2])
+                    if on_chunk is not None:
+                        on_chunk(growth)
+                elif msg[0] == "planned":
+                    self._end_plan(gen, "")
+                    growth.finish(msg[2])
+                    return growth
+                elif msg[0] == "cancelled":
+                    self._end_plan(gen, "plan cancelled")
+                    raise CncEmuError("plan cancelled")
+                elif msg[0] == "error":
+                    self._end_plan(gen, msg[2])
+                    cls = getattr(errors, msg[1], CncEmuError)
+                    if not (isinstance(cls, type) and issubclass(cls, CncEmuError)):
+                        cls = CncEmuError
+                    raise cls(msg[2]) if cls is not GcodeError else CncEmuError(msg[2])
+
+    def _psend(self, msg: tuple) -> None:
+        try:
+            self._pconn.send(msg)
+        except (OSError, ValueError) as exc:
+            raise CncEmuError("the planner process died") from exc
+
+    def _end_plan(self, gen: int, error: str) -> None:
+        """The plan stream `gen` ended; a run consuming it is told so."""
+        with self._plan_lock:
+            self._plan_done, self._plan_error = True, error
+            if self._forward:
+                self._send(("chunks_end",) if not error else ("plan_error", error))
+
+    @property
+    def plan_complete(self) -> bool:
+        """The plan of the loaded program with the current planner is complete."""
+        with self._plan_lock:
+            return self._plan_done and not self._plan_error and self._plan_key == self._key()
+
+    def _key(self) -> tuple:
+        return (id(self.program), self.machine_name, self.planner)
 
     def compare(self, planners: list[str] | None = None) -> tuple[list[str], list[list[str]]]:
         """The `cnc-emu compare` table (default planners tfss, scd, cte), in lockstep."""
@@ -437,13 +645,21 @@ class Session:
             "pause_at": self.pause_at,
             "window_ticks": self.window_ticks,
         }
-        from cnc_emu.controller import load_path
-
-        chords = _Chords(load_path(self.program, self.machine))
+        chords = _Chords(self.path_of())
         with self._request:
             self._ensure_engine()
             try:
-                self._send(("run", self.program, opts))
+                with self._plan_lock:
+                    if (
+                        self._plan_key == self._key()
+                        and self._plan_chunks
+                        and not (self._plan_done and self._plan_error)
+                    ):
+                        chunks, done = list(self._plan_chunks), self._plan_done
+                        self._forward = not done
+                        self._send(("run", self._program_to_send(), opts, chunks, done))
+                    else:  # no plan streamed for this program and planner: the engine plans
+                        self._send(("run", self._program_to_send(), opts))
                 self._running = True
                 while True:
                     msg = self._recv()
@@ -459,6 +675,8 @@ class Session:
                     elif msg[0] == "end":
                         break
             finally:
+                with self._plan_lock:
+                    self._forward = False
                 self._running = False
                 self.paused.clear()
                 self.pause_at = None
@@ -468,6 +686,10 @@ class Session:
 
         table = summary_table(summary, self.machine)
         return RunOutcome(_STATES.get(state, RunState.DONE), summary, message, table)
+
+    def _program_to_send(self) -> Any:
+        """None when the controller process already has the program's Path (see preload)."""
+        return None if self._engine_has is self.program else self.program
 
     # ----------------------------------------------------------------- live controls
     def _live(self, msg: tuple) -> None:

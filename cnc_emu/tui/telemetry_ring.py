@@ -119,6 +119,15 @@ class PlanView:
     bound_v: list[float] = field(default_factory=list)
     grid_s: np.ndarray = field(default_factory=lambda: np.zeros(1))
     grid_t: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    planned_mm: float = -1.0  # [mm] of the path planned so far (< length_mm while planning)
+    complete: bool = True  # the planner has finished
+
+    @property
+    def fraction(self) -> float:
+        """Share of the path planned so far (1 when complete)."""
+        if self.complete or self.length_mm <= 0:
+            return 1.0
+        return min(1.0, max(0.0, self.planned_mm / self.length_mm))
 
     def remaining_s(self, s_done: float) -> float:
         """Planned time left at 100 % once `s_done` mm of the path are done."""
@@ -163,6 +172,72 @@ def plan_view(profile: Any, planner: str, mapper: str, planning_time_s: float) -
         grid_s=np.asarray(s, dtype=float),
         grid_t=t,
     )
+
+
+class PlanGrowth:
+    """The plan as its chunks arrive (global s and t): the feed-plot preview of the part planned
+    so far. Each chunk is sampled once, so a 100-chunk plan costs no more to show than one."""
+
+    PER_CHUNK = 48  # samples of each chunk's feed (the plot decimates to its width anyway)
+
+    def __init__(self, planner: str, mapper: str, length_mm: float) -> None:
+        self.planner, self.mapper, self.length_mm = planner, mapper, float(length_mm)
+        self._t: list[np.ndarray] = [np.zeros(1)]
+        self._s: list[np.ndarray] = [np.zeros(1)]
+        self._v: list[np.ndarray] = [np.zeros(1)]
+        self._bt: list[np.ndarray] = []
+        self._bv: list[np.ndarray] = []
+        self.duration_s = 0.0
+        self.planned_mm = 0.0
+        self.chunks = 0
+        self.complete = False
+        self.planning_time_s = 0.0
+
+    def add(self, chunk: Any) -> None:
+        """Sample one chunk (a FeedProfile in global time) into the preview."""
+        t0, t1 = float(chunk.t[0]), float(chunk.t[-1])
+        t = np.linspace(t0, t1, self.PER_CHUNK + 1)[1:] if t1 > t0 else np.array([t1])
+        s, v, _, _ = chunk.sample(t)
+        self._t.append(t)
+        self._s.append(np.asarray(s, dtype=float))
+        self._v.append(np.asarray(v, dtype=float))
+        if chunk.bound_s is not None and chunk.bound_v is not None and len(chunk.bound_s) > 1:
+            bs = np.asarray(chunk.bound_s, dtype=float)
+            keep = np.linspace(0, len(bs) - 1, min(len(bs), self.PER_CHUNK)).astype(int)
+            ts, _, _, _ = chunk.sample(np.linspace(t0, t1, 4 * self.PER_CHUNK + 1))
+            grid_t = np.linspace(t0, t1, 4 * self.PER_CHUNK + 1)
+            self._bt.append(np.interp(bs[keep], ts, grid_t))
+            self._bv.append(np.asarray(chunk.bound_v, dtype=float)[keep])
+        self.duration_s = t1
+        self.planned_mm = float(chunk.s[-1])
+        self.chunks += 1
+
+    def finish(self, planning_time_s: float) -> None:
+        """The planner is done."""
+        self.complete = True
+        self.planning_time_s = planning_time_s
+
+    def view(self) -> PlanView:
+        """A PlanView of what is planned so far."""
+        t = np.concatenate(self._t)
+        s = np.concatenate(self._s)
+        bt = np.concatenate(self._bt).tolist() if self._bt else []
+        bv = np.concatenate(self._bv).tolist() if self._bv else []
+        return PlanView(
+            planner=self.planner,
+            mapper=self.mapper,
+            duration_s=self.duration_s,
+            length_mm=self.length_mm,
+            planning_time_s=self.planning_time_s,
+            planned_t=t.tolist(),
+            planned_v=np.concatenate(self._v).tolist(),
+            bound_t=bt,
+            bound_v=bv,
+            grid_s=s,
+            grid_t=t,
+            planned_mm=self.planned_mm,
+            complete=self.complete,
+        )
 
 
 def samples_from_arrays(a: dict[str, np.ndarray]) -> list[Sample]:
@@ -244,7 +319,7 @@ class History:
     per sample and the plots slice views instead of converting lists.
     """
 
-    COLUMNS = ("t", "feed", "chord", "fx", "fy", "fz")
+    COLUMNS = ("t", "feed", "chord", "fx", "fy", "fz", "x", "y", "z", "s")
 
     def __init__(self, capacity: int = 4096) -> None:
         self._buf = np.zeros((len(self.COLUMNS), capacity))
@@ -265,7 +340,9 @@ class History:
             grown = np.zeros((len(self.COLUMNS), cap))
             grown[:, : self._n] = self._buf[:, : self._n]
             self._buf = grown
-        rows = np.array([(x.t, x.feed, x.chord_error, *x.following) for x in samples], dtype=float)
+        rows = np.array(
+            [(x.t, x.feed, x.chord_error, *x.following, *x.cmd, x.s) for x in samples], dtype=float
+        )
         self._buf[:, self._n : need] = rows.T
         self._n = need
 
@@ -286,6 +363,11 @@ class History:
     @property
     def chord(self) -> np.ndarray:
         return self.column("chord")
+
+    @property
+    def xyz(self) -> np.ndarray:
+        """(n, 3) commanded positions (a copy)."""
+        return self._buf[6:9, : self._n].T.copy()
 
     def __len__(self) -> int:
         return self._n

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from textual.widgets._footer import FooterKey
 from tui_helpers import SAMPLES, wait_until
+from tui_helpers import planned as _planned
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.panels import Dro
@@ -41,7 +42,7 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             await wait_until(pilot, lambda: any(n.label.plain == "star.ngc" for n in _nodes(tree)))
             node = next(n for n in _nodes(tree) if n.label.plain == "star.ngc")
             tree.select_node(node)
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             assert app.loaded is not None and app.loaded.path.name == "star.ngc"
             assert app.plan is not None and app.plan.length_mm > 300
             sess.pause_at = 0.5
@@ -49,7 +50,7 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             marks = []
             for t_mark, t_next in ((0.5, 1.5), (1.5, None)):
                 await wait_until(pilot, sess.paused.is_set)
-                await wait_until(pilot, lambda m=t_mark: app.last_sample.t >= m)
+                await wait_until(pilot, lambda m=t_mark: _t(app) >= m)
                 marks.append(app.last_sample.s)
                 assert app.state is RunState.RUNNING
                 dro = app.query_one(Dro).plain()
@@ -109,7 +110,7 @@ def test_feed_hold_stops_and_resume_finishes(session: Session) -> None:
         sess = session
         app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             sess.pause_at = 0.6
             await pilot.press("s")
             await wait_until(pilot, sess.paused.is_set)
@@ -142,7 +143,7 @@ def test_planner_switch_replans(session: Session) -> None:
     async def go() -> None:
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             tfss = app.plan
             assert tfss is not None and tfss.planner == "tfss"
             await pilot.press("p")
@@ -179,7 +180,7 @@ def test_compare_modal_lists_planners(session: Session) -> None:
     async def go() -> None:
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             await pilot.press("c")
             await wait_until(pilot, lambda: isinstance(app.screen, TableScreen), timeout=60)
             assert app.screen.columns[:4] == ["figure", "tfss", "scd", "cte"]
@@ -196,7 +197,7 @@ def test_override_slows_down_and_stop_aborts(session: Session) -> None:
         sess = session
         app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             for _ in range(20):
                 await app.run_action("override(-1)")
             assert app.override == pytest.approx(0.1)  # clamped at 10 %
@@ -237,7 +238,7 @@ def test_drive_fault_is_shown_with_its_message(session: Session) -> None:
         session.planner = "constant"
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             await app.run_action("start")
             await wait_until(pilot, lambda: not app.state.active)
             assert app.state is RunState.FAULT
@@ -249,3 +250,8 @@ def test_drive_fault_is_shown_with_its_message(session: Session) -> None:
             await wait_until(pilot, lambda: isinstance(app.screen, SummaryScreen))
 
     asyncio.run(go())
+
+
+def _t(app: CncEmuApp) -> float:
+    """Simulated time of the newest sample drained (-1 before the first)."""
+    return app.last_sample.t if app.last_sample is not None else -1.0

@@ -13,6 +13,7 @@ from pathlib import Path
 from textual.pilot import Pilot
 from textual.widgets._footer import FooterKey
 from tui_helpers import SAMPLES, wait_until
+from tui_helpers import planned as _planned
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.session import Session
@@ -43,7 +44,7 @@ def test_idle_screen(snap_compare, session: Session) -> None:
     app = _app(session, SAMPLES / "star.ngc")
 
     async def ready(pilot: Pilot) -> None:
-        await wait_until(pilot, lambda: app.state is RunState.READY)
+        await wait_until(pilot, lambda: _planned(app))
         await _footer(pilot, app)
         await pilot.pause(0.2)
 
@@ -54,7 +55,7 @@ def test_running_screen(snap_compare, session: Session) -> None:
     app = _app(session, SAMPLES / "star.ngc")
 
     async def running(pilot: Pilot) -> None:
-        await wait_until(pilot, lambda: app.state is RunState.READY)
+        await wait_until(pilot, lambda: _planned(app))
         app.session.pause_at = FREEZE_T
         await pilot.press("s")
         await wait_until(pilot, app.session.paused.is_set)
