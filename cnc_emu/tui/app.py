@@ -16,10 +16,11 @@ from textual.app import App, ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.reactive import reactive
-from textual.widgets import Footer, Static
+from textual.widgets import Footer, Input, Static
 
 from cnc_emu.errors import CncEmuError
 from cnc_emu.tui.backplot import Backplot, Toolpath
+from cnc_emu.tui.manual import JOG_INCREMENTS, JOG_RATES, MdiState, jog_program, jog_target
 from cnc_emu.tui.panels import ChordPlot, Dro, DroView, FeedPlot, FollowPlot, StatusPanel
 from cnc_emu.tui.program_view import ProgramView
 from cnc_emu.tui.screens import ChoiceScreen, FilePicker, SummaryScreen, TableScreen, picker_root
@@ -66,10 +67,24 @@ class CncEmuApp(App[int]):
         Binding("k", "backplot('pan(0,1)')", "Pan", show=False),
         Binding("j", "backplot('pan(0,-1)')", "Pan", show=False),
         Binding("r", "rerun", "Re-run", show=False),
+        Binding("f3", "jog_mode", "Jog"),
+        Binding("f5", "mdi_mode", "MDI"),
         Binding("q", "quit", "Quit"),
+        # manual (F3): arrows X and Y, Page Up / Page Down Z; i increment, comma/period rate
+        Binding("left", "jog(0,-1)", "X-", show=False, priority=True),
+        Binding("right", "jog(0,1)", "X+", show=False, priority=True),
+        Binding("up", "jog(1,1)", "Y+", show=False, priority=True),
+        Binding("down", "jog(1,-1)", "Y-", show=False, priority=True),
+        Binding("pageup", "jog(2,1)", "Z+", show=False, priority=True),
+        Binding("pagedown", "jog(2,-1)", "Z-", show=False, priority=True),
+        Binding("i", "jog_increment", "Increment", show=False, priority=True),
+        Binding("comma", "jog_rate(-1)", "Rate-", show=False, priority=True),
+        Binding("full_stop", "jog_rate(1)", "Rate+", show=False, priority=True),
+        Binding("t", "touch_off", "Touch off", show=False, priority=True),
     ]
 
     state: reactive[RunState] = reactive(RunState.EMPTY)
+    mode: reactive[str] = reactive("auto")  # auto (programs), jog (F3) or mdi (F5)
 
     def __init__(
         self,
@@ -100,6 +115,14 @@ class CncEmuApp(App[int]):
         self._shown_link = self.link
         self.toolpath: Toolpath | None = None
         self._plotted_plan: tuple[float, bool] | None = None
+        self.mdi = MdiState(session.machine)
+        self.machine_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)  # where motion ended
+        self.manual = False  # the run in progress (or last) is an MDI block or a jog
+        self._state_before_manual = RunState.EMPTY
+        self.jog_increment: float | None = JOG_INCREMENTS[1]
+        self.jog_rate = JOG_RATES[2]
+        self.jog_axis = 0
+        self._mdi_index = 0  # position in the MDI history while browsing with the arrows
         self._plan_dirty = False  # the plan grew since the plots were drawn
         self._plan_drawn = 0.0
 
@@ -110,6 +133,7 @@ class CncEmuApp(App[int]):
             with Vertical(id="left"):
                 yield ProgramView(id="program")
                 yield Dro(id="dro")
+                yield Input(placeholder="MDI: one block, Enter runs it", id="mdi")
             with Vertical(id="right"):
                 with Horizontal(id="upper"):
                     yield Backplot(id="backplot")
@@ -271,14 +295,139 @@ class CncEmuApp(App[int]):
             if self.state is not RunState.PLANNING:
                 self.replan()
             return
+        self._begin_run(None)
+
+    def _begin_run(self, program: object, what: str = "") -> None:
+        """Start a run of the loaded program (None) or of a manual one (MDI block, jog)."""
+        self.manual = program is not None
+        self._manual_what = what
+        if self.manual:
+            self._state_before_manual = self.state
         self.history.clear()
         self.last_sample = None
         self.outcome = None
         self.ring = TelemetryRing(link=LinkStatus(kind=self.session.link_kind))
         self.state = RunState.RUNNING
-        self.message = "starting: bringing the drives up…"
-        self._run_worker(self.ring)
+        self.message = f"{what or 'starting'}: bringing the drives up…"
+        self._run_worker(self.ring, program)
         self._redraw_all()
+
+    # ----------------------------------------------------------------- MDI (F5) and jog (F3)
+    def action_mdi_mode(self) -> None:
+        """MDI: the command line below the DRO takes one block; F5 again leaves."""
+        self.mode = "auto" if self.mode == "mdi" else "mdi"
+
+    def action_jog_mode(self) -> None:
+        """Manual: the arrows jog X and Y, Page Up / Page Down Z; F3 again leaves."""
+        self.mode = "auto" if self.mode == "jog" else "jog"
+
+    def watch_mode(self, mode: str) -> None:
+        mdi = self.query_one("#mdi", Input)
+        mdi.display = mode == "mdi"
+        if mode == "mdi":
+            self._mdi_index = len(self.mdi.history)
+            mdi.focus()
+        elif self.focused is mdi:
+            self.set_focus(None)
+        self._redraw_text()
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """Arrows and Page Up/Down jog only in manual mode (else they scroll, or browse the
+        MDI history); i, comma, period and t only there too."""
+        if action in ("jog", "jog_increment", "jog_rate", "touch_off"):
+            return self.mode == "jog"
+        return True
+
+    def on_key(self, event: object) -> None:
+        """MDI history: up and down in the command line."""
+        key = getattr(event, "key", "")
+        mdi = self.query_one("#mdi", Input)
+        if self.mode != "mdi" or self.focused is not mdi or key not in ("up", "down"):
+            return
+        hist = self.mdi.history
+        if not hist:
+            return
+        step = -1 if key == "up" else 1
+        self._mdi_index = min(len(hist), max(0, self._mdi_index + step))
+        mdi.value = hist[self._mdi_index] if self._mdi_index < len(hist) else ""
+        mdi.cursor_position = len(mdi.value)
+        event.stop()  # type: ignore[attr-defined]
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """Run the MDI block (refused during a run; an error shows and moves nothing)."""
+        if event.input.id != "mdi":
+            return
+        self.run_mdi(event.value)
+
+    def run_mdi(self, text: str) -> None:
+        """One block through the interpreter with the current modal state, then planned and
+        run from where the machine is."""
+        mdi = self.query_one("#mdi", Input)
+        if self.state.active:
+            self.message = "MDI refused: a run is in progress"
+            self.notify(self.message, severity="warning")
+            self.bell()
+            self._redraw_text()
+            return
+        res = self.mdi.execute(text, self.machine_pos)
+        self._mdi_index = len(self.mdi.history)
+        if res.error:
+            self.message = f"MDI:{res.line}:{res.col}: {res.error}"
+            mdi.add_class("error")
+            self.notify(self.message, severity="error")
+            self.bell()
+            self._redraw_text()
+            return
+        mdi.remove_class("error")
+        mdi.value = ""
+        if res.program is None:
+            self.message = f"MDI ok: {text.strip()}"
+            self._redraw_text()
+            return
+        self._begin_run(res.program, f"MDI {text.strip()}")
+
+    def action_jog(self, axis: int, direction: int) -> None:
+        """Jog `axis` by the increment (or continuously to the soft limit: press again, or
+        Space, to stop). Ignored while a program runs."""
+        if self.state.active:
+            if self.manual and self.jog_increment is None:
+                self.action_stop()  # a continuous jog: any jog key stops it
+            elif not self.manual:
+                self.message = "jog ignored: a program is running"
+                self._redraw_text()
+            return
+        self.jog_axis = axis
+        m = self.session.machine
+        target = jog_target(m, self.machine_pos, axis, direction, self.jog_increment)
+        prog = jog_program(m, self.machine_pos, target, self.jog_rate)
+        if prog is None:
+            self.message = f"jog {'XYZ'[axis]}: at the soft limit"
+            self.bell()
+            self._redraw_text()
+            return
+        step = "continuous" if self.jog_increment is None else f"{self.jog_increment:g} mm"
+        self._begin_run(prog, f"jog {'XYZ'[axis]}{'+' if direction > 0 else '-'} {step}")
+
+    def action_jog_increment(self) -> None:
+        """Next jog increment: continuous, 1, 0.1, 0.01 mm."""
+        i = JOG_INCREMENTS.index(self.jog_increment)
+        self.jog_increment = JOG_INCREMENTS[(i + 1) % len(JOG_INCREMENTS)]
+        self._redraw_text()
+
+    def action_jog_rate(self, steps: int) -> None:
+        """Jog rate down or up through the preset rates."""
+        i = JOG_RATES.index(self.jog_rate)
+        self.jog_rate = JOG_RATES[min(len(JOG_RATES) - 1, max(0, i + steps))]
+        self._redraw_text()
+
+    def action_touch_off(self) -> None:
+        """Touch off the last jogged axis: its work coordinate here becomes 0 (G10 L20 P1)."""
+        if self.state.active:
+            return
+        ax = "XYZ"[self.jog_axis]
+        res = self.mdi.execute(f"G10 L20 P1 {ax}0", self.machine_pos)
+        self.message = res.error or f"touch-off: G54 {ax} = {self.mdi.g54[self.jog_axis]:.3f}"
+        self._redraw_text()
 
     def action_rerun(self) -> None:
         """Reload the file from disk and run it again."""
@@ -289,9 +438,9 @@ class CncEmuApp(App[int]):
             self._start_after_plan = True
 
     @work(thread=True, exclusive=True, group="run")
-    def _run_worker(self, ring: TelemetryRing) -> None:
+    def _run_worker(self, ring: TelemetryRing, program: object = None) -> None:
         try:
-            outcome = self.session.run(ring, override=self.override)
+            outcome = self.session.run(ring, override=self.override, program=program)
         except CncEmuError as exc:
             outcome = RunOutcome(state=RunState.FAULT, summary={}, message=str(exc))
         self.call_from_thread(self._run_finished, outcome)
@@ -301,8 +450,12 @@ class CncEmuApp(App[int]):
         self.outcome = outcome
         self.state = outcome.state
         self.message = outcome.message
+        if self.manual:
+            if outcome.state in (RunState.DONE, RunState.ABORTED):
+                self.state = self._state_before_manual
+            self.message = f"{self._manual_what}: {outcome.message}"
         self._redraw_all()
-        if outcome.summary and self.show_summary:
+        if outcome.summary and self.show_summary and not self.manual:
             self.push_screen(SummaryScreen(f"run summary — {outcome.state.value}", outcome.table))
 
     def action_hold(self) -> None:
@@ -408,7 +561,9 @@ class CncEmuApp(App[int]):
                 self.message = ""
             self.history.extend(samples)
             self.last_sample = samples[-1]
-            self.query_one(ProgramView).current_line = samples[-1].line
+            self.machine_pos = samples[-1].cmd
+            if not self.manual:
+                self.query_one(ProgramView).current_line = samples[-1].line
             if self.state is RunState.HOLDING and samples[-1].feed <= 1e-9:
                 self.state = RunState.HELD
         now = time.monotonic()
@@ -419,13 +574,21 @@ class CncEmuApp(App[int]):
             self._redraw_text()  # no new data: the plots stand, the status may move on
         self._shown_link = link
 
+    def _mode_text(self) -> str:
+        if self.mode == "mdi":
+            return " │ MDI"
+        if self.mode == "jog":
+            step = "cont." if self.jog_increment is None else f"{self.jog_increment:g} mm"
+            return f" │ JOG {step} @ {self.jog_rate:g} mm/s"
+        return ""
+
     def _redraw_text(self) -> None:
         sess = self.session
         name = self.loaded.path.name if self.loaded else "(no program)"
         clock = "lockstep" if sess.lockstep else "real time"
         self.query_one("#titlebar", Static).update(
             f" cnc-emu │ {name} │ machine {sess.machine_name} │ {sess.planner}/{sess.mapper}"
-            f" │ link {sess.link_kind} ({clock}) │ {self.state.value}"
+            f" │ link {sess.link_kind} ({clock}) │ {self.state.value}{self._mode_text()}"
         )
         plan = self.plan
         smp = self.last_sample
@@ -466,12 +629,16 @@ class CncEmuApp(App[int]):
             self._plotted_plan = (plan.planned_mm, plan.complete)
             bp.set_plan(plan.grid_s, np.asarray(plan.planned_v), plan.planned_mm)
         tp = self.toolpath
-        if len(self.history) and tp is not None:
-            s_now = float(self.history.column("s")[-1])
-            seg = int(np.clip(np.searchsorted(tp.s, s_now, side="right") - 1, 0, len(tp.seg) - 1))
-            bp.set_run(self.history.xyz, self.history.feed, int(tp.seg[seg]))
-        elif not len(self.history):
+        if len(self.history):
+            seg = -1
+            if tp is not None and not self.manual:
+                s_now = float(self.history.column("s")[-1])
+                i = np.searchsorted(tp.s, s_now, side="right") - 1
+                seg = int(tp.seg[int(np.clip(i, 0, len(tp.seg) - 1))])
+            bp.set_run(self.history.xyz, self.history.feed, seg)
+        else:
             bp.clear_run()
+            bp.set_tool(np.asarray(self.machine_pos))
 
     def on_unmount(self) -> None:
         """Never leave a worker behind: stop any run, then (if owned) the controller process."""

@@ -631,9 +631,11 @@ class Session:
         msg = ("compare", self.program, self.machine_name, chosen, self.mapper, self.link_kind)
         return self._ask(msg, "compare")
 
-    def run(self, ring: TelemetryRing, override: float = 1.0) -> RunOutcome:
-        """Run the loaded program to its end, pushing samples into `ring` (worker thread)."""
-        if self.program is None:
+    def run(self, ring: TelemetryRing, override: float = 1.0, program: Any = None) -> RunOutcome:
+        """Run the loaded program (or `program`: an MDI block, a jog) to its end, pushing
+        samples into `ring` (worker thread)."""
+        manual = program is not None
+        if program is None and self.program is None:
             raise CncEmuError("no valid program loaded")
         opts = {
             "machine": self.machine_name,
@@ -645,12 +647,19 @@ class Session:
             "pause_at": self.pause_at,
             "window_ticks": self.window_ticks,
         }
-        chords = _Chords(self.path_of())
+        if manual:
+            from cnc_emu.controller import load_path
+
+            chords = _Chords(load_path(program, self.machine))
+        else:
+            chords = _Chords(self.path_of())
         with self._request:
             self._ensure_engine()
             try:
                 with self._plan_lock:
-                    if (
+                    if manual:  # a short program: the controller plans it itself
+                        self._send(("run", program, opts))
+                    elif (
                         self._plan_key == self._key()
                         and self._plan_chunks
                         and not (self._plan_done and self._plan_error)

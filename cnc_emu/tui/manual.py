@@ -1,0 +1,126 @@
+"""Manual machine control: MDI blocks and jog moves, as programs for the controller.
+
+MDI runs one block through the same interpreter as a program, with the modal state the earlier
+MDI blocks left (units, distance mode, feed, motion mode, G54.. offsets, parameters) and the
+machine where the last motion ended. A block that fails leaves the state as it was. A jog is a
+straight G1 in machine coordinates (G53) clamped to the soft limits; it changes no modal state.
+Both become ordinary Programs, planned and run (jerk-limited) by the chosen planner.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from cnc_emu.config import MachineConfig
+from cnc_emu.gcode.interpreter import Interpreter
+from cnc_emu.gcode.program import Motion, Program
+
+JOG_INCREMENTS: tuple[float | None, ...] = (None, 1.0, 0.1, 0.01)  # None = continuous
+JOG_RATES = (1.0, 5.0, 10.0, 25.0, 50.0, 100.0)  # [mm/s]
+MDI_FILE = "<MDI>"
+
+
+@dataclass(frozen=True, slots=True)
+class MdiResult:
+    """A block interpreted: its Program (None when it moves nothing) or its error text."""
+
+    program: Program | None
+    error: str = ""
+    line: int = 0
+    col: int = 0
+
+
+class MdiState:
+    """The interpreter's modal state between MDI blocks (what LinuxCNC keeps in task)."""
+
+    def __init__(self, machine: MachineConfig) -> None:
+        self.machine = machine
+        interp = Interpreter("", MDI_FILE, machine)
+        self._params = interp.params
+        self._block = interp.block
+        self.history: list[str] = []
+
+    @property
+    def g54(self) -> tuple[float, float, float]:
+        """The active work offset [mm] (G54.. as set by G10 L2/L20)."""
+        return tuple(self._block.g5x)  # type: ignore[return-value]
+
+    def work(self, pos: Sequence[float]) -> tuple[float, float, float]:
+        """Machine position `pos` in the active work coordinates (G5x + G92 offsets)."""
+        off = self._block._off
+        return tuple(float(p) - o for p, o in zip(pos, off))  # type: ignore[return-value]
+
+    def execute(self, text: str, pos: Sequence[float]) -> MdiResult:
+        """Interpret `text` (one block) with the machine at `pos` (machine coordinates [mm]).
+
+        On success the modal state moves on and the block is added to the history; a
+        GcodeError (LinuxCNC's message, with its column) leaves the state as it was.
+        """
+        from cnc_emu.errors import GcodeError
+
+        text = text.strip()
+        if "\n" in text:
+            return MdiResult(None, "MDI takes one block", 1, 1)
+        interp = Interpreter(text, MDI_FILE, self.machine)
+        # work on copies: a block that fails half-way must not change the state
+        block = copy.deepcopy(self._block)
+        block.params = interp.params = copy.deepcopy(self._params)
+        block.items, block.ended = [], False
+        block.pos = [float(p) for p in pos]
+        interp.block = block
+        try:
+            program = interp.run()
+        except GcodeError as exc:
+            return MdiResult(None, exc.message, exc.line, exc.col)
+        if text:
+            self.history.append(text)
+        block.items, block.ended = [], False
+        self._block, self._params = block, block.params
+        moves = [it for it in program.items if isinstance(it, Motion)]
+        return MdiResult(program if moves else None)
+
+
+def soft_limits(machine: MachineConfig) -> tuple[list[float], list[float]]:
+    """(lower, upper) soft limits [mm] of X, Y, Z (±inf for an axis the machine lacks)."""
+    lo, hi = [], []
+    for name in ("X", "Y", "Z"):
+        ax = machine.axes.get(name) or machine.axes.get(name.lower())
+        lo.append(float(ax.min) if ax is not None else float("-inf"))
+        hi.append(float(ax.max) if ax is not None else float("inf"))
+    return lo, hi
+
+
+def jog_target(
+    machine: MachineConfig,
+    pos: Sequence[float],
+    axis: int,
+    direction: int,
+    increment: float | None,
+) -> tuple[float, float, float]:
+    """Where a jog of `axis` (0 X, 1 Y, 2 Z) in `direction` (±1) ends: `increment` mm away, or
+    at the soft limit for a continuous jog; never beyond the soft limits."""
+    lo, hi = soft_limits(machine)
+    target = [float(p) for p in pos]
+    if increment is None:
+        target[axis] = hi[axis] if direction > 0 else lo[axis]
+    else:
+        target[axis] += direction * increment
+    target[axis] = min(hi[axis], max(lo[axis], target[axis]))
+    return tuple(target)  # type: ignore[return-value]
+
+
+def jog_program(
+    machine: MachineConfig, pos: Sequence[float], target: Sequence[float], rate: float
+) -> Program | None:
+    """A G53 G1 from `pos` to `target` at `rate` mm/s (None if it would not move)."""
+    if max(abs(a - b) for a, b in zip(pos, target)) < 1e-9:
+        return None
+    words = " ".join(f"{ax}{v:.6f}" for ax, v in zip("XYZ", target))
+    block = f"G21 G90 G53 G1 {words} F{rate * 60.0:.6f}"
+    state = MdiState(machine)  # a jog changes no modal state: a throwaway interpreter
+    res = state.execute(block, pos)
+    if res.error:
+        raise ValueError(res.error)
+    return res.program
