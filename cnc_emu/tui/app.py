@@ -23,7 +23,13 @@ from cnc_emu.tui.backplot import Backplot, Toolpath
 from cnc_emu.tui.manual import JOG_INCREMENTS, JOG_RATES, MdiState, jog_program, jog_target
 from cnc_emu.tui.panels import ChordPlot, Dro, DroView, FeedPlot, FollowPlot, StatusPanel
 from cnc_emu.tui.program_view import ProgramView
-from cnc_emu.tui.screens import ChoiceScreen, FilePicker, SummaryScreen, TableScreen, picker_root
+from cnc_emu.tui.screens import (
+    ChoiceScreen,
+    CompareScreen,
+    FilePicker,
+    SummaryScreen,
+    picker_root,
+)
 from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import (
     History,
@@ -543,14 +549,14 @@ class CncEmuApp(App[int]):
             return
         self.call_from_thread(self._show_compare, table)
 
-    def _show_compare(self, table: tuple[list[str], list[list[str]]]) -> None:
+    def _show_compare(self, result: tuple) -> None:
         self.message = ""
         self._redraw_text()
-        cols, rows = table
+        (cols, rows), curves, figures = result
         sess = self.session
         name = self.loaded.path.name if self.loaded else ""
         title = f"compare planners — {name} on {sess.machine_name} (mapper {sess.mapper}, lockstep)"
-        self.push_screen(TableScreen(title, cols, rows))
+        self.push_screen(CompareScreen(title, cols, rows, curves, figures))
 
     # ----------------------------------------------------------------- refresh
     def _poll(self) -> None:

@@ -141,6 +141,48 @@ class TableScreen(ModalScreen[None]):
         self.dismiss(None)
 
 
+COMPARE_COLORS = ("green", "blue", "red", "magenta", "cyan", "yellow")
+
+
+class CompareScreen(TableScreen):
+    """The planners' feed profiles overlaid over time, each with its machining time and worst
+    limit ratio in the legend, above the comparison table."""
+
+    def __init__(
+        self,
+        title: str,
+        columns: list[str],
+        rows: list[list[str]],
+        curves: dict[str, tuple[list[float], list[float]]],
+        figures: dict[str, tuple[float, float, str]],
+    ) -> None:
+        super().__init__(title, columns, rows)
+        self.curves = curves
+        self.figures = figures
+
+    def legend(self, name: str) -> str:
+        """`tfss 2.748 s, worst 0.90 (accel)`."""
+        t, ratio, which = self.figures[name]
+        return f"{name} {t:.3f} s, worst {ratio:.2f} ({which})"
+
+    def compose(self) -> ComposeResult:
+        from textual_plotext import PlotextPlot
+
+        with Vertical(classes="modal table-modal compare-modal"):
+            yield Label(self.title_text, classes="modal-title")
+            yield PlotextPlot(id="compare-plot")
+            yield DataTable(id="table", zebra_stripes=True, cursor_type="row")
+            yield Static("Esc / Enter: close", classes="hint")
+
+    def on_mount(self) -> None:
+        """Draw the curves (Textual runs TableScreen.on_mount as well: it fills the table)."""
+        plt = self.query_one("#compare-plot").plt
+        plt.title("feed [mm/s] vs t [s]")
+        for i, (name, (t, v)) in enumerate(self.curves.items()):
+            color = COMPARE_COLORS[i % len(COMPARE_COLORS)]
+            plt.plot(t, v, label=self.legend(name), color=color, marker="braille")
+
+
 class SummaryScreen(ModalScreen[None]):
     """The end-of-run summary: the same table `cnc-emu run` prints."""
 

@@ -33,6 +33,7 @@ from cnc_emu.tui.telemetry_ring import (
     RunState,
     SourceError,
     TelemetryRing,
+    decimate,
     plan_view,
     samples_from_arrays,
 )
@@ -56,14 +57,19 @@ class _Engine:
         self.plan_error = ""
 
     def compare(self, program: Any, machine: str, planners: list[str], mapper: str, link: str):
+        """The compare table and, per planner, its commanded feed over time (decimated for
+        the picture, peaks kept), machining time and worst limit ratio."""
         from cnc_emu.commands.compare import compare_table
         from cnc_emu.controller import run_program
 
         summaries = {}
+        curves = {}
         for name in planners:
-            summaries[name] = run_program(program, machine, planner=name, mapper=mapper, link=link)
-            summaries[name] = summaries[name].summary
-        return compare_table(summaries)
+            res = run_program(program, machine, planner=name, mapper=mapper, link=link)
+            summaries[name] = res.summary
+            t, v = decimate(res.setpoints.t, res.setpoints.feed, 800, peak=True)
+            curves[name] = (t, v)
+        return compare_table(summaries), curves, {n: _worst(s) for n, s in summaries.items()}
 
     def _command(self, msg: tuple) -> None:
         kind = msg[0]
@@ -189,6 +195,15 @@ def _serve(conn: Any) -> None:
             conn.send(("error", type(exc).__name__, str(exc)))
         except Exception:  # report the crash to the UI instead of dying silently
             conn.send(("error", "CncEmuError", traceback.format_exc(limit=8)))
+
+
+def _worst(summary: dict[str, Any]) -> tuple[float, float, str]:
+    """(machining time [s], worst limit ratio, which limit) of a run summary."""
+    ratios = {k: summary.get(f"axis_{k}_ratio") for k in ("velocity", "accel", "jerk")}
+    known = {k: float(v) for k, v in ratios.items() if isinstance(v, int | float)}
+    which = max(known, key=known.__getitem__) if known else ""
+    t = float(summary.get("machining_time_s", float("nan")))
+    return t, known.get(which, float("nan")), which
 
 
 def _serve_planner(conn: Any) -> None:
@@ -622,8 +637,9 @@ class Session:
     def _key(self) -> tuple:
         return (id(self.program), self.machine_name, self.planner)
 
-    def compare(self, planners: list[str] | None = None) -> tuple[list[str], list[list[str]]]:
-        """The `cnc-emu compare` table (default planners tfss, scd, cte), in lockstep."""
+    def compare(self, planners: list[str] | None = None) -> tuple[Any, dict, dict]:
+        """The `cnc-emu compare` table (default planners tfss, scd, cte), in lockstep; the
+        feed of each over time; and each one's (machining time, worst limit ratio, limit)."""
         from cnc_emu.registry import PLANNER_GROUP, names
 
         known = names(PLANNER_GROUP)

@@ -14,7 +14,7 @@ from tui_helpers import planned as _planned
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.panels import Dro
 from cnc_emu.tui.program_view import ProgramView
-from cnc_emu.tui.screens import FilePicker, GcodeTree, SummaryScreen, TableScreen
+from cnc_emu.tui.screens import CompareScreen, FilePicker, GcodeTree, SummaryScreen, TableScreen
 from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import RunState
 
@@ -188,6 +188,20 @@ def test_compare_modal_lists_planners(session: Session) -> None:
             t = [float(x) for x in rows["machining time (s)"]]
             assert all(x > 0 for x in t)
             assert t[0] == pytest.approx(app.plan.duration_s, rel=1e-3)  # tfss: its own plan
+            # the picture: each planner's feed over time, its machining time and worst ratio
+            scr = app.screen
+            assert isinstance(scr, CompareScreen) and list(scr.curves) == ["tfss", "scd", "cte"]
+            await wait_until(pilot, lambda: bool(scr.query("#table")))
+            await pilot.pause(0.1)
+            assert len(scr.query_one("#table").rows) == len(scr.rows)  # rows added once
+            for i, name in enumerate(scr.curves):
+                ct, cv = scr.curves[name]
+                t_run, worst, which = scr.figures[name]
+                assert t_run == pytest.approx(t[i], rel=1e-3)  # the table's figure
+                assert t_run * (1 - 2 / 800) <= ct[-1] <= t_run + 1e-9  # to the end (decimated)
+                assert max(cv) <= session.machine.max_feed + 1e-9 and len(ct) <= 800
+                assert which in ("velocity", "accel", "jerk") and 0 < worst <= 1.0 + 1e-6
+                assert f"{t_run:.3f} s" in scr.legend(name)
 
     asyncio.run(go())
 
