@@ -200,7 +200,14 @@ def test_compare_modal_lists_planners(session: Session) -> None:
                 assert t_run == pytest.approx(t[i], rel=1e-3)  # the table's figure
                 assert t_run * (1 - 2 / 800) <= ct[-1] <= t_run + 1e-9  # to the end (decimated)
                 assert max(cv) <= session.machine.max_feed + 1e-9 and len(ct) <= 800
-                assert which in ("velocity", "accel", "jerk") and 0 < worst <= 1.0 + 1e-6
+                assert which in ("velocity", "accel", "jerk") and worst > 0
+                # oracle: the table's own figures (paper-star: the same limits on every axis)
+                ax = session.machine.axes["x"]
+                acc = float(rows["max axis accel (mm/s²)"][i]) / ax.max_accel
+                jerk = float(rows["axis jerk / limit"][i])
+                assert worst >= max(acc, jerk) - 1e-3
+                if which == "jerk":
+                    assert worst == pytest.approx(jerk, abs=1e-3)
                 assert f"{t_run:.3f} s" in scr.legend(name)
 
     asyncio.run(go())
