@@ -20,13 +20,21 @@ from textual.widgets import Footer, Input, Static
 
 from cnc_emu.errors import CncEmuError
 from cnc_emu.tui.backplot import Backplot, Toolpath
-from cnc_emu.tui.manual import JOG_INCREMENTS, JOG_RATES, MdiState, jog_program, jog_target
+from cnc_emu.tui.manual import (
+    JOG_INCREMENTS,
+    JOG_RATES,
+    MdiState,
+    jog_program,
+    jog_target,
+    run_from_line,
+)
 from cnc_emu.tui.panels import ChordPlot, Dro, DroView, FeedPlot, FollowPlot, StatusPanel
 from cnc_emu.tui.program_view import ProgramView
 from cnc_emu.tui.screens import (
     ChoiceScreen,
     CompareScreen,
     FilePicker,
+    LineScreen,
     SummaryScreen,
     picker_root,
 )
@@ -64,6 +72,7 @@ class CncEmuApp(App[int]):
         Binding("plus,equals_sign", "override(1)", "Feed+"),
         Binding("minus", "override(-1)", "Feed-"),
         Binding("c", "compare", "Compare"),
+        Binding("g", "run_from_line", "From line"),
         Binding("v", "backplot('next_view')", "View"),
         Binding("z", "backplot('zoom(1)')", "Zoom+"),
         Binding("Z", "backplot('zoom(-1)')", "Zoom-", show=False),
@@ -124,6 +133,7 @@ class CncEmuApp(App[int]):
         self.mdi = MdiState(session.machine)
         self.machine_pos: tuple[float, float, float] = (0.0, 0.0, 0.0)  # where motion ended
         self.manual = False  # the run in progress (or last) is an MDI block or a jog
+        self.partial = False  # ... or the loaded program from a line on
         self._state_before_manual = RunState.EMPTY
         self.jog_increment: float | None = JOG_INCREMENTS[1]
         self.jog_rate = JOG_RATES[2]
@@ -303,9 +313,11 @@ class CncEmuApp(App[int]):
             return
         self._begin_run(None)
 
-    def _begin_run(self, program: object, what: str = "") -> None:
-        """Start a run of the loaded program (None) or of a manual one (MDI block, jog)."""
-        self.manual = program is not None
+    def _begin_run(self, program: object, what: str = "", manual: bool = True) -> None:
+        """Start a run of the loaded program (None), of a manual one (MDI block, jog) or of a
+        part of the loaded one (run from line: `manual` False)."""
+        self.manual = program is not None and manual
+        self.partial = program is not None and not manual
         self._manual_what = what
         if self.manual:
             self._state_before_manual = self.state
@@ -317,6 +329,33 @@ class CncEmuApp(App[int]):
         self.message = f"{what or 'starting'}: bringing the drives up…"
         self._run_worker(self.ring, program)
         self._redraw_all()
+
+    def action_run_from_line(self) -> None:
+        """Ask for a line, then run the program from it (see `run_from_line`)."""
+        if self.state.active or self.loaded is None or self.loaded.error is not None:
+            self.notify("load a valid program (and stop any run) first", severity="warning")
+            return
+        view = self.query_one(ProgramView)
+
+        def chosen(line: int | None) -> None:
+            if line is not None:
+                self.run_from_line(line)
+
+        self.push_screen(LineScreen(view.current_line or 1, len(self.loaded.lines)), chosen)
+
+    def run_from_line(self, line: int) -> None:
+        """Run the loaded program from source line `line` with the modal state it has there,
+        after a safe approach from where the machine is."""
+        if self.state.active or self.loaded is None or self.loaded.program is None:
+            return
+        try:
+            prog = run_from_line(self.loaded.program, line, self.machine_pos, self.session.machine)
+        except CncEmuError as exc:
+            self.message = f"run from line {line}: {exc}"
+            self.bell()
+            self._redraw_text()
+            return
+        self._begin_run(prog, f"run from line {line}", manual=False)
 
     # ----------------------------------------------------------------- MDI (F5) and jog (F3)
     def action_mdi_mode(self) -> None:
@@ -637,7 +676,7 @@ class CncEmuApp(App[int]):
         tp = self.toolpath
         if len(self.history):
             seg = -1
-            if tp is not None and not self.manual:
+            if tp is not None and not self.manual and not self.partial:
                 s_now = float(self.history.column("s")[-1])
                 i = np.searchsorted(tp.s, s_now, side="right") - 1
                 seg = int(tp.seg[int(np.clip(i, 0, len(tp.seg) - 1))])

@@ -124,3 +124,54 @@ def jog_program(
     if res.error:
         raise ValueError(res.error)
     return res.program
+
+
+def run_from_line(
+    program: Program, line: int, pos: Sequence[float], machine: MachineConfig
+) -> Program:
+    """The program from source line `line` on ("run from here"), with a safe approach.
+
+    The canonical moves already carry the modal state each line had when the whole program was
+    interpreted (machine coordinates after offsets, units and distance mode; feed; path mode),
+    so the moves from `line` on run as they would have. Of what came before, the last spindle
+    and coolant states are kept (they take effect before the approach); the moves, dwells,
+    pauses and messages are not. The approach from `pos`: up to a safe height (the highest Z of
+    the program or of `pos`, within the soft limit), across at that height, then down at the
+    feed of the first move to its start point.
+    """
+    from cnc_emu.errors import CncEmuError
+    from cnc_emu.gcode.program import Event, EventKind, LineMove, RapidMove
+
+    items = program.items
+    first = next(
+        (i for i, it in enumerate(items) if isinstance(it, Motion) and it.line >= line), None
+    )
+    if first is None:
+        raise CncEmuError(f"no motion at or after line {line}")
+    keep: dict[EventKind, Event] = {}
+    for it in items[:first]:
+        if isinstance(it, Event) and it.event in (EventKind.SPINDLE, EventKind.COOLANT):
+            keep[it.event] = it
+    start = tuple(float(c) for c in items[first].start)
+    here = tuple(float(c) for c in pos)
+    z_top = max(
+        [here[2], start[2]] + [max(m.start[2], m.end[2]) for m in items if isinstance(m, Motion)]
+    )
+    z_safe = min(soft_limits(machine)[1][2], z_top)
+    first_move = items[first]
+    feed = float(getattr(first_move, "feed", 0.0)) or min(
+        (float(getattr(m, "feed", 0.0)) for m in items[first:] if getattr(m, "feed", 0.0)),
+        default=machine.max_feed,
+    )
+    approach: list = []
+    up = (here[0], here[1], z_safe)
+    over = (start[0], start[1], z_safe)
+    for a, b, kind in ((here, up, "rapid"), (up, over, "rapid"), (over, start, "feed")):
+        if max(abs(p - q) for p, q in zip(a, b)) < 1e-9:
+            continue
+        if kind == "rapid":
+            approach.append(RapidMove(line=first_move.line, start=a, end=b))
+        else:
+            approach.append(LineMove(line=first_move.line, start=a, end=b, feed=feed))
+    out = (*keep.values(), *approach, *items[first:])
+    return Program(items=tuple(out), file=program.file, source_lines=program.source_lines)

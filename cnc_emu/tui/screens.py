@@ -11,7 +11,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen
-from textual.widgets import DataTable, DirectoryTree, Label, OptionList, Static
+from textual.widgets import DataTable, DirectoryTree, Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 GCODE_SUFFIXES = (".ngc", ".nc", ".gcode", ".tap", ".cnc", ".txt")
@@ -138,6 +138,37 @@ class TableScreen(ModalScreen[None]):
             table.add_row(*row)
 
     def action_close(self) -> None:
+        self.dismiss(None)
+
+
+class LineScreen(ModalScreen[int | None]):
+    """Ask for the source line to run from; Enter runs, Esc cancels."""
+
+    BINDINGS = [Binding("escape", "dismiss_none", "Cancel")]
+
+    def __init__(self, default: int, last: int) -> None:
+        super().__init__()
+        self.default = max(1, default)
+        self.last = last
+
+    def compose(self) -> ComposeResult:
+        with Vertical(classes="modal choice"):
+            yield Label("Run from line", classes="modal-title")
+            yield Input(str(self.default), type="integer", id="line")
+            yield Static(
+                f"line 1–{self.last}: the moves from there with that line's modal state, "
+                "after a safe approach (up, across, down)   Enter: run  Esc: cancel",
+                classes="hint",
+            )
+
+    @on(Input.Submitted)
+    def _submitted(self, event: Input.Submitted) -> None:
+        try:
+            self.dismiss(int(event.value))
+        except ValueError:
+            self.app.bell()
+
+    def action_dismiss_none(self) -> None:
         self.dismiss(None)
 
 

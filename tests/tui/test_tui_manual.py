@@ -8,13 +8,18 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
 from tui_helpers import SAMPLES, wait_until
 from tui_helpers import planned as _planned
 
 from cnc_emu.config import load_machine
+from cnc_emu.controller import load_path
+from cnc_emu.errors import CncEmuError
+from cnc_emu.gcode import parse_string
+from cnc_emu.gcode.program import Event, Motion
 from cnc_emu.tui.app import CncEmuApp
-from cnc_emu.tui.manual import MdiState, jog_program, jog_target, soft_limits
+from cnc_emu.tui.manual import MdiState, jog_program, jog_target, run_from_line, soft_limits
 from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import RunState
 
@@ -171,5 +176,72 @@ def test_jog_moves_by_the_increment_and_stops_at_the_soft_limit(session: Session
             assert not app.manual and app.state is RunState.RUNNING
             session.release()
             await wait_until(pilot, lambda: app.state is RunState.DONE)
+
+    asyncio.run(go())
+
+
+FROM_LINE = """G21 G90 G64 P0.01
+M3 S1000
+M8
+G0 Z5
+G0 X0 Y0
+G1 Z-1 F600
+G91
+G1 X10
+Y10
+G2 X-10 Y0 I-5 J0
+G90 G1 Y0
+G0 Z5
+M2
+"""
+
+
+def test_run_from_line_keeps_the_modal_state_and_approaches_from_above() -> None:
+    prog = parse_string(FROM_LINE, machine=STAR)
+    part = run_from_line(prog, 9, (30.0, 20.0, 0.0), STAR)
+    tail = [it for it in prog.items if isinstance(it, Motion) and it.line >= 9]
+    moves = part.motions
+    assert moves[-len(tail) :] == tail  # the moves from line 9 as the whole program has them
+    first = tail[0]
+    assert first.start == (10.0, 0.0, -1.0) and first.end == (10.0, 10.0, -1.0)  # G91 applied
+    assert first.feed == 10.0  # F600 from line 6
+    up, across, down = moves[: len(moves) - len(tail)]
+    assert up.start == (30, 20, 0) and up.end == (30, 20, 5)  # the program's highest Z
+    assert across.end == (10, 0, 5) and down.end == first.start and down.feed == first.feed
+    kinds = [it.kind for it in part.items if isinstance(it, Event)]
+    assert kinds[:2] == ["spindle", "coolant"] and "end" in kinds  # states before, M2 after
+    with pytest.raises(CncEmuError, match="no motion at or after line 13"):
+        run_from_line(prog, 13, (0, 0, 0), STAR)
+
+
+def test_run_from_line_in_the_app_runs_the_tail_on_the_program_path(
+    session: Session, tmp_path: Path
+) -> None:
+    f = tmp_path / "from.ngc"
+    f.write_text(FROM_LINE)
+
+    async def go() -> None:
+        app = CncEmuApp(session, f, show_summary=False, close_session=False)
+        async with app.run_test(size=SIZE) as pilot:
+            await wait_until(pilot, lambda: _planned(app))
+            app.machine_pos = (30.0, 20.0, 0.0)
+            await pilot.press("g")
+            await wait_until(pilot, lambda: bool(app.screen.query("#line")))
+            app.screen.query_one("#line").value = ""
+            await pilot.press("9", "enter")
+            await wait_until(pilot, lambda: app.state is RunState.DONE)
+            xyz = app.history.xyz
+            assert xyz[0] == pytest.approx([30, 20, 0], abs=1e-9)  # from where the machine was
+            assert xyz[:, 2].max() == pytest.approx(5.0, abs=1e-9)  # up to the safe height
+            assert xyz[-1] == pytest.approx([0, 0, 5], abs=1e-9)  # the program's end
+            # the cut from line 9 on lies on the program's own path (exact position oracle)
+            path = load_path(parse_string(FROM_LINE, machine=STAR), STAR)
+            on_cut = xyz[:, 2] < -0.999
+            segs = [i for i, sg in enumerate(path.segments) if 9 <= sg.line <= 11]
+            s = np.linspace(path.s_start[segs[0]], path.s_start[segs[-1] + 1], 20001)
+            ref = path.position(s)
+            d = np.min(np.linalg.norm(xyz[on_cut][:, None, :] - ref[None, ::10, :], axis=2), axis=1)
+            assert on_cut.sum() > 100 and d.max() < 0.02
+            assert app.query_one("ProgramView").current_line >= 11
 
     asyncio.run(go())
