@@ -77,6 +77,7 @@ class CncEmuApp(App[int]):
         Binding("z", "backplot('zoom(1)')", "Zoom+"),
         Binding("Z", "backplot('zoom(-1)')", "Zoom-", show=False),
         Binding("0", "backplot('fit')", "Fit", show=False),
+        Binding("e", "backplot('color_by')", "Feed/chord", show=False),
         Binding("h", "backplot('pan(-1,0)')", "Pan", show=False),
         Binding("l", "backplot('pan(1,0)')", "Pan", show=False),
         Binding("k", "backplot('pan(0,1)')", "Pan", show=False),
@@ -234,6 +235,7 @@ class CncEmuApp(App[int]):
         self.toolpath = toolpath
         bp = self.query_one(Backplot)
         bp.set_path(toolpath, self.session.machine.max_feed)
+        bp.tolerance_mm = self.session.chord_tolerance_mm
         if self.plan is not None:
             bp.set_plan(self.plan.grid_s, np.asarray(self.plan.planned_v), self.plan.planned_mm)
 
@@ -680,7 +682,7 @@ class CncEmuApp(App[int]):
                 s_now = float(self.history.column("s")[-1])
                 i = np.searchsorted(tp.s, s_now, side="right") - 1
                 seg = int(tp.seg[int(np.clip(i, 0, len(tp.seg) - 1))])
-            bp.set_run(self.history.xyz, self.history.feed, seg)
+            bp.set_run(self.history.xyz, self.history.feed, seg, self.history.chord)
         else:
             bp.clear_run()
             bp.set_tool(np.asarray(self.machine_pos))

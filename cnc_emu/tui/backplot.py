@@ -211,6 +211,7 @@ class Backplot(Widget, can_focus=True):
     """
 
     view: reactive[str] = reactive("XY")
+    color_by: reactive[str] = reactive("feed")  # executed path: "feed" or "chord" error
     zoom: reactive[float] = reactive(1.0)
 
     ZOOM_STEP = 1.5
@@ -225,6 +226,8 @@ class Backplot(Widget, can_focus=True):
         self._planned_mm = 0.0
         self._exec: np.ndarray = np.zeros((0, 3))
         self._exec_v: np.ndarray = np.zeros(0)
+        self._exec_e: np.ndarray = np.zeros(0)
+        self.tolerance_mm = 1e-3  # top of the chord-error key
         self._tool: np.ndarray | None = None
         self._segment = -1
         self._cache_key: tuple | None = None
@@ -262,14 +265,19 @@ class Backplot(Widget, can_focus=True):
         """Forget the executed path (a new run)."""
         self._exec = np.zeros((0, 3))
         self._exec_v = np.zeros(0)
+        self._exec_e = np.zeros(0)
         self._tool = None
         self._segment = -1
         self._redraw()
 
-    def set_run(self, xyz: np.ndarray, feed: np.ndarray, segment: int) -> None:
-        """The executed path so far (commanded positions), its feeds and the current segment."""
+    def set_run(
+        self, xyz: np.ndarray, feed: np.ndarray, segment: int, chord: np.ndarray | None = None
+    ) -> None:
+        """The executed path so far (commanded positions), its feeds, chord errors and the
+        current segment."""
         self._exec = np.asarray(xyz, dtype=float).reshape(-1, 3)
         self._exec_v = np.asarray(feed, dtype=float)
+        self._exec_e = np.zeros(len(self._exec)) if chord is None else np.asarray(chord)
         self._tool = self._exec[-1] if len(self._exec) else None
         self._segment = segment
         self._redraw()
@@ -284,6 +292,14 @@ class Backplot(Widget, can_focus=True):
         """XY → XZ → YZ → ISO → XY."""
         self.view = VIEWS[(VIEWS.index(self.view) + 1) % len(VIEWS)]
         self.center = np.zeros(2)
+
+    def action_color_by(self) -> None:
+        """Colour the executed path by feed or by chord error (0 to the tolerance)."""
+        self.color_by = "chord" if self.color_by == "feed" else "feed"
+
+    def watch_color_by(self) -> None:
+        self._exec_layer = None
+        self._redraw()
 
     def action_zoom(self, steps: int) -> None:
         """Zoom in (+) or out (−) about the centre of the view."""
@@ -360,7 +376,11 @@ class Backplot(Widget, can_focus=True):
         if n > self._exec_drawn:
             a = max(0, self._exec_drawn - 1)
             px, py = self.to_dots(self._exec[a:], layer)
-            layer.polyline(px, py, feed_level(self._exec_v[a:], self.vmax))
+            if self.color_by == "chord":
+                color = feed_level(self._exec_e[a:], self.tolerance_mm)
+            else:
+                color = feed_level(self._exec_v[a:], self.vmax)
+            layer.polyline(px, py, color)
             self._exec_drawn = n
         return layer
 
@@ -397,6 +417,8 @@ class Backplot(Widget, can_focus=True):
         for i in range(len(FEED_COLORS)):
             segs.append(Segment("█", base + _STYLES[_FEED0 + i]))
         segs.append(Segment(f" {self.vmax:.0f} mm/s", base))
+        if self.color_by == "chord":
+            segs.append(Segment(f"  run: chord 0–{self.tolerance_mm * 1e3:g} µm", base))
         if self.toolpath is not None and self._planned_mm < float(self.toolpath.s[-1]) - 1e-6:
             segs.append(Segment("  ░ unplanned", base + _STYLES[_UNPLANNED]))
         return Strip(segs).crop_extend(0, self.content_size.width, base)

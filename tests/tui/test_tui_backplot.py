@@ -21,7 +21,7 @@ from cnc_emu.geometry.path import Path as GPath
 from cnc_emu.geometry.path import PathSegment, SegmentKind
 from cnc_emu.planning import get_planner
 from cnc_emu.tui.app import CncEmuApp
-from cnc_emu.tui.backplot import _TOOL, Backplot, Canvas, project, sample_path
+from cnc_emu.tui.backplot import _TOOL, Backplot, Canvas, feed_level, project, sample_path
 from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import RunState, TelemetryRing
 
@@ -216,6 +216,14 @@ def test_app_backplot_shows_path_tool_and_executed_run(session: Session) -> None
             tx, ty = bp.to_dots(np.array(app.last_sample.cmd), canvas)
             assert canvas.color[int(ty[0]) // 4, int(tx[0]) // 2] == _TOOL  # the tool marker
             assert len(bp._exec) == len(app.history)  # the whole executed path is drawn
+            feed_colors = set(bp._executed_layer(*canvas.bits.shape[::-1]).color.ravel())
+            await pilot.press("e")  # colour the run by chord error (0 to the tolerance)
+            assert bp.color_by == "chord" and "chord 0–" in bp.key_line().text
+            layer = bp._executed_layer(*canvas.bits.shape[::-1])
+            levels = feed_level(app.history.chord, session.chord_tolerance_mm)
+            assert set(layer.color.ravel()) - {0} <= set(levels.tolist())
+            assert set(layer.color.ravel()) != feed_colors
+            await pilot.press("e")
             await pilot.press("v")
             await pilot.pause(0.1)
             assert bp.view == "XZ"
