@@ -412,7 +412,7 @@ class Backplot(Widget, can_focus=True):
     def key_line(self) -> Strip:
         """The bottom row: view, zoom, the feed key and the planned share."""
         base = self.rich_style
-        segs = [Segment(f" {self.view} ×{self.zoom:g} ", base + Style(bold=True))]
+        segs = [Segment(f" {self.view} ×{self.zoom:.3g} ", base + Style(bold=True))]
         segs.append(Segment("feed 0 ", base))
         for i in range(len(FEED_COLORS)):
             segs.append(Segment("█", base + _STYLES[_FEED0 + i]))

@@ -154,9 +154,7 @@ def test_planner_switch_replans(session: Session) -> None:
             for _ in range(abs(delta)):
                 await pilot.press("down" if delta > 0 else "up")
             await pilot.press("enter")
-            await wait_until(
-                pilot, lambda: app.state is RunState.READY and app.plan.planner == "scd"
-            )
+            await wait_until(pilot, lambda: _planned(app) and app.plan.planner == "scd")
             assert app.session.planner == "scd" and app.plan.planner == "scd"
             assert app.plan.length_mm == pytest.approx(tfss.length_mm, rel=1e-9)
             assert app.plan.planned_v != tfss.planned_v
@@ -168,9 +166,7 @@ def test_planner_switch_replans(session: Session) -> None:
             direct = get_planner("scd").plan(load_path(app.session.program, machine), machine)
             assert app.plan.duration_s == pytest.approx(direct.duration, rel=1e-12)
             app.select("mapper", "fcp")  # a mapper switch re-plans too, and is shown
-            await wait_until(
-                pilot, lambda: app.state is RunState.READY and app.plan.mapper == "fcp"
-            )
+            await wait_until(pilot, lambda: _planned(app) and app.plan.mapper == "fcp")
             assert app.session.mapper == "fcp" and "scd / fcp" in app.query_one(Dro).plain()
 
     asyncio.run(go())
