@@ -222,12 +222,12 @@ class CncEmuApp(App[int]):
 
     @work(thread=True, exclusive=True, group="toolpath")
     def _toolpath_worker(self, program: object) -> None:
-        path = self.session.toolpath(program)
-        self.call_from_thread(self._toolpath_ready, program, path)
-        try:
+        try:  # first the controller process (on the way to `s`), then the picture
             self.session.preload(program)
         except CncEmuError:
             pass  # the run sends the program itself
+        path = self.session.toolpath(program)
+        self.call_from_thread(self._toolpath_ready, program, path)
 
     def _toolpath_ready(self, program: object, toolpath: Toolpath) -> None:
         if self.loaded is None or self.loaded.program is not program:

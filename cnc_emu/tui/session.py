@@ -186,6 +186,9 @@ def _serve(conn: Any) -> None:
                 from cnc_emu.controller import load_path
 
                 engine.loaded = load_path(msg[1], load_machine(msg[2]))
+                from cnc_emu.planning import get_planner
+
+                get_planner(msg[3])  # import the plugin now (tfss imports scipy.signal)
             elif kind == "compare":
                 conn.send(("compare", engine.compare(*msg[1:])))
             elif kind == "run":
@@ -402,7 +405,8 @@ class Session:
         self._plan_error = ""
         self._forward = False  # a run is consuming the plan: forward new chunks to it
         self._path_of: tuple[Any, Any] = (None, None)  # (program, its Path)
-        self._engine_has: Any = None  # the program whose Path the engine has built
+        self._engine_has: Any = None  # (id(program), planner) the engine has built and imported
+        self._engine_program: Any = None
 
     # ----------------------------------------------------------------- machine facts
     @property
@@ -542,12 +546,17 @@ class Session:
         """Have the controller process build `program`'s Path now, before a run asks for it
         (worker thread; the run then starts without interpreting or sending the program)."""
         program = program or self.program
-        if program is None or self._engine_has is program:
+        if program is None or self._engine_has == (id(program), self.planner):
             return
-        with self._request:
+        if not self._request.acquire(blocking=False):
+            return  # a run or a compare holds the controller: the run sends the program
+        try:
             self._ensure_engine()
-            self._send(("load", program, self.machine_name))
-            self._engine_has = program
+            self._send(("load", program, self.machine_name, self.planner))
+            self._engine_has = (id(program), self.planner)
+            self._engine_program = program  # keeps id() unique while it is the engine's
+        finally:
+            self._request.release()
 
     def toolpath(self, program: Any = None) -> Any:
         """The loaded program's path sampled for the backplot (a `backplot.Toolpath`)."""
@@ -575,6 +584,7 @@ class Session:
         self._ensure_planner()
         if self._plan_request.locked():
             self._psend(("cancel",))
+        self.preload(program)  # the controller process gets ready for `s` meanwhile
 
         growth = PlanGrowth(self.planner, self.mapper, self.path_of(program).length)
         with self._plan_request:
@@ -714,7 +724,7 @@ class Session:
 
     def _program_to_send(self) -> Any:
         """None when the controller process already has the program's Path (see preload)."""
-        return None if self._engine_has is self.program else self.program
+        return None if self._engine_has == (id(self.program), self.planner) else self.program
 
     # ----------------------------------------------------------------- live controls
     def _live(self, msg: tuple) -> None:
