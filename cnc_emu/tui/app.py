@@ -506,7 +506,10 @@ class CncEmuApp(App[int]):
             self.push_screen(SummaryScreen(f"run summary — {outcome.state.value}", outcome.table))
 
     def action_hold(self) -> None:
-        """Feed hold (decelerate along the path) or resume."""
+        """Feed hold (decelerate along the path) or resume; Space stops a continuous jog."""
+        if self.manual and self.jog_increment is None and self.state is RunState.RUNNING:
+            self.action_stop()
+            return
         if self.state is RunState.RUNNING:
             self.session.feed_hold()
             self.state = RunState.HOLDING

@@ -168,6 +168,31 @@ def test_jog_moves_by_the_increment_and_stops_at_the_soft_limit(session: Session
             await pilot.press("right")
             await pilot.pause(0.2)
             assert "soft limit" in app.message and app.ring.pushed == pushed
+            # continuous: toward the limit until the same key (or Space) stops it, jerk-limited
+            app.machine_pos = (0.0, 0.1, 0.09)
+            await pilot.press("i", "i", "i")
+            assert app.jog_increment is None
+            session.pause_at = 0.5
+            await pilot.press("left")
+            await wait_until(pilot, session.paused.is_set)
+            assert app.state is RunState.RUNNING
+            await pilot.press("left")  # stop (in lockstep it may be over by the next line)
+            assert app.state in (RunState.STOPPING, RunState.READY)
+            session.release()
+            await wait_until(pilot, lambda: not app.state.active)
+            lo = soft_limits(session.machine)[0][0]
+            x_end = _dro(app)[0]
+            assert lo < x_end < -0.5 * app.jog_rate * 0.5  # moved, stopped well short of it
+            assert app.last_sample.feed == pytest.approx(0.0, abs=1e-9)
+            assert app.outcome.state is RunState.ABORTED and app.state is RunState.READY
+            session.pause_at = 0.3
+            await pilot.press("right")
+            await wait_until(pilot, session.paused.is_set)
+            await pilot.press("space")  # Space stops a continuous jog too (no feed hold)
+            session.release()
+            await wait_until(pilot, lambda: not app.state.active)
+            assert app.outcome.state is RunState.ABORTED and x_end < _dro(app)[0] < 0.0
+            await pilot.press("i")
             # during a program run the jog keys are ignored
             session.pause_at = 0.2
             await pilot.press("f3", "s", "f3")
