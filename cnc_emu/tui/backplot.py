@@ -50,15 +50,14 @@ MAX_PIECES = 256  # per segment
 
 @dataclass(frozen=True, slots=True)
 class Toolpath:
-    """The programmed path sampled for display: points (n, 3), the arc length of each, the
-    segment each belongs to, and NaN rows where the path is broken (never: it is continuous)."""
+    """The programmed path sampled for display: points (n, 3), the arc length of each and the
+    segment each belongs to."""
 
     xyz: np.ndarray
     s: np.ndarray
     seg: np.ndarray
     seg_start: np.ndarray  # index in xyz of each segment's first point (len(segments) + 1)
     lines: np.ndarray  # source line of each segment
-    rapid: np.ndarray  # bool per segment
 
 
 def sample_path(path: Any, tol_mm: float = DISPLAY_TOL_MM) -> Toolpath:
@@ -86,15 +85,12 @@ def sample_path(path: Any, tol_mm: float = DISPLAY_TOL_MM) -> Toolpath:
         ss.append(path.s_start[i] + frac * length)
         segs.append(np.full(len(u), i))
         starts.append(starts[-1] + len(u))
-    from cnc_emu.geometry.path import SegmentKind
-
     return Toolpath(
         xyz=np.concatenate(pts),
         s=np.concatenate(ss),
         seg=np.concatenate(segs),
         seg_start=np.asarray(starts),
         lines=np.array([seg.line for seg in path.segments]),
-        rapid=np.array([seg.kind is SegmentKind.RAPID for seg in path.segments]),
     )
 
 
@@ -236,6 +232,7 @@ class Backplot(Widget, can_focus=True):
         self._exec_key: tuple | None = None
         self._exec_drawn = 0  # samples already in the executed layer
         self._frame: list[Strip] = []
+        self._fit_cache: tuple | None = None
         self.frames = 0  # canvases composed (tests)
 
     # -- data ---------------------------------------------------------------------------------
@@ -328,11 +325,22 @@ class Backplot(Widget, can_focus=True):
 
     # -- drawing ------------------------------------------------------------------------------
     def _fit(self) -> tuple[np.ndarray, np.ndarray, float]:
-        """(lower corner, upper corner, extent) of the projected path in the view."""
+        """(lower corner, upper corner, extent) of the projected path in the view (without a
+        program: a 20 mm square about the tool)."""
         tp = self.toolpath
-        pts = project(tp.xyz, self.view) if tp is not None else np.zeros((1, 2))
-        lo, hi = pts.min(axis=0), pts.max(axis=0)
-        return lo, hi, float(max(hi[0] - lo[0], hi[1] - lo[1], 1e-6))
+        key = (id(tp), self.view, None if tp is not None else self._tool_key())
+        if self._fit_cache is None or self._fit_cache[0] != key:
+            if tp is not None:
+                pts = project(tp.xyz, self.view)
+            else:
+                tool = np.zeros(3) if self._tool is None else self._tool
+                pts = project(np.vstack([tool - 10.0, tool + 10.0]), self.view)
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            self._fit_cache = (key, lo, hi, float(max(hi[0] - lo[0], hi[1] - lo[1], 1e-6)))
+        return self._fit_cache[1], self._fit_cache[2], self._fit_cache[3]
+
+    def _tool_key(self) -> tuple | None:
+        return None if self._tool is None else tuple(np.round(self._tool, 6))
 
     def transform(self, canvas: Canvas) -> tuple[np.ndarray, float]:
         """(centre in view units, dots per mm) for `canvas`."""
@@ -350,7 +358,9 @@ class Backplot(Widget, can_focus=True):
         return (p[:, 0] - c[0]) * scale + w / 2, (c[1] - p[:, 1]) * scale + h / 2
 
     def _program_layer(self, cols: int, rows: int) -> Canvas:
+        lo, hi, _ = self._fit()
         key = (cols, rows, self.view, self.zoom, tuple(self.center), id(self._seg_feed))
+        key += (*lo, *hi)
         if self._cache is not None and self._cache_key == key:
             return self._cache
         canvas = Canvas(cols, rows)
@@ -368,7 +378,8 @@ class Backplot(Widget, can_focus=True):
 
     def _executed_layer(self, cols: int, rows: int) -> Canvas:
         """The executed path; only the samples new since the last frame are rasterised."""
-        key = (cols, rows, self.view, self.zoom, tuple(self.center), self.vmax)
+        lo, hi, _ = self._fit()
+        key = (cols, rows, self.view, self.zoom, tuple(self.center), self.vmax, *lo, *hi)
         n = len(self._exec)
         if self._exec_layer is None or self._exec_key != key or n < self._exec_drawn:
             self._exec_layer, self._exec_key, self._exec_drawn = Canvas(cols, rows), key, 0

@@ -599,7 +599,7 @@ class Session:
                     msg = self._pconn.recv()
                 except (EOFError, OSError) as exc:
                     self._pproc = None
-                    self._end_plan(gen, "the planner process died")
+                    self._end_plan("the planner process died")
                     raise CncEmuError("the planner process died") from exc
                 if (msg[-1] if msg[0] == "error" else msg[1]) != gen:
                     continue  # the tail of an abandoned plan
@@ -612,14 +612,14 @@ class Session:
                     if on_chunk is not None:
                         on_chunk(growth)
                 elif msg[0] == "planned":
-                    self._end_plan(gen, "")
+                    self._end_plan("")
                     growth.finish(msg[2])
                     return growth
                 elif msg[0] == "cancelled":
-                    self._end_plan(gen, "plan cancelled")
+                    self._end_plan("plan cancelled")
                     raise CncEmuError("plan cancelled")
                 elif msg[0] == "error":
-                    self._end_plan(gen, msg[2])
+                    self._end_plan(msg[2])
                     cls = getattr(errors, msg[1], CncEmuError)
                     if not (isinstance(cls, type) and issubclass(cls, CncEmuError)):
                         cls = CncEmuError
@@ -631,8 +631,8 @@ class Session:
         except (OSError, ValueError) as exc:
             raise CncEmuError("the planner process died") from exc
 
-    def _end_plan(self, gen: int, error: str) -> None:
-        """The plan stream `gen` ended; a run consuming it is told so."""
+    def _end_plan(self, error: str) -> None:
+        """The plan stream ended ('' or its error); a run consuming it is told so."""
         with self._plan_lock:
             self._plan_done, self._plan_error = True, error
             if self._forward:

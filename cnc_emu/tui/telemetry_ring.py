@@ -204,9 +204,9 @@ class PlanGrowth:
         if chunk.bound_s is not None and chunk.bound_v is not None and len(chunk.bound_s) > 1:
             bs = np.asarray(chunk.bound_s, dtype=float)
             keep = np.linspace(0, len(bs) - 1, min(len(bs), self.PER_CHUNK)).astype(int)
-            ts, _, _, _ = chunk.sample(np.linspace(t0, t1, 4 * self.PER_CHUNK + 1))
             grid_t = np.linspace(t0, t1, 4 * self.PER_CHUNK + 1)
-            self._bt.append(np.interp(bs[keep], ts, grid_t))
+            grid_s = chunk.sample(grid_t)[0]
+            self._bt.append(np.interp(bs[keep], grid_s, grid_t))  # the time the plan passes s
             self._bv.append(np.asarray(chunk.bound_v, dtype=float)[keep])
         self.duration_s = t1
         self.planned_mm = float(chunk.s[-1])

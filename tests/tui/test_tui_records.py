@@ -9,7 +9,7 @@ import pytest
 
 from cnc_emu.commands import tui as tui_command
 from cnc_emu.planning.profile import FeedProfile
-from cnc_emu.tui.telemetry_ring import plan_view, samples_from_arrays
+from cnc_emu.tui.telemetry_ring import PlanGrowth, plan_view, samples_from_arrays
 
 
 def _profile() -> FeedProfile:
@@ -81,3 +81,41 @@ def test_tui_command_arguments() -> None:
     )
     defaults = build_parser().parse_args(["tui"])
     assert defaults.program is None and defaults.lockstep is False
+
+
+def test_plan_growth_of_chunks_matches_the_whole_profile() -> None:
+    """The same profile as two chunks in global time (as plan_iter yields them)."""
+    c1 = FeedProfile(
+        t=np.array([0.0, 1.0]),
+        s=np.array([0.0, 0.5]),
+        v=np.array([0.0, 1.0]),
+        a=np.array([1.0]),
+        j=np.array([0.0]),
+        bound_s=np.array([0.0, 0.5]),
+        bound_v=np.array([3.0, 2.0]),
+    )
+    c2 = FeedProfile(
+        t=np.array([1.0, 2.0]),
+        s=np.array([0.5, 1.5]),
+        v=np.array([1.0, 1.0]),
+        a=np.array([0.0]),
+        j=np.array([0.0]),
+        bound_s=np.array([0.5, 1.5]),
+        bound_v=np.array([2.0, 1.0]),
+    )
+    g = PlanGrowth("p", "m", 1.5)
+    g.add(c1)
+    half = g.view()
+    assert not half.complete and half.fraction == pytest.approx(1 / 3)
+    assert half.duration_s == 1.0 and half.length_mm == 1.5
+    g.add(c2)
+    g.finish(0.25)
+    view = g.view()
+    assert view.complete and view.fraction == 1.0 and view.planning_time_s == 0.25
+    t, v = np.array(view.planned_t), np.array(view.planned_v)
+    assert np.allclose(v, np.minimum(t, 1.0), atol=1e-12)  # v = t, then 1
+    assert view.bound_t == pytest.approx([0.0, 1.0, 1.0, 2.0], abs=2e-3)
+    assert view.bound_v == [3.0, 2.0, 2.0, 1.0]
+    whole = plan_view(_profile(), "p", "m", 0.25)
+    for s_done in (0.0, 0.25, 0.5, 1.0, 1.5):
+        assert view.remaining_s(s_done) == pytest.approx(whole.remaining_s(s_done), abs=1e-2)
