@@ -233,3 +233,20 @@ def test_app_backplot_shows_path_tool_and_executed_run(session: Session) -> None
             assert bp.zoom == 1.0
 
     asyncio.run(go())
+
+
+@pytest.mark.parametrize("size", [(79, 23), (40, 12), (20, 6)])
+def test_tiny_terminals_render_without_a_traceback(session: Session, size: tuple[int, int]) -> None:
+    async def go() -> None:
+        app = CncEmuApp(session, SAMPLES / "star.ngc", show_summary=False, close_session=False)
+        async with app.run_test(size=size) as pilot:
+            await wait_until(pilot, lambda: _planned(app) and app.toolpath is not None)
+            assert app.screen.has_class("small")
+            await pilot.press("z", "v", "s")
+            await wait_until(pilot, lambda: app.state is RunState.DONE)
+            await pilot.pause(0.2)
+            bp = app.query_one(Backplot)
+            if bp.content_size.height > 1:
+                assert np.count_nonzero(bp.compose_canvas().bits) > 0
+
+    asyncio.run(go())
