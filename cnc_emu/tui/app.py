@@ -665,7 +665,8 @@ class CncEmuApp(App[int]):
         plan = self.plan
         planned = (plan.planned_t, plan.planned_v) if plan else None
         bound = (plan.bound_t, plan.bound_v) if plan and plan.bound_t else None
-        self.query_one(FeedPlot).draw_feed(self.history, planned, bound)
+        frac = plan.fraction if plan is not None else 1.0
+        self.query_one(FeedPlot).draw_feed(self.history, planned, bound, frac)
         self._redraw_backplot()
         tol = self.session.chord_tolerance_mm
         self.query_one(ChordPlot).draw_chord(self.history, tol)

@@ -146,9 +146,15 @@ class FeedPlot(LivePlot):
         hist: History,
         planned: tuple[list[float], list[float]] | None,
         bound: tuple[list[float], list[float]] | None,
+        planned_fraction: float = 1.0,
     ) -> None:
-        """Replace the data and refresh."""
-        self._axes("feed [mm/s] vs t [s]")
+        """Replace the data and refresh; while the plan grows the title shows how much of the
+        path is planned."""
+        title = "feed [mm/s] vs t [s]"
+        if planned_fraction < 1.0:
+            title += f" — planned {planned_fraction * 100:.0f} % of the path…"
+        self.shown_title = title
+        self._axes(title)
         plt = self.plt
         if bound is not None and bound[0]:
             bt, bv = decimate(bound[0], bound[1], self._bins, peak=True)

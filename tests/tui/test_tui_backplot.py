@@ -23,7 +23,7 @@ from cnc_emu.planning import get_planner
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.backplot import _TOOL, Backplot, Canvas, feed_level, project, sample_path
 from cnc_emu.tui.session import Session
-from cnc_emu.tui.telemetry_ring import RunState, TelemetryRing
+from cnc_emu.tui.telemetry_ring import History, RunState, TelemetryRing
 
 STAR = load_machine("paper-star")
 
@@ -144,6 +144,26 @@ def test_plan_streams_in_chunks_and_matches_the_whole_plan(
     assert session.load(f).error is None
     fractions: list[float] = []
     growth = session.plan_stream(lambda g: fractions.append(g.view().fraction))
+    from cnc_emu.tui.panels import FeedPlot
+
+    class _Feed(App):
+        def compose(self) -> ComposeResult:
+            yield FeedPlot()
+
+    async def title() -> tuple[str, str]:  # the feed plot's progress while the plan grows
+        app = _Feed()
+        async with app.run_test(size=(80, 20)) as pilot:
+            plot = app.query_one(FeedPlot)
+            view = growth.view()
+            plot.draw_feed(History(), (view.planned_t, view.planned_v), None, fractions[0])
+            await pilot.pause()
+            growing = plot.shown_title
+            plot.draw_feed(History(), (view.planned_t, view.planned_v), None, 1.0)
+            return growing, plot.shown_title
+
+    growing, done = asyncio.run(title())
+    assert f"planned {fractions[0] * 100:.0f} % of the path" in growing
+    assert done == "feed [mm/s] vs t [s]"
     path = load_path(session.program, session.machine)
     direct = list(get_planner("tfss").plan_iter(path, session.machine))
     assert len(fractions) == len(direct) >= 3
