@@ -36,7 +36,7 @@ import dataclasses
 import queue
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path as FsPath
 from typing import Any
 
@@ -140,8 +140,13 @@ class Controller:
         self.path = load_path(program_or_path, self.machine)
         return self.path
 
-    def start(self) -> None:
-        """Start planning and, with a link, bring the drives up at the path start."""
+    def start(self, chunks: Iterable[Any] | None = None) -> None:
+        """Start planning and, with a link, bring the drives up at the path start.
+
+        ``chunks``: the planned chunks (``plan_iter`` of this path and machine) from elsewhere,
+        e.g. a planner in another process; only the first is waited for, the rest are taken as
+        the motion reaches them (in real time too: pulling a chunk must be cheap).
+        """
         if self.path is None:
             raise RuntimeError("Controller.start() before load()")
         if self.inject and self.link == "none":
@@ -149,7 +154,8 @@ class Controller:
         m = self.machine
         self._planner = get_planner(self.planner_name)
         servo = self.realtime and self.link != "none"  # planned ahead by a thread
-        self._chunks = _ChunkFeed(self._planner.plan_iter(self.path, m), ahead=servo)
+        source = self._planner.plan_iter(self.path, m) if chunks is None else iter(chunks)
+        self._chunks = _ChunkFeed(source, ahead=servo)
         self.interp = Interpolator(self.path, m, self.mapper_name)
         self.limits = LimitMonitor(self.path, m)
         self._lines = np.array([seg.line for seg in self.path.segments])

@@ -11,7 +11,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Vertical, VerticalScroll
 from textual.screen import ModalScreen
-from textual.widgets import DataTable, DirectoryTree, Label, OptionList, Static
+from textual.widgets import DataTable, DirectoryTree, Input, Label, OptionList, Static
 from textual.widgets.option_list import Option
 
 GCODE_SUFFIXES = (".ngc", ".nc", ".gcode", ".tap", ".cnc", ".txt")
@@ -139,6 +139,79 @@ class TableScreen(ModalScreen[None]):
 
     def action_close(self) -> None:
         self.dismiss(None)
+
+
+class LineScreen(ModalScreen[int | None]):
+    """Ask for the source line to run from; Enter runs, Esc cancels."""
+
+    BINDINGS = [Binding("escape", "dismiss_none", "Cancel")]
+
+    def __init__(self, default: int, last: int) -> None:
+        super().__init__()
+        self.default = max(1, default)
+        self.last = last
+
+    def compose(self) -> ComposeResult:
+        with Vertical(classes="modal choice"):
+            yield Label("Run from line", classes="modal-title")
+            yield Input(str(self.default), type="integer", id="line")
+            yield Static(
+                f"line 1–{self.last}: the moves from there with that line's modal state, "
+                "after a safe approach (up, across, down)   Enter: run  Esc: cancel",
+                classes="hint",
+            )
+
+    @on(Input.Submitted)
+    def _submitted(self, event: Input.Submitted) -> None:
+        try:
+            self.dismiss(int(event.value))
+        except ValueError:
+            self.app.bell()
+
+    def action_dismiss_none(self) -> None:
+        self.dismiss(None)
+
+
+COMPARE_COLORS = ("green", "blue", "red", "magenta", "cyan", "yellow")
+
+
+class CompareScreen(TableScreen):
+    """The planners' feed profiles overlaid over time, each with its machining time and worst
+    limit ratio in the legend, above the comparison table."""
+
+    def __init__(
+        self,
+        title: str,
+        columns: list[str],
+        rows: list[list[str]],
+        curves: dict[str, tuple[list[float], list[float]]],
+        figures: dict[str, tuple[float, float, str]],
+    ) -> None:
+        super().__init__(title, columns, rows)
+        self.curves = curves
+        self.figures = figures
+
+    def legend(self, name: str) -> str:
+        """`tfss 2.748 s, worst 0.90 (accel)`."""
+        t, ratio, which = self.figures[name]
+        return f"{name} {t:.3f} s, worst {ratio:.2f} ({which})"
+
+    def compose(self) -> ComposeResult:
+        from textual_plotext import PlotextPlot
+
+        with Vertical(classes="modal table-modal compare-modal"):
+            yield Label(self.title_text, classes="modal-title")
+            yield PlotextPlot(id="compare-plot")
+            yield DataTable(id="table", zebra_stripes=True, cursor_type="row")
+            yield Static("Esc / Enter: close", classes="hint")
+
+    def on_mount(self) -> None:
+        """Draw the curves (Textual runs TableScreen.on_mount as well: it fills the table)."""
+        plt = self.query_one("#compare-plot").plt
+        plt.title("feed [mm/s] vs t [s]")
+        for i, (name, (t, v)) in enumerate(self.curves.items()):
+            color = COMPARE_COLORS[i % len(COMPARE_COLORS)]
+            plt.plot(t, v, label=self.legend(name), color=color, marker="braille")
 
 
 class SummaryScreen(ModalScreen[None]):

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 from textual.widgets._footer import FooterKey
 from tui_helpers import SAMPLES, wait_until
+from tui_helpers import planned as _planned
 
 from cnc_emu.tui.app import CncEmuApp
 from cnc_emu.tui.panels import Dro
 from cnc_emu.tui.program_view import ProgramView
-from cnc_emu.tui.screens import FilePicker, GcodeTree, SummaryScreen, TableScreen
+from cnc_emu.tui.screens import CompareScreen, FilePicker, GcodeTree, SummaryScreen, TableScreen
 from cnc_emu.tui.session import Session
 from cnc_emu.tui.telemetry_ring import RunState
 
@@ -41,7 +42,7 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             await wait_until(pilot, lambda: any(n.label.plain == "star.ngc" for n in _nodes(tree)))
             node = next(n for n in _nodes(tree) if n.label.plain == "star.ngc")
             tree.select_node(node)
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             assert app.loaded is not None and app.loaded.path.name == "star.ngc"
             assert app.plan is not None and app.plan.length_mm > 300
             sess.pause_at = 0.5
@@ -49,7 +50,7 @@ def test_open_sample_run_and_summary(monkeypatch: pytest.MonkeyPatch, session: S
             marks = []
             for t_mark, t_next in ((0.5, 1.5), (1.5, None)):
                 await wait_until(pilot, sess.paused.is_set)
-                await wait_until(pilot, lambda m=t_mark: app.last_sample.t >= m)
+                await wait_until(pilot, lambda m=t_mark: _t(app) >= m)
                 marks.append(app.last_sample.s)
                 assert app.state is RunState.RUNNING
                 dro = app.query_one(Dro).plain()
@@ -109,7 +110,7 @@ def test_feed_hold_stops_and_resume_finishes(session: Session) -> None:
         sess = session
         app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             sess.pause_at = 0.6
             await pilot.press("s")
             await wait_until(pilot, sess.paused.is_set)
@@ -142,7 +143,7 @@ def test_planner_switch_replans(session: Session) -> None:
     async def go() -> None:
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             tfss = app.plan
             assert tfss is not None and tfss.planner == "tfss"
             await pilot.press("p")
@@ -153,9 +154,7 @@ def test_planner_switch_replans(session: Session) -> None:
             for _ in range(abs(delta)):
                 await pilot.press("down" if delta > 0 else "up")
             await pilot.press("enter")
-            await wait_until(
-                pilot, lambda: app.state is RunState.READY and app.plan.planner == "scd"
-            )
+            await wait_until(pilot, lambda: _planned(app) and app.plan.planner == "scd")
             assert app.session.planner == "scd" and app.plan.planner == "scd"
             assert app.plan.length_mm == pytest.approx(tfss.length_mm, rel=1e-9)
             assert app.plan.planned_v != tfss.planned_v
@@ -167,9 +166,7 @@ def test_planner_switch_replans(session: Session) -> None:
             direct = get_planner("scd").plan(load_path(app.session.program, machine), machine)
             assert app.plan.duration_s == pytest.approx(direct.duration, rel=1e-12)
             app.select("mapper", "fcp")  # a mapper switch re-plans too, and is shown
-            await wait_until(
-                pilot, lambda: app.state is RunState.READY and app.plan.mapper == "fcp"
-            )
+            await wait_until(pilot, lambda: _planned(app) and app.plan.mapper == "fcp")
             assert app.session.mapper == "fcp" and "scd / fcp" in app.query_one(Dro).plain()
 
     asyncio.run(go())
@@ -179,7 +176,7 @@ def test_compare_modal_lists_planners(session: Session) -> None:
     async def go() -> None:
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             await pilot.press("c")
             await wait_until(pilot, lambda: isinstance(app.screen, TableScreen), timeout=60)
             assert app.screen.columns[:4] == ["figure", "tfss", "scd", "cte"]
@@ -187,6 +184,27 @@ def test_compare_modal_lists_planners(session: Session) -> None:
             t = [float(x) for x in rows["machining time (s)"]]
             assert all(x > 0 for x in t)
             assert t[0] == pytest.approx(app.plan.duration_s, rel=1e-3)  # tfss: its own plan
+            # the picture: each planner's feed over time, its machining time and worst ratio
+            scr = app.screen
+            assert isinstance(scr, CompareScreen) and list(scr.curves) == ["tfss", "scd", "cte"]
+            await wait_until(pilot, lambda: bool(scr.query("#table")))
+            await pilot.pause(0.1)
+            assert len(scr.query_one("#table").rows) == len(scr.rows)  # rows added once
+            for i, name in enumerate(scr.curves):
+                ct, cv = scr.curves[name]
+                t_run, worst, which = scr.figures[name]
+                assert t_run == pytest.approx(t[i], rel=1e-3)  # the table's figure
+                assert t_run * (1 - 2 / 800) <= ct[-1] <= t_run + 1e-9  # to the end (decimated)
+                assert max(cv) <= session.machine.max_feed + 1e-9 and len(ct) <= 800
+                assert which in ("velocity", "accel", "jerk") and worst > 0
+                # oracle: the table's own figures (paper-star: the same limits on every axis)
+                ax = session.machine.axes["x"]
+                acc = float(rows["max axis accel (mm/s²)"][i]) / ax.max_accel
+                jerk = float(rows["axis jerk / limit"][i])
+                assert worst >= max(acc, jerk) - 1e-3
+                if which == "jerk":
+                    assert worst == pytest.approx(jerk, abs=1e-3)
+                assert f"{t_run:.3f} s" in scr.legend(name)
 
     asyncio.run(go())
 
@@ -196,7 +214,7 @@ def test_override_slows_down_and_stop_aborts(session: Session) -> None:
         sess = session
         app = _app(sess, SAMPLES / "star.ngc", show_summary=False)
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             for _ in range(20):
                 await app.run_action("override(-1)")
             assert app.override == pytest.approx(0.1)  # clamped at 10 %
@@ -237,7 +255,7 @@ def test_drive_fault_is_shown_with_its_message(session: Session) -> None:
         session.planner = "constant"
         app = _app(session, SAMPLES / "star.ngc")
         async with app.run_test(size=SIZE) as pilot:
-            await wait_until(pilot, lambda: app.state is RunState.READY)
+            await wait_until(pilot, lambda: _planned(app))
             await app.run_action("start")
             await wait_until(pilot, lambda: not app.state.active)
             assert app.state is RunState.FAULT
@@ -249,3 +267,8 @@ def test_drive_fault_is_shown_with_its_message(session: Session) -> None:
             await wait_until(pilot, lambda: isinstance(app.screen, SummaryScreen))
 
     asyncio.run(go())
+
+
+def _t(app: CncEmuApp) -> float:
+    """Simulated time of the newest sample drained (-1 before the first)."""
+    return app.last_sample.t if app.last_sample is not None else -1.0
