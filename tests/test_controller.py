@@ -282,7 +282,9 @@ def test_override_above_one_stays_within_the_limits_on_the_star(machine):
 def test_override_above_one_speeds_up_a_feed_limited_program(tmp_path, machine):
     """At F600 the plan is limited by the programmed feed only: 150 % runs faster, within limits."""
     f = tmp_path / "slow.ngc"
-    f.write_text("G21 G90 G64\nG0 X0 Y0 Z0\nG1 X60 F600\nG1 X60 Y40\nM2\n")
+    # exact stop at the corner: a G64 corner blend is limited by the curve, which caps the
+    # override of the whole plan ahead at 1 (the override time-scales the plan)
+    f.write_text("G21 G90 G61\nG0 X0 Y0 Z0\nG1 X60 F600\nG1 X60 Y40\nM2\n")
     base = run_program(f, machine, "tfss", link="none").summary["machining_time_s"]
     ctl = Controller(machine, "tfss")
     ctl.load(f)

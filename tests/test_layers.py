@@ -49,6 +49,14 @@ LAYERS: dict[str, int] = {
 
 # (importing module, imported module): why it is still there. Remove an entry when it is fixed.
 ALLOWED: dict[tuple[str, str], str] = {
+    ("cnc_emu.config", "cnc_emu.drives.analysis"): (
+        "the load-time stability check of the drive loops (a lazy import); the fix is a linear "
+        "drive model below config that drives/ and the check share"
+    ),
+    ("cnc_emu_plugins.cte", "cnc_emu.drives.analysis"): (
+        "CTE's tracking-error bound comes from the same linear drive model the run emulates "
+        "(same fix)"
+    ),
     ("cnc_emu.link.bench", "cnc_emu.controller"): (
         "the full-pipeline real-time bench runs the controller; bench code belongs above the "
         "layers it measures (cnc_emu/bench/, issue 15)"

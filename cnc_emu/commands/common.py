@@ -31,11 +31,30 @@ def add_tool_table_args(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_smoothing_arg(p: argparse.ArgumentParser) -> None:
+    """``--smoothing compress|blend|off`` (overrides the machine's ``[planning] smoothing``)."""
+    p.add_argument(
+        "--smoothing",
+        default=None,
+        choices=("compress", "blend", "off"),
+        help="G64 corner smoothing: compress (fit runs of short G1 moves by splines, blend the "
+        "rest), blend (corner blends and LinuxCNC's collinear merge), off (stop-free corners "
+        "capped, no geometry added); default: the machine's [planning] smoothing",
+    )
+
+
 def machine_from_args(args: argparse.Namespace) -> Any:
-    """``load_machine(args.machine)`` with the tool table options applied."""
+    """``load_machine(args.machine)`` with the tool table and smoothing options applied."""
+    import dataclasses
+
     from cnc_emu.config import load_machine, with_tool_table
 
     machine = load_machine(args.machine)
+    smoothing = getattr(args, "smoothing", None)
+    if smoothing:
+        machine = machine.replace(
+            planning=dataclasses.replace(machine.planning, smoothing=smoothing)
+        )
     return with_tool_table(
         machine, getattr(args, "tool_table", None), getattr(args, "tool_table_units", None)
     )

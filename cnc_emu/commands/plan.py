@@ -8,12 +8,11 @@ the stage-one bound dashed (the paper's Fig. 7b).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
+from cnc_emu.commands.common import add_machine_arg, add_smoothing_arg, add_tool_table_args
 
 
 def register(subparsers: Any) -> None:
@@ -27,18 +26,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--planner", default="tfss", help="planner plugin name (see `cnc-emu plugins`)")
     add_machine_arg(p)
     add_tool_table_args(p)
+    add_smoothing_arg(p)
     p.add_argument(
         "--mttp",
         choices=("reach", "lp", "lp-rbf"),
         default=None,
         help="TFSS stage-one solver: reach (default, exact reachability passes), lp (HiGHS LP "
         "on the same grid), lp-rbf (HiGHS, the paper's RBF transcription, projected)",
-    )
-    p.add_argument(
-        "--smoothing",
-        choices=("compress", "blend", "off"),
-        default=None,
-        help="G64 corner smoothing (default: the machine's [planning] smoothing)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument(
@@ -160,10 +154,6 @@ def run(args: argparse.Namespace) -> int:
     from cnc_emu.planning import get_planner
 
     machine = machine_from_args(args)
-    if args.smoothing:
-        machine = machine.replace(
-            planning=dataclasses.replace(machine.planning, smoothing=args.smoothing)
-        )
     program = parse_file(args.file, machine)
     path = Path.from_program(program, machine)
     options = {"mttp": args.mttp} if args.mttp else {}

@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from cnc_emu.commands.common import add_machine_arg, add_tool_table_args
+from cnc_emu.commands.common import add_machine_arg, add_smoothing_arg, add_tool_table_args
 
 DEFAULT_LINK = "virtual"
 
@@ -17,6 +17,7 @@ def add_run_args(p: argparse.ArgumentParser) -> None:
     """Options shared by `run` and `compare`."""
     add_machine_arg(p)
     add_tool_table_args(p)
+    add_smoothing_arg(p)
     p.add_argument("--mapper", default="exact", help="parameter mapper (default: exact)")
     p.add_argument(
         "--link",

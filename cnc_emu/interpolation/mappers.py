@@ -373,11 +373,18 @@ TAYLOR_END_BLEND = 0.2  # share of the curve length over which the Taylor drift 
 
 def _end_weight(s: np.ndarray, length: float, blend: float) -> np.ndarray:
     """Quintic smoothstep 0 → 1 over the last ``blend`` share of the curve (1 at its end)."""
+    return 1.0 - _end_rest(s, length, blend)
+
+
+def _end_rest(s: np.ndarray, length: float, blend: float) -> np.ndarray:
+    """1 − the smoothstep, computed from the distance to the end without cancellation:
+    (1 − x)³(1 + 3x + 6x²), exactly 0 at the end, so the drift's share near the end is exact."""
     b = blend * length
     if b <= 0.0:
-        return np.where(s >= length, 1.0, 0.0)
-    x = np.clip((s - (length - b)) / b, 0.0, 1.0)
-    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+        return np.where(s >= length, 0.0, 1.0)
+    y = np.clip((length - s) / b, 0.0, 1.0)  # 1 − x
+    x = 1.0 - y
+    return y * y * y * (1.0 + x * (3.0 + 6.0 * x))
 
 
 class Taylor1Mapper(Mapper):
@@ -412,18 +419,18 @@ class Taylor1Mapper(Mapper):
             s_prev = prev.s
             if not np.isfinite(s_prev):
                 s_prev = float(s[0]) - prev.v * period - 0.5 * prev.a * period**2
-        w = _end_weight(np.concatenate(([s_prev], s)), length, self.end_blend)
-        blend = np.flatnonzero(w[1:] > 0.0)
+        rest = _end_rest(np.concatenate(([s_prev], s)), length, self.end_blend)  # 1 − w
+        blend = np.flatnonzero(rest[1:] < 1.0)
         exact = np.zeros(n)
         if len(blend):
             exact[blend] = curve.u_at_length(s[blend])
-        # g_k = (1 − w_k) / (1 − w_{k−1}): the share of the drift kept at tick k
+        # g_k = (1 − w_k) / (1 − w_{k−1}): the share of the drift kept at tick k (from rest = 1 − w)
         with np.errstate(divide="ignore", invalid="ignore"):
-            keep = np.where(w[:-1] < 1.0, (1.0 - w[1:]) / (1.0 - w[:-1]), 0.0)
+            keep = np.where(rest[:-1] > 0.0, rest[1:] / rest[:-1], 0.0)
         for i in range(n):
             if i:
                 cur = min(self._step(curve, cur, float(v[i - 1]), float(a[i - 1]), period), u1)
-            if w[i + 1] > 0.0:
+            if rest[i + 1] < 1.0:
                 cur = float(exact[i] + keep[i] * (cur - exact[i]))
             u[i] = cur
         return u

@@ -275,7 +275,7 @@ def test_socketcan_runs_the_serial_pty_code_path(star_machine, monkeypatch):
     args = argparse.Namespace(
         link="socketcan:vcan0", machine="paper-star", nodes=(1, 2, 3), drives_json=None
     )
-    args.rt_priority, args.cpu = 0, None
+    args.rt_priority, args.cpu, args.response = 0, None, None
     drives = threading.Thread(target=drives_cmd.run, args=(args,), daemon=True)
     drives.start()  # terminal 1: cnc-emu drives --link socketcan:vcan0
     xyz = star_setpoints(0.3, star_machine)

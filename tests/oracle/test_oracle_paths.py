@@ -62,7 +62,9 @@ def run_and_check(tmp_path: Path, name: str, mapper: str) -> tuple[dict, list]:
     prog = tmp_path / f"{name}.ngc"
     prog.write_text(HEAD + PROGRAMS[name])
     out = tmp_path / f"{name}_{mapper}.csv"
+    # the programmed curves exactly: no G64 smoothing (tests/oracle/test_g64_dense.py checks it)
     argv = ["run", str(prog), "--machine", MACHINE, "--link", "none", "--mapper", mapper]
+    argv += ["--smoothing", "off"]
     assert main([*argv, "--setpoints", str(out), "--quiet"]) == 0
     curves = cs.parse_gcode(prog.read_text())
     return cs.check(curves, cs.read_csv(str(out))), curves
