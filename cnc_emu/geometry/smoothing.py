@@ -35,11 +35,12 @@ from cnc_emu.geometry.curves import Arc, ArrayLike, Curve, Line, _as_u, s_deriva
 
 SMOOTHING_MODES = ("blend", "compress", "off")
 TANGENT_ANGLE = 1e-4  # [rad] as in the Path: smaller turns are tangent joins
-MAX_TURN = math.radians(179.0)  # [rad] reversals are not blended
+MAX_TURN = math.radians(170.0)  # [rad] near-reversals are not blended (a hairpin: a stop anyway)
 SHARE = 0.5  # of each neighbour's length a blend may use
 CURVATURE_JUMP = 1e-3  # [1/mm] a tangent join with a larger |Δ(κN)| is blended
 DEV_SAMPLES = 41  # points on a blend where its deviation is measured
 MIN_TRIM = 1e-6  # [mm] smaller blends are not worth it
+MIN_SPEED_RATIO = 0.2  # a blend whose parametric speed dips below this share is rejected
 
 
 # -- trimming the neighbours ------------------------------------------------------------------
@@ -207,7 +208,7 @@ def corner_blend(
 def _monotone(curve: Curve) -> bool:
     """The blend's speed never drops near zero (no cusp or loop)."""
     sp = curve.speed(np.linspace(0.0, 1.0, DEV_SAMPLES))
-    return bool(np.min(sp) > 0.05 * np.max(sp))
+    return bool(np.min(sp) > MIN_SPEED_RATIO * np.max(sp))
 
 
 # -- the pass over a program's segments ---------------------------------------------------------

@@ -166,8 +166,9 @@ class ExactMapper(Mapper):
             for i in range(len(edges) - 1)
         ]
         u = np.concatenate(parts + [np.array([u1])])
-        # nodes are close (≤ node_spacing apart, inside one knot span): Gauss–Legendre per gap
-        S = np.concatenate(([0.0], np.cumsum(gl_length(curve, u[:-1], u[1:]))))
+        # the table's arc lengths by the curve's adaptive quadrature (a fixed rule per gap is not
+        # exact to round-off where the speed varies fast, e.g. on a tight corner blend)
+        S = np.concatenate(([0.0], np.cumsum(curve.arc_length_between(u[:-1], u[1:]))))
         sp, dot = _speed_and_dot(curve, u)
         du = _safe_slope(u, S, sp)
         with np.errstate(divide="ignore", invalid="ignore"):

@@ -49,7 +49,7 @@ def assert_g2(a, b, tol_p=1e-9, tol_t=1e-7, tol_k=1e-5):
 @seed(1010)
 @settings(max_examples=60, deadline=None)
 @given(
-    turn=st.floats(2.0, 170.0),
+    turn=st.floats(2.0, 165.0),
     la=st.floats(0.005, 30.0),
     lb=st.floats(0.005, 30.0),
     tol=st.sampled_from([0.001, 0.01, 0.1]),
