@@ -211,3 +211,23 @@ def test_smoothing_mode_in_the_machine_toml(tmp_path):
     (tmp_path / "m.toml").write_text(base + '\n[planning]\nsmoothing = "spline"\n')
     with pytest.raises(ConfigError, match="planning.smoothing"):
         lm(text)
+
+
+def test_g64_q_sets_the_merge_and_q0_keeps_every_move():
+    m = load_machine("default")
+    body = "G0 X0 Y0 Z0\nG1 X1 F3000\nX2 Y0.001\nX3\nX4 Y0.002\nX5\nM2\n"
+    merged = Path.from_program(
+        parse_string("G21 G90 G64 P0.05\n" + body, "q.ngc", m), m, smoothing="blend"
+    )
+    assert merged.extras["smoothing"]["merged_moves"] == 5 and len(merged) == 1
+    tight = Path.from_program(
+        parse_string("G21 G90 G64 P0.05 Q0.0001\n" + body, "q.ngc", m), m, smoothing="blend"
+    )
+    assert tight.extras["smoothing"]["merged_moves"] < 5  # Q below the 0.001 mm bumps
+    assert len(tight) > len(merged)
+    for mode in ("blend", "compress"):
+        kept = Path.from_program(
+            parse_string("G21 G90 G64 P0.05 Q0\n" + body, "q.ngc", m), m, smoothing=mode
+        )
+        sm = kept.extras["smoothing"]
+        assert sm["merged_moves"] == 0 and sm["fitted_moves"] == 0 and sm["blends"] == 4
