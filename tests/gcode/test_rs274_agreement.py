@@ -85,7 +85,9 @@ def check_agreement(program: Path, ref: dict) -> None:
     theirs = canon_moves(ref["canon"], ends)
     assert [m.kind for m in ours] == [m.kind for m in theirs], (ours, theirs)
     nurbs = iter(
-        it for it in parse_file(program, require_end=True).motions if isinstance(it, NurbsMove)
+        it
+        for it in parse_file(program, require_end=True, **TOOLS).motions
+        if isinstance(it, NurbsMove)
     )
     before: tuple[float, ...] | None = (0.0, 0.0, 0.0)  # rs274 starts at the origin
     for a, b in zip(ours, theirs, strict=True):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -21,8 +22,17 @@ def _engine_session() -> Iterator[Session]:
 
 @pytest.fixture
 def session(_engine_session: Session) -> Session:
-    """The shared Session, reset to tfss/exact with nothing loaded and no freeze point."""
+    """The shared Session, reset to tfss/exact with nothing loaded and no freeze point.
+
+    A run that an earlier test left frozen (snapshots freeze the run at a time) is aborted and
+    waited for first, so every test starts from an idle controller process.
+    """
     sess = _engine_session
+    if getattr(sess, "_running", False):
+        sess.abort()
+        t0 = time.monotonic()
+        while sess._running and time.monotonic() - t0 < 60.0:
+            time.sleep(0.05)
     sess.planner, sess.mapper = "tfss", "exact"
     sess.pause_at = None
     sess.paused.clear()

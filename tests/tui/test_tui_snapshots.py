@@ -10,6 +10,7 @@ real planners does not show up as a TUI regression.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -24,6 +25,15 @@ from cnc_emu.tui.telemetry_ring import RunState
 
 SIZE = (100, 30)
 FREEZE_T = 0.3  # [s] simulated time of the running screenshot (before the drives fault at 0.44 s)
+
+
+@pytest.fixture
+def session() -> Iterator[Session]:
+    """A fresh Session (its own controller process) per snapshot: a run that one snapshot froze
+    mid-way must not decide what the next one shows (the shared Session of conftest did)."""
+    sess = Session(machine="paper-star", link="virtual", lockstep=True)
+    yield sess
+    sess.close()
 
 
 def _app(session: Session, program: Path) -> CncEmuApp:
