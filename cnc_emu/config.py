@@ -339,25 +339,24 @@ def machine_from_dict(
     return machine
 
 
+def _choice(table: Mapping[str, Any], key: str, default: str, known: tuple, file: str) -> str:
+    """``table[key]`` (or ``default``), one of ``known``; else an error naming planning.KEY."""
+    value = table.get(key, default)
+    if value not in known:
+        raise ConfigError(
+            f"expected one of {', '.join(known)}, got {value!r}", file=file, key=f"planning.{key}"
+        )
+    return value
+
+
 def _planning(table: Mapping[str, Any], file: str) -> PlanningConfig:
     if not isinstance(table, Mapping):
         raise ConfigError("expected a table", file=file, key="planning")
     known = tuple(f.name for f in fields(PlanningConfig))
     _check_keys(table, known, (), "planning", file)
-    smoothing = table.get("smoothing", PlanningConfig().smoothing)
-    if smoothing not in SMOOTHING_MODES:
-        raise ConfigError(
-            f"must be one of {', '.join(SMOOTHING_MODES)}, got {smoothing!r}",
-            file=file,
-            key="planning.smoothing",
-        )
-    jerk = table.get("jerk", PlanningConfig().jerk)
-    if jerk not in JERK_MODES:
-        raise ConfigError(
-            f"expected one of {', '.join(JERK_MODES)}, got {jerk!r}",
-            file=file,
-            key="planning.jerk",
-        )
+    default = PlanningConfig()
+    smoothing = _choice(table, "smoothing", default.smoothing, SMOOTHING_MODES, file)
+    jerk = _choice(table, "jerk", default.jerk, JERK_MODES, file)
     return PlanningConfig(smoothing=smoothing, jerk=jerk)
 
 

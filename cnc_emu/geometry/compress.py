@@ -28,7 +28,7 @@ import scipy.sparse as sp
 from scipy.interpolate import BSpline
 from scipy.linalg import solveh_banded
 
-from cnc_emu.geometry.curves import Curve, Line, Nurbs
+from cnc_emu.geometry.curves import Curve, Line, Nurbs, segment_distances
 
 FIT_SHARE = 0.5  # share of the G64 tolerance a collinear merge may use
 FIT_SHARE_SPLINE = 0.85  # share a fitted spline may use (blends measure what is left locally)
@@ -36,7 +36,6 @@ MAX_RUN_TURN = math.radians(60.0)  # [rad] a sharper turn ends a run (it becomes
 MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
 MAX_RUN_POINTS = 4000  # longer runs are fitted in pieces
-POINTS_PER_KNOT = 3.0  # initial knot spacing, in data points
 FIT_ROUNDS = 30
 SAMPLES_PER_MOVE = 6  # spline samples per data interval for the deviation check
 START_WEIGHT = 1e9  # stiffest third-difference penalty tried
@@ -157,15 +156,13 @@ def merge_collinear(segments: list, breaks: set[int], tol_of: Callable) -> list[
 
 
 def _dist_to_chord(x: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    """Largest distance of the points x to the chord p–q (inf where one lies behind an end)."""
     d = q - p
     L2 = float(d @ d)
-    if L2 <= 0:
-        return math.inf
-    t = np.clip((x - p) @ d / L2, 0.0, 1.0)
-    if np.any(((x - p) @ d) < -1e-12) or np.any(((x - p) @ d) > L2 + 1e-12):
+    along = (x - p) @ d
+    if L2 <= 0 or np.any(along < -1e-12) or np.any(along > L2 + 1e-12):
         return math.inf  # a point behind an end: not a run along one line
-    r = x - p - t[:, None] * d
-    return float(np.sqrt(np.max(np.sum(r * r, axis=1))))
+    return float(np.max(segment_distances(x, p, q)))
 
 
 def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[Item]:
@@ -257,15 +254,10 @@ class _Fitter:
         return np.vstack([self.pts[0], inner, self.pts[-1]])
 
 
-def _deviation(
-    spl: BSpline,
-    t: np.ndarray,
-    pts: np.ndarray,
-    tol: float,
-    only: np.ndarray | None = None,
-    fine: bool = False,
+def _samples(
+    t: np.ndarray, pts: np.ndarray, tol: float, only: np.ndarray | None = None, fine: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Spline-to-polyline distance at samples of the data intervals, and their parameters.
+    """(parameters, data interval) of the samples at which a fit's deviation is measured.
 
     Coarse: a few samples per interval, for the fitting rounds. ``fine``: samples 2 % of the
     tolerance apart in arc length (the distance is 1-Lipschitz, so the true maximum is within
@@ -282,18 +274,19 @@ def _deviation(
     seg = np.repeat(np.arange(n), per)
     frac = (np.arange(len(seg)) - np.repeat(np.cumsum(per) - per, per)) / np.repeat(per, per)
     ts = np.concatenate([t[seg] + frac * (t[seg + 1] - t[seg]), t[-1:]])
-    seg = np.concatenate([seg, [n - 1]])
-    x = spl(ts)
-    best = np.full(len(ts), np.inf)
-    for off in range(-2, 3):
-        k = np.clip(seg + off, 0, n - 1)
-        a, b = pts[k], pts[k + 1]
-        ab = b - a
-        den = np.maximum(np.sum(ab * ab, axis=1), 1e-300)
-        u = np.clip(np.sum((x - a) * ab, axis=1) / den, 0.0, 1.0)
-        r = x - a - u[:, None] * ab
-        best = np.minimum(best, np.sqrt(np.sum(r * r, axis=1)))
-    return best, ts
+    return ts, np.concatenate([seg, [n - 1]])
+
+
+def _deviation(spl: BSpline, ts: np.ndarray, seg: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Spline-to-polyline distance at the samples (against their interval and two either side)."""
+    k = np.clip(seg[:, None] + np.arange(-2, 3)[None, :], 0, len(pts) - 2)
+    return segment_distances(spl(ts)[:, None, :], pts[k], pts[k + 1]).min(axis=1)
+
+
+def _limit(ts: np.ndarray, total: float, tol: float) -> np.ndarray:
+    """The tolerance at each sample: END_SHARE of it near the run's ends, all of it elsewhere."""
+    from_end = np.minimum(ts, 1.0 - ts) * total
+    return np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
 
 
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
@@ -311,36 +304,30 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     spans = max(4, int(math.ceil(n / MOVES_PER_SPAN)))
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
-    nw = fitter.nw
-    # penalty row r couples coefficients r..r+2, whose support centres sit near t at index r
-    allowed = None
+    ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty
+    lim = FIT_MARGIN * _limit(ts, total, tol)
 
     def attempt(weight: float, fine: bool):
-        """(spline, ok, worst deviation, samples' u, deviations) for one uniform penalty."""
-        nonlocal allowed
+        """(control points, ok, worst deviation, deviations) for one uniform penalty."""
         try:
-            ctrl = fitter.solve(np.full(nw, weight))
+            ctrl = fitter.solve(np.full(fitter.nw, weight))
         except (ValueError, np.linalg.LinAlgError):
             return None
         if not np.all(np.isfinite(ctrl)):
             return None
         spl = BSpline(kv, ctrl, DEGREE)
-        dev, ts = _deviation(spl, t, pts, tol)
-        from_end = np.minimum(ts, 1.0 - ts) * total
-        lim = np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
-        ok = bool(np.all(dev <= FIT_MARGIN * lim))
+        dev = _deviation(spl, ts, seg, pts)
+        ok = bool(np.all(dev <= lim))
         worst = float(np.max(dev))
         if ok and fine:
-            k = np.clip(np.floor(np.interp(ts, t, np.arange(n + 1))).astype(int), 0, n - 1)
             near = np.zeros(n, dtype=bool)
-            near[k[dev > 0.8 * FIT_MARGIN * lim]] = True
+            near[seg[dev > 0.8 * lim]] = True
             if np.any(near):
-                fdev, fts = _deviation(spl, t, pts, tol, only=near, fine=True)
-                f_end = np.minimum(fts, 1.0 - fts) * total
-                flim = np.where(f_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
-                ok = bool(np.all(fdev <= flim))
+                fts, fseg = _samples(t, pts, tol, only=near, fine=True)
+                fdev = _deviation(spl, fts, fseg, pts)
+                ok = bool(np.all(fdev <= _limit(fts, total, tol)))
                 worst = max(worst, float(np.max(fdev)))
-        return ctrl, ok, worst, ts, dev
+        return ctrl, ok, worst, dev
 
     # the stiffest uniform penalty that keeps the fit within the tolerance (bisection in log w)
     lo, hi = math.log(MIN_WEIGHT), math.log(START_WEIGHT)
@@ -363,7 +350,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
         res = attempt(math.exp(lo), True)
         if res is not None and res[1]:
             best = res
-    ctrl, _, worst, ts, dev = best
+    ctrl, _, worst, dev = best
     try:
         return FittedSpline(kv, ctrl, n, worst, ts, dev)
     except Exception:  # noqa: BLE001 - a degenerate fit stays as lines

@@ -175,6 +175,23 @@ def s_derivatives(d: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return c1, c2, c3
 
 
+def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """[mm] distance of points ``p`` (..., d) to the segments ``a``–``b`` (..., d, broadcast).
+
+    A degenerate segment (a = b) is a point. The one point-to-segment distance of the package:
+    corner blends and fitted splines (geometry), contour and chord error (telemetry).
+    """
+    ab = b - a
+    ap = p - a
+    den = np.einsum("...i,...i->...", ab, ab)
+    num = np.einsum("...i,...i->...", ap, ab)
+    num, den = np.broadcast_arrays(num, den)
+    t = np.divide(num, den, out=np.zeros(num.shape), where=den > 0.0)
+    np.clip(t, 0.0, 1.0, out=t)
+    d = ap - t[..., None] * ab
+    return np.sqrt(np.einsum("...i,...i->...", d, d))
+
+
 def _fixed_gl(speed, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """10-point Gauss–Legendre on each [a_i, b_i] (short intervals)."""
     a = np.asarray(a, dtype=float)

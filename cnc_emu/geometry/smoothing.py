@@ -29,11 +29,20 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from cnc_emu.config import SMOOTHING_MODES
 from cnc_emu.errors import GeometryError
 from cnc_emu.geometry.blend import blend_lambda, g2_blend
-from cnc_emu.geometry.curves import Arc, ArrayLike, Curve, Line, _as_u, s_derivatives
+from cnc_emu.geometry.compress import compress_runs, merge_collinear
+from cnc_emu.geometry.curves import (
+    Arc,
+    ArrayLike,
+    Curve,
+    Line,
+    _as_u,
+    s_derivatives,
+    segment_distances,
+)
 
-SMOOTHING_MODES = ("blend", "compress", "off")
 TANGENT_ANGLE = 1e-4  # [rad] as in the Path: smaller turns are tangent joins
 MAX_TURN = math.radians(170.0)  # [rad] near-reversals are not blended (a hairpin: a stop anyway)
 SHARE = 0.5  # of each neighbour's length a blend may use
@@ -126,13 +135,7 @@ def _frame(curve: Curve, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def _dist_to_polyline(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Distance of each point of x (n, 3) to the polyline poly (m, 3)."""
-    a = poly[:-1][None, :, :]
-    ab = (poly[1:] - poly[:-1])[None, :, :]
-    ap = x[:, None, :] - a
-    den = np.maximum(np.sum(ab * ab, axis=2), 1e-300)
-    t = np.clip(np.sum(ap * ab, axis=2) / den, 0.0, 1.0)
-    d = ap - t[:, :, None] * ab
-    return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
+    return segment_distances(x[:, None, :], poly[None, :-1], poly[None, 1:]).min(axis=1)
 
 
 def _removed_polyline(a: Curve, b: Curve, da: float, db: float) -> np.ndarray:
@@ -267,25 +270,16 @@ def smooth_segments(
     if mode not in SMOOTHING_MODES:
         raise GeometryError(f"unknown smoothing {mode!r} (known: {', '.join(SMOOTHING_MODES)})")
     n = len(segments)
-    ident = Smoothed(list(segments), list(range(n + 1)), list(range(n)))
     if mode == "off" or n == 0:
-        return ident
+        return Smoothed(list(segments), list(range(n + 1)), list(range(n)))
 
     def tol_of(seg) -> float:
         t = seg.blend_tolerance
         return default_tolerance if t is None else float(t)
 
     # 1. group original segments into items: (first, last, curve, share of the tolerance used)
-    items: list[tuple[int, int, Curve, float]] = []
-    if mode == "compress":
-        from cnc_emu.geometry.compress import compress_runs
-
-        groups = compress_runs(segments, stops | no_merge_after, tol_of)
-    else:
-        from cnc_emu.geometry.compress import merge_collinear
-
-        groups = merge_collinear(segments, stops | no_merge_after, tol_of)
-    items = groups
+    group = compress_runs if mode == "compress" else merge_collinear
+    items = group(segments, stops | no_merge_after, tol_of)
     out = Smoothed([], [0] * (n + 1), [0] * n)
     out.fitted_runs = sum(1 for g in items if g[1] > g[0] and getattr(g[2], "fitted", False))
     out.fitted_moves = sum(g[1] - g[0] + 1 for g in items if getattr(g[2], "fitted", False))

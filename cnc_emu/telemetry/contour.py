@@ -26,22 +26,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-
-def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """[mm] distance of points ``p`` (..., d) to the segments ``a``–``b`` (..., d, broadcast).
-
-    A degenerate segment (a = b) is a point. The one point-to-segment distance of the package:
-    contour error here, chord error in :mod:`cnc_emu.telemetry.metrics`.
-    """
-    ab = b - a
-    ap = p - a
-    den = np.einsum("...i,...i->...", ab, ab)
-    num = np.einsum("...i,...i->...", ap, ab)
-    num, den = np.broadcast_arrays(num, den)
-    t = np.divide(num, den, out=np.zeros(num.shape), where=den > 0.0)
-    np.clip(t, 0.0, 1.0, out=t)
-    d = ap - t[..., None] * ab
-    return np.sqrt(np.einsum("...i,...i->...", d, d))
+from cnc_emu.geometry.curves import segment_distances
 
 
 def _window_bound(poly: np.ndarray, pts: np.ndarray, reach: int) -> np.ndarray:

@@ -214,7 +214,7 @@ class LimitMonitor:
         """Chord error per period: exact (:func:`~cnc_emu.telemetry.metrics.chord_errors`) unless
         every period stays on one curve and its midpoint (in the curve parameter) lies closer
         than ``PREFILTER`` × δ to the chord; lines have none."""
-        from cnc_emu.telemetry.contour import segment_distances
+        from cnc_emu.geometry.curves import segment_distances
         from cnc_emu.telemetry.metrics import chord_errors
 
         seg, u, x = sp.segment, sp.u, sp.xyz

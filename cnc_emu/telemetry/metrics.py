@@ -17,10 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.geometry.curves import Line
+from cnc_emu.geometry.curves import Line, segment_distances
 from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.interpolator import Setpoints
-from cnc_emu.telemetry.contour import segment_distances
 
 MOVING_DS = 1e-6  # [mm] a period moving less than this (1 nm) is "at rest" for the fluctuation
 # ... and so is one moving less than 1e6 ulps of s: a double holds s = 50 m only to ~7e-12 mm, so
