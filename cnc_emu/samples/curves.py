@@ -4,6 +4,9 @@
 r = 50 mm with weight 4, inner vertices at r = 20 mm with weight 1), clamped at the top tip,
 closed: five sharp curvature peaks (κ ≈ 2 /mm) and five milder ones, sharper than the star.
 The MTTP benchmark against toppra and the planner tests whose figures were measured on it use it.
+
+`rose_curve` and `heart_curve`: cubic interpolating splines through a rose and a heart, for the
+jerk-bounded optimum benchmark (`cnc_emu.bench.optimum`).
 """
 
 from __future__ import annotations
@@ -35,3 +38,28 @@ def pentagram_nurbs() -> Nurbs:
 def pentagram_path(feed: float = 500.0) -> Path:
     """The pentagram curve as a one-segment Path at ``feed`` mm/s."""
     return Path.from_segments([PathSegment(pentagram_nurbs(), SegmentKind.FEED, feed, 1)])
+
+
+def _through(points: np.ndarray) -> Nurbs:
+    """The cubic interpolating B-spline through ``points`` (chord-length parameter), as a Nurbs."""
+    from scipy.interpolate import make_interp_spline
+
+    t = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    sp = make_interp_spline(t / t[-1], points, k=3)
+    return Nurbs(3, np.asarray(sp.t), np.asarray(sp.c), np.ones(len(sp.c)))
+
+
+def rose_curve(petals: int = 3, radius: float = 30.0, points: int = 240) -> Nurbs:
+    """A rose r = R cos(kθ), θ ∈ [0, π] (k odd: k petals), through ``points`` points, in XY."""
+    th = np.linspace(0.0, np.pi, points)
+    r = radius * np.cos(petals * th)
+    return _through(np.column_stack([r * np.cos(th), r * np.sin(th), np.zeros(points)]))
+
+
+def heart_curve(scale: float = 2.0, points: int = 300) -> Nurbs:
+    """The heart curve (16 sin³t, 13 cos t − 5 cos 2t − 2 cos 3t − cos 4t) · scale, in XY: a
+    cusp-like dip at the top and a sharp tip at the bottom."""
+    t = np.linspace(0.0, 2 * np.pi, points)
+    x = 16 * np.sin(t) ** 3
+    y = 13 * np.cos(t) - 5 * np.cos(2 * t) - 2 * np.cos(3 * t) - np.cos(4 * t)
+    return _through(scale * np.column_stack([x, y, np.zeros(points)]))
