@@ -15,18 +15,20 @@ from cnc_emu.samples.cam import generate_cam_program
 BENCHMARKS: list[Benchmark] = []  # this module's, in table order
 
 
-def time_to_first_setpoint(program: Any, machine: Any, repeats: int = 3) -> float:
-    """Median wall time [s] from a validated Program to the first setpoint (link none)."""
+def time_to_first_setpoint(program: Any, machine: Any, repeats: int = 5) -> float:
+    """Median CPU time [s] (``time.process_time``: the machine is shared, so wall time says
+    more about the other work on it) from a validated Program to the first setpoint (link none;
+    one thread: the planner runs in the caller's)."""
     from cnc_emu.controller import Controller
 
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         ctl = Controller(machine, "tfss", "exact", "none")
         ctl.load(program)
         ctl.start()
         win = ctl.step_window(max_ticks=1)
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
         ctl.close()
         if win is None or len(win.setpoints) == 0:
             raise RuntimeError("no setpoint produced")
@@ -35,7 +37,8 @@ def time_to_first_setpoint(program: Any, machine: Any, repeats: int = 3) -> floa
 
 @benchmark(BENCHMARKS, "time to first setpoint")
 def first_setpoint(quick: bool) -> list[Figure]:
-    """Time to first setpoint for a 200-block and a 20,000-block program (tfss, link none)."""
+    """Time to first setpoint (CPU time) for a 200-block and a 20,000-block program (tfss,
+    link none); the program is interpreted (and its soft limits checked) before the clock."""
     from cnc_emu.config import load_machine
     from cnc_emu.gcode import parse_string
 
@@ -46,8 +49,10 @@ def first_setpoint(quick: bool) -> list[Figure]:
     base = None
     for n in sizes:
         program = parse_string(generate_cam_program(n, SEED), f"<cam {n}>", machine)
-        t = time_to_first_setpoint(program, machine, 1 if quick and n > 200 else 3)
-        out.append(Figure(group, f"{n}-block program", t, "s", base, "200 blocks" if base else ""))
+        t = time_to_first_setpoint(program, machine, 1 if quick and n > 200 else 5)
+        out.append(
+            Figure(group, f"{n}-block program", t, "s CPU", base, "200 blocks" if base else "")
+        )
         base = base or t
     return out
 

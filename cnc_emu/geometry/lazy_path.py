@@ -1,9 +1,12 @@
 """A Path whose geometry is built window by window, as the planner and the interpolator ask.
 
-:meth:`LazyPath.from_program` interprets nothing itself: it takes a validated Program, builds its
-programmed segments at once (every move's geometry is checked there: a bad move is a GcodeError
-before any motion) and leaves the G64 corner smoothing (blends, merged and compressed G1 runs:
-``cnc_emu.geometry.smoothing``) and the arc lengths to be built on demand. Asking for segment
+:meth:`LazyPath.from_program` interprets nothing itself: it takes a validated Program and screens
+every move at once, in one pass of plain float arithmetic (``_deferred_program``): a move whose
+segment certainly builds and is kept (finite ends apart by more than twice MIN_LENGTH; an arc
+with a radius; a NURBS that passes its constructor's checks with margins) stays its programmed
+move, and only the others have their segment built there, so a bad move is a GcodeError before
+any motion. The segments (curves, arc lengths), the G64 corner smoothing (blends, merged and
+compressed G1 runs: ``cnc_emu.geometry.smoothing``) are built on demand. Asking for segment
 ``i``, junction ``i`` or ``s_start[i]`` builds the path up to there; ``len(path)``,
 ``path.length`` or iterating to the end build all of it.
 
@@ -18,7 +21,9 @@ next window (the overlap).
 
 from __future__ import annotations
 
+import itertools
 import math
+import operator
 import threading
 from collections.abc import Iterator, Sequence
 from typing import Any, overload
@@ -27,22 +32,242 @@ import numpy as np
 
 from cnc_emu.config import SMOOTHING_MODES, MachineConfig
 from cnc_emu.errors import GeometryError
-from cnc_emu.gcode.program import Event, LineMove, Program
+from cnc_emu.gcode.program import (
+    ArcMove,
+    Dwell,
+    Event,
+    LineMove,
+    Motion,
+    NurbsMove,
+    Program,
+    RapidMove,
+)
 from cnc_emu.geometry import compress
 from cnc_emu.geometry.curves import Nurbs
 from cnc_emu.geometry.path import (
+    MIN_LENGTH,
     Junction,
     Path,
     PathEvent,
     PathSegment,
     _junction,
-    _program_segments,
-    line_segment,
+    program_segment,
+    stops_motion,
 )
 from cnc_emu.geometry.smoothing import smooth_segments
 
 FIRST_WINDOW = 48  # programmed moves in the first window (time to the first setpoint)
 WINDOW = 512  # programmed moves in the later windows
+
+
+_SURE = 2.0 * MIN_LENGTH  # [mm] a move whose chord is this long is kept whatever the rounding
+_HUGE = 1e150  # [mm] beyond this a chord may overflow in the curves' own arithmetic
+
+
+def _line_ok(it: LineMove | RapidMove) -> float:
+    """The length of a straight move whose segment certainly builds and is kept (finite ends,
+    apart by at least _SURE); 0.0 where only :func:`program_segment` can tell."""
+    a, b = it.start, it.end
+    try:
+        d = math.dist(a, b)
+        # finite: (a0 + a1) + a2 is Line's own check of a point (the sum of both may overflow
+        # only where they are finite: then it is built now)
+        ok = math.isfinite(a[0] + a[1] + a[2] + b[0] + b[1] + b[2])
+    except (TypeError, ValueError, IndexError):
+        return 0.0
+    return d if ok and _SURE <= d < _HUGE else 0.0
+
+
+def _bounded(values: Any) -> bool:
+    """Every value a number of magnitude below 1e300 (a sum of a few of them stays finite)."""
+    try:
+        return math.fsum(map(abs, values)) < 1e300  # (an inf or a nan: inf, nan or overflow)
+    except (TypeError, ValueError, OverflowError):
+        return False
+
+
+def _arc_ok(it: ArcMove) -> float:
+    """An arc length estimate (mean-radius helix) of an arc whose :class:`Arc` certainly builds
+    and is kept; 0.0 where only :func:`program_segment` can tell (then it builds it now)."""
+    try:
+        p0, p1, c, n = it.start, it.end, it.center, it.normal
+        if len(p0) != 3 or len(p1) != 3 or len(c) != 3 or len(n) != 3:
+            return 0.0
+        if not _bounded((*p0, *p1, *c, *n)) or type(it.turns) is not int or it.turns == 0:
+            return 0.0
+        chord = math.dist(p0, p1)
+        nn = math.hypot(*n)
+        if not (_SURE <= chord < _HUGE and 1e-100 < nn < _HUGE):
+            return 0.0
+        nx, ny, nz = n[0] / nn, n[1] / nn, n[2] / nn
+        rx, ry, rz = p0[0] - c[0], p0[1] - c[1], p0[2] - c[2]
+        full = math.hypot(rx, ry, rz)
+        h0 = rx * nx + ry * ny + rz * nz
+        rx, ry, rz = rx - nx * h0, ry - ny * h0, rz - nz * h0
+        radius = math.hypot(rx, ry, rz)
+        # Arc computes the same in numpy: only rounding (a few ulp of |p0 - c|) apart
+        if not (radius > 1e-9 * full and full < _HUGE):
+            return 0.0
+        qx, qy, qz = p1[0] - c[0], p1[1] - c[1], p1[2] - c[2]
+        h1 = qx * nx + qy * ny + qz * nz
+        qx, qy, qz = qx - nx * h1, qy - ny * h1, qz - nz * h1
+        e2 = (ny * rz - nz * ry, nz * rx - nx * rz, nx * ry - ny * rx)
+        ang = math.atan2(qx * e2[0] + qy * e2[1] + qz * e2[2], qx * rx + qy * ry + qz * rz)
+        ccw = ang % (2 * math.pi) or 2 * math.pi
+        turns = it.turns
+        sweep = (
+            ccw + 2 * math.pi * (abs(turns) - 1)
+            if turns > 0
+            else ((2 * math.pi - ccw or 2 * math.pi) + 2 * math.pi * (abs(turns) - 1))
+        )
+        r_mean = 0.5 * (radius + math.hypot(qx, qy, qz))
+        # the length is at least the chord (so above MIN_LENGTH): the estimate only informs
+        return max(math.hypot(r_mean * sweep, (h1 - h0)), chord)
+    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
+        return 0.0
+
+
+def _nurbs_ok(it: NurbsMove) -> float:
+    """The control polygon's length of a NURBS whose :class:`Nurbs` certainly builds and is
+    kept (the checks of its constructor, with margins); 0.0 where only
+    :func:`program_segment` can tell."""
+    try:
+        p, kv, pts, w = it.degree, it.knots, it.points, it.weights
+        if type(p) is not int or p < 1:
+            return 0.0
+        n = len(pts)
+        if n < p + 1 or len(w) != n or len(kv) != n + p + 1 or set(map(len, pts)) != {3}:
+            return 0.0
+        # every number finite (an inf or a nan makes the sum inf or nan), the weights positive
+        if not (sum(map(abs, itertools.chain(kv, w, *pts))) < _HUGE and min(w) > 0):
+            return 0.0
+        k0, k1 = kv[0], kv[-1]
+        span = k1 - k0
+        if not span > 1e-290:
+            return 0.0
+        head, tail = kv[: p + 1], kv[n:]
+        if min(head) != k0 or max(head) != k0 or min(tail) != k1 or max(tail) != k1:
+            return 0.0  # not clamped (normalized, the end knots are then exactly 0 and 1)
+        # the inner knots: strictly inside, non-decreasing, runs ≤ p, and distinct knots far
+        # enough apart that normalizing them cannot make them equal
+        gap = 1e-9 * span
+        mid = kv[p : n + 1]
+        if min(map(operator.sub, mid[1:], mid[:-1])) < gap:  # (else all distinct: runs of 1)
+            prev, run = k0, p + 1
+            for x in kv[p + 1 : n]:
+                if x == prev:
+                    run += 1
+                    if run > p:
+                        return 0.0
+                elif x - prev >= gap:
+                    run = 1
+                else:
+                    return 0.0
+                prev = x
+            if k1 - prev < gap:
+                return 0.0
+        if not _SURE <= math.dist(pts[0], pts[-1]):  # (nearly) closed: its length decides
+            return 0.0
+        return sum(map(math.dist, pts, pts[1:]))
+    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
+        return 0.0
+
+
+def _rapid_feeds(rapids: list[RapidMove], vmax: np.ndarray) -> np.ndarray:
+    """[mm/s] each rapid's axis-limited speed, by the same float operations as its segment's
+    (:func:`~cnc_emu.geometry.path._segment` on a :class:`Line`: element-wise ones on all
+    rapids at once, the squared length by the same 3-vector product per rapid)."""
+    if not rapids:
+        return np.zeros(0)
+    ends = np.array([(*r.start, *r.end) for r in rapids], dtype=float)
+    d = ends[:, 3:] - ends[:, :3]
+    length = np.sqrt(np.array([float(row @ row) for row in d]))
+    d = np.abs(d / length[:, None])
+    with np.errstate(divide="ignore"):
+        return np.min(np.where(d > 1e-12, vmax / d, np.inf), axis=1)
+
+
+def _deferred_program(
+    program: Program, machine: MachineConfig
+) -> tuple[list[Any], set[int], dict[int, float], list[tuple[int, Event]], np.ndarray, float]:
+    """As :func:`~cnc_emu.geometry.path._program_segments`, but every move whose segment
+    certainly builds and is kept stays its programmed move (built when a window needs it);
+    the others are built now, so a bad move is a GcodeError at its line before any motion.
+    Also returns each kept move's feed (as its segment's) and the programmed length estimate.
+    """
+    segs: list[Any] = []
+    feeds: list[float] = []
+    stops: set[int] = set()
+    dwell: dict[int, float] = {}
+    events: list[tuple[int, Event]] = []
+    rapids: list[RapidMove] = []
+    rapid_at: list[int] = []
+    vmax = np.array(machine.axis_array("max_velocity"))
+    cap = machine.max_feed
+    absent = [k for k, a in enumerate(("x", "y", "z")) if a not in machine.axes]
+    total = 0.0
+    file = program.file
+    dist, isfinite, sure, huge = math.dist, math.isfinite, _SURE, _HUGE
+    add_seg, add_feed = segs.append, feeds.append
+    for it in program.items:
+        t = type(it)
+        if t is LineMove:  # inlined _line_ok (most of a program)
+            a, b = it.start, it.end
+            try:
+                d = dist(a, b)
+                # (a0 + a1) + a2 is Line's own finiteness check of a point (the sum of both
+                # may overflow only where they are finite: then it is built now)
+                ok = isfinite(a[0] + a[1] + a[2] + b[0] + b[1] + b[2])
+            except (TypeError, ValueError, IndexError):
+                ok = False
+            if ok and sure <= d < huge:
+                add_seg(it)
+                add_feed(it.feed)  # capped below, as _segment: min(feed, max_feed)
+                total += d
+                continue
+        elif t is NurbsMove or t is ArcMove:
+            est = _nurbs_ok(it) if t is NurbsMove else _arc_ok(it)
+            if est:
+                add_seg(it)
+                add_feed(it.feed)
+                total += est
+                continue
+        elif t is RapidMove:
+            est = _line_ok(it)
+            if est and not (absent and any(it.start[k] != it.end[k] for k in absent)):
+                rapid_at.append(len(segs))
+                rapids.append(it)
+                segs.append(it)
+                feeds.append(0.0)  # below, all rapids at once
+                total += est
+                continue
+        elif isinstance(it, Dwell):
+            last = len(segs) - 1
+            dwell[last] = dwell.get(last, 0.0) + it.seconds
+            stops.add(last)
+            continue
+        elif isinstance(it, Event):
+            events.append((len(segs), it))
+            if stops_motion(it):
+                stops.add(len(segs) - 1)
+            continue
+        # only its segment can tell (a bad move raises here, at its line)
+        seg = program_segment(it, machine, vmax, file)
+        if seg is not None:
+            segs.append(seg)
+            feeds.append(seg.feed)
+            c = seg.curve
+            total += (
+                float(np.sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1)))
+                if isinstance(c, Nurbs)
+                else c.length
+            )
+    if not segs:
+        raise GeometryError("the program has no motion")
+    # a built segment's feed is capped already (and a rapid's is its own, set after)
+    out = np.minimum(np.array(feeds, dtype=float), cap)
+    out[rapid_at] = _rapid_feeds(rapids, vmax)
+    return segs, stops, dwell, events, out, total
 
 
 class LazyPath(Path):
@@ -86,6 +311,9 @@ class LazyPath(Path):
         self._done = False
         self._window = FIRST_WINDOW
         self._machine: MachineConfig | None = None
+        self._vmax = np.zeros(0)
+        self._prog_feeds: np.ndarray | None = None  # from_program: the programmed feeds
+        self._prog_length: float | None = None  # from_program: the programmed length estimate
         self._lock = threading.RLock()
 
     @classmethod
@@ -93,10 +321,13 @@ class LazyPath(Path):
         cls, program: Program, machine: MachineConfig, smoothing: str | None = None
     ) -> LazyPath:
         """The lazy Path of a validated Program (as :meth:`Path.from_program`, built on demand)."""
-        segs, stops, dwell, events = _program_segments(program, machine, defer_lines=True)
+        segs, stops, dwell, events, feeds, length = _deferred_program(program, machine)
         mode = machine.planning.smoothing if smoothing is None else smoothing
         path = cls(segs, stops, dwell, events, mode, machine.corner_tolerance, program.file)
         path._machine = machine
+        path._vmax = np.array(machine.axis_array("max_velocity"))
+        path._prog_feeds = feeds
+        path._prog_length = length
         return path
 
     def __getstate__(self) -> dict:
@@ -184,34 +415,42 @@ class LazyPath(Path):
     def programmed_feeds(self) -> np.ndarray:
         """[mm/s] the feed of every programmed move (each smoothed segment has one of them, or
         at a blend the lower of its neighbours')."""
-        cap = self._machine.max_feed if self._machine is not None else math.inf
-        return np.array(
-            [min(float(s.feed), cap) if isinstance(s, LineMove) else s.feed for s in self._orig]
-        )
+        if self._prog_feeds is None:
+            self._prog_feeds = np.array([self._built(i).feed for i in range(len(self._orig))])
+        return self._prog_feeds
 
     def programmed_length(self) -> float:
         """[mm] an estimate of the programmed length (before smoothing; a NURBS by its control
-        polygon): for a progress display while the path is not built to its end."""
-        lines = [s for s in self._orig if isinstance(s, LineMove)]
-        total = 0.0
-        if lines:
-            ends = np.array([(*s.start, *s.end) for s in lines], dtype=float)
-            total += float(np.sum(np.linalg.norm(ends[:, 3:] - ends[:, :3], axis=1)))
-        for s in self._orig:
-            if isinstance(s, LineMove):
-                continue
-            if isinstance(s.curve, Nurbs):
-                total += float(np.sum(np.linalg.norm(np.diff(s.curve.points, axis=0), axis=1)))
-            else:
-                total += s.curve.length
-        return total
+        polygon, an arc by its mean-radius helix): for a progress display while the path is
+        not built to its end."""
+        if self._prog_length is None:
+            total = 0.0
+            for i in range(len(self._orig)):
+                c = self._built(i).curve
+                total += (
+                    float(np.sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1)))
+                    if isinstance(c, Nurbs)
+                    else c.length
+                )
+            self._prog_length = total
+        return self._prog_length
+
+    def _built(self, i: int) -> PathSegment:
+        """Programmed segment ``i``, built now if it was deferred."""
+        seg = self._orig[i]
+        if isinstance(seg, Motion):
+            seg = program_segment(seg, self._machine, self._vmax, self._file)
+            if seg is None:  # pragma: no cover - the screen said it is kept
+                raise GeometryError(f"line {self._orig[i].line}: a deferred move was dropped")
+            self._orig[i] = seg
+        return seg
 
     def _programmed(self, a: int, b: int) -> list[PathSegment]:
-        """The programmed segments a..b-1 (deferred lines built now)."""
+        """The programmed segments a..b-1 (deferred moves built now)."""
         orig = self._orig
         for i in range(a, b):
-            if isinstance(orig[i], LineMove):
-                orig[i] = line_segment(orig[i], self._machine)
+            if isinstance(orig[i], Motion):
+                self._built(i)
         return orig[a:b]
 
     def has_segment(self, i: int) -> bool:

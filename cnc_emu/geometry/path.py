@@ -194,15 +194,11 @@ class Path:
 
 
 def _program_segments(
-    program: Program, machine: MachineConfig, defer_lines: bool = False
-) -> tuple[list[Any], set[int], dict[int, float], list[tuple[int, Event]]]:
+    program: Program, machine: MachineConfig
+) -> tuple[list[PathSegment], set[int], dict[int, float], list[tuple[int, Event]]]:
     """(programmed segments, stops after, dwells after, (segments before it, event)) of a
-    validated Program; a bad move raises GcodeError at its line.
-
-    ``defer_lines``: a feed line (G1) whose ends are finite and apart stays its LineMove in
-    the list (its segment cannot fail: :func:`line_segment` builds it when it is needed).
-    """
-    segs: list[Any] = []
+    validated Program; a bad move raises GcodeError at its line."""
+    segs: list[PathSegment] = []
     stops: set[int] = set()
     dwell: dict[int, float] = {}
     events: list[tuple[int, Event]] = []
@@ -215,20 +211,10 @@ def _program_segments(
             continue
         if isinstance(it, Event):
             events.append((len(segs), it))
-            if it.event in (EventKind.PAUSE, EventKind.TOOL, EventKind.PROGRAM_END):
-                if it.event is not EventKind.TOOL or "change" in it.data:
-                    stops.add(last)
+            if stops_motion(it):
+                stops.add(last)
             continue
-        if defer_lines and isinstance(it, LineMove):
-            keep = _line_kept(it)
-            if keep is not None:
-                if keep:
-                    segs.append(it)
-                continue
-        try:
-            seg = _segment(it, machine, vmax)
-        except GeometryError as exc:
-            raise GcodeError(str(exc), file=program.file, line=it.line, col=1) from exc
+        seg = program_segment(it, machine, vmax, program.file)
         if seg is not None:
             segs.append(seg)
     if not segs:
@@ -236,24 +222,22 @@ def _program_segments(
     return segs, stops, dwell, events
 
 
-def _line_kept(it: LineMove) -> bool | None:
-    """Whether :func:`_segment` keeps the line (True), drops it as too short (False), or None
-    where only :func:`_segment` can tell (a coordinate not finite: its error)."""
-    a, b = it.start, it.end
-    if not math.isfinite(float(a[0] + a[1] + a[2] + b[0] + b[1] + b[2])):
-        return None  # (or a huge coordinate): _segment checks every one
-    d = math.dist(a, b)
-    if abs(d - MIN_LENGTH) <= 1e-6 * MIN_LENGTH:  # at the threshold: as _segment computes it
-        d = float(np.linalg.norm(np.asarray(b, dtype=float) - np.asarray(a, dtype=float)))
-    return not d < MIN_LENGTH
+def stops_motion(ev: Event) -> bool:
+    """Whether motion comes to rest before the event (pause, tool change, program end)."""
+    if ev.event in (EventKind.PAUSE, EventKind.TOOL, EventKind.PROGRAM_END):
+        return ev.event is not EventKind.TOOL or "change" in ev.data
+    return False
 
 
-def line_segment(it: LineMove, machine: MachineConfig) -> PathSegment:
-    """The segment of a feed line that :func:`_line_kept` keeps (as :func:`_segment`)."""
-    seg = _segment(it, machine, np.zeros(0))
-    if seg is None:  # pragma: no cover - _line_kept said it is long enough
-        raise GeometryError(f"line {it.line}: a zero-length move")
-    return seg
+def program_segment(
+    it: Any, machine: MachineConfig, vmax: np.ndarray, file: str = "<string>"
+) -> PathSegment | None:
+    """The segment of one programmed move (None: too short, dropped); a bad move raises
+    GcodeError at its line."""
+    try:
+        return _segment(it, machine, vmax)
+    except GeometryError as exc:
+        raise GcodeError(str(exc), file=file, line=it.line, col=1) from exc
 
 
 def _junction(a: PathSegment, b: PathSegment, stop_after: bool, dwell_s: float) -> Junction:

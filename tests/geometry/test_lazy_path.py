@@ -111,3 +111,115 @@ def test_run_with_a_lazy_path_gives_the_eager_setpoints():
     assert np.array_equal(lazy.setpoints.t, eager.setpoints.t)
     assert [e.t for e in lazy.events] == [e.t for e in eager.events]
     assert lazy.summary["machining_time_s"] == eager.summary["machining_time_s"]
+
+
+def _edge_moves() -> list:
+    """Moves at the edges of the deferral screen: each is deferred or built now as the screen
+    decides, and must come out as the eager path's (kept, dropped or a spiral)."""
+    from cnc_emu.gcode.program import ArcMove, NurbsMove
+
+    kv = (0.0, 0.0, 0.0, 0.0, 0.5, 1.0, 1.0, 1.0, 1.0)
+    items: list = [RapidMove(1, (0.0, 0.0, 0.0), (1.0, 1.0, 0.5))]
+    p = (1.0, 1.0, 0.5)
+    for k, d in enumerate((3e-9, 1.5e-9, 1.0000001e-9, 1e-9, 0.5e-9, 0.0, 1.0)):
+        q = (p[0] + d, p[1], p[2])
+        items.append(LineMove(10 + k, p, q, 40.0))
+        p = q
+    # arcs: a normal one, a spiral (end radius differs), a full circle, a tiny one
+    c = (p[0] - 2.0, p[1], p[2])
+    items.append(ArcMove(30, p, (c[0], c[1] + 2.0, p[2]), c, (0, 0, 1), 1, 30.0))
+    p = (c[0], c[1] + 2.0, p[2])
+    items.append(ArcMove(31, p, (c[0] - 2.0001, c[1], p[2]), c, (0, 0, 1), 1, 30.0))
+    p = (c[0] - 2.0001, c[1], p[2])
+    items.append(ArcMove(32, p, p, (p[0] + 1.0, p[1], p[2]), (0, 0, 1), -1, 30.0))
+    tiny = (p[0] + 1e-10, p[1] + 1e-10, p[2])
+    items.append(ArcMove(33, p, tiny, (p[0] + 5e-11, p[1], p[2]), (0, 0, 1), 1, 30.0))
+    p = tiny
+    # NURBS: a normal one, a closed one, inner knots very close to an end
+    for k, knots in enumerate(
+        (kv, kv, (0, 0, 0, 0, 1e-12, 1, 1, 1, 1), (0, 0, 0, 0, 1 - 1e-12, 1, 1, 1, 1))
+    ):
+        closed = k == 1
+        pts = (
+            p,
+            (p[0] + 1, p[1] + 1, p[2]),
+            (p[0] + 2, p[1] - 1, p[2]),
+            (p[0] + 1, p[1] - 2, p[2]),
+        )
+        end = p if closed else (p[0] + 3, p[1], p[2])
+        pts = (*pts, end)
+        items.append(NurbsMove(40 + k, p, end, 3, knots, pts, (1.0, 2.0, 1.0, 1.0, 1.0), 30.0))
+        p = end
+    items.append(RapidMove(50, p, (p[0], p[1], p[2] + 3.0)))
+    return items
+
+
+def test_edge_moves_deferred_or_built_as_eager():
+    m = load_machine("default")
+    program = Program(tuple(_edge_moves()))
+    eager = Path.from_program(program, m, smoothing="off")
+    lazy = LazyPath.from_program(program, m, smoothing="off")
+    feeds = lazy.programmed_feeds()
+    from cnc_emu.geometry.path import _program_segments
+
+    segs = _program_segments(program, m)[0]
+    assert np.array_equal(feeds, [s.feed for s in segs])  # rapids' too, bit for bit
+    assert_same(eager, lazy)
+
+
+def test_programmed_feeds_and_length_before_any_build():
+    program, m = _cam(400)
+    lazy = LazyPath.from_program(program, m)
+    feeds = lazy.programmed_feeds()
+    length = lazy.programmed_length()
+    assert lazy.built == 0  # nothing built: every move of the program is deferred
+    from cnc_emu.geometry.path import _program_segments
+
+    segs = _program_segments(program, m)[0]
+    assert np.array_equal(feeds, [s.feed for s in segs])
+    eager = Path.from_program(program, m)
+    # an estimate: the control polygons are a little longer than the curves, blends shorter
+    assert 0.99 * eager.length < length < 1.05 * eager.length
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "knots",  # not clamped
+        "weight",  # a zero weight
+        "nan",  # a control point not finite
+        "radius",  # an arc about its own start
+        "axis",  # a rapid along an axis the machine lacks
+        "line",  # a line with an infinite end
+    ],
+)
+def test_every_kind_of_bad_move_fails_at_load(bad):
+    from cnc_emu.gcode.program import ArcMove, NurbsMove
+
+    m = load_machine("default")
+    if bad == "axis":
+        m = m.replace(axes={k: v for k, v in m.axes.items() if k != "z"})
+    good = [LineMove(1 + k, (float(k), 0.0, 0.0), (k + 1.0, 0.0, 0.0), 40.0) for k in range(300)]
+    p = (300.0, 0.0, 0.0)
+    kv = (0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0)
+    pts = (p, (301.0, 1.0, 0.0), (302.0, 1.0, 0.0), (303.0, 0.0, 0.0))
+    w = (1.0, 1.0, 1.0, 1.0)
+    if bad == "knots":
+        move = NurbsMove(900, p, pts[-1], 3, (0.0, 0.0, 0.0, 0.1, 1.0, 1.0, 1.0, 1.0), pts, w, 30.0)
+    elif bad == "weight":
+        move = NurbsMove(900, p, pts[-1], 3, kv, pts, (1.0, 0.0, 1.0, 1.0), 30.0)
+    elif bad == "nan":
+        nan_pts = (p, (301.0, float("nan"), 0.0), pts[2], pts[3])
+        move = NurbsMove(900, p, pts[-1], 3, kv, nan_pts, w, 30.0)
+    elif bad == "radius":
+        move = ArcMove(900, p, (301.0, 0.0, 0.0), p, (0.0, 0.0, 1.0), 1, 30.0)
+    elif bad == "axis":
+        move = RapidMove(900, p, (300.0, 0.0, 5.0))
+    else:
+        move = LineMove(900, p, (float("inf"), 0.0, 0.0), 40.0)
+    program = Program((*good, move, *good[:5]))
+    with pytest.raises(GcodeError) as exc:
+        LazyPath.from_program(program, m)
+    assert ":900:" in str(exc.value)
+    with pytest.raises(GcodeError):  # and the eager path says so too
+        Path.from_program(program, m)
