@@ -2,6 +2,7 @@
 
 The profile is planned first (not timed); then the interpolator samples it window by window
 exactly as the controller does (profile sampling, segment lookup, mapper, curve evaluation).
+Times are CPU times (``time.process_time``: the machine is shared).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ def throughput(
     planner: str = "constant",
     repeats: int = 3,
 ) -> dict[str, Any]:
-    """Best-of-``repeats`` setpoints per second of interpolating ``path``'s plan."""
+    """Best-of-``repeats`` setpoints per CPU-second of interpolating ``path``'s plan."""
     from cnc_emu.planning import get_planner
 
     chunks = list(get_planner(planner).plan_iter(path, machine))
@@ -46,13 +47,13 @@ def throughput(
         it = Interpolator(path, machine, mapper_cls())
         t_off = 0.0
         n = 0
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         for i, ch in enumerate(chunks):
             prof = ch.shift(-ch.t[0])
             k0, k1 = window_ticks(t_off, prof.duration, it.period, i == len(chunks) - 1)
             n += len(it.sample(prof, k0, k1, t_off))
             t_off += prof.duration
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return {
         "setpoints": n,
         "seconds": best,

@@ -23,7 +23,7 @@ _COMPILED: dict[str, Any] = {}
 
 
 # called from other kernels: compiled first, in this order (each before its callers)
-_HELPERS = ("_span", "_basis_table", "_speed_at", "_pspeed_at")
+_HELPERS = ("_span", "_basis_table", "_speed_at", "_pspeed_at", "_pspeed_in", "_padapt")
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
 
@@ -341,6 +341,217 @@ def _gl_lengths_kernel(
     return out
 
 
+def _pspeed_in(coef: np.ndarray, k: int, tau: float) -> float:
+    """‖C′‖ from span ``k``'s Taylor polynomial at ``tau`` past its start (as
+    :func:`_pspeed_at` there, without the span search)."""
+    deg = coef.shape[1] - 1
+    a0x = coef[k, deg, 0]
+    a0y = coef[k, deg, 1]
+    a0z = coef[k, deg, 2]
+    a0w = coef[k, deg, 3]
+    a1x = 0.0
+    a1y = 0.0
+    a1z = 0.0
+    a1w = 0.0
+    for j in range(deg - 1, -1, -1):
+        a1x = a1x * tau + a0x
+        a1y = a1y * tau + a0y
+        a1z = a1z * tau + a0z
+        a1w = a1w * tau + a0w
+        a0x = a0x * tau + coef[k, j, 0]
+        a0y = a0y * tau + coef[k, j, 1]
+        a0z = a0z * tau + coef[k, j, 2]
+        a0w = a0w * tau + coef[k, j, 3]
+    gx = a1x - a1w * (a0x / a0w)
+    gy = a1y - a1w * (a0y / a0w)
+    gz = a1z - a1w * (a0z / a0w)
+    return np.sqrt(gx * gx + gy * gy + gz * gz) / abs(a0w)
+
+
+def _padapt(
+    coef: np.ndarray,
+    k: int,
+    origin: float,
+    lo0: float,
+    hi0: float,
+    rel_tol: float,
+    max_depth: int,
+    gl_x: np.ndarray,
+    gl_w: np.ndarray,
+    st_lo: np.ndarray,
+    st_hi: np.ndarray,
+    st_whole: np.ndarray,
+    st_depth: np.ndarray,
+) -> float:
+    """Adaptive Gauss–Legendre arc length on [lo0, hi0] inside span ``k`` (starting at
+    ``origin``), by the halving rule of ``_gl_lengths_kernel``; ``st_*``: scratch stacks of
+    max_depth + 2 entries."""
+    if not hi0 > lo0:
+        return 0.0
+    ng = gl_x.shape[0]
+    half = (hi0 - lo0) / 2.0
+    mid = (lo0 + hi0) / 2.0
+    acc = 0.0
+    for g in range(ng):
+        acc += _pspeed_in(coef, k, mid + half * gl_x[g] - origin) * gl_w[g]
+    st_lo[0], st_hi[0], st_whole[0], st_depth[0] = lo0, hi0, half * acc, 0
+    n = 1
+    total = 0.0
+    while n > 0:
+        n -= 1
+        lo, hi, whole, depth = st_lo[n], st_hi[n], st_whole[n], st_depth[n]
+        if depth >= max_depth:
+            total += whole
+            continue
+        mid = (lo + hi) / 2.0
+        h = (mid - lo) / 2.0
+        mm = (lo + mid) / 2.0
+        acc = 0.0
+        for g in range(ng):
+            acc += _pspeed_in(coef, k, mm + h * gl_x[g] - origin) * gl_w[g]
+        lv = h * acc
+        h = (hi - mid) / 2.0
+        mm = (mid + hi) / 2.0
+        acc = 0.0
+        for g in range(ng):
+            acc += _pspeed_in(coef, k, mm + h * gl_x[g] - origin) * gl_w[g]
+        rv = h * acc
+        fine = lv + rv
+        if abs(fine - whole) <= rel_tol * abs(fine) + 1e-300:
+            total += fine
+            continue
+        st_lo[n], st_hi[n], st_whole[n], st_depth[n] = mid, hi, rv, depth + 1
+        st_lo[n + 1], st_hi[n + 1], st_whole[n + 1], st_depth[n + 1] = lo, mid, lv, depth + 1
+        n += 2
+    return total
+
+
+def _batch_map_kernel(
+    starts: np.ndarray,
+    coef: np.ndarray,
+    span_lo: np.ndarray,
+    span_hi: np.ndarray,
+    u_end: np.ndarray,
+    tick_lo: np.ndarray,
+    tick_hi: np.ndarray,
+    ref_u: np.ndarray,
+    ref_s: np.ndarray,
+    s: np.ndarray,
+    rel_tol: float,
+    max_depth: int,
+    max_newton: int,
+    gl_x: np.ndarray,
+    gl_w: np.ndarray,
+    nt_x: np.ndarray,
+    nt_w: np.ndarray,
+    out_u: np.ndarray,
+    out_xyz: np.ndarray,
+) -> None:
+    """u with S(u) = s, and the point there, for the ticks of many NURBS (see
+    :func:`nurbs_arc_map_batch`)."""
+    ng = nt_x.shape[0]
+    st_lo = np.empty(max_depth + 2)
+    st_hi = np.empty(max_depth + 2)
+    st_whole = np.empty(max_depth + 2)
+    st_depth = np.empty(max_depth + 2, dtype=np.int64)
+    eps = 2.220446049250313e-16
+    for g in range(span_lo.shape[0]):
+        c_starts = starts[span_lo[g] : span_hi[g]]
+        c_coef = coef[span_lo[g] : span_hi[g]]
+        ns = c_starts.shape[0]
+        x_ref = ref_u[g]
+        s_ref = ref_s[g]
+        k = 0  # the span of x_ref
+        while k + 1 < ns and c_starts[k + 1] <= x_ref:
+            k += 1
+        for i in range(tick_lo[g], tick_hi[g]):
+            si = s[i]
+            x = x_ref
+            tol = 4.0 * eps * max(1.0, abs(si))
+            while si - s_ref > tol:
+                b = c_starts[k + 1] if k + 1 < ns else u_end[g]
+                sp = _pspeed_in(c_coef, k, x_ref - c_starts[k])
+                x = x_ref + (si - s_ref) / sp if sp > 0.0 else b
+                x = min(max(x, x_ref), b)
+                # the residual by the adaptive rule, then safeguarded Newton in [x_ref, b]:
+                # each Newton step changes it by the fixed rule on the step (tiny: exact to
+                # round-off), a bisection step (where C′ vanishes) by the adaptive rule
+                f = s_ref - si
+                f += _padapt(
+                    c_coef, k, c_starts[k], x_ref, x, rel_tol, max_depth, gl_x, gl_w,
+                    st_lo, st_hi, st_whole, st_depth,
+                )  # fmt: skip
+                lo_b = x_ref
+                hi_b = b
+                for _ in range(max_newton + 64):
+                    if abs(f) <= tol or (f < 0.0 and x >= b):
+                        break
+                    if f < 0.0:
+                        lo_b = x
+                    else:
+                        hi_b = x
+                    sp = _pspeed_in(c_coef, k, x - c_starts[k])
+                    xn = x - f / sp if sp > 0.0 else lo_b
+                    if lo_b < xn < hi_b:
+                        half = (xn - x) / 2.0
+                        mid = (x + xn) / 2.0
+                        acc = 0.0
+                        for q in range(ng):
+                            acc += (
+                                _pspeed_in(c_coef, k, mid + half * nt_x[q] - c_starts[k]) * nt_w[q]
+                            )
+                        f += half * acc
+                    else:
+                        if f < 0.0 and hi_b == b and xn >= b:
+                            xn = b  # past the span's end: its residual there says where
+                        else:
+                            xn = 0.5 * (lo_b + hi_b)
+                            if xn == x or not lo_b < xn < hi_b:
+                                break
+                        d = _padapt(
+                            c_coef, k, c_starts[k], min(x, xn), max(x, xn), rel_tol, max_depth,
+                            gl_x, gl_w, st_lo, st_hi, st_whole, st_depth,
+                        )  # fmt: skip
+                        f += d if xn > x else -d
+                    if xn == x:
+                        break
+                    x = xn
+                if x >= b and f < -tol:  # the target lies in a later span
+                    if k + 1 < ns:
+                        sb = s_ref + _padapt(
+                            c_coef, k, c_starts[k], x_ref, b, rel_tol, max_depth, gl_x, gl_w,
+                            st_lo, st_hi, st_whole, st_depth,
+                        )  # fmt: skip
+                        x_ref, s_ref, k = b, sb, k + 1
+                        x = x_ref
+                        continue
+                    x = b  # the curve's end
+                break
+            out_u[i] = x
+            x_ref = x
+            if si > s_ref:
+                s_ref = si
+            # the point: the span's Taylor polynomial by Horner
+            kk = k
+            while kk + 1 < ns and c_starts[kk + 1] <= x:
+                kk += 1
+            tau = x - c_starts[kk]
+            deg = c_coef.shape[1] - 1
+            hx = c_coef[kk, deg, 0]
+            hy = c_coef[kk, deg, 1]
+            hz = c_coef[kk, deg, 2]
+            hw = c_coef[kk, deg, 3]
+            for j in range(deg - 1, -1, -1):
+                hx = hx * tau + c_coef[kk, j, 0]
+                hy = hy * tau + c_coef[kk, j, 1]
+                hz = hz * tau + c_coef[kk, j, 2]
+                hw = hw * tau + c_coef[kk, j, 3]
+            out_xyz[i, 0] = hx / hw
+            out_xyz[i, 1] = hy / hw
+            out_xyz[i, 2] = hz / hw
+            k = kk
+
+
 def _rational(h: np.ndarray) -> np.ndarray:
     """Cartesian derivatives (n+1, m, 3) of a NURBS from its homogeneous ones (n+1, m, 4)."""
     n1, m = h.shape[0], h.shape[1]
@@ -489,6 +700,70 @@ def nurbs_arc_lengths(
     )
 
 
+def nurbs_arc_map_batch(
+    spans: list[tuple[np.ndarray, np.ndarray]],
+    u_end: np.ndarray,
+    counts: np.ndarray,
+    ref_u: np.ndarray,
+    ref_s: np.ndarray,
+    s: np.ndarray,
+    rel_tol: float,
+    max_depth: int,
+    max_newton: int,
+    gl_x: np.ndarray,
+    gl_w: np.ndarray,
+    nt_x: np.ndarray,
+    nt_w: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(u, points (m, 3)): the arc-length inverse of many NURBS at once, in one compiled pass.
+
+    Curve g (its :func:`power_spans` ``spans[g]``, parameter end ``u_end[g]``) has the next
+    ``counts[g]`` ticks of ``s`` (local arc lengths, non-decreasing), measured from the
+    reference parameter ``ref_u[g]`` at arc length ``ref_s[g]`` (its start, or the tick before).
+    Tick by tick, from the one before: Newton on S(u) = s with the ``nt_*`` Gauss–Legendre rule,
+    then Newton steps on the residual by the adaptive quadrature of ``gl_*`` (``rel_tol``,
+    ``max_depth``: the rule of the curves' own arc length) until it is at round-off; a knot
+    span is crossed at its exact arc length. The point is the span's Taylor polynomial at u.
+    None without numba.
+    """
+    if not HAVE_NUMBA:
+        return None
+    f64 = np.float64
+    deg = max(c.shape[1] for _, c in spans)
+    sizes = np.array([len(st) for st, _ in spans], dtype=np.int64)
+    span_hi = np.cumsum(sizes)
+    starts = np.concatenate([st for st, _ in spans])
+    coef = np.zeros((int(span_hi[-1]), deg, 4))
+    for (_, c), hi, n in zip(spans, span_hi, sizes, strict=True):
+        coef[hi - n : hi, : c.shape[1]] = c  # zero higher coefficients: the same Horner values
+    tick_hi = np.cumsum(np.asarray(counts, dtype=np.int64))
+    m = int(tick_hi[-1])
+    out_u = np.empty(m)
+    out_xyz = np.empty((m, 3))
+    _compiled("_batch_map_kernel")(
+        starts,
+        coef,
+        span_hi - sizes,
+        span_hi,
+        np.ascontiguousarray(u_end, dtype=f64),
+        tick_hi - np.asarray(counts, dtype=np.int64),
+        tick_hi,
+        np.ascontiguousarray(ref_u, dtype=f64),
+        np.ascontiguousarray(ref_s, dtype=f64),
+        np.ascontiguousarray(s, dtype=f64),
+        float(rel_tol),
+        int(max_depth),
+        int(max_newton),
+        np.ascontiguousarray(gl_x, dtype=f64),
+        np.ascontiguousarray(gl_w, dtype=f64),
+        np.ascontiguousarray(nt_x, dtype=f64),
+        np.ascontiguousarray(nt_w, dtype=f64),
+        out_u,
+        out_xyz,
+    )
+    return out_u, out_xyz
+
+
 def bspline_derivatives(
     knots: np.ndarray, coeffs: np.ndarray, degree: int, u: np.ndarray, n: int = 3
 ) -> np.ndarray:
@@ -517,5 +792,8 @@ _KERNELS = (
     "_speed_kernel",
     "_newton_kernel",
     "_gl_lengths_kernel",
+    "_pspeed_in",
+    "_padapt",
+    "_batch_map_kernel",
 )
 _PY = {name: globals()[name] for name in _KERNELS}  # the Python sources of the kernels

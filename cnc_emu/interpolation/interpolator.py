@@ -14,7 +14,7 @@ import numpy as np
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import InterpolationError
-from cnc_emu.geometry.curves import Arc, Line
+from cnc_emu.geometry.curves import Arc, Line, Nurbs
 from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.mappers import Mapper, PrevTick, get_mapper
 from cnc_emu.planning.profile import FeedProfile
@@ -178,19 +178,34 @@ class Interpolator:
         other = np.flatnonzero(kind == _KIND_OTHER)
         if len(other):
             cuts = np.flatnonzero(np.diff(idx[other]) != 0) + 1
-            for run in np.split(other, cuts):
-                if len(run) == 0:
-                    continue
+            runs = [r for r in np.split(other, cuts) if len(r)]
+            batch = getattr(self.mapper, "map_nurbs", None)
+            segments = self.path.segments
+            curves = [segments[int(idx[r[0]])].curve for r in runs]
+            nurbs = [g for g, c in enumerate(curves) if isinstance(c, Nurbs)]
+            done = set()
+            if batch is not None and nurbs:
+                prevs = [None] * len(nurbs)
+                if self._last is not None and nurbs[0] == 0 and self._last[0] == idx[runs[0][0]]:
+                    prevs[0] = self._last[1]
+                out = batch([curves[g] for g in nurbs], [local[runs[g]] for g in nurbs], prevs)
+                if out is not None:
+                    for g, uu, pts in zip(nurbs, out[0], out[1], strict=True):
+                        u[runs[g]] = uu
+                        xyz[runs[g]] = pts
+                    done = set(nurbs)
+            for g, run in enumerate(runs):
                 seg = int(idx[run[0]])
-                curve = self.path.segments[seg].curve
-                prev = self._last[1] if self._last and self._last[0] == seg else None
-                uu = self.mapper.map(curve, local[run], v[run], a[run], self.period, prev)
-                u[run] = uu
-                xyz[run] = curve(uu)
                 last = run[-1]
+                if g not in done:
+                    curve = curves[g]
+                    prev = self._last[1] if self._last and self._last[0] == seg else None
+                    uu = self.mapper.map(curve, local[run], v[run], a[run], self.period, prev)
+                    u[run] = uu
+                    xyz[run] = curve(uu)
                 self._last = (
                     seg,
-                    PrevTick(float(uu[-1]), float(v[last]), float(a[last]), float(local[last])),
+                    PrevTick(float(u[last]), float(v[last]), float(a[last]), float(local[last])),
                 )
         if len(s) and kind[-1] != _KIND_OTHER:
             self._last = None

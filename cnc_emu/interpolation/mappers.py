@@ -25,7 +25,12 @@ import numpy as np
 from cnc_emu.geometry import curves as _curves
 from cnc_emu.geometry import deboor
 from cnc_emu.geometry.curves import Arc, Curve, Line, Nurbs
-from cnc_emu.geometry.deboor import nurbs_arc_lengths, nurbs_arc_newton, power_spans
+from cnc_emu.geometry.deboor import (
+    nurbs_arc_lengths,
+    nurbs_arc_map_batch,
+    nurbs_arc_newton,
+    power_spans,
+)
 from cnc_emu.registry import MAPPER_GROUP, resolve
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
@@ -175,9 +180,75 @@ class ExactMapper(Mapper):
         **options: Any,
     ) -> None:
         super().__init__(**options)
+        self._spans: weakref.WeakKeyDictionary[Curve, Any] = weakref.WeakKeyDictionary()
         self.node_spacing = float(node_spacing)  # [mm] target table spacing
         self.max_nodes_per_span = int(max_nodes_per_span)
         self.max_newton = int(max_newton)
+
+    def map(
+        self,
+        curve: Curve,
+        s_local: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        period: float,
+        prev: PrevTick | None = None,
+    ) -> np.ndarray:
+        """As :meth:`Mapper.map`; a NURBS by :meth:`map_nurbs` (a batch of one), as the
+        interpolator maps it."""
+        if isinstance(curve, Nurbs) and deboor.HAVE_NUMBA:
+            s = np.asarray(s_local, dtype=float)
+            out = self.map_nurbs([curve], [s], [prev])
+            if out is not None:
+                return out[0][0]
+        return super().map(curve, s_local, v, a, period, prev)
+
+    def map_nurbs(
+        self, curves: list[Nurbs], s_runs: list[np.ndarray], prevs: list[PrevTick | None]
+    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        """(u, points) of the ticks of many NURBS at once (consecutive runs of a window): the
+        arc-length inverse in one compiled pass (:func:`~cnc_emu.geometry.deboor.
+        nurbs_arc_map_batch`: tick by tick from the one before, the residual of the curves' own
+        adaptive arc length at round-off), with no per-curve table. None without numba (the
+        caller then maps curve by curve)."""
+        if not deboor.HAVE_NUMBA or not curves:
+            return None
+        spans = []
+        for c in curves:
+            sp = self._spans.get(c)
+            if sp is None:
+                sp = power_spans(c.knots, c._hom, c.degree)
+                self._spans[c] = sp
+            spans.append(sp)
+        counts = np.array([len(r) for r in s_runs], dtype=np.int64)
+        ref_u = np.zeros(len(curves))
+        ref_s = np.zeros(len(curves))
+        for g, pv in enumerate(prevs):
+            if pv is not None and np.isfinite(pv.s):
+                ref_u[g], ref_s[g] = pv.u, pv.s
+        lengths = np.array([c.length for c in curves])
+        s = np.concatenate(s_runs)
+        s = np.clip(s, 0.0, np.repeat(lengths, counts))
+        out = nurbs_arc_map_batch(
+            spans,
+            np.ones(len(curves)),
+            counts,
+            ref_u,
+            ref_s,
+            s,
+            _curves._REL_TOL,
+            _curves._MAX_DEPTH,
+            self.max_newton,
+            _GL_X,  # the 6-point rule, halved until the halves agree to _REL_TOL
+            _GL_W,
+            _GL_X,
+            _GL_W,
+        )
+        if out is None:  # pragma: no cover - numba checked above
+            return None
+        u, xyz = out
+        cut = np.cumsum(counts)[:-1]
+        return np.split(u, cut), np.split(xyz, cut)
 
     def _prepare(self, curve: Curve) -> _Table:
         spans = (

@@ -202,8 +202,9 @@ def test_exact_through_a_cusp():
 
 @pytest.mark.parametrize("weight", [1.0, 3.0])
 def test_exact_mapper_compiled_newton_matches_the_array_version(weight, monkeypatch):
-    """The compiled Newton of the exact mapper on a NURBS (deboor.nurbs_arc_newton) gives the
-    array version's parameters and positions to 1e-12 mm, at round-off in arc length."""
+    """The compiled map of the exact mapper on a NURBS (deboor.nurbs_arc_map_batch: tick by
+    tick, no table) gives the array version's (table + Newton) positions to 1e-11 mm over the
+    whole 250 mm star (measured: 3.3e-12 mm), at round-off in arc length."""
     from cnc_emu.geometry import deboor
 
     if not deboor.HAVE_NUMBA:
@@ -215,8 +216,61 @@ def test_exact_mapper_compiled_newton_matches_the_array_version(weight, monkeypa
     compiled = ExactMapper().map(curve, s, v, a, 1e-3)
     monkeypatch.setattr(deboor, "HAVE_NUMBA", False)
     plain = ExactMapper().map(curve, s, v, a, 1e-3)
-    assert np.max(np.abs(curve(compiled) - curve(plain))) <= 1e-12
+    assert np.max(np.abs(curve(compiled) - curve(plain))) <= 1e-11
     for k in rng.choice(len(s), 5, replace=False):
         assert abs(true_length(curve, float(compiled[k])) - s[k]) < 1e-9
     err = curve.arc_length_between(np.zeros_like(compiled), compiled) - s
     assert np.max(np.abs(err)) < 1e-12 * max(1.0, curve.length)
+
+
+def _window_of_curves() -> list:
+    """Consecutive curves of several kinds: Bézier blends of degree 2–5, a rational NURBS of
+    several spans, a clamped cubic with a double knot."""
+    from cnc_emu.geometry.blend import BezierCurve
+
+    rnd = np.random.default_rng(5)
+    curves = []
+    for deg in (2, 3, 4, 5, 3):
+        curves.append(BezierCurve(rnd.uniform(-2, 2, size=(deg + 1, 3))))
+    pts = rnd.uniform(-20, 20, size=(7, 3))
+    curves.append(Nurbs(3, [0, 0, 0, 0, 0.2, 0.5, 0.7, 1, 1, 1, 1], pts, rnd.uniform(0.5, 2, 7)))
+    curves.append(Nurbs(3, [0, 0, 0, 0, 0.4, 0.4, 1, 1, 1, 1], pts[:6]))
+    return curves
+
+
+def test_exact_batch_over_many_curves_is_exact_and_as_one_by_one():
+    from scipy.interpolate import BSpline
+
+    from cnc_emu.geometry import deboor
+
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    curves = _window_of_curves()
+    rnd = np.random.default_rng(9)
+    runs = [np.sort(rnd.uniform(0, c.length, 40 + 30 * k)) for k, c in enumerate(curves)]
+    runs[0][-1] = curves[0].length  # the curve's end
+    u_all, xyz_all = ExactMapper().map_nurbs(curves, runs, [None] * len(curves))
+    for c, s, u, xyz in zip(curves, runs, u_all, xyz_all, strict=True):
+        one_u, one_xyz = ExactMapper().map_nurbs([c], [s], [None])
+        assert np.array_equal(u, one_u[0]) and np.array_equal(xyz, one_xyz[0])
+        err = c.arc_length_between(np.zeros_like(u), u) - s
+        assert np.max(np.abs(err)) < 1e-9 * max(1.0, c.length)
+        # the points against scipy's BSpline of the homogeneous curve at the same u
+        h = BSpline(c.knots, c._hom, c.degree)(u)
+        assert np.max(np.abs(xyz - h[:, :3] / h[:, 3:])) < 1e-9
+        assert np.all(np.diff(u) >= 0)
+
+
+def test_exact_batch_continues_from_the_previous_tick():
+    from cnc_emu.geometry import deboor
+
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    c = _window_of_curves()[5]
+    s = np.linspace(0, c.length, 500)
+    whole = ExactMapper().map(c, s, s * 0, s * 0, 1e-3)
+    m = ExactMapper()
+    first = m.map(c, s[:200], s[:200] * 0, s[:200] * 0, 1e-3)
+    prev = PrevTick(float(first[-1]), 0.0, 0.0, float(s[199]))
+    rest = m.map(c, s[200:], s[200:] * 0, s[200:] * 0, 1e-3, prev)
+    assert np.array_equal(np.concatenate([first, rest]), whole)  # the same tick chain
