@@ -469,7 +469,7 @@ def _batch_map_kernel(
             x = x_ref
             tol = 4.0 * eps * max(1.0, abs(si))
             while si - s_ref > tol:
-                b = c_starts[k + 1] if k + 1 < ns else u_end[g]
+                b = min(c_starts[k + 1], u_end[g]) if k + 1 < ns else u_end[g]
                 sp = _pspeed_in(c_coef, k, x_ref - c_starts[k])
                 x = x_ref + (si - s_ref) / sp if sp > 0.0 else b
                 x = min(max(x, x_ref), b)
@@ -517,7 +517,7 @@ def _batch_map_kernel(
                         break
                     x = xn
                 if x >= b and f < -tol:  # the target lies in a later span
-                    if k + 1 < ns:
+                    if k + 1 < ns and b < u_end[g]:
                         sb = s_ref + _padapt(
                             c_coef, k, c_starts[k], x_ref, b, rel_tol, max_depth, gl_x, gl_w,
                             st_lo, st_hi, st_whole, st_depth,
@@ -620,7 +620,8 @@ def power_spans(knots: np.ndarray, hom: np.ndarray, degree: int) -> tuple[np.nda
     """
     t = np.ascontiguousarray(knots, dtype=float)
     p = int(degree)
-    starts = np.unique(t[p : len(t) - p - 1])
+    inner = t[p : len(t) - p - 1]  # non-decreasing: its distinct values, as np.unique's
+    starts = inner[np.concatenate(([True], inner[1:] != inner[:-1]))]
     d = bspline_derivatives(t, hom, p, starts, p)  # (p+1, k, 4): right limits at the starts
     fact = np.array([math.factorial(j) for j in range(p + 1)], dtype=float)
     coef = np.ascontiguousarray(np.transpose(d, (1, 0, 2)) / fact[None, :, None])
@@ -717,7 +718,7 @@ def nurbs_arc_map_batch(
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """(u, points (m, 3)): the arc-length inverse of many NURBS at once, in one compiled pass.
 
-    Curve g (its :func:`power_spans` ``spans[g]``, parameter end ``u_end[g]``) has the next
+    Curve g (its :func:`power_spans` ``spans[g]``, its piece ends at ``u_end[g]``) has the next
     ``counts[g]`` ticks of ``s`` (local arc lengths, non-decreasing), measured from the
     reference parameter ``ref_u[g]`` at arc length ``ref_s[g]`` (its start, or the tick before).
     Tick by tick, from the one before: Newton on S(u) = s with the ``nt_*`` Gauss–Legendre rule,

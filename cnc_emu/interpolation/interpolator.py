@@ -14,7 +14,7 @@ import numpy as np
 
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import InterpolationError
-from cnc_emu.geometry.curves import Arc, Line, Nurbs
+from cnc_emu.geometry.curves import Arc, Line
 from cnc_emu.geometry.path import Path
 from cnc_emu.interpolation.mappers import Mapper, PrevTick, get_mapper
 from cnc_emu.planning.profile import FeedProfile
@@ -182,7 +182,10 @@ class Interpolator:
             batch = getattr(self.mapper, "map_nurbs", None)
             segments = self.path.segments
             curves = [segments[int(idx[r[0]])].curve for r in runs]
-            nurbs = [g for g, c in enumerate(curves) if isinstance(c, Nurbs)]
+            nurbs = []
+            if batch is not None:
+                ok = self.mapper.batchable  # type: ignore[attr-defined]
+                nurbs = [g for g, c in enumerate(curves) if ok(c)]
             done = set()
             if batch is not None and nurbs:
                 prevs = [None] * len(nurbs)

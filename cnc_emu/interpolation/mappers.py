@@ -31,6 +31,7 @@ from cnc_emu.geometry.deboor import (
     nurbs_arc_newton,
     power_spans,
 )
+from cnc_emu.geometry.smoothing import SubCurve
 from cnc_emu.registry import MAPPER_GROUP, resolve
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
@@ -166,6 +167,17 @@ class _Table:
     spans: Any = None  # a NURBS' per-span polynomials (deboor.power_spans) for the kernels
 
 
+def _nurbs_piece(curve: Curve) -> tuple[Nurbs, float, float] | None:
+    """(the NURBS, u0, u1) of a NURBS or of a piece of one (``geometry.smoothing``'s
+    SubCurve: the base's own parameter on its interval)."""
+    if isinstance(curve, Nurbs):
+        return curve, 0.0, 1.0
+    if isinstance(curve, SubCurve) and isinstance(curve.base, Nurbs):
+        u0, u1 = curve.interval
+        return curve.base, float(u0), float(u1)
+    return None
+
+
 class ExactMapper(Mapper):
     """Hermite predictor of u(S) plus Newton on the arc-length equation: |S(u) − s| at round-off."""
 
@@ -196,15 +208,20 @@ class ExactMapper(Mapper):
     ) -> np.ndarray:
         """As :meth:`Mapper.map`; a NURBS by :meth:`map_nurbs` (a batch of one), as the
         interpolator maps it."""
-        if isinstance(curve, Nurbs) and deboor.HAVE_NUMBA:
+        if deboor.HAVE_NUMBA and _nurbs_piece(curve) is not None:
             s = np.asarray(s_local, dtype=float)
             out = self.map_nurbs([curve], [s], [prev])
             if out is not None:
                 return out[0][0]
         return super().map(curve, s_local, v, a, period, prev)
 
+    @staticmethod
+    def batchable(curve: Curve) -> bool:
+        """A NURBS or a piece of one (the smoothing's trimmed curves): :meth:`map_nurbs`."""
+        return _nurbs_piece(curve) is not None
+
     def map_nurbs(
-        self, curves: list[Nurbs], s_runs: list[np.ndarray], prevs: list[PrevTick | None]
+        self, curves: list[Curve], s_runs: list[np.ndarray], prevs: list[PrevTick | None]
     ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
         """(u, points) of the ticks of many NURBS at once (consecutive runs of a window): the
         arc-length inverse in one compiled pass (:func:`~cnc_emu.geometry.deboor.
@@ -214,14 +231,19 @@ class ExactMapper(Mapper):
         if not deboor.HAVE_NUMBA or not curves:
             return None
         spans = []
-        for c in curves:
-            sp = self._spans.get(c)
+        ref_u = np.zeros(len(curves))
+        u_end = np.ones(len(curves))
+        for g, c in enumerate(curves):
+            piece = _nurbs_piece(c)
+            if piece is None:
+                return None
+            base, ref_u[g], u_end[g] = piece
+            sp = self._spans.get(base)
             if sp is None:
-                sp = power_spans(c.knots, c._hom, c.degree)
-                self._spans[c] = sp
+                sp = power_spans(base.knots, base._hom, base.degree)
+                self._spans[base] = sp
             spans.append(sp)
         counts = np.array([len(r) for r in s_runs], dtype=np.int64)
-        ref_u = np.zeros(len(curves))
         ref_s = np.zeros(len(curves))
         for g, pv in enumerate(prevs):
             if pv is not None and np.isfinite(pv.s):
@@ -231,7 +253,7 @@ class ExactMapper(Mapper):
         s = np.clip(s, 0.0, np.repeat(lengths, counts))
         out = nurbs_arc_map_batch(
             spans,
-            np.ones(len(curves)),
+            u_end,
             counts,
             ref_u,
             ref_s,

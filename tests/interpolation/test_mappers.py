@@ -235,6 +235,9 @@ def _window_of_curves() -> list:
     pts = rnd.uniform(-20, 20, size=(7, 3))
     curves.append(Nurbs(3, [0, 0, 0, 0, 0.2, 0.5, 0.7, 1, 1, 1, 1], pts, rnd.uniform(0.5, 2, 7)))
     curves.append(Nurbs(3, [0, 0, 0, 0, 0.4, 0.4, 1, 1, 1, 1], pts[:6]))
+    from cnc_emu.geometry.smoothing import SubCurve
+
+    curves.append(SubCurve(curves[5], 0.3, 0.65))  # a trimmed piece, ending inside a span
     return curves
 
 
@@ -253,10 +256,12 @@ def test_exact_batch_over_many_curves_is_exact_and_as_one_by_one():
     for c, s, u, xyz in zip(curves, runs, u_all, xyz_all, strict=True):
         one_u, one_xyz = ExactMapper().map_nurbs([c], [s], [None])
         assert np.array_equal(u, one_u[0]) and np.array_equal(xyz, one_xyz[0])
-        err = c.arc_length_between(np.zeros_like(u), u) - s
+        err = c.arc_length_between(np.full_like(u, c.interval[0]), u) - s
         assert np.max(np.abs(err)) < 1e-9 * max(1.0, c.length)
         # the points against scipy's BSpline of the homogeneous curve at the same u
-        h = BSpline(c.knots, c._hom, c.degree)(u)
+        base = getattr(c, "base", c)
+        assert c.interval[0] <= u[0] and u[-1] <= c.interval[1]
+        h = BSpline(base.knots, base._hom, base.degree)(u)
         assert np.max(np.abs(xyz - h[:, :3] / h[:, 3:])) < 1e-9
         assert np.all(np.diff(u) >= 0)
 
