@@ -2,9 +2,13 @@
 
 Entry-point group ``cnc_emu.mappers``:
 
-- ``exact`` (default): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
-  then Newton on the arc-length equation S(u) = s with a 6-point Gauss–Legendre integral from the
-  nearest table node, until |S(u) − s| is at round-off.
+- ``exact`` (default): on a NURBS or a trimmed piece of one (with numba), every run of a window's
+  ticks on such curves in one compiled pass (``ExactMapper.map_nurbs``): tick by tick from the one
+  before, a first-order predictor, then Newton on S(u) = s with the residual by adaptive
+  Gauss–Legendre (6 points, halved until the halves agree to 1e-11), knot spans crossed at their
+  exact arc length, until |S(u) − s| is at round-off; no per-curve table. On other curves (and
+  without numba): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
+  then Newton with a 6-point Gauss–Legendre integral from the nearest table node.
 - ``fcp``: the paper's feed-correction polynomials (§4.3, Eq. 28–39).
 - ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential), their
   drift blended out over the last fifth of each curve so that a run ends at the curve's end.
@@ -179,7 +183,9 @@ def _nurbs_piece(curve: Curve) -> tuple[Nurbs, float, float] | None:
 
 
 class ExactMapper(Mapper):
-    """Hermite predictor of u(S) plus Newton on the arc-length equation: |S(u) − s| at round-off."""
+    """Newton on the arc-length equation, |S(u) − s| at round-off: from the tick before on a
+    NURBS (:meth:`map_nurbs`, compiled, many curves at once), from a Hermite predictor of u(S) on
+    a per-curve table elsewhere."""
 
     name = "exact"
     description = "predictor + Newton correction on the arc-length equation (machine precision)"
