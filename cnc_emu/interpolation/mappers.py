@@ -2,9 +2,13 @@
 
 Entry-point group ``cnc_emu.mappers``:
 
-- ``exact`` (default): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
-  then Newton on the arc-length equation S(u) = s with a 6-point Gauss–Legendre integral from the
-  nearest table node, until |S(u) − s| is at round-off.
+- ``exact`` (default): on a NURBS or a trimmed piece of one (with numba), every run of a window's
+  ticks on such curves in one compiled pass (``ExactMapper.map_nurbs``): tick by tick from the one
+  before, a first-order predictor, then Newton on S(u) = s with the residual by adaptive
+  Gauss–Legendre (6 points, halved until the halves agree to 1e-11), knot spans crossed at their
+  exact arc length, until |S(u) − s| is at round-off; no per-curve table. On other curves (and
+  without numba): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
+  then Newton with a 6-point Gauss–Legendre integral from the nearest table node.
 - ``fcp``: the paper's feed-correction polynomials (§4.3, Eq. 28–39).
 - ``taylor1`` / ``taylor2``: first / second order Taylor updates of u in time (sequential), their
   drift blended out over the last fifth of each curve so that a run ends at the curve's end.
@@ -25,7 +29,13 @@ import numpy as np
 from cnc_emu.geometry import curves as _curves
 from cnc_emu.geometry import deboor
 from cnc_emu.geometry.curves import Arc, Curve, Line, Nurbs
-from cnc_emu.geometry.deboor import nurbs_arc_lengths, nurbs_arc_newton, power_spans
+from cnc_emu.geometry.deboor import (
+    nurbs_arc_lengths,
+    nurbs_arc_map_batch,
+    nurbs_arc_newton,
+    power_spans,
+)
+from cnc_emu.geometry.smoothing import SubCurve
 from cnc_emu.registry import MAPPER_GROUP, resolve
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
@@ -161,8 +171,21 @@ class _Table:
     spans: Any = None  # a NURBS' per-span polynomials (deboor.power_spans) for the kernels
 
 
+def _nurbs_piece(curve: Curve) -> tuple[Nurbs, float, float] | None:
+    """(the NURBS, u0, u1) of a NURBS or of a piece of one (``geometry.smoothing``'s
+    SubCurve: the base's own parameter on its interval)."""
+    if isinstance(curve, Nurbs):
+        return curve, 0.0, 1.0
+    if isinstance(curve, SubCurve) and isinstance(curve.base, Nurbs):
+        u0, u1 = curve.interval
+        return curve.base, float(u0), float(u1)
+    return None
+
+
 class ExactMapper(Mapper):
-    """Hermite predictor of u(S) plus Newton on the arc-length equation: |S(u) − s| at round-off."""
+    """Newton on the arc-length equation, |S(u) − s| at round-off: from the tick before on a
+    NURBS (:meth:`map_nurbs`, compiled, many curves at once), from a Hermite predictor of u(S) on
+    a per-curve table elsewhere."""
 
     name = "exact"
     description = "predictor + Newton correction on the arc-length equation (machine precision)"
@@ -175,9 +198,85 @@ class ExactMapper(Mapper):
         **options: Any,
     ) -> None:
         super().__init__(**options)
+        self._spans: weakref.WeakKeyDictionary[Curve, Any] = weakref.WeakKeyDictionary()
         self.node_spacing = float(node_spacing)  # [mm] target table spacing
         self.max_nodes_per_span = int(max_nodes_per_span)
         self.max_newton = int(max_newton)
+
+    def map(
+        self,
+        curve: Curve,
+        s_local: np.ndarray,
+        v: np.ndarray,
+        a: np.ndarray,
+        period: float,
+        prev: PrevTick | None = None,
+    ) -> np.ndarray:
+        """As :meth:`Mapper.map`; a NURBS by :meth:`map_nurbs` (a batch of one), as the
+        interpolator maps it."""
+        if deboor.HAVE_NUMBA and _nurbs_piece(curve) is not None:
+            s = np.asarray(s_local, dtype=float)
+            out = self.map_nurbs([curve], [s], [prev])
+            if out is not None:
+                return out[0][0]
+        return super().map(curve, s_local, v, a, period, prev)
+
+    @staticmethod
+    def batchable(curve: Curve) -> bool:
+        """A NURBS or a piece of one (the smoothing's trimmed curves): :meth:`map_nurbs`."""
+        return _nurbs_piece(curve) is not None
+
+    def map_nurbs(
+        self, curves: list[Curve], s_runs: list[np.ndarray], prevs: list[PrevTick | None]
+    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        """(u, points) of the ticks of many NURBS at once (consecutive runs of a window): the
+        arc-length inverse in one compiled pass (:func:`~cnc_emu.geometry.deboor.
+        nurbs_arc_map_batch`: tick by tick from the one before, the residual of the curves' own
+        adaptive arc length at round-off), with no per-curve table. None without numba (the
+        caller then maps curve by curve)."""
+        if not deboor.HAVE_NUMBA or not curves:
+            return None
+        spans = []
+        ref_u = np.zeros(len(curves))
+        u_end = np.ones(len(curves))
+        for g, c in enumerate(curves):
+            piece = _nurbs_piece(c)
+            if piece is None:
+                return None
+            base, ref_u[g], u_end[g] = piece
+            sp = self._spans.get(base)
+            if sp is None:
+                sp = power_spans(base.knots, base._hom, base.degree)
+                self._spans[base] = sp
+            spans.append(sp)
+        counts = np.array([len(r) for r in s_runs], dtype=np.int64)
+        ref_s = np.zeros(len(curves))
+        for g, pv in enumerate(prevs):
+            if pv is not None and np.isfinite(pv.s):
+                ref_u[g], ref_s[g] = pv.u, pv.s
+        lengths = np.array([c.length for c in curves])
+        s = np.concatenate(s_runs)
+        s = np.clip(s, 0.0, np.repeat(lengths, counts))
+        out = nurbs_arc_map_batch(
+            spans,
+            u_end,
+            counts,
+            ref_u,
+            ref_s,
+            s,
+            _curves._REL_TOL,
+            _curves._MAX_DEPTH,
+            self.max_newton,
+            _GL_X,  # the 6-point rule, halved until the halves agree to _REL_TOL
+            _GL_W,
+            _GL_X,
+            _GL_W,
+        )
+        if out is None:  # pragma: no cover - numba checked above
+            return None
+        u, xyz = out
+        cut = np.cumsum(counts)[:-1]
+        return np.split(u, cut), np.split(xyz, cut)
 
     def _prepare(self, curve: Curve) -> _Table:
         spans = (
