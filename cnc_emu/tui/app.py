@@ -7,6 +7,7 @@ thread worker waits on it and pushes its telemetry into a `TelemetryRing`, which
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -55,6 +56,10 @@ from cnc_emu.tui.telemetry_ring import (
 OVERRIDE_MIN = 0.1
 OVERRIDE_MAX = 1.5
 OVERRIDE_STEP = 0.1
+# [s] at least between two draws of a plot while data flows; the DRO and the status are drawn
+# on every tick. One plotext plot at most is built per tick (the stalest), so that a frame never
+# waits for all of them, and the tick that brings a run's first samples draws text only.
+PLOT_PERIODS_S = {"backplot": 0.25, "feed": 0.5, "chord": 1.0, "follow": 1.0}
 
 
 class CncEmuApp(App[int]):
@@ -142,8 +147,9 @@ class CncEmuApp(App[int]):
         self.jog_rate = JOG_RATES[2]
         self.jog_axis = 0
         self._mdi_index = 0  # position in the MDI history while browsing with the arrows
-        self._plan_dirty = False  # the plan grew since the plots were drawn
-        self._plan_drawn = 0.0
+        self._title = ""
+        self._stale: set[str] = set()  # plots whose data changed since they were drawn
+        self._drawn_at = dict.fromkeys(PLOT_PERIODS_S, -math.inf)
 
     # ----------------------------------------------------------------- layout
     def compose(self) -> ComposeResult:
@@ -269,7 +275,7 @@ class CncEmuApp(App[int]):
             self.state = RunState.READY
         if not self.state.active:
             self.message = f"planning {plan.fraction * 100:.0f} % — s: start now"
-        self._plan_dirty = True
+        self._stale |= {"feed", "backplot"}
         if first:
             self._redraw_all()
         if self._start_after_plan:
@@ -339,7 +345,8 @@ class CncEmuApp(App[int]):
         self.state = RunState.RUNNING
         self.message = f"{what or 'starting'}: bringing the drives up…"
         self._run_worker(self.ring, program)
-        self._redraw_all()
+        self._redraw_text()  # the plots follow tick by tick: the key press costs no plot build
+        self._stale |= set(PLOT_PERIODS_S)
 
     def action_run_from_line(self) -> None:
         """Ask for a line, then run the program from it (see `run_from_line`)."""
@@ -627,8 +634,10 @@ class CncEmuApp(App[int]):
     def _poll(self) -> None:
         samples, link = self.ring.drain()
         self.link = link
+        first = False
         if samples:
-            if not len(self.history):
+            first = not len(self.history)
+            if first:
                 self.message = ""
             self.history.extend(samples)
             self.last_sample = samples[-1]
@@ -637,13 +646,37 @@ class CncEmuApp(App[int]):
                 self.query_one(ProgramView).current_line = samples[-1].line
             if self.state is RunState.HOLDING and samples[-1].feed <= 1e-9:
                 self.state = RunState.HELD
-        now = time.monotonic()
-        if samples or (self._plan_dirty and now - self._plan_drawn > 0.5):
-            self._plan_dirty, self._plan_drawn = False, now
-            self._redraw_all()
-        elif self.state.active or link != self._shown_link:
-            self._redraw_text()  # no new data: the plots stand, the status may move on
+            self._stale |= set(PLOT_PERIODS_S)
+        if samples or self.state.active or link != self._shown_link:
+            self._redraw_text()
         self._shown_link = link
+        if not first:  # the first samples of a run: the DRO goes out alone in this frame
+            self._draw_due(time.monotonic())
+
+    @property
+    def drawn(self) -> bool:
+        """Every plot shows the data there is (none waits for its turn or its build)."""
+        plots = (FeedPlot, ChordPlot, FollowPlot)
+        return not self._stale and not any(self.query_one(p).pending for p in plots)
+
+    def _draw_due(self, now: float) -> None:
+        """Draw the backplot and at most one plotext plot, of those stale and due."""
+        drew = False
+        if (
+            "backplot" in self._stale
+            and now - self._drawn_at["backplot"] >= PLOT_PERIODS_S["backplot"]
+        ):
+            self._redraw_backplot()
+            drew = True
+        due = [
+            p
+            for p in ("feed", "chord", "follow")
+            if p in self._stale and now - self._drawn_at[p] >= PLOT_PERIODS_S[p]
+        ]
+        if due:
+            self._draw_plot(min(due, key=self._drawn_at.__getitem__))
+            drew = True
+        self.redraws += drew
 
     def _mode_text(self) -> str:
         if self.mode == "mdi":
@@ -657,10 +690,13 @@ class CncEmuApp(App[int]):
         sess = self.session
         name = self.loaded.path.name if self.loaded else "(no program)"
         clock = "lockstep" if sess.lockstep else "real time"
-        self.query_one("#titlebar", Static).update(
+        title = (
             f" cnc-emu │ {name} │ machine {sess.machine_name} │ {sess.planner}/{sess.mapper}"
             f" │ link {sess.link_kind} ({clock}) │ {self.state.label}{self._mode_text()}"
         )
+        if title != self._title:
+            self._title = title
+            self.query_one("#titlebar", Static).update(title, layout=False)
         plan = self.plan
         smp = self.last_sample
         remaining = float("nan")
@@ -682,19 +718,31 @@ class CncEmuApp(App[int]):
         self.query_one(StatusPanel).show(self.state, self.link, self.message)
 
     def _redraw_all(self) -> None:
+        """Text and every plot now (a program loaded, a plan complete, a run ended)."""
         self._redraw_text()
-        plan = self.plan
-        planned = (plan.planned_t, plan.planned_v) if plan else None
-        bound = (plan.bound_t, plan.bound_v) if plan and plan.bound_t else None
-        frac = plan.fraction if plan is not None else 1.0
-        self.query_one(FeedPlot).draw_feed(self.history, planned, bound, frac)
         self._redraw_backplot()
-        tol = self.session.chord_tolerance_mm
-        self.query_one(ChordPlot).draw_chord(self.history, tol)
-        self.query_one(FollowPlot).draw_following(self.history, self.session.axis_names)
+        for plot in ("feed", "chord", "follow"):
+            self._draw_plot(plot)
         self.redraws += 1
 
+    def _draw_plot(self, which: str) -> None:
+        """Rebuild one plotext plot ("feed", "chord" or "follow") from the history and plan."""
+        self._stale.discard(which)
+        self._drawn_at[which] = time.monotonic()
+        if which == "feed":
+            plan = self.plan
+            planned = (plan.planned_t, plan.planned_v) if plan else None
+            bound = (plan.bound_t, plan.bound_v) if plan and plan.bound_t else None
+            frac = plan.fraction if plan is not None else 1.0
+            self.query_one(FeedPlot).draw_feed(self.history, planned, bound, frac)
+        elif which == "chord":
+            self.query_one(ChordPlot).draw_chord(self.history, self.session.chord_tolerance_mm)
+        else:
+            self.query_one(FollowPlot).draw_following(self.history, self.session.axis_names)
+
     def _redraw_backplot(self) -> None:
+        self._stale.discard("backplot")
+        self._drawn_at["backplot"] = time.monotonic()
         bp = self.query_one(Backplot)
         plan = self.plan
         if plan is not None and (plan.planned_mm, plan.complete) != self._plotted_plan:

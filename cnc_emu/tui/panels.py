@@ -8,8 +8,10 @@ from dataclasses import dataclass
 
 from rich.table import Table
 from rich.text import Text
+from textual.app import RenderResult
 from textual.widgets import Static
 from textual_plotext import PlotextPlot
+from textual_plotext.plot import Plot
 
 from cnc_emu.tui.telemetry_ring import History, LinkStatus, RunState, Sample, decimate
 
@@ -58,7 +60,7 @@ class Dro(Static):
         tab.add_row("T", _fmt_time(elapsed), f"left {_fmt_time(view.remaining_s)}")
         tab.add_row("", Text(f"{view.planner} / {view.mapper}", style="cyan"), "")
         self._table = tab
-        self.update(tab)
+        self.update(tab, layout=False)  # a fixed-size pane: content, not structure
 
     def plain(self) -> str:
         """The read-out as plain text (for tests and logs)."""
@@ -127,17 +129,85 @@ class StatusPanel(Static):
             out.append(f" fault: {f}\n", style="bold red")
         if message:
             out.append(f" {message}", style="italic")
-        self.update(out)
+        if out == getattr(self, "_shown", None):
+            return
+        self._shown = out
+        self.update(out, layout=False)  # a fixed-size pane: content, not structure
 
 
 class LivePlot(PlotextPlot):
-    """A plotext plot whose data the app replaces on each refresh."""
+    """A plotext plot whose data the app replaces while it runs; built off the event loop.
 
-    def _axes(self, title: str) -> None:
-        plt = self.plt
-        plt.clear_data()
-        plt.clear_figure()
-        plt.title(title)
+    Each draw fills a new plotext figure (cheap: it only stores the data) and hands it to a
+    thread, which builds the picture (plotext's cost: tens of milliseconds, hundreds under
+    load) while the event loop goes on drawing the DRO. The widget shows the newest picture
+    built; a repaint of the screen (a dialog closing, a layout elsewhere) builds nothing.
+    """
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:  # noqa: A002
+        super().__init__(id=id, classes=classes)
+        self._fig: Plot | None = None  # the newest figure drawn
+        self._version = 0  # of the data drawn
+        self._built: tuple[tuple, Text] | None = None  # (key, picture) of the newest build
+        self._building: tuple | None = None  # key of the build in progress
+        self.builds = 0  # pictures built (tests)
+
+    @property
+    def pending(self) -> bool:
+        """A picture of newer data (or of another size) is still to be built (a hidden plot
+        builds when it is shown)."""
+        if self._fig is None or self.size.width <= 0 or self.size.height <= 0:
+            return False
+        return self._built is None or self._built[0] != self._key()
+
+    def _key(self) -> tuple:
+        return (self._version, self.size.width, self.size.height, self.app.theme)
+
+    def render(self) -> RenderResult:
+        """The newest picture built (a build of newer data is started if none is running)."""
+        self._build_if_needed()
+        return self._built[1] if self._built is not None else Text("")
+
+    def on_resize(self) -> None:
+        self._build_if_needed()
+
+    def _build_if_needed(self) -> None:
+        if not self.pending or self._building is not None or not self.is_mounted:
+            return
+        key, fig = self._key(), self._fig
+        theme = self._get_plotext_theme_name(self.app.theme)
+        self._building = key
+        self.run_worker(lambda: self._build(fig, key, theme), thread=True, group=f"plot-{id(self)}")
+
+    def _build(self, fig: Plot, key: tuple, theme: str) -> None:
+        """Worker thread: plotext builds `fig` at the widget's size."""
+        _, w, h, _ = key
+        fig.plotsize(w, h)
+        fig._set_size(w, h)  # as PlotextPlot.render does (textual-plotext issue 5)
+        fig.theme(theme)
+        text = Text.from_ansi(fig.build())
+        try:
+            self.app.call_from_thread(self._built_ready, key, text)
+        except RuntimeError:
+            pass  # the app has ended meanwhile
+
+    def _built_ready(self, key: tuple, text: Text) -> None:
+        self._building = None
+        self._built = (key, text)
+        self.builds += 1
+        self.refresh()
+        self._build_if_needed()  # data came meanwhile: its picture next
+
+    def _axes(self, title: str) -> Plot:
+        """A new figure with `title` (the next picture's)."""
+        fig = Plot()
+        fig.title(title)
+        return fig
+
+    def _show(self, fig: Plot) -> None:
+        self._fig = fig
+        self._version += 1
+        self._build_if_needed()
 
     @property
     def _bins(self) -> int:
@@ -160,8 +230,7 @@ class FeedPlot(LivePlot):
         if planned_fraction < 1.0:
             title += f" — planned {planned_fraction * 100:.0f} % of the path…"
         self.shown_title = title
-        self._axes(title)
-        plt = self.plt
+        plt = self._axes(title)
         if bound is not None and bound[0]:
             bt, bv = decimate(bound[0], bound[1], self._bins, peak=True)
             plt.plot(bt, bv, label="MTTP bound", color="red", marker="braille")
@@ -171,7 +240,7 @@ class FeedPlot(LivePlot):
         if len(hist):
             t, v = decimate(hist.t, hist.feed, self._bins, peak=True)
             plt.plot(t, v, label="commanded", color="green", marker="braille")
-        self.refresh()
+        self._show(plt)
 
 
 class ChordPlot(LivePlot):
@@ -179,15 +248,14 @@ class ChordPlot(LivePlot):
 
     def draw_chord(self, hist: History, tolerance_mm: float) -> None:
         """Replace the data and refresh (µm)."""
-        self._axes("chord error [µm]")
-        plt = self.plt
+        plt = self._axes("chord error [µm]")
         if len(hist):
             t, e = decimate(hist.t, hist.chord, self._bins, peak=True)
             plt.plot(t, [x * 1e3 for x in e], label="chord", color="green", marker="braille")
             plt.plot([t[0], t[-1]], [tolerance_mm * 1e3] * 2, label="tol", color="red")
         else:
             plt.plot([0, 1], [tolerance_mm * 1e3] * 2, label="tol", color="red")
-        self.refresh()
+        self._show(plt)
 
 
 class FollowPlot(LivePlot):
@@ -195,8 +263,7 @@ class FollowPlot(LivePlot):
 
     def draw_following(self, hist: History, axes: tuple[str, ...] = ("x", "y", "z")) -> None:
         """Replace the data and refresh (µm)."""
-        self._axes("following error [µm]")
-        plt = self.plt
+        plt = self._axes("following error [µm]")
         cols = {ax: hist.column(f"f{ax}") for ax in ("x", "y", "z")}
         colors = {"x": "red", "y": "green", "z": "blue"}
         if len(hist):
@@ -205,4 +272,4 @@ class FollowPlot(LivePlot):
                 plt.plot(t, [x * 1e3 for x in e], label=ax, color=colors[ax], marker="braille")
         else:
             plt.plot([0, 1], [0, 0], color="gray")
-        self.refresh()
+        self._show(plt)

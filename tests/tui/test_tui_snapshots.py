@@ -43,7 +43,7 @@ def _app(session: Session, program: Path) -> CncEmuApp:
 
 async def _ready(pilot: Pilot, app: CncEmuApp) -> None:
     """Planned, the backplot drawn, the footer laid out."""
-    await wait_until(pilot, lambda: _planned(app) and app.toolpath is not None)
+    await wait_until(pilot, lambda: _planned(app) and app.toolpath is not None and app.drawn)
     await _footer(pilot, app)
     await pilot.pause(0.3)
 
@@ -51,6 +51,7 @@ async def _ready(pilot: Pilot, app: CncEmuApp) -> None:
 async def _settle(pilot: Pilot, app: CncEmuApp) -> None:
     """A few refresh periods more: the frozen data has been drawn, and nothing changes."""
     await wait_until(pilot, lambda: app.ring.pushed > 0 and not app.ring.drain_pending())
+    await wait_until(pilot, lambda: app.drawn)
     await _footer(pilot, app)
     await pilot.pause(3.0 / app.refresh_hz)
 

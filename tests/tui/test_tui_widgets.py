@@ -103,7 +103,7 @@ def test_status_line_shows_the_servo_lateness_in_real_time_only() -> None:
 
     shown: list = []
     panel = StatusPanel()
-    panel.update = shown.append  # type: ignore[method-assign]
+    panel.update = lambda content, layout=True: shown.append(content)  # type: ignore[method-assign]
     rt = LinkStatus(kind="serial-pty", queue_ms=100.0, sync_late_us=12.4, late_tpdos=3)
     panel.show(RunState.RUNNING, rt)
     panel.show(RunState.RUNNING, LinkStatus(kind="virtual"))  # lockstep: no servo queue
