@@ -91,11 +91,15 @@ def _refine(
     np.minimum.at(out, own, d)
 
 
-def _sample_path(path: Any, step: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(points (m, 3), segment index (m,), curve parameter (m,)) every ≤ `step` mm of arc."""
+def _sample_path(
+    path: Any, step: float, span: tuple[int, int] | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points (m, 3), segment index (m,), curve parameter (m,)) every ≤ `step` mm of arc,
+    on the segments [a, b) of `span` (default: all)."""
     pts, seg, par = [], [], []
-    for i, sg in enumerate(path.segments):
-        c = sg.curve
+    a, b = span if span is not None else (0, len(path.segments))
+    for i in range(a, b):
+        c = path.segments[i].curve
         length = float(c.length)
         n = max(2, int(math.ceil(length / step)) + 1)
         u = c.u_at_length(np.linspace(0.0, length, n))
@@ -137,12 +141,19 @@ def _nearest_vertex_pair(poly: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray,
     return best_i, best_t
 
 
-def path_distances(path: Any, pts: np.ndarray, step: float = 0.05, iters: int = 6) -> np.ndarray:
-    """[mm] distance from every point (n, 3) to the exact curves of `path` (a geometry Path)."""
+def path_distances(
+    path: Any,
+    pts: np.ndarray,
+    step: float = 0.05,
+    iters: int = 6,
+    span: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """[mm] distance from every point (n, 3) to the exact curves of `path` (a geometry Path),
+    or to its segments [a, b) of `span`."""
     pts = np.asarray(pts, dtype=float)
     if len(pts) == 0:
         return np.zeros(0)
-    poly, seg, par = _sample_path(path, step)
+    poly, seg, par = _sample_path(path, step, span)
     if len(poly) < 2:
         return np.linalg.norm(pts - poly[:1], axis=1)
     i, t = _nearest_vertex_pair(poly, pts)
@@ -173,10 +184,17 @@ def path_distances(path: Any, pts: np.ndarray, step: float = 0.05, iters: int = 
 def contour_errors(path: Any, setpoints: Any, actual: np.ndarray) -> np.ndarray:
     """[mm] distance of each actual position (n, 3) to the exact programmed path.
 
-    `path` is the run's geometry Path; without one (None) the distance is to the polyline of
-    `setpoints` (an (m, 3) array or an object with an ``xyz`` (m, 3) attribute).
+    `path` is the run's geometry Path: the distance is to the segments the setpoints ran on
+    (their ``segment`` column, one segment either side), so that a run stopped early costs its
+    own part of the path, not the whole program's. Without a path (None) the distance is to the
+    polyline of `setpoints` (an (m, 3) array or an object with an ``xyz`` (m, 3) attribute).
     """
     if path is not None and getattr(path, "segments", None):
-        return path_distances(path, np.asarray(actual, dtype=float))
+        span = None
+        ran = getattr(setpoints, "segment", None)
+        if ran is not None and len(ran):
+            n = len(path.segments)
+            span = (max(0, int(np.min(ran)) - 1), min(n, int(np.max(ran)) + 2))
+        return path_distances(path, np.asarray(actual, dtype=float), span=span)
     poly = getattr(setpoints, "xyz", setpoints)
     return polyline_distances(np.asarray(poly, dtype=float), np.asarray(actual, dtype=float))

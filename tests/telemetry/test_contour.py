@@ -4,6 +4,7 @@ programmed path (closed-form distance to an arc)."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -118,3 +119,18 @@ def test_exact_path_is_not_the_setpoint_polyline():
     mid = np.array([[10 * np.cos(np.pi / 12), 10 * np.sin(np.pi / 12), 0.0]])  # on the arc
     assert contour_errors(path, sp, mid)[0] < 1e-9
     assert contour_errors(None, sp, mid)[0] > 0.05  # the chord's sagitta
+
+
+def test_contour_error_is_to_the_segments_the_run_ran_on():
+    """A run stopped on the first segment is measured against it and its neighbour, not against
+    a later segment it never reached (which passes through the point)."""
+    path = _path("G21 G90 G61\nG0 X0 Y0 Z0\nG1 X10 F600\nG1 Y2\nG1 X0\nG1 Y4\nM2\n")
+    first = [i for i, sg in enumerate(path.segments) if sg.line == 3][0]
+
+    class Ran:
+        xyz = np.array([[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+        segment = np.array([first, first])
+
+    q = np.array([[0.0, 2.0, 0.0]])  # on the third G1, 2 mm beside the first
+    assert contour_errors(path, Ran(), q)[0] == pytest.approx(2.0, abs=1e-9)
+    assert contour_errors(path, Ran.xyz, q)[0] < 1e-9  # no segment column: the whole path
