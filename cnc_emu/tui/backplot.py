@@ -8,8 +8,8 @@ a frame costs the dots of the screen, and the path data is never thinned. The pr
 is cached per view, zoom, pan and size; a frame redraws only the executed path and the tool.
 
 Colours: the programmed path by its planned feed (dim while the part is still unplanned), the
-executed path by the commanded feed, on one key; the current segment is bright white, the tool a
-red cross.
+executed path by the commanded feed (or its chord error), on one key sampled from matplotlib's
+turbo colormap; the current segment is bright white, the tool a magenta cross.
 """
 
 from __future__ import annotations
@@ -29,20 +29,25 @@ from textual.widget import Widget
 VIEWS = ("XY", "XZ", "YZ", "ISO")
 # dot (row % 4, col % 2) -> braille bit
 _BITS = np.array([[0x01, 0x08], [0x02, 0x10], [0x04, 0x20], [0x40, 0x80]], dtype=np.uint8)
-# feed key: slow (blue) to fast (red); 0 = empty, 1 = unplanned, 2 = current, 3 = tool, 4.. feed
-FEED_COLORS = (
-    "#3b4cc0",
-    "#5f8cf0",
-    "#8ab4f8",
-    "#b5d6e6",
-    "#e5e1b0",
-    "#f4b36e",
-    "#ee7b51",
-    "#d62f27",
-)
+# feed key: matplotlib's turbo colormap sampled to FEED_BANDS colours, slow (blue) to fast (red);
+# its ends are cut where it turns too dark for a dark terminal. Every band is saturated: no feed
+# renders near white, which is the current segment's colour.
+FEED_BANDS = 10
+TURBO_RANGE = (0.08, 0.95)
+
+
+def _turbo(n: int) -> tuple[str, ...]:
+    from matplotlib import colormaps
+    from matplotlib.colors import to_hex
+
+    return tuple(to_hex(c) for c in colormaps["turbo"](np.linspace(*TURBO_RANGE, n)))
+
+
+FEED_COLORS = _turbo(FEED_BANDS)
+# colour indices: 0 = empty, 1 = unplanned, 2 = current, 3 = tool, 4.. feed bands
 _UNPLANNED, _CURRENT, _TOOL, _FEED0 = 1, 2, 3, 4
 _STYLES = [Style(), Style(color="grey42"), Style(color="white", bold=True)]
-_STYLES += [Style(color="red", bold=True)]
+_STYLES += [Style(color="magenta", bold=True)]
 _STYLES += [Style(color=c) for c in FEED_COLORS]
 DISPLAY_TOL_MM = 0.01  # chord of the sampled programmed path
 MAX_PIECES = 256  # per segment

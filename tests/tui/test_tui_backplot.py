@@ -270,3 +270,19 @@ def test_tiny_terminals_render_without_a_traceback(session: Session, size: tuple
                 assert np.count_nonzero(bp.compose_canvas().bits) > 0
 
     asyncio.run(go())
+
+
+def test_feed_key_is_saturated_and_runs_blue_to_red() -> None:
+    """The feed key comes from a perceptual colormap: no band is near white (the current
+    segment's colour) or near grey, and it runs from blue (slow) to red (fast)."""
+    import colorsys
+
+    from matplotlib.colors import to_rgb
+
+    from cnc_emu.tui.backplot import FEED_COLORS
+
+    hls = [colorsys.rgb_to_hls(*to_rgb(c)) for c in FEED_COLORS]
+    assert len(set(FEED_COLORS)) == len(FEED_COLORS) >= 8
+    assert all(s >= 0.4 and 0.2 <= light <= 0.75 for _, light, s in hls)
+    first, last = to_rgb(FEED_COLORS[0]), to_rgb(FEED_COLORS[-1])
+    assert first[2] > first[0] and last[0] > last[2]
