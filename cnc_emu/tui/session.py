@@ -71,6 +71,7 @@ class _Engine:
         self.plan_error = ""
         self.standby: Any = None  # a servo process with its drives up, for the next run
         self.warm = False  # the last real-time run took the standby servo
+        self.warmed: set[tuple[str, str]] = set()  # (machine, planner) planned once here
         threading.Thread(target=self._read, name="cnc-emu-inbox", daemon=True).start()
 
     def prewarm(self, machine: str, link: str, position: tuple[float, float, float]) -> None:
@@ -86,6 +87,24 @@ class _Engine:
         if sb is not None:
             sb.close()
         self.standby = Standby(params)
+
+    def warm_planning(self, machine: str, planner: str) -> None:
+        """Plan and sample a 3-move program once with `planner`, without a link: the first
+        run this process plans itself (MDI, jog, the approach before `s`) then starts without
+        the first call's one-time costs (0.46 s of CPU on the default machine, 0.05 s after)."""
+        if (machine, planner) in self.warmed:
+            return
+        self.warmed.add((machine, planner))
+        from cnc_emu.config import load_machine
+        from cnc_emu.controller import run_program
+        from cnc_emu.gcode import parse_string
+
+        text = "G21 G90 G53 G1 X0.5 Y0.5 Z0 F600\nG53 G1 X1 Y0 Z0.5\nG53 G1 X0 Y0 Z0\nM2\n"
+        try:
+            prog = parse_string(text, load_machine(machine))
+            run_program(prog, machine, planner=planner, link="none")
+        except CncEmuError:
+            pass  # a machine whose soft limits exclude the origin: the first run pays instead
 
     def _servo(self, params: dict[str, Any], capacity: int) -> Any:
         """`Controller.servo_factory`: the standby servo if it fits the run, else a new one."""
@@ -271,11 +290,12 @@ def _serve(conn: Any) -> None:
                     return
                 case m.Prewarm(machine, link, position):
                     engine.prewarm(machine, link, position)
-                case m.LoadPath(blob, _, planner):  # the Path the planner process built
+                case m.LoadPath(blob, machine, planner):  # the Path the planner process built
                     engine.loaded = pickle.loads(blob)
                     from cnc_emu.planning import get_planner
 
                     get_planner(planner)  # import the plugin now (tfss imports scipy.signal)
+                    engine.warm_planning(machine, planner)
                 case m.Compare(program, machine, planners, mapper, link):
                     conn.send(m.Compared(engine.compare(program, machine, planners, mapper, link)))
                 case m.Run(program, opts, chunks, done):
