@@ -32,6 +32,14 @@ class Prewarm:
 
 
 @dataclass(frozen=True, slots=True)
+class Warm:
+    """Plan a tiny program once with `planner` on `machine`, before any run needs it."""
+
+    machine: str
+    planner: str
+
+
+@dataclass(frozen=True, slots=True)
 class Compare:
     """Run every planner in lockstep; reply `Compared`."""
 

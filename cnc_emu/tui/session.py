@@ -290,12 +290,13 @@ def _serve(conn: Any) -> None:
                     return
                 case m.Prewarm(machine, link, position):
                     engine.prewarm(machine, link, position)
-                case m.LoadPath(blob, machine, planner):  # the Path the planner process built
+                case m.Warm(machine, planner):
+                    engine.warm_planning(machine, planner)
+                case m.LoadPath(blob, _, planner):  # the Path the planner process built
                     engine.loaded = pickle.loads(blob)
                     from cnc_emu.planning import get_planner
 
                     get_planner(planner)  # import the plugin now (tfss imports scipy.signal)
-                    engine.warm_planning(machine, planner)
                 case m.Compare(program, machine, planners, mapper, link):
                     conn.send(m.Compared(engine.compare(program, machine, planners, mapper, link)))
                 case m.Run(program, opts, chunks, done):
@@ -586,9 +587,12 @@ class Session:
     # ----------------------------------------------------------------- the child process
     def warm_up(self) -> None:
         """Start the controller and planner processes now, so that they have imported
-        everything by the time the first plan is asked for (does not block)."""
+        everything by the time the first plan is asked for, and in real time have the controller
+        process plan a tiny program once (`Warm`) while the program loads (does not block)."""
         self._ensure_engine()
         self._ensure_planner()
+        if not self.lockstep:  # at launch, while the program loads: not when `s` is pressed
+            self._send(m.Warm(self.machine_name, self.planner))
 
     def _ensure_planner(self) -> None:
         with self._spawn_lock:
