@@ -60,3 +60,33 @@ def test_a_real_time_run_takes_the_standby_drives_and_starts_where_they_stand() 
         assert not sess.last_run_warm
     finally:
         sess.close()
+
+
+def test_the_controller_process_plans_once_per_machine_and_planner_before_any_run(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """`Warm`: a tiny program run without a link, once per (machine, planner)."""
+    import cnc_emu.controller
+    from cnc_emu.tui.session import _Engine
+
+    class _Idle:  # the engine's pipe: nothing arrives
+        def recv(self) -> None:
+            import time
+
+            time.sleep(3600)
+
+    ran: list[tuple[str, str, str]] = []
+    real = cnc_emu.controller.run_program
+
+    def counted(prog, machine, planner="tfss", mapper="exact", link="none", **kw):
+        res = real(prog, machine, planner=planner, mapper=mapper, link=link, **kw)
+        ran.append((machine, planner, res.summary.state.value))
+        return res
+
+    monkeypatch.setattr(cnc_emu.controller, "run_program", counted)
+    engine = _Engine(_Idle())
+    engine.warm_planning("paper-star", "constant")
+    engine.warm_planning("paper-star", "constant")
+    engine.warm_planning("paper-star", "tfss")
+    assert [r[:2] for r in ran] == [("paper-star", "constant"), ("paper-star", "tfss")]
+    assert {r[2] for r in ran} == {RunState.DONE.value}
