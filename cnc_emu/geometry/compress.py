@@ -15,7 +15,9 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
   tolerance, measured from samples of the spline to the polyline and verified finely where it
   comes close; near the run's ends it is held to ``END_SHARE`` of the tolerance, so the corner
   blends there keep most of it. A run that cannot be fitted is split at its sharpest turn; what
-  still cannot be fitted stays as its lines.
+  still cannot be fitted is merged as LinuxCNC's detector does, within ``LEFTOVER_SHARE`` of the
+  tolerance (a 0.01 mm move between two long ones would otherwise hold both corner blends to
+  5 µm trims).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ END_SHARE = 0.35
 FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
 MERGE_MAX = 200  # moves merged into one line at most
+LEFTOVER_SHARE = 0.5  # share of the tolerance a merge of moves no spline fits may use
 
 Item = tuple[int, int, Curve, float]
 
@@ -132,26 +135,32 @@ def merge_collinear(segments: list, breaks: set[int], tol_of: Callable) -> list[
     for i0, i1 in _runs(segments, breaks, tol_of, math.inf):
         items.extend(_singles(last + 1, i0 - 1, segments))
         last = i1
-        pts = _points(segments, i0, i1)
-        q = FIT_SHARE * tol_of(segments[i0])
-        if _q(segments[i0]) is not None:
-            q = min(q, float(_q(segments[i0])))  # G64 Q, within half of P
-        a = 0
-        while a <= i1 - i0:
-            b = a + 1  # points a..b: moves a..b-1 of the run
-            used = 0.0
-            while b + 1 <= i1 - i0 + 1 and b - a < MERGE_MAX:
-                dev = _dist_to_chord(pts[a + 1 : b + 1], pts[a], pts[b + 1])
-                if dev > q:
-                    break
-                used = max(used, dev)
-                b += 1
-            if b - a == 1:
-                items.append((i0 + a, i0 + a, segments[i0 + a].curve, 0.0))
-            else:
-                items.append((i0 + a, i0 + b - 1, Line(pts[a], pts[b]), used))
-            a = b
+        items.extend(_merge_run(segments, i0, i1, FIT_SHARE * tol_of(segments[i0])))
     items.extend(_singles(last + 1, len(segments) - 1, segments))
+    return items
+
+
+def _merge_run(segments: list, i0: int, i1: int, q: float) -> list[Item]:
+    """Greedy merge of the lines i0..i1: each merged line keeps the skipped points within q."""
+    if _q(segments[i0]) is not None:
+        q = min(q, float(_q(segments[i0])))  # G64 Q, within the share of P
+    pts = _points(segments, i0, i1)
+    items: list[Item] = []
+    a = 0
+    while a <= i1 - i0:
+        b = a + 1  # points a..b: moves a..b-1 of the run
+        used = 0.0
+        while b + 1 <= i1 - i0 + 1 and b - a < MERGE_MAX:
+            dev = _dist_to_chord(pts[a + 1 : b + 1], pts[a], pts[b + 1])
+            if dev > q:
+                break
+            used = max(used, dev)
+            b += 1
+        if b - a == 1:
+            items.append((i0 + a, i0 + a, segments[i0 + a].curve, 0.0))
+        else:
+            items.append((i0 + a, i0 + b - 1, Line(pts[a], pts[b]), used))
+        a = b
     return items
 
 
@@ -184,12 +193,12 @@ def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[It
 def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[Item]:
     """Fit moves i0..i1; where no spline fits, split at the sharpest inner turn and try again."""
     if i1 - i0 + 1 < MIN_RUN_MOVES:
-        return _singles(i0, i1, segments)
+        return _leftover(segments, i0, i1, tol_of)
     fit = fit_polyline(_points(segments, i0, i1), FIT_SHARE_SPLINE * tol_of(segments[i0]))
     if fit is not None:
         return [(i0, i1, fit, fit.deviation)]
     if i1 - i0 + 1 < 2 * MIN_RUN_MOVES:
-        return _singles(i0, i1, segments)
+        return _leftover(segments, i0, i1, tol_of)
     d = np.array([segments[i].curve.direction for i in range(i0, i1 + 1)])
     cos = np.sum(d[:-1] * d[1:], axis=1)
     lo, hi = MIN_RUN_MOVES - 1, len(cos) - MIN_RUN_MOVES
@@ -197,6 +206,13 @@ def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[It
     return _fit_or_split(segments, i0, i0 + k, tol_of) + _fit_or_split(
         segments, i0 + k + 1, i1, tol_of
     )
+
+
+def _leftover(segments: list, i0: int, i1: int, tol_of: Callable) -> list[Item]:
+    """Moves no spline fits: near-collinear ones merged within LEFTOVER_SHARE of the tolerance."""
+    if LEFTOVER_SHARE <= 0:
+        return _singles(i0, i1, segments)
+    return _merge_run(segments, i0, i1, LEFTOVER_SHARE * tol_of(segments[i0]))
 
 
 def _knot_vector(inner: np.ndarray) -> np.ndarray:

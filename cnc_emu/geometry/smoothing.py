@@ -6,9 +6,10 @@ Three modes (``[planning] smoothing`` in the machine TOML):
   stay within Q of the line through their ends become that line, Q defaulting to P), then every
   corner gets a curvature-continuous quintic blend (``cnc_emu.geometry.blend``). The merge may use
   at most half of P, the blend the rest, so the path never leaves P.
-- ``"compress"``: runs of short G1 moves are fitted by one C² cubic B-spline within P/2 of the
-  programmed polyline (as CNC "compressors" such as Siemens COMPCAD or Fanuc nano smoothing do),
-  then the remaining corners are blended within P/2 (within P where neither neighbour is fitted).
+- ``"compress"``: runs of short G1 moves are fitted by one C⁴ quintic B-spline within 0.85 P of
+  the programmed polyline (as CNC "compressors" such as Siemens COMPCAD or Fanuc nano smoothing
+  do); moves no spline fits are merged where near-collinear (within P/2), then every corner is
+  blended.
 - ``"off"``: no geometry is added; the planners cap the feed at each corner.
 
 What is blended: non-stop junctions in G64 between feed moves that are lines, non-spiral arcs or
@@ -17,7 +18,16 @@ curvature vector jumps. Not blended: exact stops (G61, G61.1), dwells, pauses, r
 (turns ≥ ``MAX_TURN``), user NURBS (G5.x, G6.2) and spiral arcs. A blend uses at most
 ``SHARE`` of each neighbour (so consecutive blends never overlap, however short the moves); its
 deviation from the programmed corner is measured on the blend itself and the blend is shrunk until
-it is within its tolerance. Where no blend fits, the junction stays a corner with today's cap.
+it is within its tolerance. Next to a fitted spline or a merged line the blend is measured against
+the programmed moves it stands for (``DIRECT_MARGIN`` of P), not the spline's own deviation added
+to the blend's. Where no blend fits, the junction stays a corner with today's cap.
+
+Corner clusters: a short item (at most ``CLUSTER_MOVES`` moves and ``CLUSTER_LENGTH`` tolerances
+long) between two blended corners inside one G1 run (so that the lazy path's windows, which start
+only where no run continues, see the same clusters) is replaced, together with both blends, by one
+blend from the item before to the item after, measured against the programmed moves, where that
+blend's peak |C‴| is lower: at sharp corners within a small P the feed is held by the v³|C‴| jerk
+term, and a short neighbour limits each blend to half of it.
 """
 
 from __future__ import annotations
@@ -32,7 +42,7 @@ import numpy as np
 from cnc_emu.config import SMOOTHING_MODES
 from cnc_emu.errors import GeometryError
 from cnc_emu.geometry.blend import blend_lambda, g2_blend
-from cnc_emu.geometry.compress import compress_runs, merge_collinear
+from cnc_emu.geometry.compress import MAX_RUN_MOVE, _runs, compress_runs, merge_collinear
 from cnc_emu.geometry.curves import (
     Arc,
     ArrayLike,
@@ -49,6 +59,11 @@ SHARE = 0.5  # of each neighbour's length a blend may use
 CURVATURE_JUMP = 1e-3  # [1/mm] a tangent join with a larger |Δ(κN)| is blended
 DEV_SAMPLES = 41  # points on a blend where its deviation is measured
 MIN_TRIM = 1e-6  # [mm] smaller blends are not worth it
+DIRECT_CHECK = True  # blends next to fitted or merged items: measured against the program
+DIRECT_MARGIN = 0.97  # share of the tolerance such a blend's samples may use
+CLUSTER_MOVES = 4  # programmed moves in a short item a cluster blend may replace (0: none)
+CLUSTER_LENGTH = 20.0  # [tolerances] a longer item is not replaced by a cluster blend
+CLUSTER_GAIN = 1.0  # a cluster blend must bring the peak |C‴| below this share of the old one
 MIN_SPEED_RATIO = 0.2  # a blend whose parametric speed dips below this share is rejected
 
 
@@ -167,11 +182,15 @@ def corner_blend(
     avail_a: float,
     avail_b: float,
     used: Callable[[float, float], float] | None = None,
+    programmed: Callable[[float, float], np.ndarray] | None = None,
 ) -> Blend | None:
     """The G2 blend at the join a → b within ``tolerance``, or None where none fits.
 
     ``used(da, db)``: the part of the tolerance that the neighbours already use (a fitted spline's
     own deviation) where the blend trims ``da`` off ``a`` and ``db`` off ``b``.
+    ``programmed(da, db)``: the programmed polyline the trimmed pieces stand for (where a or b is
+    a fitted spline or a merged line); the blend is then measured against it directly, with all
+    of the tolerance (``used`` is not needed).
     """
     if tolerance <= 0 or avail_a < MIN_TRIM or avail_b < MIN_TRIM:
         return None
@@ -188,16 +207,21 @@ def corner_blend(
     for _ in range(12):
         if min(da, db) < MIN_TRIM:
             return None
-        tol = tolerance - (used(da, db) if used is not None else 0.0)
+        if programmed is None:
+            tol = tolerance - (used(da, db) if used is not None else 0.0)
+        else:  # all of it, less the sampling margin (the polyline's vertices are near the samples)
+            tol = DIRECT_MARGIN * tolerance
         if tol <= 0:
             da, db = da * 0.5, db * 0.5
             continue
         pa, tpa, ka = _frame(a, a.length - da)
         pb, tpb, kb = _frame(b, db)
-        lam = blend_lambda(turn, 0.5 * (da + db))
+        # a cluster blend spans skipped moves: its reach follows the chord (≤ da + db otherwise)
+        lam = blend_lambda(turn, max(0.5 * (da + db), 0.5 * float(np.linalg.norm(pb - pa))))
         curve = g2_blend(pa, tpa, ka, pb, tpb, kb, lam)
         x = curve(np.linspace(0.0, 1.0, DEV_SAMPLES))
-        dev = float(np.max(_dist_to_polyline(x, _removed_polyline(a, b, da, db))))
+        ref = _removed_polyline(a, b, da, db) if programmed is None else programmed(da, db)
+        dev = float(np.max(_dist_to_polyline(x, ref)))
         if not math.isfinite(dev):
             return None
         if dev <= tol and _monotone(curve):
@@ -228,6 +252,7 @@ class Smoothed:
     fitted_runs: int = 0
     fitted_moves: int = 0
     merged_moves: int = 0
+    clusters: int = 0  # short items replaced, with the blends at their ends, by one blend
 
 
 def _is_feed(seg) -> bool:
@@ -249,10 +274,95 @@ def _used_near(item: tuple, at_end: bool, trim: float) -> float:
     return curve.deviation_between(float(u0), float(u1))
 
 
+def _programmed_near(
+    segments: list,
+    ia: tuple,
+    ib: tuple,
+    da: float,
+    db: float,
+    tol: float,
+    skipped: tuple[int, int] | None = None,
+) -> np.ndarray:
+    """The programmed polyline around the join of items ia → ib that a blend trimming da off ia
+    and db off ib may come near: the original moves at ia's end and ib's start covering at least
+    the trimmed length (plus a margin of the tolerance), through the programmed corner, and the
+    moves ``skipped`` (first, last) between them that a cluster blend replaces whole."""
+
+    def piece(c: Curve, s0: float, s1: float) -> np.ndarray:
+        if isinstance(c, Line):
+            return c(c.u_at_length(np.array([s0, s1])))
+        return c(c.u_at_length(np.linspace(s0, s1, 33)))
+
+    def moves(i0: int, i1: int, need: float, at_end: bool) -> np.ndarray:
+        idx = range(i1, i0 - 1, -1) if at_end else range(i0, i1 + 1)
+        pts: list[np.ndarray] = []
+        got = 0.0
+        for i in idx:
+            c = segments[i].curve
+            p = piece(c, 0.0, c.length)
+            pts.append(p[::-1] if at_end else p)
+            got += c.length
+            if got >= need:
+                break
+        out = np.vstack([pts[0]] + [p[1:] for p in pts[1:]])
+        return out[::-1] if at_end else out
+
+    margin = 1.5
+    pa = moves(ia[0], ia[1], margin * da + 2.0 * tol, True)
+    pb = moves(ib[0], ib[1], margin * db + 2.0 * tol, False)
+    if skipped is not None:
+        pm = moves(skipped[0], skipped[1], math.inf, False)
+        return np.vstack([pa, pm[1:], pb[1:]])
+    return np.vstack([pa, pb[1:]])
+
+
 def _curvature_jump(a: Curve, b: Curve) -> float:
     ka = _frame(a, a.length)[2]
     kb = _frame(b, 0.0)[2]
     return float(np.linalg.norm(ka - kb))
+
+
+def _jerk_peak(curve: Curve | None) -> float:
+    """Peak |C_sss| (1/mm²) on a blend, from its samples; inf for no blend (a corner)."""
+    if curve is None:
+        return math.inf
+    u = np.linspace(*curve.interval, DEV_SAMPLES)
+    _, _, c3 = s_derivatives(curve.derivatives(u, 3))
+    return float(np.max(np.linalg.norm(c3, axis=1)))
+
+
+def _cluster(
+    segments: list,
+    items: list,
+    k: int,
+    blends: list,
+    candidate: list[bool],
+    joined: set[int],
+    tol_of: Callable,
+    skip: list[bool],
+) -> Blend | None:
+    """The blend from item k-1 to item k+1 over the short item k, where it beats the two blends
+    at item k's ends (lower peak |C‴|), else None."""
+    if skip[k - 1] or not (candidate[k - 1] and candidate[k]):
+        return None
+    ia, im, ib = items[k - 1], items[k], items[k + 1]
+    if im[1] - im[0] + 1 > CLUSTER_MOVES or not (ia[1] in joined and im[1] in joined):
+        return None
+    tol = tol_of(segments[ia[1]])
+    if tol_of(segments[im[1]]) != tol or im[2].length > CLUSTER_LENGTH * tol:
+        return None
+    ca, cb = ia[2], ib[2]
+    if not (blendable(ca) and blendable(cb)):
+        return None
+    old = max(_jerk_peak(b.curve if b is not None else None) for b in (blends[k - 1], blends[k]))
+
+    def programmed(da: float, db: float) -> np.ndarray:
+        return _programmed_near(segments, ia, ib, da, db, tol, (im[0], im[1]))
+
+    b = corner_blend(ca, cb, tol, SHARE * ca.length, SHARE * cb.length, None, programmed)
+    if b is None or not _jerk_peak(b.curve) < CLUSTER_GAIN * old:
+        return None
+    return b
 
 
 def smooth_segments(
@@ -289,6 +399,7 @@ def smooth_segments(
     # 2. a blend at each junction between items
     m = len(items)
     blends: list[Blend | None] = [None] * max(0, m - 1)
+    candidate = [False] * max(0, m - 1)
     for k in range(m - 1):
         i_last = items[k][1]
         sa, sb = segments[i_last], segments[items[k + 1][0]]
@@ -301,6 +412,7 @@ def smooth_segments(
         turn = math.acos(float(np.clip(np.dot(ta, tb), -1.0, 1.0)))
         if turn >= MAX_TURN:
             continue
+        candidate[k] = True
         if turn < TANGENT_ANGLE and _curvature_jump(ca, cb) < CURVATURE_JUMP:
             continue
         ia, ib = items[k], items[k + 1]
@@ -308,16 +420,51 @@ def smooth_segments(
         def used(da: float, db: float, ia=ia, ib=ib) -> float:
             return max(_used_near(ia, True, da), _used_near(ib, False, db))
 
-        blends[k] = corner_blend(ca, cb, tol_of(sa), SHARE * ca.length, SHARE * cb.length, used)
+        tol_k = tol_of(sa)
+
+        def programmed(da: float, db: float, ia=ia, ib=ib, t=tol_k) -> np.ndarray:
+            return _programmed_near(segments, ia, ib, da, db, t)
+
+        direct = DIRECT_CHECK and (ia[3] > 0 or ib[3] > 0)
+        blends[k] = corner_blend(
+            ca, cb, tol_k, SHARE * ca.length, SHARE * cb.length, used,
+            programmed if direct else None,
+        )  # fmt: skip
+    # 2b. corner clusters: a short item between two corners inside one G1 run is replaced, with
+    # both blends, by one blend from the item before to the item after, where that one has the
+    # lower peak |C‴| (the v³ jerk term that holds the feed at sharp corners)
+    skip = [False] * m
+    if CLUSTER_MOVES > 0 and m >= 3:
+        max_move = MAX_RUN_MOVE if mode == "compress" else math.inf
+        joined: set[int] = set()
+        for r0, r1 in _runs(segments, stops | no_merge_after, tol_of, max_move):
+            joined.update(range(r0, r1))  # junction j (moves j → j+1) lies inside a G1 run
+        k = 1
+        while k < m - 1:
+            blend_k = _cluster(segments, items, k, blends, candidate, joined, tol_of, skip)
+            if blend_k is not None:
+                skip[k] = True
+                blends[k - 1], blends[k] = blend_k, None
+                out.clusters += 1
+                k += 2  # the item after keeps its start for this blend
+            else:
+                k += 1
     # 3. the new segment list
+    into: Blend | None = None  # the blend that ends at the next emitted item
     for k, (i0, i1, curve, _) in enumerate(items):
         seg = segments[i0]
-        s0 = blends[k - 1].trim_b if k > 0 and blends[k - 1] is not None else 0.0
-        s1 = curve.length - (blends[k].trim_a if k < m - 1 and blends[k] is not None else 0.0)
+        if skip[k]:  # replaced by the cluster blend emitted before it
+            for i in range(i0, i1 + 1):
+                out.start_of[i] = len(out.segments) - 1
+                out.end_of[i] = len(out.segments) - 1
+            continue
+        s0 = into.trim_b if into is not None else 0.0
+        after = blends[k] if k < m - 1 else None
+        s1 = curve.length - (after.trim_a if after is not None else 0.0)
         first_new = len(out.segments)
         for i in range(i0, i1 + 1):
             out.start_of[i] = first_new
-        if k > 0 and blends[k - 1] is not None:
+        if into is not None:
             out.start_of[i0] = first_new - 1  # the blend before it
         if s1 - s0 > 1e-9:
             piece = curve if (s0 == 0.0 and s1 == curve.length) else trim(curve, s0, s1)
@@ -329,16 +476,14 @@ def smooth_segments(
             )
         for i in range(i0, i1 + 1):
             out.end_of[i] = max(len(out.segments) - 1, 0)
-        if k < m - 1 and blends[k] is not None:
-            nxt = segments[items[k + 1][0]]
-            out.segments.append(
-                replace(
-                    segments[i1],
-                    curve=blends[k].curve,
-                    feed=min(segments[i1].feed, nxt.feed),
-                    line=nxt.line,
-                )
-            )
+        into = after
+        if after is not None:
+            j = k + 2 if k + 1 < m - 1 and skip[k + 1] else k + 1
+            nxt = segments[items[j][0]]
+            feed = min(segments[i1].feed, nxt.feed)
+            if j == k + 2:
+                feed = min(feed, segments[items[k + 1][0]].feed)
+            out.segments.append(replace(segments[i1], curve=after.curve, feed=feed, line=nxt.line))
             out.blends += 1
     out.start_of[n] = len(out.segments)
     return out

@@ -231,3 +231,58 @@ def test_g64_q_sets_the_merge_and_q0_keeps_every_move():
         )
         sm = kept.extras["smoothing"]
         assert sm["merged_moves"] == 0 and sm["fitted_moves"] == 0 and sm["blends"] == 4
+
+
+def _polyline_of(src: str) -> np.ndarray:
+    m = load_machine("default")
+    off = Path.from_program(parse_string(src, "p.ngc", m), m, smoothing="off")
+    return np.vstack([off.segments[0].curve.start] + [s.curve.end for s in off.segments])
+
+
+def _max_deviation(path: Path, poly: np.ndarray) -> float:
+    return max(
+        float(seg_dist(s.curve(np.linspace(*s.curve.interval, 400)), poly).max())
+        for s in path.segments
+    )
+
+
+# two moves too few for a spline, a 0.0006 mm kink between them, between long lines
+LEFTOVER = "G21 G90 G64 P0.01\nG0 X0 Y0 Z0\nG1 X10 F3000\nX10.3 Y0.0006\nX10.6\nX10.6 Y10\nM2\n"
+
+
+def test_compress_merges_near_collinear_moves_no_spline_fits():
+    m = load_machine("default")
+    path = Path.from_program(parse_string(LEFTOVER, "l.ngc", m), m, smoothing="compress")
+    assert path.extras["smoothing"]["merged_moves"] == 2
+    assert path.extras["smoothing"]["fitted_moves"] == 0
+    assert _max_deviation(path, _polyline_of(LEFTOVER)) <= 0.01
+
+
+# a 0.04 mm move between two 31° corners (a corner cluster), inside one G1 run
+CLUSTER = "G21 G90 G64 P0.02\nG0 X0 Y0 Z0\nG1 X4 F3000\nX4.03 Y0.03\nX8 Y0.06\nM2\n"
+
+
+def test_a_short_move_between_two_corners_becomes_one_blend(monkeypatch):
+    import cnc_emu.geometry.smoothing as sm
+
+    m = load_machine("default")
+    prog = parse_string(CLUSTER, "c.ngc", m)
+    poly = _polyline_of(CLUSTER)
+
+    def peak_jerk(path: Path) -> float:
+        peaks = []
+        for s in path.segments:
+            d = s.curve.derivatives(np.linspace(*s.curve.interval, 2001), 3)
+            peaks.append(np.linalg.norm(s_derivatives(d)[2], axis=1).max())
+        return float(max(peaks))
+
+    one = Path.from_program(prog, m, smoothing="blend")
+    kinds = [type(s.curve).__name__ for s in one.segments]
+    assert kinds == ["Line", "BezierCurve", "Line"], kinds
+    assert _max_deviation(one, poly) <= 0.02
+    assert_g2(one.segments[0].curve, one.segments[1].curve)
+    assert_g2(one.segments[1].curve, one.segments[2].curve)
+    monkeypatch.setattr(sm, "CLUSTER_MOVES", 0)
+    two = Path.from_program(prog, m, smoothing="blend")
+    assert [type(s.curve).__name__ for s in two.segments].count("BezierCurve") == 2
+    assert peak_jerk(one) < 0.5 * peak_jerk(two)
