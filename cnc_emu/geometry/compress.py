@@ -37,6 +37,7 @@ FIT_SHARE_SPLINE = 0.85  # share a fitted spline may use (blends measure what is
 MAX_RUN_TURN = math.radians(60.0)  # [rad] a sharper turn ends a run (it becomes a blended corner)
 MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
+TINY_MOVE = 1.0  # [tolerances] a move this short joins a long line's run (to be merged into it)
 MAX_RUN_POINTS = 4000  # longer runs are fitted in pieces
 FIT_ROUNDS = 30
 SAMPLES_PER_MOVE = 6  # spline samples per data interval for the deviation check
@@ -85,7 +86,12 @@ class FittedSpline(Nurbs):
 
 
 def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -> list:
-    """Maximal runs [i0, i1] of feed lines in G64 with one feed and tolerance, and gentle turns."""
+    """Maximal runs [i0, i1] of feed lines in G64 with one feed and tolerance, and gentle turns.
+
+    Lines longer than ``max_move`` join a run only through a tiny neighbour (``TINY_MOVE``
+    tolerances or shorter, at any turn), which can then be merged into them; a long line alone
+    is a run of one move.
+    """
     runs = []
     i = 0
     n = len(segments)
@@ -95,9 +101,14 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
             isinstance(seg.curve, Line)
             and seg.kind.value == "feed"
             and seg.path_mode.value == "G64"
-            and seg.curve.length <= max_move
             and getattr(seg, "naive_tolerance", None) != 0.0  # G64 Q0: the moves stay
         )
+
+    def long(seg) -> bool:
+        return seg.curve.length > max_move
+
+    def tiny(seg) -> bool:
+        return seg.curve.length <= TINY_MOVE * tol_of(seg)
 
     while i < n:
         if not ok(segments[i]):
@@ -108,7 +119,10 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
             a, b = segments[j], segments[j + 1]
             if a.feed != b.feed or tol_of(a) != tol_of(b) or _q(a) != _q(b):
                 break
-            if float(np.dot(a.curve.direction, b.curve.direction)) < math.cos(MAX_RUN_TURN):
+            if long(a) or long(b):
+                if not ((long(a) and tiny(b)) or (tiny(a) and long(b))):
+                    break
+            elif float(np.dot(a.curve.direction, b.curve.direction)) < math.cos(MAX_RUN_TURN):
                 break
             j += 1
         runs.append((i, j))
@@ -181,11 +195,33 @@ def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[It
     for i0, i1 in _runs(segments, breaks, tol_of, MAX_RUN_MOVE):
         items.extend(_singles(last + 1, i0 - 1, segments))
         last = i1
-        start = i0
-        while start <= i1:
-            stop = min(i1, start + MAX_RUN_POINTS - 1)
-            items.extend(_fit_or_split(segments, start, stop, tol_of))
-            start = stop + 1
+        # long lines (joined through tiny moves) are not fitted: the short pieces between them
+        # are, where long enough; the rest is merged with the long lines next to it
+        pieces: list[tuple[int, int, bool]] = []  # (first, last, fit it)
+        a = i0
+        for i in range(i0, i1 + 1):
+            if segments[i].curve.length > MAX_RUN_MOVE:
+                if i > a:
+                    pieces.append((a, i - 1, i - a >= MIN_RUN_MOVES))
+                pieces.append((i, i, False))
+                a = i + 1
+        if a <= i1:
+            pieces.append((a, i1, i1 - a + 1 >= MIN_RUN_MOVES or a == i0))
+        acc = -1  # first move of the pending merge range
+        for p0, p1, fit in pieces:
+            if not fit:
+                acc = p0 if acc < 0 else acc
+                continue
+            if acc >= 0:
+                items.extend(_leftover(segments, acc, p0 - 1, tol_of))
+                acc = -1
+            start = p0
+            while start <= p1:
+                stop = min(p1, start + MAX_RUN_POINTS - 1)
+                items.extend(_fit_or_split(segments, start, stop, tol_of))
+                start = stop + 1
+        if acc >= 0:
+            items.extend(_leftover(segments, acc, i1, tol_of))
     items.extend(_singles(last + 1, len(segments) - 1, segments))
     return items
 

@@ -286,3 +286,28 @@ def test_a_short_move_between_two_corners_becomes_one_blend(monkeypatch):
     two = Path.from_program(prog, m, smoothing="blend")
     assert [type(s.curve).__name__ for s in two.segments].count("BezierCurve") == 2
     assert peak_jerk(one) < 0.5 * peak_jerk(two)
+
+
+# a 0.008 mm move after an 8 mm line, then a 62° climb (3D_Chips has 55 of these)
+TINY_AFTER_LONG = (
+    "G21 G90 G64 P0.1\nG0 X0 Y0 Z0\nG1 Y8 F3000\nY8.008 Z0.002\nY8.094 Z0.36\nY8.3 Z1.2\n"
+    "Y8.6 Z2.3\nY9 Z3.4\nM2\n"
+)
+
+
+@pytest.mark.parametrize("lazy", [False, True])
+def test_a_tiny_move_next_to_a_long_line_is_merged_into_it(lazy):
+    from cnc_emu.geometry.lazy_path import LazyPath
+
+    m = load_machine("default")
+    prog = parse_string(TINY_AFTER_LONG, "t.ngc", m)
+    path = (LazyPath if lazy else Path).from_program(prog, m, smoothing="compress")
+    segs = [path.segments[i] for i in range(len(path))]
+    kinds = [type(s.curve).__name__ for s in segs]
+    assert kinds == ["Line", "BezierCurve", "SubCurve"], kinds  # one blend, not two 8 µm ones
+    if not lazy:
+        assert path.extras["smoothing"]["merged_moves"] == 2
+    assert segs[1].curve.length > 0.1
+    poly = _polyline_of(TINY_AFTER_LONG)
+    for s in segs:
+        assert seg_dist(s.curve(np.linspace(*s.curve.interval, 400)), poly).max() <= 0.1
