@@ -13,8 +13,9 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
   the third differences of the control points, i.e. on ∫|C‴|²) on chord-length parameters. The
   penalty is the stiffest one (bisection in log scale) that keeps the spline within the
   tolerance, measured from samples of the spline to the polyline and verified finely where it
-  comes close; near the run's ends it is held to ``END_SHARE`` of the tolerance, so the corner
-  blends there keep most of it. A run that cannot be fitted is split at its sharpest turn; what
+  comes close (0.95 of the G64 tolerance, all of it up to the end points: the corner blends at
+  the run's ends are measured against the programmed moves, not against the spline). A run
+  that cannot be fitted is split at its sharpest turn; what
   still cannot be fitted is merged as LinuxCNC's detector does, within ``LEFTOVER_SHARE`` of the
   tolerance (a 0.01 mm move between two long ones would otherwise hold both corner blends to
   5 µm trims).
@@ -33,7 +34,7 @@ from scipy.linalg import solveh_banded
 from cnc_emu.geometry.curves import Curve, Line, Nurbs, segment_distances
 
 FIT_SHARE = 0.5  # share of the G64 tolerance a collinear merge may use
-FIT_SHARE_SPLINE = 0.85  # share a fitted spline may use (blends measure what is left locally)
+FIT_SHARE_SPLINE = 0.95  # share a fitted spline may use (blends are measured against the program)
 MAX_RUN_TURN = math.radians(60.0)  # [rad] a sharper turn ends a run (it becomes a blended corner)
 MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
@@ -47,8 +48,6 @@ PENALTY_STENCIL = (-1.0, 3.0, -3.0, 1.0)  # third differences of the control poi
 DEGREE = 5  # quintic: the third derivative (the jerk term) is continuous
 _BW = max(DEGREE, len(PENALTY_STENCIL) - 1)  # bandwidth of the normal equations
 WEIGHT_STEP = 0.3  # the bisection stops when the bracket is this narrow (ratio)
-END_ZONE_TOL = 10.0  # [tolerances] the stretch at each end held to END_SHARE of the tolerance
-END_SHARE = 0.35
 FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
 MERGE_MAX = 200  # moves merged into one line at most
@@ -335,12 +334,6 @@ def _deviation(spl: BSpline, ts: np.ndarray, seg: np.ndarray, pts: np.ndarray) -
     return segment_distances(spl(ts)[:, None, :], pts[k], pts[k + 1]).min(axis=1)
 
 
-def _limit(ts: np.ndarray, total: float, tol: float) -> np.ndarray:
-    """The tolerance at each sample: END_SHARE of it near the run's ends, all of it elsewhere."""
-    from_end = np.minimum(ts, 1.0 - ts) * total
-    return np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
-
-
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     """A clamped quintic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
 
@@ -357,7 +350,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
     ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty
-    lim = FIT_MARGIN * _limit(ts, total, tol)
+    lim = FIT_MARGIN * tol
 
     def attempt(weight: float, fine: bool):
         """(control points, ok, worst deviation, deviations) for one uniform penalty."""
@@ -377,7 +370,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
             if np.any(near):
                 fts, fseg = _samples(t, pts, tol, only=near, fine=True)
                 fdev = _deviation(spl, fts, fseg, pts)
-                ok = bool(np.all(fdev <= _limit(fts, total, tol)))
+                ok = bool(np.all(fdev <= tol))
                 worst = max(worst, float(np.max(fdev)))
         return ctrl, ok, worst, dev
 

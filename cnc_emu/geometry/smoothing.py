@@ -6,7 +6,7 @@ Three modes (``[planning] smoothing`` in the machine TOML):
   stay within Q of the line through their ends become that line, Q defaulting to P), then every
   corner gets a curvature-continuous quintic blend (``cnc_emu.geometry.blend``). The merge may use
   at most half of P, the blend the rest, so the path never leaves P.
-- ``"compress"``: runs of short G1 moves are fitted by one C⁴ quintic B-spline within 0.85 P of
+- ``"compress"``: runs of short G1 moves are fitted by one C⁴ quintic B-spline within 0.95 P of
   the programmed polyline (as CNC "compressors" such as Siemens COMPCAD or Fanuc nano smoothing
   do); moves no spline fits are merged where near-collinear (within P/2), then every corner is
   blended.
@@ -61,6 +61,7 @@ DEV_SAMPLES = 41  # points on a blend where its deviation is measured
 MIN_TRIM = 1e-6  # [mm] smaller blends are not worth it
 DIRECT_CHECK = True  # blends next to fitted or merged items: measured against the program
 DIRECT_MARGIN = 0.97  # share of the tolerance such a blend's samples may use
+DIRECT_STEP = 0.05  # [tolerances] largest spacing of those samples
 CLUSTER_MOVES = 4  # programmed moves in a short item a cluster blend may replace (0: none)
 CLUSTER_LENGTH = 20.0  # [tolerances] a longer item is not replaced by a cluster blend
 CLUSTER_GAIN = 1.0  # a cluster blend must bring the peak |C‴| below this share of the old one
@@ -219,7 +220,11 @@ def corner_blend(
         # a cluster blend spans skipped moves: its reach follows the chord (≤ da + db otherwise)
         lam = blend_lambda(turn, max(0.5 * (da + db), 0.5 * float(np.linalg.norm(pb - pa))))
         curve = g2_blend(pa, tpa, ka, pb, tpb, kb, lam)
-        x = curve(np.linspace(0.0, 1.0, DEV_SAMPLES))
+        n_dev = DEV_SAMPLES
+        if programmed is not None:  # samples at most DIRECT_STEP·P apart (control polygon)
+            poly_len = float(np.sum(np.linalg.norm(np.diff(curve.points, axis=0), axis=1)))
+            n_dev = max(n_dev, min(4000, int(math.ceil(poly_len / (DIRECT_STEP * tolerance)))))
+        x = curve(np.linspace(0.0, 1.0, n_dev))
         ref = _removed_polyline(a, b, da, db) if programmed is None else programmed(da, db)
         dev = float(np.max(_dist_to_polyline(x, ref)))
         if not math.isfinite(dev):
