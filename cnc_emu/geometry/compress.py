@@ -13,9 +13,12 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
   the third differences of the control points, i.e. on ∫|C‴|²) on chord-length parameters. The
   penalty is the stiffest one (bisection in log scale) that keeps the spline within the
   tolerance, measured from samples of the spline to the polyline and verified finely where it
-  comes close; near the run's ends it is held to ``END_SHARE`` of the tolerance, so the corner
-  blends there keep most of it. A run that cannot be fitted is split at its sharpest turn; what
-  still cannot be fitted stays as its lines.
+  comes close (0.95 of the G64 tolerance, all of it up to the end points: the corner blends at
+  the run's ends are measured against the programmed moves, not against the spline). A run
+  that cannot be fitted is split at its sharpest turn; what
+  still cannot be fitted is merged as LinuxCNC's detector does, within ``LEFTOVER_SHARE`` of the
+  tolerance (a 0.01 mm move between two long ones would otherwise hold both corner blends to
+  5 µm trims).
 """
 
 from __future__ import annotations
@@ -31,10 +34,11 @@ from scipy.linalg import solveh_banded
 from cnc_emu.geometry.curves import Curve, Line, Nurbs, segment_distances
 
 FIT_SHARE = 0.5  # share of the G64 tolerance a collinear merge may use
-FIT_SHARE_SPLINE = 0.85  # share a fitted spline may use (blends measure what is left locally)
+FIT_SHARE_SPLINE = 0.95  # share a fitted spline may use (blends are measured against the program)
 MAX_RUN_TURN = math.radians(60.0)  # [rad] a sharper turn ends a run (it becomes a blended corner)
 MAX_RUN_MOVE = 5.0  # [mm] a longer line ends a run (it stays a line)
 MIN_RUN_MOVES = 3  # fewer moves are not fitted
+TINY_MOVE = 1.0  # [tolerances] a move this short joins a long line's run (to be merged into it)
 MAX_RUN_POINTS = 4000  # longer runs are fitted in pieces
 FIT_ROUNDS = 30
 SAMPLES_PER_MOVE = 6  # spline samples per data interval for the deviation check
@@ -44,11 +48,10 @@ PENALTY_STENCIL = (-1.0, 3.0, -3.0, 1.0)  # third differences of the control poi
 DEGREE = 5  # quintic: the third derivative (the jerk term) is continuous
 _BW = max(DEGREE, len(PENALTY_STENCIL) - 1)  # bandwidth of the normal equations
 WEIGHT_STEP = 0.3  # the bisection stops when the bracket is this narrow (ratio)
-END_ZONE_TOL = 10.0  # [tolerances] the stretch at each end held to END_SHARE of the tolerance
-END_SHARE = 0.35
 FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
 MERGE_MAX = 200  # moves merged into one line at most
+LEFTOVER_SHARE = 0.5  # share of the tolerance a merge of moves no spline fits may use
 
 Item = tuple[int, int, Curve, float]
 
@@ -82,7 +85,12 @@ class FittedSpline(Nurbs):
 
 
 def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -> list:
-    """Maximal runs [i0, i1] of feed lines in G64 with one feed and tolerance, and gentle turns."""
+    """Maximal runs [i0, i1] of feed lines in G64 with one feed and tolerance, and gentle turns.
+
+    Lines longer than ``max_move`` join a run only through a tiny neighbour (``TINY_MOVE``
+    tolerances or shorter, at any turn), which can then be merged into them; a long line alone
+    is a run of one move.
+    """
     runs = []
     i = 0
     n = len(segments)
@@ -92,9 +100,14 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
             isinstance(seg.curve, Line)
             and seg.kind.value == "feed"
             and seg.path_mode.value == "G64"
-            and seg.curve.length <= max_move
             and getattr(seg, "naive_tolerance", None) != 0.0  # G64 Q0: the moves stay
         )
+
+    def long(seg) -> bool:
+        return seg.curve.length > max_move
+
+    def tiny(seg) -> bool:
+        return seg.curve.length <= TINY_MOVE * tol_of(seg)
 
     while i < n:
         if not ok(segments[i]):
@@ -105,7 +118,10 @@ def _runs(segments: list, breaks: set[int], tol_of: Callable, max_move: float) -
             a, b = segments[j], segments[j + 1]
             if a.feed != b.feed or tol_of(a) != tol_of(b) or _q(a) != _q(b):
                 break
-            if float(np.dot(a.curve.direction, b.curve.direction)) < math.cos(MAX_RUN_TURN):
+            if long(a) or long(b):
+                if not ((long(a) and tiny(b)) or (tiny(a) and long(b))):
+                    break
+            elif float(np.dot(a.curve.direction, b.curve.direction)) < math.cos(MAX_RUN_TURN):
                 break
             j += 1
         runs.append((i, j))
@@ -132,26 +148,32 @@ def merge_collinear(segments: list, breaks: set[int], tol_of: Callable) -> list[
     for i0, i1 in _runs(segments, breaks, tol_of, math.inf):
         items.extend(_singles(last + 1, i0 - 1, segments))
         last = i1
-        pts = _points(segments, i0, i1)
-        q = FIT_SHARE * tol_of(segments[i0])
-        if _q(segments[i0]) is not None:
-            q = min(q, float(_q(segments[i0])))  # G64 Q, within half of P
-        a = 0
-        while a <= i1 - i0:
-            b = a + 1  # points a..b: moves a..b-1 of the run
-            used = 0.0
-            while b + 1 <= i1 - i0 + 1 and b - a < MERGE_MAX:
-                dev = _dist_to_chord(pts[a + 1 : b + 1], pts[a], pts[b + 1])
-                if dev > q:
-                    break
-                used = max(used, dev)
-                b += 1
-            if b - a == 1:
-                items.append((i0 + a, i0 + a, segments[i0 + a].curve, 0.0))
-            else:
-                items.append((i0 + a, i0 + b - 1, Line(pts[a], pts[b]), used))
-            a = b
+        items.extend(_merge_run(segments, i0, i1, FIT_SHARE * tol_of(segments[i0])))
     items.extend(_singles(last + 1, len(segments) - 1, segments))
+    return items
+
+
+def _merge_run(segments: list, i0: int, i1: int, q: float) -> list[Item]:
+    """Greedy merge of the lines i0..i1: each merged line keeps the skipped points within q."""
+    if _q(segments[i0]) is not None:
+        q = min(q, float(_q(segments[i0])))  # G64 Q, within the share of P
+    pts = _points(segments, i0, i1)
+    items: list[Item] = []
+    a = 0
+    while a <= i1 - i0:
+        b = a + 1  # points a..b: moves a..b-1 of the run
+        used = 0.0
+        while b + 1 <= i1 - i0 + 1 and b - a < MERGE_MAX:
+            dev = _dist_to_chord(pts[a + 1 : b + 1], pts[a], pts[b + 1])
+            if dev > q:
+                break
+            used = max(used, dev)
+            b += 1
+        if b - a == 1:
+            items.append((i0 + a, i0 + a, segments[i0 + a].curve, 0.0))
+        else:
+            items.append((i0 + a, i0 + b - 1, Line(pts[a], pts[b]), used))
+        a = b
     return items
 
 
@@ -172,11 +194,33 @@ def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[It
     for i0, i1 in _runs(segments, breaks, tol_of, MAX_RUN_MOVE):
         items.extend(_singles(last + 1, i0 - 1, segments))
         last = i1
-        start = i0
-        while start <= i1:
-            stop = min(i1, start + MAX_RUN_POINTS - 1)
-            items.extend(_fit_or_split(segments, start, stop, tol_of))
-            start = stop + 1
+        # long lines (joined through tiny moves) are not fitted: the short pieces between them
+        # are, where long enough; the rest is merged with the long lines next to it
+        pieces: list[tuple[int, int, bool]] = []  # (first, last, fit it)
+        a = i0
+        for i in range(i0, i1 + 1):
+            if segments[i].curve.length > MAX_RUN_MOVE:
+                if i > a:
+                    pieces.append((a, i - 1, i - a >= MIN_RUN_MOVES))
+                pieces.append((i, i, False))
+                a = i + 1
+        if a <= i1:
+            pieces.append((a, i1, i1 - a + 1 >= MIN_RUN_MOVES or a == i0))
+        acc = -1  # first move of the pending merge range
+        for p0, p1, fit in pieces:
+            if not fit:
+                acc = p0 if acc < 0 else acc
+                continue
+            if acc >= 0:
+                items.extend(_leftover(segments, acc, p0 - 1, tol_of))
+                acc = -1
+            start = p0
+            while start <= p1:
+                stop = min(p1, start + MAX_RUN_POINTS - 1)
+                items.extend(_fit_or_split(segments, start, stop, tol_of))
+                start = stop + 1
+        if acc >= 0:
+            items.extend(_leftover(segments, acc, i1, tol_of))
     items.extend(_singles(last + 1, len(segments) - 1, segments))
     return items
 
@@ -184,12 +228,12 @@ def compress_runs(segments: list, breaks: set[int], tol_of: Callable) -> list[It
 def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[Item]:
     """Fit moves i0..i1; where no spline fits, split at the sharpest inner turn and try again."""
     if i1 - i0 + 1 < MIN_RUN_MOVES:
-        return _singles(i0, i1, segments)
+        return _leftover(segments, i0, i1, tol_of)
     fit = fit_polyline(_points(segments, i0, i1), FIT_SHARE_SPLINE * tol_of(segments[i0]))
     if fit is not None:
         return [(i0, i1, fit, fit.deviation)]
     if i1 - i0 + 1 < 2 * MIN_RUN_MOVES:
-        return _singles(i0, i1, segments)
+        return _leftover(segments, i0, i1, tol_of)
     d = np.array([segments[i].curve.direction for i in range(i0, i1 + 1)])
     cos = np.sum(d[:-1] * d[1:], axis=1)
     lo, hi = MIN_RUN_MOVES - 1, len(cos) - MIN_RUN_MOVES
@@ -197,6 +241,13 @@ def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[It
     return _fit_or_split(segments, i0, i0 + k, tol_of) + _fit_or_split(
         segments, i0 + k + 1, i1, tol_of
     )
+
+
+def _leftover(segments: list, i0: int, i1: int, tol_of: Callable) -> list[Item]:
+    """Moves no spline fits: near-collinear ones merged within LEFTOVER_SHARE of the tolerance."""
+    if LEFTOVER_SHARE <= 0:
+        return _singles(i0, i1, segments)
+    return _merge_run(segments, i0, i1, LEFTOVER_SHARE * tol_of(segments[i0]))
 
 
 def _knot_vector(inner: np.ndarray) -> np.ndarray:
@@ -283,12 +334,6 @@ def _deviation(spl: BSpline, ts: np.ndarray, seg: np.ndarray, pts: np.ndarray) -
     return segment_distances(spl(ts)[:, None, :], pts[k], pts[k + 1]).min(axis=1)
 
 
-def _limit(ts: np.ndarray, total: float, tol: float) -> np.ndarray:
-    """The tolerance at each sample: END_SHARE of it near the run's ends, all of it elsewhere."""
-    from_end = np.minimum(ts, 1.0 - ts) * total
-    return np.where(from_end < END_ZONE_TOL * tol, END_SHARE * tol, tol)
-
-
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     """A clamped quintic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
 
@@ -305,7 +350,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
     ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty
-    lim = FIT_MARGIN * _limit(ts, total, tol)
+    lim = FIT_MARGIN * tol
 
     def attempt(weight: float, fine: bool):
         """(control points, ok, worst deviation, deviations) for one uniform penalty."""
@@ -325,7 +370,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
             if np.any(near):
                 fts, fseg = _samples(t, pts, tol, only=near, fine=True)
                 fdev = _deviation(spl, fts, fseg, pts)
-                ok = bool(np.all(fdev <= _limit(fts, total, tol)))
+                ok = bool(np.all(fdev <= tol))
                 worst = max(worst, float(np.max(fdev)))
         return ctrl, ok, worst, dev
 
