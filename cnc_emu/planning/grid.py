@@ -79,14 +79,17 @@ def _point_bound(
 
 def _segment_params(
     curve, feed: float, machine: MachineConfig, min_points: int, geo_jerk: float = JERK_SHARE
-) -> np.ndarray:
+) -> tuple[np.ndarray, list[np.ndarray] | None]:
+    """Parameters of a segment's grid points and, for curves refined here, the curve's
+    derivatives there (C and its first three, each (len(u), 3); None for lines and arcs). Each
+    refinement round evaluates the new midpoints only."""
     u0, u1 = curve.interval
     if isinstance(curve, Line):
-        return np.linspace(u0, u1, LINE_POINTS)
+        return np.linspace(u0, u1, LINE_POINTS), None
     if isinstance(curve, Arc):
         ang = curve.length * float(curve.curvature(u0)[0])
         n = max(3, int(math.ceil(ang / TURN_STEP)) + 1)
-        return np.linspace(u0, u1, n)
+        return np.linspace(u0, u1, n), None
     if (
         not isinstance(curve, Nurbs)
         or getattr(curve, "fitted", False)
@@ -101,9 +104,9 @@ def _segment_params(
             [np.linspace(edges[i], edges[i + 1], per + 1) for i in range(len(edges) - 1)]
         )
     )
+    d = curve.derivatives(u, 3)
+    c2, c3 = s_derivatives(d)[1:]
     for _ in range(14):
-        d = curve.derivatives(u, 3)
-        c1, c2, c3 = s_derivatives(d)
         ds = np.linalg.norm(np.diff(d[0], axis=0), axis=1)
         kap = np.linalg.norm(c2, axis=1)
         turn = 0.5 * (kap[1:] + kap[:-1]) * ds
@@ -113,8 +116,13 @@ def _segment_params(
         if not np.any(bad) or len(u) > MAX_POINTS_PER_SEGMENT:
             break
         mids = 0.5 * (u[:-1] + u[1:])[bad]
-        u = np.unique(np.concatenate((u, mids)))
-    return u
+        dm = curve.derivatives(mids, 3)
+        c2m, c3m = s_derivatives(dm)[1:]
+        u, first = np.unique(np.concatenate((u, mids)), return_index=True)
+        d = [np.concatenate((x, y))[first] for x, y in zip(d, dm)]
+        c2 = np.concatenate((c2, c2m))[first]
+        c3 = np.concatenate((c3, c3m))[first]
+    return u, d
 
 
 def corner_speed(
@@ -146,6 +154,17 @@ def corner_speed(
         v_a = float(np.min(np.where(dt > 1e-15, 0.5 * al * machine.period / dt, np.inf)))
         v_j = float(np.min(np.where(dt > 1e-15, 0.5 * jl * machine.period**2 / dt, np.inf)))
     return max(0.0, min(v_tol, v_a, v_j if jerk else np.inf))
+
+
+def curvature_jump_speeds(
+    c2_in: np.ndarray, c2_out: np.ndarray, machine: MachineConfig
+) -> np.ndarray:
+    """:func:`curvature_jump_speed` of many junctions at once (rows of ``c2_in``, ``c2_out``)."""
+    dk = np.abs(c2_out - c2_in)
+    jl = _axis_limits(machine, "max_jerk")
+    with np.errstate(divide="ignore"):
+        v2 = np.where(dk > 1e-12, 0.5 * jl * machine.period / dk, np.inf)
+    return np.sqrt(np.min(v2, axis=1))
 
 
 def curvature_jump_speed(c2_in: np.ndarray, c2_out: np.ndarray, machine: MachineConfig) -> float:
@@ -181,20 +200,25 @@ def build_grid(
     for i in range(first, last + 1):
         seg = path.segments[i]
         c = seg.curve
-        u = _segment_params(c, seg.feed, machine, min_points, geo_jerk)
-        d = c.derivatives(u, 3)
+        u, d = _segment_params(c, seg.feed, machine, min_points, geo_jerk)
+        if d is None:
+            d = c.derivatives(u, 3)
         c1, c2, c3 = s_derivatives(d)
         s_loc = c.arc_length_table(u)
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
         vb = _point_bound(c2, c3, seg.feed, machine, limits, geo_jerk)
         # curvature jumps at inner breakpoints
-        for ub in c.breakpoints() if limits else ():
+        ub = np.asarray(c.breakpoints(), dtype=float) if limits else np.zeros(0)
+        if len(ub):
             eps = 1e-9
-            dl = s_derivatives(c.derivatives(np.array([ub - eps]), 3))[1][0]
-            dr = s_derivatives(c.derivatives(np.array([ub + eps]), 3))[1][0]
-            k = int(np.argmin(np.abs(u - ub)))
-            caps.append((n_total + k, curvature_jump_speed(dl, dr, machine)))
+            dl = s_derivatives(c.derivatives(ub - eps, 3))[1]
+            dr = s_derivatives(c.derivatives(ub + eps, 3))[1]
+            # the nearest grid point (the first of two equally near ones)
+            k = np.clip(np.searchsorted(u, ub), 1, len(u) - 1)
+            k = np.where(np.abs(u[k - 1] - ub) <= np.abs(u[k] - ub), k - 1, k)
+            for kk, cap in zip(k.tolist(), curvature_jump_speeds(dl, dr, machine).tolist()):
+                caps.append((n_total + kk, cap))
         if i > first:
             # the junction point: keep the following segment's geometry, merge the bounds
             j = path.junctions[i - 1]

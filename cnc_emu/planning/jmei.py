@@ -261,6 +261,19 @@ def build_profile(
     corner state slot by slot for all spans at once. ``am``, ``jm``: the tangential limits, one
     per span or scalars.
     """
+    prof, anchors, _, _ = _build_spans(s_c, v_c, peaks, am, jm)
+    return prof, anchors
+
+
+def _build_spans(
+    s_c: np.ndarray,
+    v_c: np.ndarray,
+    peaks: np.ndarray,
+    am: float | np.ndarray,
+    jm: float | np.ndarray,
+) -> tuple[FeedProfile, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`build_profile`, and also each span's nine slots (dt, j and the start states s, v,
+    a; one row per span, which fixes its pieces) and the piece durations."""
     s_c = np.asarray(s_c, dtype=float)
     v_c = np.asarray(v_c, dtype=float)
     n = len(s_c) - 1
@@ -278,7 +291,7 @@ def build_profile(
     # cannot cruise at rest: a bell with a tiny peak instead
     tiny = no_cruise & (low <= V_EPS) & (cruise > 1e-12 * np.maximum(dist, 1.0))
     if np.any(tiny):
-        vp[tiny] = reachable_peak(
+        vp[tiny] = _reachable_peaks(
             v1[tiny], v2[tiny], dist[tiny], hi[tiny] * 4 + 1.0, am[tiny], jm[tiny]
         )
         bell = bell | tiny
@@ -324,7 +337,7 @@ def build_profile(
     v[anchors[ok]] = v_c[ok]
     t = np.concatenate(([0.0], np.cumsum(d)))
     prof = FeedProfile(t=t, s=s, v=np.maximum(v, 0.0), a=a, j=jj.ravel()[flat])
-    return prof, anchors
+    return prof, anchors, np.hstack((dt, jj, s0, v0, a0)), d
 
 
 def build_profile_reference(
@@ -358,20 +371,31 @@ def build_profile_reference(
 
 
 def probe_profile(
-    prof: FeedProfile, gs: np.ndarray, per_interval: int = 3, min_per_piece: int = 4
+    prof: FeedProfile,
+    gs: np.ndarray,
+    per_interval: int = 3,
+    min_per_piece: int = 4,
+    *,
+    dt: np.ndarray | None = None,
+    pieces: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(s, v, a, j) at sample times chosen so that every grid interval a piece covers gets about
-    ``per_interval`` samples (and every piece at least ``min_per_piece``): O(grid + pieces)."""
-    n = prof.pieces
-    first = np.searchsorted(gs, prof.s[:-1], side="left")
-    last = np.searchsorted(gs, prof.s[1:], side="right")
+    ``per_interval`` samples (and every piece at least ``min_per_piece``): O(grid + pieces).
+
+    ``dt``: the piece durations (default the differences of ``prof.t``); ``pieces``: probe only
+    these pieces (sorted indices; then the profile's end point is not added)."""
+    sel = np.arange(prof.pieces) if pieces is None else np.asarray(pieces, dtype=int)
+    first = np.searchsorted(gs, prof.s[sel], side="left")
+    last = np.searchsorted(gs, prof.s[sel + 1], side="right")
     counts = np.clip(per_interval * (last - first + 1), min_per_piece, 100000)
-    k = np.repeat(np.arange(n), counts)
+    k = np.repeat(sel, counts)
     starts = np.cumsum(counts) - counts
     frac = (np.arange(int(np.sum(counts))) - np.repeat(starts, counts)) / np.repeat(counts, counts)
-    tau = frac * (prof.t[k + 1] - prof.t[k])
+    tau = frac * ((prof.t[k + 1] - prof.t[k]) if dt is None else dt[k])
     v0, a0, jj = prof.v[k], prof.a[k], prof.j[k]
     s, v, a = constant_jerk_state(prof.s[k], v0, a0, jj, tau)
+    if pieces is not None:
+        return s, v, a, jj
     s = np.concatenate((s, prof.s[-1:]))
     v = np.concatenate((v, prof.v[-1:]))
     a = np.concatenate((a, a[-1:] if len(a) else np.zeros(1)))
@@ -379,15 +403,18 @@ def probe_profile(
     return s, v, a, jj
 
 
-def velocity_at_s(prof: FeedProfile, s_query: np.ndarray) -> np.ndarray:
+def velocity_at_s(
+    prof: FeedProfile, s_query: np.ndarray, dt: np.ndarray | None = None
+) -> np.ndarray:
     """Feed where the profile passes the arc lengths ``s_query`` (cubic inverted per piece).
 
     Safeguarded Newton per point; compiled with numba when it is installed (the same float
-    operations as the numpy fallback, so the same result)."""
+    operations as the numpy fallback, so the same result). ``dt``: the piece durations (default
+    the differences of ``prof.t``)."""
     n = prof.pieces
     sq = np.clip(np.asarray(s_query, dtype=float), prof.s[0], prof.s[-1])
     k = np.clip(np.searchsorted(prof.s, sq, side="right") - 1, 0, n - 1)
-    h = prof.t[k + 1] - prof.t[k]
+    h = prof.t[k + 1] - prof.t[k] if dt is None else dt[k]
     s0, v0, a0, jj = prof.s[k], prof.v[k], prof.a[k], prof.j[k]
     if jit.HAVE_NUMBA:
         return _INVERT(sq, h, s0, v0, a0, jj)
@@ -515,16 +542,26 @@ def _invert_pieces_numpy(sq, h, s0, v0, a0, jj):
 
 
 def _crossings(
-    prof: FeedProfile, gs: np.ndarray, gv: np.ndarray
+    prof: FeedProfile,
+    gs: np.ndarray,
+    gv: np.ndarray,
+    dt: np.ndarray | None = None,
+    pieces: np.ndarray | None = None,
+    points: np.ndarray | None = None,
 ) -> list[tuple[float, float, float, float]]:
-    """Runs where the feed exceeds the bound: (s of the worst ratio, ratio, s_first, s_last)."""
+    """Runs where the feed exceeds the bound: (s of the worst ratio, ratio, s_first, s_last).
+
+    ``pieces``, ``points``: test only these pieces and grid points (those of whole spans between
+    corners: a corner is never above the bound, so no run reaches past one); ``dt`` the piece
+    durations."""
     if prof.pieces == 0:
         return []
-    s, v, _, _ = probe_profile(prof, gs, per_interval=3, min_per_piece=6)
+    s, v, _, _ = probe_profile(prof, gs, per_interval=3, min_per_piece=6, dt=dt, pieces=pieces)
     # the bound is concave between grid points, so accelerating bells touch it at grid points:
     # test those exactly too
-    s = np.concatenate((s, gs))
-    v = np.concatenate((v, velocity_at_s(prof, gs)))
+    gq = gs if points is None else gs[points]
+    s = np.concatenate((s, gq))
+    v = np.concatenate((v, velocity_at_s(prof, gq, dt)))
     order = np.argsort(s, kind="stable")
     s, v = s[order], v[order]
     b2 = np.interp(s, gs, gv * gv)
@@ -574,10 +611,16 @@ def jmei(
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
+    prev: _CornerPlan | None = None
+    gv_prev = gv
+    cross: list = []
     for it in range(MAX_CROSS_ITER):
-        cross = _crossings(plan.profile, gs, gv)
+        # after the first round only the spans that differ from the last plan's (pieces or
+        # bound), or crossed in it, can cross: the others have the same pieces, samples, bound
+        cross = _changed_crossings(prev, plan, gs, gv, gv_prev, cross)
         if not cross:
             break
+        prev, gv_prev = plan, gv.copy()
         new = _limiting_points(gs, gv, cross, corner_set, stride=it >= STRIDE_AFTER)
         if not new or it == MAX_CROSS_ITER - 1:
             # the crossing sits between grid points already used as corners (or the iterations
@@ -623,6 +666,64 @@ class _CornerPlan:
     ci: np.ndarray
     v_c: np.ndarray
     merged: np.ndarray
+    rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
+    dt: np.ndarray  # piece durations
+
+
+def _changed_crossings(
+    prev: _CornerPlan | None,
+    plan: _CornerPlan,
+    gs: np.ndarray,
+    gv: np.ndarray,
+    gv_prev: np.ndarray,
+    prev_cross: list,
+) -> list[tuple[float, float, float, float]]:
+    """:func:`_crossings` of ``plan`` inside its spans (the corners are at most the bound by
+    construction: at the corner grid points the profile's feed is the corner speed, and testing
+    its numerical inversion there finds noise, e.g. 1e-6 mm/s above a zero bound at a window's
+    end). With ``prev``, only the spans that may cross: new spans, spans whose slots or bound
+    changed since ``prev``, and spans of ``prev`` that crossed (the same runs, in the same
+    order, as testing every span)."""
+    ci = plan.ci
+    if prev is None:
+        todo = np.arange(len(ci) - 1)
+        return _crossings(
+            plan.profile,
+            gs,
+            gv,
+            plan.dt,
+            _ranges(plan.anchors[todo], plan.anchors[todo + 1]),
+            _ranges(ci[todo] + 1, ci[todo + 1]),
+        )
+    cp = prev.ci
+    j = np.clip(np.searchsorted(cp, ci[:-1]), 0, max(len(cp) - 2, 0))
+    same = (cp[j] == ci[:-1]) & (cp[np.minimum(j + 1, len(cp) - 1)] == ci[1:])
+    same &= np.all(plan.rows == prev.rows[np.minimum(j, len(prev.rows) - 1)], axis=1)
+    # the bound on each span's grid points (both ends included)
+    moved = np.concatenate(([0], np.cumsum(gv != gv_prev)))
+    same &= moved[ci[1:] + 1] == moved[ci[:-1]]
+    if prev_cross:
+        s_hit = np.asarray([c[2] for c in prev_cross])
+        k_prev = np.clip(np.searchsorted(gs[cp], s_hit, side="right") - 1, 0, len(cp) - 2)
+        hit = np.zeros(len(cp), dtype=bool)
+        hit[k_prev] = True
+        same &= ~hit[j]
+    todo = np.flatnonzero(~same)
+    if len(todo) == 0:
+        return []
+    lo, hi = plan.anchors[todo], plan.anchors[todo + 1]
+    pieces = _ranges(lo, hi)
+    points = _ranges(ci[todo] + 1, ci[todo + 1])
+    return _crossings(plan.profile, gs, gv, plan.dt, pieces, points)
+
+
+def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The integers of [lo[i], hi[i]) for every i, concatenated."""
+    n = np.maximum(hi - lo, 0)
+    if not np.any(n):
+        return np.zeros(0, dtype=int)
+    start = np.repeat(lo - (np.cumsum(n) - n), n)
+    return start + np.arange(int(np.sum(n)))
 
 
 def _plan_corners(
@@ -666,12 +767,15 @@ def _plan_corners(
         merged[hk] = merged_h
     # boundary value F_m: the largest bound at grid points between two corners
     fm = np.maximum(v_c[:-1], v_c[1:])
-    for k in range(len(ci) - 1):
-        if ci[k + 1] - ci[k] > 1:
-            fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
+    inner = np.flatnonzero(np.diff(ci) > 1)
+    if len(inner):
+        # the maximum of gv over ci[k] + 1 .. ci[k + 1] - 1 of each span with inner points:
+        # reduceat over gv[ci[k] + 1 :] at the span starts (its last block runs to the end)
+        tops = np.maximum.reduceat(gv, np.stack((ci[inner] + 1, ci[inner + 1])).T.ravel())[::2]
+        fm[inner] = np.maximum(fm[inner], tops)
     peaks = _reachable_peaks(v_c[:-1], v_c[1:], dist, fm, am, jm)
-    prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
-    return _CornerPlan(prof, anchors, ci, v_c, merged)
+    prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm)
+    return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
 
 
 def _limiting_points(
