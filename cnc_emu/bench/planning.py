@@ -284,14 +284,25 @@ def tfss_planning(quick: bool) -> list[Figure]:
 LINUXCNC_CHIPS = FsPath("/usr/share/linuxcnc/ncfiles/3D_Chips.ngc")
 
 
-def planning_rate(program: Any, machine: str = "default") -> dict[str, float]:
-    """TFSS planning (wall and CPU time) of a whole program against its machining time."""
+def planning_rate(
+    program: Any, machine: str = "default", smoothing: str | None = None
+) -> dict[str, float]:
+    """TFSS planning (wall and CPU time) of a whole program against its machining time.
+
+    ``smoothing``: build the whole Path first with this smoothing mode (default: the lazy path
+    of ``load_path`` with the machine's own mode, built as the planner reaches it)."""
     from cnc_emu.config import load_machine
     from cnc_emu.controller import load_path
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path as GPath
     from cnc_emu.planning import get_planner
 
     m = load_machine(machine)
-    path = load_path(program, m)
+    if smoothing is None:
+        path = load_path(program, m)
+    else:
+        prog = parse_file(program, m) if isinstance(program, str | FsPath) else program
+        path = GPath.from_program(prog, m, smoothing=smoothing)
     c0, w0 = time.process_time(), time.perf_counter()
     prof = get_planner("tfss").plan(path, m)
     return {
@@ -324,6 +335,15 @@ def planning_time(quick: bool) -> list[Figure]:
         figs.append(
             Figure(group, f"{label}: planning time", d["wall_s"], "s", d["machining_s"],
                    "machining time", note)
+        )  # fmt: skip
+    if LINUXCNC_CHIPS.is_file() and not quick:
+        # the issue's setting (#11): `hsc`, whole path smoothed by compression; CPU time (the
+        # machine may be shared), acceptance ≤ 5 % of the machining time
+        d = planning_rate(str(LINUXCNC_CHIPS), "hsc", smoothing="compress")
+        figs.append(
+            Figure(group, "3D_Chips.ngc, hsc, compress: planning CPU time", d["cpu_s"], "s",
+                   d["machining_s"], "machining time",
+                   f"{int(d['segments'])} segments; wall {d['wall_s']:.3g} s")
         )  # fmt: skip
     return figs
 

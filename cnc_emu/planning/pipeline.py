@@ -30,6 +30,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import PlanningWarning
 from cnc_emu.geometry import Path
+from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile
 from cnc_emu.planning.mttp import traversal_time
@@ -151,6 +152,10 @@ def axis_room(
         room_a = np.min(np.where(t1 > 1e-12, (al - c2 * vv * vv) * inv_t, np.inf), axis=1)
     g3 = c3 * vv**3
     g2 = 3.0 * c2 * vv
+    # the jerk room of the last span asked for from each start point: (end, J_t); stage two asks
+    # again for the same spans as corners are added (a span's room depends on the span only)
+    seen_end = np.full(len(room_a) + 1, -1)
+    seen_jm = np.zeros(len(room_a) + 1)
 
     def limits(ci: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         starts = ci[:-1]
@@ -159,13 +164,30 @@ def axis_room(
         am = np.clip(np.minimum.reduceat(room_a, starts), floor_a, machine.max_accel)
         if not bounded:
             return am, np.full(len(am), floor_j)
-        a_i = np.repeat(am, np.diff(ci))[:, None]
-        with np.errstate(invalid="ignore"):
-            room_j = np.min(np.where(t1 > 1e-12, (jl - g3 - g2 * a_i) * inv_t, np.inf), axis=1)
-        jm = np.clip(np.minimum.reduceat(room_j, starts), floor_j, machine.max_jerk)
+        jm = seen_jm[starts].copy()
+        new = np.flatnonzero(seen_end[starts] != ci[1:])
+        if len(new):
+            lo, hi = ci[new], ci[new + 1]
+            idx = _ranges(lo, hi)  # the intervals of the new spans
+            a_i = np.repeat(am[new], hi - lo)[:, None]
+            t1_, inv_ = t1[idx], inv_t[idx]
+            with np.errstate(invalid="ignore"):
+                room_j = np.min(
+                    np.where(t1_ > 1e-12, (jl - g3[idx] - g2[idx] * a_i) * inv_, np.inf), axis=1
+                )
+            offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
+            jm_new = np.clip(np.minimum.reduceat(room_j, offsets), floor_j, machine.max_jerk)
+            jm[new] = jm_new
+            seen_end[lo], seen_jm[lo] = hi, jm_new
         return am, jm
 
     return limits
+
+
+def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """The integers of [lo[i], hi[i]) for every i, concatenated (every hi[i] > lo[i])."""
+    n = hi - lo
+    return np.repeat(lo - (np.cumsum(n) - n), n) + np.arange(int(np.sum(n)))
 
 
 def stopping_distance(v: float, machine: MachineConfig, shares: Shares | None = None) -> float:
@@ -178,7 +200,71 @@ def stopping_distance(v: float, machine: MachineConfig, shares: Shares | None = 
 def axis_excess(
     prof: FeedProfile, grid: PathGrid, machine: MachineConfig
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per sample: (s, worst ratio of axis |accel| or |jerk| to its limit) for the profile."""
+    """Per sample: (s, worst ratio of axis |accel| or |jerk| to its limit) for the profile.
+
+    The geometry is interpolated linearly between grid points (``np.interp``). Compiled with
+    numba when it is installed (the same float operations as the numpy reference,
+    :func:`axis_excess_reference`, so the same result)."""
+    if not jit.HAVE_NUMBA:
+        return axis_excess_reference(prof, grid, machine)
+    s, v, a, j = probe_profile(prof, grid.s, per_interval=4)
+    k = np.searchsorted(grid.s, s, side="right") - 1
+    geo = np.ascontiguousarray(np.hstack((grid.t1, grid.t2, grid.t3)), dtype=float)
+    al = np.asarray(machine.axis_array("max_accel"), dtype=float)
+    jl = np.asarray(machine.axis_array("max_jerk"), dtype=float)
+    bounded = axis_jerk_bounded(machine)
+    return s, _EXCESS(s, v, a, j, k, np.ascontiguousarray(grid.s), geo, al, jl, bounded)
+
+
+def _excess_kernel(s, v, a, j, k, xp, geo, al, jl, bounded):  # numba kernel of axis_excess
+    n = s.shape[0]
+    m = xp.shape[0]
+    out = np.empty(n)
+    g = np.empty(9)
+    for i in range(n):
+        x, ki = s[i], k[i]
+        for c in range(9):  # np.interp of each geometry column at x
+            if ki < 0:
+                g[c] = geo[0, c]
+            elif ki >= m - 1:
+                g[c] = geo[m - 1, c]
+            elif xp[ki] == x:
+                g[c] = geo[ki, c]
+            else:
+                slope = (geo[ki + 1, c] - geo[ki, c]) / (xp[ki + 1] - xp[ki])
+                r = slope * (x - xp[ki]) + geo[ki, c]
+                if np.isnan(r):
+                    r = slope * (x - xp[ki + 1]) + geo[ki + 1, c]
+                    if np.isnan(r) and geo[ki, c] == geo[ki + 1, c]:
+                        r = geo[ki, c]
+                g[c] = r
+        vi, ai, ji = v[i], a[i], j[i]
+        v2 = vi * vi
+        v3 = vi**3.0
+        va = vi * ai
+        worst = 0.0
+        for c in range(3):
+            acc = g[3 + c] * v2 + g[c] * ai
+            q = abs(acc) / al[c]
+            if c == 0 or q > worst:
+                worst = q
+        if bounded:
+            wj = 0.0
+            for c in range(3):
+                jerk = g[6 + c] * v3 + 3.0 * g[3 + c] * va + g[c] * ji
+                q = abs(jerk) / jl[c]
+                if c == 0 or q > wj:
+                    wj = q
+            if wj > worst:
+                worst = wj
+        out[i] = worst
+    return out
+
+
+def axis_excess_reference(
+    prof: FeedProfile, grid: PathGrid, machine: MachineConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`axis_excess` in numpy (the reference of the compiled kernel)."""
     s, v, a, j = probe_profile(prof, grid.s, per_interval=4)
     t1 = np.column_stack([np.interp(s, grid.s, grid.t1[:, k]) for k in range(3)])
     t2 = np.column_stack([np.interp(s, grid.s, grid.t2[:, k]) for k in range(3)])
@@ -662,3 +748,6 @@ def _with_bound(
 ) -> FeedProfile:
     sel = (grid.s >= s0 - 1e-9) & (grid.s <= s1 + 1e-9)
     return replace(prof, bound_s=grid.s[sel], bound_v=so.v[sel], stats=dict(stats or {}))
+
+
+_EXCESS = jit.lazy_njit(_excess_kernel)

@@ -144,3 +144,30 @@ def test_compiled_kernels_equal_the_numpy_references(monkeypatch) -> None:
     fast_v = jm_mod.velocity_at_s(prof, q)
     monkeypatch.setattr(jit, "HAVE_NUMBA", False)
     assert np.array_equal(fast_v, jm_mod.velocity_at_s(prof, q))
+
+
+def test_the_changed_span_crossing_test_finds_what_testing_every_span_finds(monkeypatch) -> None:
+    """After the first round the crossing test probes only the spans that changed (or crossed):
+    it must find the same runs, in the same order, as probing every span."""
+    from cnc_emu.planning import jmei as jm_mod
+
+    real = jm_mod._changed_crossings
+    calls: list[tuple[bool, bool]] = []
+
+    def both(prev, plan, gs, gv, gv_prev, cross):
+        got = real(prev, plan, gs, gv, gv_prev, cross)
+        assert got == real(None, plan, gs, gv, gv_prev, cross)
+        calls.append((prev is not None, bool(got)))
+        return got
+
+    monkeypatch.setattr(jm_mod, "_changed_crossings", both)
+    rng = np.random.default_rng(3)
+    for _ in range(6):
+        gs = np.sort(rng.uniform(0.0, 300.0, 600))
+        gv = 160.0 + 60.0 * np.sin(gs / rng.uniform(3.0, 9.0)) + 30.0 * np.sin(gs / 1.1)
+        gv = np.minimum(gv, rng.uniform(120.0, 200.0))  # curvature-limited plateaus
+        gv[0] = gv[-1] = 0.0
+        for merge in ("scan", "paper"):
+            jmei(gs, gv, AM, JM, merge=merge)
+    # rounds after the first that still found crossings: the restricted test was exercised
+    assert sum(p and g for p, g in calls) >= 3

@@ -35,3 +35,50 @@ def test_an_unconverged_check_says_so(monkeypatch):
         chunks = list(get_planner("tfss").plan_iter(path, machine))
     ratios = [c.stats["axis_check_ratio"] for c in chunks if "axis_check_ratio" in c.stats]
     assert ratios and all(r > pipeline.CHECK_TARGET for r in ratios)
+
+
+def _star_window():
+    import numpy as np
+
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning.grid import build_grid
+    from cnc_emu.planning.jmei import jmei
+
+    machine = load_machine("paper-star")
+    path = Path.from_program(parse_file(STAR, machine), machine)
+    grid = build_grid(path, machine, 0, len(path.segments) - 1)
+    planner = get_planner("tfss")
+    so = planner.stage_one().bound(grid, machine, 0.0, grid.vmax)
+    am, jm = pipeline.tangential_limits(machine, planner.shares)
+    return machine, grid, so, planner.shares, jmei(grid.s, so.v, am, jm).profile, np
+
+
+def test_compiled_axis_excess_equals_the_numpy_reference(monkeypatch):
+    pytest.importorskip("numba")
+    from cnc_emu.planning import jit
+
+    machine, grid, _, _, prof, np = _star_window()
+    monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+    s, ratio = pipeline.axis_excess(prof, grid, machine)
+    s_ref, ratio_ref = pipeline.axis_excess_reference(prof, grid, machine)
+    assert np.array_equal(s, s_ref) and np.array_equal(ratio, ratio_ref)
+    assert np.max(ratio) > pipeline.CHECK_TARGET  # the first plan of the star exceeds a limit
+
+
+def test_axis_room_asked_again_answers_as_a_fresh_one():
+    """The span limits remember the spans they were asked for; asked again (as stage two adds
+    corners), they give what a fresh axis_room gives."""
+    machine, grid, so, shares, _, np = _star_window()
+    limits = pipeline.axis_room(grid, so.v, machine, shares)
+    rng = np.random.default_rng(11)
+    n = grid.size
+    ci = np.array([0, n - 1])
+    for trial in range(30):
+        # corners added as stage two adds them (most spans asked for again), now and then a
+        # fresh set (other ends from the same starts)
+        inner = rng.choice(np.arange(1, n - 1), size=int(rng.integers(1, 8)), replace=False)
+        ci = np.unique(np.concatenate((ci if trial % 10 else [0, n - 1], inner)))
+        am, jm = limits(ci)
+        am_f, jm_f = pipeline.axis_room(grid, so.v, machine, shares)(ci)
+        assert np.array_equal(am, am_f) and np.array_equal(jm, jm_f)

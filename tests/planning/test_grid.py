@@ -1,0 +1,43 @@
+"""The planning grid: refinement that reuses the derivatives it evaluated, junction caps."""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from cnc_emu.config import load_machine
+from cnc_emu.gcode import parse_file
+from cnc_emu.geometry import Path
+from cnc_emu.planning.grid import _segment_params, curvature_jump_speed, curvature_jump_speeds
+
+SAMPLES = FsPath(__file__).resolve().parents[2] / "gcode_samples"
+
+
+def test_refinement_keeps_the_derivatives_of_exactly_its_points() -> None:
+    """Each refinement round evaluates only the new midpoints; what it returns is what the
+    curve gives at the final points, to the bit."""
+    m = load_machine("paper-star")
+    path = Path.from_program(parse_file(SAMPLES / "star.ngc", m), m)
+    refined = 0
+    for seg in path.segments:
+        c = seg.curve
+        u, d = _segment_params(c, seg.feed, m, 252)
+        if d is None:
+            continue
+        ref = c.derivatives(u, 3)
+        assert all(np.array_equal(x, y) for x, y in zip(d, ref))
+        assert np.all(np.diff(u) > 0.0)
+        refined += len(u) > 253  # more points than the initial ones: refinement took place
+    assert refined >= 1
+
+
+def test_curvature_jump_caps_of_many_junctions_equal_the_single_ones() -> None:
+    m = load_machine("default")
+    rng = np.random.default_rng(5)
+    c_in, c_out = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    c_out[::7] = c_in[::7]  # no jump: no cap
+    many = curvature_jump_speeds(c_in, c_out, m)
+    single = [curvature_jump_speed(a, b, m) for a, b in zip(c_in, c_out)]
+    assert np.array_equal(many, np.asarray(single))
+    assert np.isinf(many[0]) and np.all(np.isfinite(many[1:7]))
