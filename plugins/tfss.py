@@ -17,7 +17,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.errors import PlanningError
 from cnc_emu.planning.grid import PathGrid
-from cnc_emu.planning.mttp import MttpProblem, solve_lp, solve_reach
+from cnc_emu.planning.mttp import MttpProblem, ReachPrep, prepare_reach, solve_lp, solve_reach
 from cnc_emu.planning.pipeline import Shares, StageOne, StageOneFn, WindowStats
 from cnc_emu.planning.staged import StagedPlanner, StageOneStrategy
 
@@ -49,10 +49,16 @@ def mttp_stage_one(solver: str = "reach") -> StageOneFn:
     if solver not in MTTP_SOLVERS:
         raise PlanningError(f"unknown MTTP solver {solver!r} (known: {', '.join(MTTP_SOLVERS)})")
 
+    # the α-independent part of the reachability passes of the last grid: the axis check solves
+    # the same grid again with lowered caps
+    last: list[tuple[PathGrid, MachineConfig, ReachPrep]] = []
+
     def run(grid: PathGrid, machine: MachineConfig, alpha_start: float, vmax: np.ndarray):
         prob = mttp_problem(grid, machine, alpha_start, vmax)
         if solver == "reach":
-            sol = solve_reach(prob)
+            if not (last and last[0][0] is grid and last[0][1] is machine):
+                last[:] = [(grid, machine, prepare_reach(prob))]
+            sol = solve_reach(prob, last[0][2])
             alpha = sol.alpha
         elif solver == "lp":
             # HiGHS on the same discretization as the reachability passes (Eq. 14, Eq. 17)

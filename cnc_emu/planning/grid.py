@@ -66,7 +66,7 @@ def _point_bound(
 ) -> np.ndarray:
     """Pointwise feed bound from feed, chord error and the v³ axis-jerk terms."""
     if not limits:
-        return np.full(len(c2), float(feed))
+        return np.array(np.broadcast_to(np.asarray(feed, dtype=float), (len(c2),)))
     mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
     kap = np.linalg.norm(c2, axis=1)
     with np.errstate(divide="ignore"):
@@ -77,19 +77,15 @@ def _point_bound(
     return np.minimum(np.minimum(feed, v_chord), v_jerk)
 
 
-def _segment_params(
-    curve, feed: float, machine: MachineConfig, min_points: int, geo_jerk: float = JERK_SHARE
-) -> tuple[np.ndarray, list[np.ndarray] | None]:
-    """Parameters of a segment's grid points and, for curves refined here, the curve's
-    derivatives there (C and its first three, each (len(u), 3); None for lines and arcs). Each
-    refinement round evaluates the new midpoints only."""
+def _initial_params(curve, min_points: int) -> tuple[np.ndarray, bool]:
+    """A segment's first grid parameters, and whether they are refined (not for lines, arcs)."""
     u0, u1 = curve.interval
     if isinstance(curve, Line):
-        return np.linspace(u0, u1, LINE_POINTS), None
+        return np.linspace(u0, u1, LINE_POINTS), False
     if isinstance(curve, Arc):
         ang = curve.length * float(curve.curvature(u0)[0])
         n = max(3, int(math.ceil(ang / TURN_STEP)) + 1)
-        return np.linspace(u0, u1, n), None
+        return np.linspace(u0, u1, n), False
     if (
         not isinstance(curve, Nurbs)
         or getattr(curve, "fitted", False)
@@ -104,25 +100,85 @@ def _segment_params(
             [np.linspace(edges[i], edges[i + 1], per + 1) for i in range(len(edges) - 1)]
         )
     )
-    d = curve.derivatives(u, 3)
-    c2, c3 = s_derivatives(d)[1:]
-    for _ in range(14):
-        ds = np.linalg.norm(np.diff(d[0], axis=0), axis=1)
+    return u, True
+
+
+def _segment_params(
+    curve, feed: float, machine: MachineConfig, min_points: int, geo_jerk: float = JERK_SHARE
+) -> tuple[np.ndarray, list[np.ndarray] | None]:
+    """Parameters of a segment's grid points and, for curves refined here, the curve's
+    derivatives there (C and its first three, each (len(u), 3); None for lines and arcs)."""
+    return _segments_params([curve], [feed], machine, min_points, geo_jerk)[0]
+
+
+def _segments_params(
+    curves: list,
+    feeds: list[float],
+    machine: MachineConfig,
+    min_points: int,
+    geo_jerk: float = JERK_SHARE,
+) -> list[tuple[np.ndarray, list[np.ndarray] | None]]:
+    """:func:`_segment_params` of many segments at once: curves are bisected wherever the
+    tangent turns by more than ``TURN_STEP`` or the pointwise bound changes by more than
+    ``BOUND_STEP`` between neighbours, up to 14 rounds; each round evaluates the new midpoints
+    only, every segment's in one batch (the same points and values as one segment at a time)."""
+    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
+    us, ds, ids = [], [], []
+    for i, c in enumerate(curves):
+        u, refine = _initial_params(c, min_points)
+        out.append((u, None))
+        if refine:
+            us.append(u)
+            ds.append(c.derivatives(u, 3))
+            ids.append(i)
+    if not ids:
+        return out
+    n_seg = len(ids)
+    sid = np.repeat(np.arange(n_seg), [len(u) for u in us])
+    u = np.concatenate(us)
+    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
+    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
+
+    def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c2, c3 = s_derivatives(dd)[1:]
         kap = np.linalg.norm(c2, axis=1)
-        turn = 0.5 * (kap[1:] + kap[:-1]) * ds
-        vb = _point_bound(c2, c3, feed, machine, True, geo_jerk)
+        return kap, _point_bound(c2, c3, seg_feed[sel], machine, True, geo_jerk)
+
+    kap, vb = bounds(d, sid)
+    for _ in range(14):
+        ds_ = np.linalg.norm(np.diff(d[0], axis=0), axis=1)
+        turn = 0.5 * (kap[1:] + kap[:-1]) * ds_
         rel = np.abs(np.diff(np.log(np.maximum(vb, 1e-9))))
         bad = (turn > TURN_STEP) | (rel > BOUND_STEP)
-        if not np.any(bad) or len(u) > MAX_POINTS_PER_SEGMENT:
+        # pairs inside one segment, of segments not yet above the point limit
+        count = np.bincount(sid, minlength=n_seg)
+        bad &= (sid[1:] == sid[:-1]) & (count <= MAX_POINTS_PER_SEGMENT)[sid[:-1]]
+        pair = np.flatnonzero(bad)
+        if len(pair) == 0:
             break
-        mids = 0.5 * (u[:-1] + u[1:])[bad]
-        dm = curve.derivatives(mids, 3)
-        c2m, c3m = s_derivatives(dm)[1:]
-        u, first = np.unique(np.concatenate((u, mids)), return_index=True)
-        d = [np.concatenate((x, y))[first] for x, y in zip(d, dm)]
-        c2 = np.concatenate((c2, c2m))[first]
-        c3 = np.concatenate((c3, c3m))[first]
-    return u, d
+        mids = 0.5 * (u[pair] + u[pair + 1])
+        msid = sid[pair]
+        cuts = np.flatnonzero(np.diff(msid)) + 1
+        parts = [
+            curves[ids[int(msid[lo])]].derivatives(mids[lo:hi], 3)
+            for lo, hi in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
+        ]
+        dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
+        kap_m, vb_m = bounds(dm, msid)
+        # merge by (segment, u); of equal parameters the one there before is kept
+        uu, ss = np.concatenate((u, mids)), np.concatenate((sid, msid))
+        order = np.lexsort((uu, ss))
+        uo, so = uu[order], ss[order]
+        order = order[np.concatenate(([True], (uo[1:] != uo[:-1]) | (so[1:] != so[:-1])))]
+        u, sid = uu[order], ss[order]
+        d = [np.concatenate((x, y))[order] for x, y in zip(d, dm)]
+        kap = np.concatenate((kap, kap_m))[order]
+        vb = np.concatenate((vb, vb_m))[order]
+    edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
+    for k, i in enumerate(ids):
+        lo, hi = edges[k], edges[k + 1]
+        out[i] = (u[lo:hi], [x[lo:hi] for x in d])
+    return out
 
 
 def corner_speed(
@@ -197,17 +253,28 @@ def build_grid(
     ss, segs, us, t1s, t2s, t3s, vbs, vfs = [], [], [], [], [], [], [], []
     caps: list[tuple[int, float]] = []  # (grid index, feed cap)
     n_total = 0
+    segments = [path.segments[i] for i in range(first, last + 1)]
+    params = _segments_params(
+        [g.curve for g in segments], [g.feed for g in segments], machine, min_points, geo_jerk
+    )
+    # the chain rule and the pointwise bounds of all segments at once
+    dd = [d if d is not None else g.curve.derivatives(u, 3) for g, (u, d) in zip(segments, params)]
+    sizes = [len(u) for u, _ in params]
+    feeds = np.repeat([g.feed for g in segments], sizes)
+    cat = [np.concatenate([x[k] for x in dd]) for k in range(4)]
+    c_all = s_derivatives(cat)
+    vb_all = _point_bound(c_all[1], c_all[2], feeds, machine, limits, geo_jerk)
+    at = np.concatenate(([0], np.cumsum(sizes)))
     for i in range(first, last + 1):
         seg = path.segments[i]
         c = seg.curve
-        u, d = _segment_params(c, seg.feed, machine, min_points, geo_jerk)
-        if d is None:
-            d = c.derivatives(u, 3)
-        c1, c2, c3 = s_derivatives(d)
+        u = params[i - first][0]
+        lo, hi = at[i - first], at[i - first + 1]
+        c1, c2, c3 = (x[lo:hi] for x in c_all)
         s_loc = c.arc_length_table(u)
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
-        vb = _point_bound(c2, c3, seg.feed, machine, limits, geo_jerk)
+        vb = vb_all[lo:hi].copy()
         # curvature jumps at inner breakpoints
         ub = np.asarray(c.breakpoints(), dtype=float) if limits else np.zeros(0)
         if len(ub):

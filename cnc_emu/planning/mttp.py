@@ -102,13 +102,17 @@ def _control_bounds(prob: MttpProblem) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 def _alpha_static(prob: MttpProblem, cl, el, cu, eu) -> np.ndarray:
     """α_max tightened by the constraints that do not involve the next point."""
-    xs = np.array(prob.alpha_max, dtype=float)
+    return np.maximum(np.minimum(prob.alpha_max, _static_caps(prob, cl, el, cu, eu)), 0.0)
+
+
+def _static_caps(prob: MttpProblem, cl, el, cu, eu) -> np.ndarray:
+    """The caps on α of the constraints that do not involve the next point (not α_max)."""
     # axes with C'_k = 0: lo ≤ d2 α ≤ hi
     zero = np.abs(prob.d1) <= 1e-12
     with np.errstate(divide="ignore", invalid="ignore"):
         cap_hi = np.where(zero & (prob.d2 > 0), prob.a_hi / prob.d2, np.inf)
         cap_lo = np.where(zero & (prob.d2 < 0), prob.a_lo / prob.d2, np.inf)
-    xs = np.minimum(xs, np.min(np.minimum(cap_hi, cap_lo), axis=1))
+    xs = np.min(np.minimum(cap_hi, cap_lo), axis=1)
     # β_lower(α) ≤ β_upper(α) for every pair (k lower, m upper): (el_k − eu_m) α ≤ cu_m − cl_k
     for k in range(cl.shape[1]):
         for m in range(cu.shape[1]):
@@ -117,18 +121,30 @@ def _alpha_static(prob: MttpProblem, cl, el, cu, eu) -> np.ndarray:
             with np.errstate(divide="ignore", invalid="ignore"):
                 cap = np.where((g > 1e-300) & np.isfinite(h), h / g, np.inf)
             xs = np.minimum(xs, cap)
-    return np.maximum(xs, 0.0)
+    return xs
 
 
-def solve_reach(prob: MttpProblem) -> MttpSolution:
-    """Backward (controllable) then forward (reachable) pass: the pointwise-maximal feasible α."""
-    t0 = time.perf_counter()
-    n = prob.size
-    if n < 2:
+@dataclass(frozen=True, slots=True)
+class ReachPrep:
+    """What :func:`solve_reach` derives from a problem's grid and axis limits alone (not from
+    α_max, α_start, α_end): kept by a caller that solves the same grid again with other caps."""
+
+    static: np.ndarray  # (L,) caps on α of the constraints within one point
+    a_b: np.ndarray  # backward maps k_i ≤ a_b·k_{i+1} + b_b
+    b_b: np.ndarray
+    gf: np.ndarray  # forward maps x_{i+1} ≤ gf·x_i + hf
+    hf: np.ndarray
+    back: tuple[list, np.ndarray]  # the unit-slope runs of the backward and forward maps
+    fwd: tuple[list, np.ndarray]
+
+
+def prepare_reach(prob: MttpProblem) -> ReachPrep:
+    """The α-independent part of :func:`solve_reach` for ``prob``'s grid and axis limits."""
+    if prob.size < 2:
         raise PlanningError("MTTP grid needs at least 2 points")
     dp = np.diff(prob.p)
     cl, el, cu, eu = _control_bounds(prob)
-    xs = _alpha_static(prob, cl, el, cu, eu)
+    static = _static_caps(prob, cl, el, cu, eu)
     # backward: k_i = min(xs_i, min_k (k_{i+1} − 2Δ cl_k) / (1 + 2Δ el_k)) over the lower bounds
     gb = 1.0 + 2.0 * dp[:, None] * el[:-1]
     hb = 2.0 * dp[:, None] * cl[:-1]
@@ -144,12 +160,26 @@ def solve_reach(prob: MttpProblem) -> MttpSolution:
     # backward candidates c_k = k_{i+1}·A_k + B_k (inactive: A = 0, B = inf)
     a_b = np.where(act_b, inv_gb, 0.0)
     b_b = np.where(act_b, -hb * inv_gb, np.inf)
-    kb = _backward(xs, a_b, b_b, min(prob.alpha_end, float(xs[-1])))
+    return ReachPrep(static, a_b, b_b, gf, hf, _unit_runs(a_b, b_b), _unit_runs(gf, hf))
+
+
+def solve_reach(prob: MttpProblem, prep: ReachPrep | None = None) -> MttpSolution:
+    """Backward (controllable) then forward (reachable) pass: the pointwise-maximal feasible α.
+
+    ``prep``: :func:`prepare_reach` of a problem with the same grid and axis limits (default:
+    derived here)."""
+    t0 = time.perf_counter()
+    if prob.size < 2:
+        raise PlanningError("MTTP grid needs at least 2 points")
+    pr = prep if prep is not None else prepare_reach(prob)
+    a_b, b_b, gf, hf = pr.a_b, pr.b_b, pr.gf, pr.hf
+    xs = np.maximum(np.minimum(prob.alpha_max, pr.static), 0.0)
+    kb = _backward(xs, a_b, b_b, min(prob.alpha_end, float(xs[-1])), pr.back)
     if prob.alpha_start > kb[0] * (1 + 1e-9) + 1e-12:
         raise InfeasibleError(
             f"MTTP start state α={prob.alpha_start:.6g} is not controllable (max {kb[0]:.6g})"
         )
-    x = _forward(kb, gf, hf, min(prob.alpha_start, float(kb[0])))
+    x = _forward(kb, gf, hf, min(prob.alpha_start, float(kb[0])), pr.fwd)
     alpha = x
     dt = time.perf_counter() - t0
     return MttpSolution(prob.p, alpha, traversal_time(prob.p, alpha), dt, "reach")
@@ -165,7 +195,23 @@ def _runs_of(flag: np.ndarray) -> list[tuple[int, int, bool]]:
     return [(int(a), int(b), bool(flag[a])) for a, b in zip(lo, hi)]
 
 
-def _backward(xs: np.ndarray, a_b: np.ndarray, b_b: np.ndarray, k_end: float) -> np.ndarray:
+def _unit_runs(g: np.ndarray, h: np.ndarray) -> tuple[list, np.ndarray]:
+    """The runs of steps whose active maps g·x + h (inactive: h = inf) all have slope 1, and
+    each step's smallest h (the min-plus recursion of those runs)."""
+    active = np.isfinite(h)
+    unit = np.all(~active | (g == 1.0), axis=1) & np.any(active, axis=1)
+    c = np.min(np.where(active, h, np.inf), axis=1)
+    unit &= np.isfinite(c) & (c >= 0.0)
+    return _runs_of(unit), c
+
+
+def _backward(
+    xs: np.ndarray,
+    a_b: np.ndarray,
+    b_b: np.ndarray,
+    k_end: float,
+    runs: tuple[list, np.ndarray] | None = None,
+) -> np.ndarray:
     """k_i = max(0, min(xs_i, min_k a_ik·k_{i+1} + b_ik)), from the end.
 
     Steps whose active maps all have slope 1 (straight lines: no curvature term) are a min-plus
@@ -173,14 +219,11 @@ def _backward(xs: np.ndarray, a_b: np.ndarray, b_b: np.ndarray, k_end: float) ->
     the other steps run point by point.
     """
     n = len(xs)
-    active = np.isfinite(b_b)
-    unit = np.all(~active | (a_b == 1.0), axis=1) & np.any(active, axis=1)
-    c = np.min(np.where(active, b_b, np.inf), axis=1)
-    unit &= np.isfinite(c) & (c >= 0.0)
+    unit_runs, c = runs if runs is not None else _unit_runs(a_b, b_b)
     kb = np.empty(n)
     kb[-1] = k_end
     nxt = k_end
-    for lo, hi, is_unit in reversed(_runs_of(unit)):
+    for lo, hi, is_unit in reversed(unit_runs):
         if is_unit:
             q = np.concatenate(([0.0], np.cumsum(c[lo : hi + 1])))  # Q_lo..Q_hi+1
             terms = xs[lo : hi + 1] + q[:-1]
@@ -218,18 +261,21 @@ def _backward_run(xs, a_b, b_b, lo, hi, nxt, kb):  # numba kernel of one run of 
     return nxt
 
 
-def _forward(kb: np.ndarray, gf: np.ndarray, hf: np.ndarray, x0: float) -> np.ndarray:
+def _forward(
+    kb: np.ndarray,
+    gf: np.ndarray,
+    hf: np.ndarray,
+    x0: float,
+    runs: tuple[list, np.ndarray] | None = None,
+) -> np.ndarray:
     """x_{i+1} = max(0, min(kb_{i+1}, min_k g_ik·x_i + h_ik)), from the start (unit-slope runs
     vectorized as in :func:`_backward`)."""
     n = len(kb)
-    active = np.isfinite(hf)
-    unit = np.all(~active | (gf == 1.0), axis=1) & np.any(active, axis=1)
-    d = np.min(np.where(active, hf, np.inf), axis=1)
-    unit &= np.isfinite(d) & (d >= 0.0)
+    unit_runs, d = runs if runs is not None else _unit_runs(gf, hf)
     x = np.empty(n)
     x[0] = x0
     xi = x0
-    for lo, hi, is_unit in _runs_of(unit):
+    for lo, hi, is_unit in unit_runs:
         if is_unit:
             r = np.concatenate(([0.0], np.cumsum(d[lo : hi + 1])))  # R_lo..R_hi+1
             cand = kb[lo + 1 : hi + 2] - r[1:]

@@ -7,7 +7,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from cnc_emu.config import load_machine
-from cnc_emu.gcode import parse_file
+from cnc_emu.gcode import parse_file, parse_string
 from cnc_emu.geometry import Path
 from cnc_emu.planning.grid import _segment_params, curvature_jump_speed, curvature_jump_speeds
 
@@ -41,3 +41,27 @@ def test_curvature_jump_caps_of_many_junctions_equal_the_single_ones() -> None:
     single = [curvature_jump_speed(a, b, m) for a, b in zip(c_in, c_out)]
     assert np.array_equal(many, np.asarray(single))
     assert np.isinf(many[0]) and np.all(np.isfinite(many[1:7]))
+
+
+def test_segments_refined_together_get_what_each_gets_alone() -> None:
+    """The window's segments are refined in one batch per round: the same parameters and
+    derivatives as refining each segment on its own."""
+    from cnc_emu.planning.grid import _segments_params
+
+    m = load_machine("hsc")
+    text = "G64 P0.01\nG1 F3000 X0 Y0\n" + "".join(
+        f"G1 X{0.4 * k:.3f} Y{3.0 * np.sin(0.3 * k):.4f}\n" for k in range(1, 60)
+    )
+    path = Path.from_program(parse_string(text, "<wave>", m), m, smoothing="compress")
+    curves = [g.curve for g in path.segments]
+    feeds = [g.feed for g in path.segments]
+    together = _segments_params(curves, feeds, m, 252)
+    refined = 0
+    for c, f, (u, d) in zip(curves, feeds, together):
+        u1, d1 = _segment_params(c, f, m, 252)
+        assert np.array_equal(u, u1)
+        assert (d is None) == (d1 is None)
+        if d is not None:
+            assert all(np.array_equal(x, y) for x, y in zip(d, d1))
+            refined += 1
+    assert refined >= 2

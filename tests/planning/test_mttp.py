@@ -100,3 +100,21 @@ def test_compiled_passes_equal_the_python_loops(monkeypatch) -> None:
     ref = solve_reach(prob).alpha
     assert np.array_equal(fast, ref)
     assert np.all(ref[1:-1] > 0.0)
+
+
+def test_a_kept_preparation_solves_as_a_fresh_one() -> None:
+    """prepare_reach holds what does not depend on the caps: solving with lowered caps on the
+    same grid gives what a fresh solve gives, to the bit."""
+    from dataclasses import replace
+
+    from cnc_emu.planning.mttp import prepare_reach
+
+    prob = pentagram_problem(1000)
+    prep = prepare_reach(prob)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        cap = prob.alpha_max * rng.uniform(0.3, 1.0, prob.size)
+        low = replace(prob, alpha_max=np.minimum(prob.alpha_max, cap))
+        fresh = solve_reach(low).alpha
+        assert np.array_equal(solve_reach(low, prep).alpha, fresh)
+        assert not np.array_equal(fresh, solve_reach(prob).alpha)  # the caps changed the result
