@@ -746,7 +746,9 @@ def _plan_corners(
         am, jm = span_limits(ci)
     else:
         am, jm = _per_pair(am, len(dist)), _per_pair(jm, len(dist))
-    hard = np.fromiter((int(q) not in added for q in ci), bool, len(ci))
+    is_added = np.zeros(len(gs), dtype=bool)
+    is_added[np.fromiter(added, int, len(added))] = True
+    hard = ~is_added[ci]
     if merge == "scan":
         v_c, merged = scan_reachable(v_c, dist, am, jm)
         merged &= hard  # count the corners of the bound only, not added limiting points
@@ -783,20 +785,27 @@ def _limiting_points(
 ) -> set[int]:
     """Grid points to add as corners for the crossing runs (worst point, flat stretch ends)."""
     new: set[int] = set()
-    for s_star, _, s_a, s_b in cross:
-        ia, ib = np.searchsorted(gs, [s_a, s_b])
-        if stride and ib - ia > 2:
+    if not cross:
+        return new
+    s_star, _, s_a, s_b = (np.asarray(x, dtype=float) for x in zip(*cross))
+    ia = np.searchsorted(gs, s_a).tolist()
+    ib = np.searchsorted(gs, s_b).tolist()
+    ks = np.searchsorted(gs, s_star).tolist()
+    g_s, g_v = gs.tolist(), gv.tolist()
+    n = len(g_v)
+    for a, b, k, s in zip(ia, ib, ks, s_star.tolist()):
+        if stride and b - a > 2:
             # long runs: also every few grid points inside (a staircase that follows the bound)
-            step = max(1, int(ib - ia) // RUN_CORNERS)
-            new |= {int(q) for q in range(int(ia), int(ib), step)} - corner_set
-        k = int(np.clip(np.searchsorted(gs, s_star), 1, len(gs) - 1))
-        k = k if abs(gs[k] - s_star) < abs(gs[k - 1] - s_star) else k - 1
+            step = max(1, (b - a) // RUN_CORNERS)
+            new |= set(range(a, b, step)) - corner_set
+        k = min(max(k, 1), n - 1)
+        k = k if abs(g_s[k] - s) < abs(g_s[k - 1] - s) else k - 1
         # extend over a flat stretch of the bound
         lo = up = k
-        lim = gv[k] * (1.0 + 1e-3)
-        while lo > 0 and gv[lo - 1] <= lim:
+        lim = g_v[k] * (1.0 + 1e-3)
+        while lo > 0 and g_v[lo - 1] <= lim:
             lo -= 1
-        while up < len(gv) - 1 and gv[up + 1] <= lim:
+        while up < n - 1 and g_v[up + 1] <= lim:
             up += 1
         new |= {k, lo, up} - corner_set
     return new
