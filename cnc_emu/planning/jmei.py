@@ -209,24 +209,27 @@ def _reachable(v0: float, dist: float, am: float, jm: float) -> float:
     return reachable_speed(float(v0), float(dist), am, jm)
 
 
-def span_pieces(v1: float, v2: float, vp: float, dist: float, am: float, jm: float) -> Pieces:
-    """The bell of one span; with no peak above the higher corner, cruise low, then transition."""
+def span_pieces(
+    v1: float, v2: float, vp: float, dist: float, am: float, jm: float, low_cruise: bool = False
+) -> Pieces:
+    """The bell of one span; with no peak above the higher corner, one transition and a cruise
+    at the higher speed (at the lower one where ``low_cruise``: the staircase's spans)."""
     if dist <= 0.0:
         return Pieces(np.zeros(0), np.zeros(0))
     if vp > max(v1, v2) * (1.0 + 1e-12) + 1e-12:
         return bell_pieces(v1, v2, vp, dist, am, jm)
     tr = transition_pieces(v1, v2, am, jm)
     d_tr = float(transition_distance(v1, v2, am, jm))
-    low = min(v1, v2)
+    at = min(v1, v2) if low_cruise else max(v1, v2)
     cruise = dist - d_tr
-    if cruise <= 0.0 or low <= V_EPS:
-        if low <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
+    if cruise <= 0.0 or at <= V_EPS:
+        if at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
             # cannot cruise at rest: use a bell with a tiny peak instead
             vp2 = float(reachable_peak(v1, v2, dist, max(v1, v2) * 4 + 1.0, am, jm))
             return bell_pieces(v1, v2, vp2, dist, am, jm)
         return tr
-    c = Pieces(np.array([cruise / low]), np.zeros(1))
-    if v1 < v2:
+    c = Pieces(np.array([cruise / at]), np.zeros(1))
+    if (v1 < v2) == low_cruise:
         return Pieces(np.concatenate((c.dt, tr.dt)), np.concatenate((c.j, tr.j)))
     return Pieces(np.concatenate((tr.dt, c.dt)), np.concatenate((tr.j, c.j)))
 
@@ -252,14 +255,17 @@ def build_profile(
     peaks: np.ndarray,
     am: float | np.ndarray,
     jm: float | np.ndarray,
+    low_cruise: np.ndarray | None = None,
 ) -> tuple[FeedProfile, np.ndarray]:
     """Concatenate the span bells into one FeedProfile (global s, t from 0).
 
     Also returns, for each corner, the index of the piece boundary where the profile reaches it.
-    Every span is laid out in nine slots (cruise low before, up to the peak, cruise at the peak,
-    down, cruise low after; :func:`span_pieces` says which are used) and integrated from its
+    Every span is laid out in nine slots (cruise before, up to the peak, cruise at the peak,
+    down, cruise after; :func:`span_pieces` says which are used) and integrated from its
     corner state slot by slot for all spans at once. ``am``, ``jm``: the tangential limits, one
-    per span or scalars.
+    per span or scalars. A span with no peak above its higher corner makes its one transition
+    and cruises at the higher speed, or at the lower one where ``low_cruise`` (per span; the
+    staircase's spans, whose safety under the bound rests on it).
     """
     s_c = np.asarray(s_c, dtype=float)
     v_c = np.asarray(v_c, dtype=float)
@@ -272,17 +278,19 @@ def build_profile(
     hi = np.maximum(v1, v2)
     low = np.minimum(v1, v2)
     bell = vp > hi * (1.0 + 1e-12) + 1e-12
+    lowc = np.zeros(n, dtype=bool) if low_cruise is None else np.asarray(low_cruise, dtype=bool)
+    at = np.where(lowc, low, hi)  # the plain spans' cruise speed
     d_tr = transition_distance(v1, v2, am, jm)
     cruise = dist - d_tr
-    no_cruise = ~bell & ((cruise <= 0.0) | (low <= V_EPS))
+    no_cruise = ~bell & ((cruise <= 0.0) | (at <= V_EPS))
     # cannot cruise at rest: a bell with a tiny peak instead
-    tiny = no_cruise & (low <= V_EPS) & (cruise > 1e-12 * np.maximum(dist, 1.0))
+    tiny = no_cruise & (at <= V_EPS) & (cruise > 1e-12 * np.maximum(dist, 1.0))
     if np.any(tiny):
         vp[tiny] = reachable_peak(
             v1[tiny], v2[tiny], dist[tiny], hi[tiny] * 4 + 1.0, am[tiny], jm[tiny]
         )
         bell = bell | tiny
-    plain = ~bell & ~no_cruise  # cruise at the lower speed, transition at the higher end
+    plain = ~bell & ~no_cruise  # one transition and a cruise (at `at`)
     dt = np.zeros((n, 9))
     jj = np.zeros((n, 9))
     # slots 1–3: up to the peak (bell) or the one transition v1 → v2
@@ -296,9 +304,12 @@ def build_profile(
     mid = dist - d_bell
     with np.errstate(divide="ignore", invalid="ignore"):
         dt[:, 4] = np.where(bell & (mid > 0.0) & (vp > 0.0), mid / np.maximum(vp, 1e-300), 0.0)
-        t_low = np.where(plain, cruise / np.maximum(low, 1e-300), 0.0)
-    dt[:, 0] = np.where(v1 < v2, t_low, 0.0)
-    dt[:, 8] = np.where(v1 < v2, 0.0, t_low)
+        t_cr = np.where(plain, cruise / np.maximum(at, 1e-300), 0.0)
+    # cruise before the transition (slot 0, at v1) when v1 is the cruise speed, after it
+    # (slot 4, at v2, with no bell there) otherwise
+    first = (v1 < v2) == lowc
+    dt[:, 0] = np.where(first, t_cr, 0.0)
+    dt[:, 4] = dt[:, 4] + np.where(first, 0.0, t_cr)
     dt[dist <= 0.0] = 0.0
     keep = dt > 1e-11
     dt = np.where(keep, dt, 0.0)
@@ -328,7 +339,12 @@ def build_profile(
 
 
 def build_profile_reference(
-    s_c: np.ndarray, v_c: np.ndarray, peaks: np.ndarray, am: float, jm: float
+    s_c: np.ndarray,
+    v_c: np.ndarray,
+    peaks: np.ndarray,
+    am: float,
+    jm: float,
+    low_cruise: np.ndarray | None = None,
 ) -> tuple[FeedProfile, np.ndarray]:
     """:func:`build_profile` span by span with :func:`span_pieces` (the reference of the
     vectorized version, kept for the tests)."""
@@ -336,9 +352,9 @@ def build_profile_reference(
     anchors = [0]  # piece boundary at each corner, to snap s exactly
     count = 0
     for k in range(len(s_c) - 1):
-        p = span_pieces(
-            float(v_c[k]), float(v_c[k + 1]), float(peaks[k]), float(s_c[k + 1] - s_c[k]), am, jm
-        )
+        low = bool(low_cruise[k]) if low_cruise is not None else False
+        d = float(s_c[k + 1] - s_c[k])
+        p = span_pieces(float(v_c[k]), float(v_c[k + 1]), float(peaks[k]), d, am, jm, low)
         keep = p.dt > 1e-11
         dts.append(p.dt[keep])
         js.append(p.j[keep])
@@ -573,6 +589,7 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
+    stair: set[int] = set()  # the staircase's corners: their spans cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     for it in range(MAX_CROSS_ITER):
         cross = _crossings(plan.profile, gs, gv)
@@ -584,10 +601,25 @@ def jmei(
             # ran out): the staircase fix, safe by construction (a wider staircase resolves a
             # crossing that moves on point by point in fewer iterations, but makes the plan
             # slower: 4.7 % on a random NURBS with a doubling width)
-            new |= _staircase(gs, gv, cross)
+            steps = _staircase(gs, gv, cross)
+            stair |= steps
+            new |= steps
         corner_set |= new
         added |= new
-        plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
+        plan = _plan_corners(
+            gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair
+        )
+    if stair:
+        # a span next to the staircase that cruises high and still crosses: cruise low there
+        cross = _crossings(plan.profile, gs, gv)
+        if cross:
+            ci = np.asarray(sorted(corner_set), dtype=int)
+            firsts = np.searchsorted(gs[ci], [c[2] for c in cross], side="right") - 1
+            lasts = np.searchsorted(gs[ci], [c[3] for c in cross], side="right") - 1
+            low_from = {int(ci[k]) for a, b in zip(firsts, lasts) for k in range(a, b + 1)}
+            plan = _plan_corners(
+                gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, low_from
+            )
     return JmeiResult(
         profile=plan.profile,
         corners=len(base),
@@ -635,8 +667,12 @@ def _plan_corners(
     merge: str,
     fixed_start: bool,
     span_limits: SpanLimits | None = None,
+    stair: set[int] | None = None,
+    low_from: set[int] | None = None,
 ) -> _CornerPlan:
-    """Corner speeds (Algorithm 1 / scan), peaks (Algorithm 2) and the bells for one corner set."""
+    """Corner speeds (Algorithm 1 / scan), peaks (Algorithm 2) and the bells for one corner set
+    (spans between two corners of ``stair``, and the spans that start at a corner of
+    ``low_from``, cruise at their lower speed)."""
     ci = np.asarray(sorted(corner_set), dtype=int)
     s_c = gs[ci]
     v_c = gv[ci].copy()
@@ -670,7 +706,13 @@ def _plan_corners(
         if ci[k + 1] - ci[k] > 1:
             fm[k] = max(fm[k], float(np.max(gv[ci[k] + 1 : ci[k + 1]])))
     peaks = _reachable_peaks(v_c[:-1], v_c[1:], dist, fm, am, jm)
-    prof, anchors = build_profile(s_c, v_c, peaks, am, jm)
+    low = None
+    if stair or low_from:
+        # between two staircase corners the feed must stay at the lower corner's speed (that
+        # is the staircase's guarantee); elsewhere a plain span cruises at its higher speed
+        at = np.isin(ci, np.fromiter(stair or (), int))
+        low = (at[:-1] & at[1:]) | np.isin(ci[:-1], np.fromiter(low_from or (), int))
+    prof, anchors = build_profile(s_c, v_c, peaks, am, jm, low)
     return _CornerPlan(prof, anchors, ci, v_c, merged)
 
 
