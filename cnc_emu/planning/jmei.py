@@ -627,7 +627,7 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
-    stair: set[int] = set()  # the staircase's corners: their spans cruise low
+    stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     prev: _CornerPlan | None = None
     gv_prev = gv
@@ -657,10 +657,7 @@ def jmei(
         # a span next to the staircase that cruises high and still crosses: cruise low there
         cross = _changed_crossings(None, plan, gs, gv, gv, [])
         if cross:
-            ci = plan.ci
-            firsts = np.searchsorted(gs[ci], [c[2] for c in cross], side="right") - 1
-            lasts = np.searchsorted(gs[ci], [c[3] for c in cross], side="right") - 1
-            low_from = {int(ci[k]) for a, b in zip(firsts, lasts) for k in range(a, b + 1)}
+            low_from = {int(plan.ci[k]) for k in _crossed_spans(plan, gs, cross)}
             plan = _plan_corners(
                 gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, low_from
             )
@@ -701,6 +698,7 @@ class _CornerPlan:
     merged: np.ndarray
     rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
     dt: np.ndarray  # piece durations
+    flat: np.ndarray  # per span: no peak above its higher corner (one transition, a cruise)
 
 
 def _changed_crossings(
@@ -748,6 +746,15 @@ def _changed_crossings(
     pieces = _ranges(lo, hi)
     points = _ranges(ci[todo] + 1, ci[todo + 1])
     return _crossings(plan.profile, gs, gv, plan.dt, pieces, points)
+
+
+def _crossed_spans(plan: _CornerPlan, gs: np.ndarray, cross: list) -> set[int]:
+    """Indices of the spans of ``plan`` that the crossing runs touch."""
+    s_c = gs[plan.ci]
+    last = len(plan.ci) - 2
+    a = np.clip(np.searchsorted(s_c, [c[2] for c in cross], side="right") - 1, 0, last)
+    b = np.clip(np.searchsorted(s_c, [c[3] for c in cross], side="right") - 1, 0, last)
+    return {int(k) for lo, hi in zip(a, b) for k in range(lo, hi + 1)}
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -820,7 +827,8 @@ def _plan_corners(
         at = np.isin(ci, np.fromiter(stair or (), int))
         low = (at[:-1] & at[1:]) | np.isin(ci[:-1], np.fromiter(low_from or (), int))
     prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low)
-    return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
+    flat = peaks <= np.maximum(v_c[:-1], v_c[1:]) * (1.0 + 1e-12) + 1e-12
+    return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d, flat)
 
 
 def _limiting_points(

@@ -98,14 +98,63 @@ def test_vectorized_build_profile_matches_the_span_by_span_reference(seed):
         v_c, _ = scan_reachable(v_c, np.diff(s_c), am, jm)
         fm = np.maximum(v_c[:-1], v_c[1:]) * rng.uniform(1, 2, n)
         pk = reachable_peak(v_c[:-1], v_c[1:], np.diff(s_c), fm, am, jm)
-        ref, ref_anchors = build_profile_reference(s_c, v_c, pk, am, jm)
-        vec, anchors = build_profile(s_c, v_c, pk, am, jm)
+        low = rng.random(n) < 0.3  # the staircase's spans cruise low
+        ref, ref_anchors = build_profile_reference(s_c, v_c, pk, am, jm, low)
+        vec, anchors = build_profile(s_c, v_c, pk, am, jm, low)
         case = f"seed {seed} trial {trial}: s_c={s_c.tolist()} v_c={v_c.tolist()}"
         assert np.array_equal(anchors, ref_anchors), case
         for f in ("t", "s", "v", "a", "j"):
             x, y = getattr(ref, f), getattr(vec, f)
             assert x.shape == y.shape, case
             assert np.allclose(x, y, rtol=1e-12, atol=1e-9), f"{f}: {case}"
+
+
+def test_a_span_without_a_peak_cruises_at_its_higher_speed() -> None:
+    """From a corner at 0.02 mm/s to one at 5 mm/s over 8 mm (no room for a peak above 5): the
+    feed makes its one transition at the start and cruises at 5 mm/s, not at 0.02 mm/s (which
+    took 500 s on a PCB isolation program); where asked (the staircase), it cruises low."""
+    from cnc_emu.planning.jmei import build_profile
+
+    s_c, v_c, pk = np.array([0.0, 8.0]), np.array([0.02, 5.0]), np.array([5.0])
+    prof, _ = build_profile(s_c, v_c, pk, AM, JM)
+    # the transition (jerk-limited, Δv < A²/J: two jerk phases of √(Δv/J)), then 5 mm/s
+    t_tr = 2.0 * np.sqrt((5.0 - 0.02) / JM)
+    d_tr = float(transition_distance(0.02, 5.0, AM, JM))
+    assert prof.duration == pytest.approx(t_tr + (8.0 - d_tr) / 5.0, rel=1e-9), prof.duration
+    back, _ = build_profile(s_c[::-1] * -1 + 8.0, v_c[::-1], pk, AM, JM)  # 5 → 0.02
+    assert back.duration == pytest.approx(prof.duration, rel=1e-12)
+    low, _ = build_profile(s_c, v_c, pk, AM, JM, np.array([True]))
+    assert low.duration > 8.0 / 0.02 * 0.99, low.duration
+
+
+def test_a_long_line_after_a_near_reversal_is_not_crawled(tmp_path) -> None:
+    """Own four-move program: a 173.6° turn (not blended, capped at about 0.017 mm/s) before a
+    9 mm line at F300. TFSS took 507 s (the line at 0.017 mm/s) against a 6.9 s stage-one
+    bound; SCD 7.2 s."""
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_string
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning import get_planner
+
+    text = """G21 G90 G94 G64 P0.02
+G0 X36.3274 Y19.8392 Z2
+G1 Z-0.07 F120
+F300
+G1 X27.7052 Y19.8392
+G1 X30.9037 Y20.0933
+G1 X26.3158 Y16.4330
+G1 X32.7690 Y22.8861
+G1 X33.2640 Y22.3912
+G0 Z5
+M2
+"""
+    m = load_machine("hsc")
+    path = Path.from_program(parse_string(text, "near_reversal", m), m, smoothing="compress")
+    for name in ("tfss", "tfss-paper", "scd"):
+        prof = get_planner(name).plan(path, m)
+        bound = prof.stats.get("mttp_time_s")
+        # measured 2026-12-22: tfss 7.09 s, scd 7.22 s; stage-one bound 6.87 s
+        assert prof.duration < 8.0, (name, prof.duration, bound)
 
 
 def test_compiled_kernels_equal_the_numpy_references(monkeypatch) -> None:
