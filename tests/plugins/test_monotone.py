@@ -2,10 +2,11 @@
 than 0.5 %. Seeded sweeps over random NURBS the planner was not tuned on.
 
 Not achieved yet: the scan merge (the default) removes Algorithm 1's lowering of whole corner
-runs, but the bells between the bound's minima still make some plans slower when the feed or the
-axis acceleration limit is raised (README, "Monotone in the limits?"). Measured 2026-12-21 with
-the exact axis-wise bounds, seed 0: max_accel ×0.7 → ×1.0 takes 2.6867 s → 2.7342 s (+1.8 %): the
-higher bound decelerates into a plateau of the bound earlier, the bell crosses it earlier, the
+runs, but the bells between the bound's minima still make some plans slower when the axis
+acceleration limit is raised (README, "Monotone in the limits?"). Measured 2026-12-22, after spans
+without a peak cruise at their higher corner speed: of the six sweeps here only seed 0's
+max_accel ×0.7 → ×1.0 rises, 2.6540 s → 2.6811 s (+1.0 %; it was +1.8 %, and max_feed rose too):
+the higher bound decelerates into a plateau of the bound earlier, the bell crosses it earlier, the
 limiting point added there as a corner shortens the first span and lowers its peak. The test is a
 strict xfail: it fails the suite as soon as the planner becomes monotone on these inputs, so the
 marker goes.
