@@ -50,6 +50,67 @@ _SP_FIELDS = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
 
 
 # =============================================================================== child process
+class _Outbox:
+    """Messages to the UI sent by a thread of their own, so that the control loop never waits
+    on the pipe: a UI busy drawing for 250 ms (measured on 3D_Chips at load 1.5) let the pipe
+    fill, the loop's ``send`` block and the servo's setpoint queue (200 ms) run dry, an
+    UNDERRUN fault. Windows that pile up while the UI is busy go as one (columns joined, the
+    latest link status): nothing is dropped, and the order of the other messages is kept."""
+
+    def __init__(self, conn: Any) -> None:
+        self.conn = conn
+        self._q: queue.Queue[Any] = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="cnc-emu-outbox", daemon=True)
+        self._thread.start()
+
+    def send(self, msg: Any) -> None:
+        """Queue ``msg`` (never blocks)."""
+        self._q.put(msg)
+
+    def close(self) -> None:
+        """Send what is queued, then stop the thread."""
+        self._q.put(None)
+        self._thread.join()
+
+    def _run(self) -> None:
+        held: list[Any] = []
+        while True:
+            msg = self._q.get()
+            while True:  # take what else is there, without waiting
+                if msg is None or not isinstance(msg, m.Window):
+                    break
+                held.append(msg)
+                try:
+                    msg = self._q.get_nowait()
+                except queue.Empty:
+                    msg = False
+                    break
+            if held:
+                self._send(_joined(held))
+                held = []
+            if msg is None:
+                return
+            if msg is not False:
+                self._send(msg)
+
+    def _send(self, msg: Any) -> None:
+        try:
+            self.conn.send(msg)
+        except (OSError, ValueError):
+            pass  # the UI is gone: the run goes on to its end (its log is kept)
+
+
+def _joined(windows: list[Any]) -> Any:
+    """One `Window` of several in a row: their columns concatenated, the last link status."""
+    if len(windows) == 1:
+        return windows[0]
+    keys = windows[0].arrays.keys()
+    if any(w.arrays.keys() != keys for w in windows):
+        keys = set.intersection(*(set(w.arrays) for w in windows))
+    arrays = {k: np.concatenate([np.asarray(w.arrays[k]) for w in windows]) for k in keys}
+    return m.Window(arrays, windows[-1].link)
+
+
 class _Engine:
     """Child side: owns the controller; answers the parent's requests on `conn`.
 
@@ -228,6 +289,7 @@ class _Engine:
         self.ctl = ctl
         self.pause_at = opts.get("pause_at")
         feed = _Feed(ctl, opts["link"], lockstep)
+        out = _Outbox(self.conn)
         try:
             if opts.get("override", 1.0) != 1.0:
                 ctl.set_feed_override(opts["override"])
@@ -240,7 +302,7 @@ class _Engine:
                     ctl.start_horizon_s = min(ctl.start_horizon_s, planned)
                 ctl.start(chunks=self._chunks())
             feed.begin()
-            self.conn.send(m.LinkUpdate(feed.link_status(force=True)))
+            out.send(m.LinkUpdate(feed.link_status(force=True)))
             broken: set[str] = set()
             while (win := ctl.step_window(opts["window_ticks"])) is not None:
                 self._commands()
@@ -248,15 +310,15 @@ class _Engine:
                     # the run-time verifier found a broken limit: say so once per kind
                     kinds = {k for k, n in ctl.limits.counts.items() if n}
                     if kinds - broken:
-                        self.conn.send(m.LimitsBroken(sorted(kinds - broken)))
+                        out.send(m.LimitsBroken(sorted(kinds - broken)))
                         broken |= kinds
                 if not len(win.setpoints):
                     continue
                 arrays = feed.arrays(win)
-                self.conn.send(m.Window(arrays, feed.link_status(force=ctl.finished)))
+                out.send(m.Window(arrays, feed.link_status(force=ctl.finished)))
                 t_end = float(arrays["t"][-1])
                 if self.pause_at is not None and t_end >= self.pause_at:
-                    self.conn.send(m.Paused(t_end))
+                    out.send(m.Paused(t_end))
                     self.frozen = True
                     while self.frozen:
                         self._command(self.next_message())
@@ -267,6 +329,7 @@ class _Engine:
         finally:
             ctl.close()
             self.ctl = None
+            out.close()
         message = f"{ctl.state.value}: {result.summary.machining_time_s:.3f} s"
         if result.fault is not None:
             message = str(result.fault.error())
