@@ -23,7 +23,7 @@ _COMPILED: dict[str, Any] = {}
 
 
 # called from other kernels: compiled first, in this order (each before its callers)
-_HELPERS = ("_span", "_basis_table", "_speed_at", "_pspeed_at", "_pspeed_in", "_padapt")
+_HELPERS = ("_span", "_basis_table", "_speed_at", "_pspeed_in", "_pspeed_at", "_padapt")
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
 
@@ -206,29 +206,7 @@ def _pspeed_at(starts: np.ndarray, coef: np.ndarray, x: float) -> float:
             hi = mid
         else:
             lo = mid
-    tau = x - starts[lo]
-    deg = coef.shape[1] - 1
-    a0x = coef[lo, deg, 0]
-    a0y = coef[lo, deg, 1]
-    a0z = coef[lo, deg, 2]
-    a0w = coef[lo, deg, 3]
-    a1x = 0.0
-    a1y = 0.0
-    a1z = 0.0
-    a1w = 0.0
-    for j in range(deg - 1, -1, -1):  # Horner for the value and the first derivative
-        a1x = a1x * tau + a0x
-        a1y = a1y * tau + a0y
-        a1z = a1z * tau + a0z
-        a1w = a1w * tau + a0w
-        a0x = a0x * tau + coef[lo, j, 0]
-        a0y = a0y * tau + coef[lo, j, 1]
-        a0z = a0z * tau + coef[lo, j, 2]
-        a0w = a0w * tau + coef[lo, j, 3]
-    gx = a1x - a1w * (a0x / a0w)
-    gy = a1y - a1w * (a0y / a0w)
-    gz = a1z - a1w * (a0z / a0w)
-    return np.sqrt(gx * gx + gy * gy + gz * gz) / abs(a0w)
+    return _pspeed_in(coef, lo, x - starts[lo])
 
 
 def _speed_kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray) -> np.ndarray:
@@ -342,8 +320,8 @@ def _gl_lengths_kernel(
 
 
 def _pspeed_in(coef: np.ndarray, k: int, tau: float) -> float:
-    """‖C′‖ from span ``k``'s Taylor polynomial at ``tau`` past its start (as
-    :func:`_pspeed_at` there, without the span search)."""
+    """‖C′‖ from span ``k``'s Taylor polynomial at ``tau`` past its start (Horner for the value
+    and the first derivative; :func:`_pspeed_at` finds the span first)."""
     deg = coef.shape[1] - 1
     a0x = coef[k, deg, 0]
     a0y = coef[k, deg, 1]
