@@ -1,7 +1,8 @@
 """Independent references for whole plans (not a test module).
 
 Nothing here comes from the planners: the curve's arc-length derivatives are derived from its
-parameter derivatives by the chain rule written out below, the bounds are the machine's limits as
+parameter derivatives by the chain rule (`cnc_emu.bench.optimum.arc_length_derivatives`, the
+jerk-bounded optimum's), the bounds are the machine's limits as
 documented (feed, chord error, axis acceleration, the v³ axis-jerk terms) and the time-optimal
 problems are solved by toppra (second order: feed and acceleration) and ruckig (one axis,
 jerk-limited).
@@ -11,23 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from cnc_emu.bench.optimum import arc_length_derivatives
 from cnc_emu.config import MachineConfig
-
-
-def arc_length_derivatives(curve, u: np.ndarray):
-    """(σ, C_s, C_ss, C_sss) at parameters u, σ = ‖C′‖ (d/ds = σ⁻¹ d/du)."""
-    _, d1, d2, d3 = curve.derivatives(u, 3)
-    sig = np.linalg.norm(d1, axis=1)
-    sp = np.einsum("ij,ij->i", d1, d2) / sig  # σ′
-    spp = (np.einsum("ij,ij->i", d2, d2) + np.einsum("ij,ij->i", d1, d3)) / sig - sp**2 / sig
-    c1 = d1 / sig[:, None]
-    c2 = d2 / sig[:, None] ** 2 - d1 * (sp / sig**3)[:, None]
-    c3 = (
-        d3 / sig[:, None] ** 3
-        - 3.0 * d2 * (sp / sig**4)[:, None]
-        + d1 * ((3.0 * sp**2 - sig * spp) / sig**5)[:, None]
-    )
-    return sig, c1, c2, c3
 
 
 def toppra_time(
