@@ -698,7 +698,6 @@ class _CornerPlan:
     merged: np.ndarray
     rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
     dt: np.ndarray  # piece durations
-    flat: np.ndarray  # per span: no peak above its higher corner (one transition, a cruise)
 
 
 def _changed_crossings(
@@ -827,8 +826,7 @@ def _plan_corners(
         at = np.isin(ci, np.fromiter(stair or (), int))
         low = (at[:-1] & at[1:]) | np.isin(ci[:-1], np.fromiter(low_from or (), int))
     prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low)
-    flat = peaks <= np.maximum(v_c[:-1], v_c[1:]) * (1.0 + 1e-12) + 1e-12
-    return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d, flat)
+    return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
 
 
 def _limiting_points(
