@@ -50,6 +50,9 @@ _SP_FIELDS = ("k", "t", "s", "feed", "accel", "jerk", "segment", "u", "xyz")
 
 
 # =============================================================================== child process
+_NOTHING = object()  # the outbox's queue was empty
+
+
 class _Outbox:
     """Messages to the UI sent by a thread of their own, so that the control loop never waits
     on the pipe: a UI busy drawing for 250 ms (measured on 3D_Chips at load 1.5) let the pipe
@@ -73,24 +76,20 @@ class _Outbox:
         self._thread.join()
 
     def _run(self) -> None:
-        held: list[Any] = []
         while True:
             msg = self._q.get()
-            while True:  # take what else is there, without waiting
-                if msg is None or not isinstance(msg, m.Window):
-                    break
-                held.append(msg)
+            windows = []
+            while isinstance(msg, m.Window):  # and those queued behind it, without waiting
+                windows.append(msg)
                 try:
                     msg = self._q.get_nowait()
                 except queue.Empty:
-                    msg = False
-                    break
-            if held:
-                self._send(_joined(held))
-                held = []
+                    msg = _NOTHING
+            if windows:
+                self._send(_joined(windows))
             if msg is None:
                 return
-            if msg is not False:
+            if msg is not _NOTHING:
                 self._send(msg)
 
     def _send(self, msg: Any) -> None:
