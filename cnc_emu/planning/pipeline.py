@@ -28,7 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from cnc_emu.config import MachineConfig
-from cnc_emu.errors import PlanningWarning
+from cnc_emu.errors import InfeasibleError, PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
@@ -342,9 +342,17 @@ def plan_window(
     vmax = grid.vmax.copy()
     res: JmeiResult | None = None
     worst = 0.0
+    s_worst = float(grid.s[0])
     for rnd in range(CHECK_ROUNDS):
         if rnd > 0:
-            so = stage_one(grid, machine, alpha_start, vmax)
+            lowered = _stage_one_lowered(stage_one, grid, machine, alpha_start, v_start, vmax)
+            if lowered is None:
+                # the lowered caps leave the committed feed no room to slow down: keep the last
+                # round's plan and say so (the run-time verifier measures the setpoints)
+                why = "(the lowered bound leaves the start no room)"
+                _unconverged(stats, worst, s_worst, why, "")
+                break
+            so = lowered
             stats.stage_one_solve_s += so.solve_time_s
         res = jmei(
             grid.s,
@@ -361,17 +369,11 @@ def plan_window(
         worst = float(np.max(ratio, initial=0.0))
         if not np.any(over):
             break
+        s_worst = float(s_bad[int(np.argmax(ratio))])
         if rnd == CHECK_ROUNDS - 1:
-            stats.extra["axis_check_unconverged"] = 1
-            stats.extra["axis_check_ratio"] = worst
-            at = float(s_bad[int(np.argmax(ratio))])
-            warnings.warn(
-                f"axis check did not converge in {CHECK_ROUNDS} rounds: the profile reaches "
-                f"{worst:.3f}× an axis limit (target {CHECK_TARGET}) at s={at:.6g} mm"
-                + (" (the window's committed start)" if at - grid.s[0] < 1e-3 + 1e-9 else ""),
-                PlanningWarning,
-                stacklevel=2,
-            )
+            at_start = s_worst - grid.s[0] < 1e-3 + 1e-9
+            note = " (the window's committed start)" if at_start else ""
+            _unconverged(stats, worst, s_worst, f"in {CHECK_ROUNDS} rounds", note)
             break
         # lower the bound around each offending sample (grid points within a period's travel)
         prof_s, prof_v = res.profile.s, res.profile.v
@@ -392,6 +394,41 @@ def plan_window(
     stats.corners_added = res.corners_added
     stats.mttp_time_s = first.time_s
     return res, first, stats, grid
+
+
+def _stage_one_lowered(
+    stage_one: StageOneFn,
+    grid: PathGrid,
+    machine: MachineConfig,
+    alpha_start: float,
+    v_start: float,
+    vmax: np.ndarray,
+) -> StageOne | None:
+    """Stage one on the caps the axis check lowered. The window starts from the previous
+    window's stage-one value; when the lowered caps leave that value no room to slow down, it
+    starts from the committed feed itself (which the bells start from anyway). None when even
+    that is not controllable."""
+    try:
+        return stage_one(grid, machine, alpha_start, vmax)
+    except InfeasibleError:
+        if alpha_start <= v_start * v_start:
+            return None
+    try:
+        return stage_one(grid, machine, v_start * v_start, vmax)
+    except InfeasibleError:
+        return None
+
+
+def _unconverged(stats: WindowStats, worst: float, at: float, why: str, note: str) -> None:
+    stats.extra["axis_check_unconverged"] = 1
+    stats.extra["axis_check_ratio"] = worst
+    stats.extra["axis_check_at_s"] = at
+    warnings.warn(
+        f"axis check did not converge {why}: the profile reaches {worst:.3f}× an axis limit "
+        f"(target {CHECK_TARGET}) at s={at:.6g} mm{note}",
+        PlanningWarning,
+        stacklevel=3,
+    )
 
 
 def stop_runs(path: Path) -> Iterator[tuple[int, _RunEnd]]:
@@ -513,17 +550,22 @@ def plan_chunks(
                 grid = _after(head, grid, s_commit)
             window = _plan_counted(path, grid, machine, stage_one, v_c, alpha_c, merge, sh, total)
             res, so, grid, note = window
-            if held is not None and res.profile.v[0] < v_c - START_TOLERANCE:
+            tries = 0
+            while held is not None and (v_cap := _start_limited(res, note, v_c)) is not None:
                 # this window cannot start at the committed feed (its look-ahead found what the
                 # last one could not see): the last window again, with its end capped at the
-                # feed this one can start from, so that the feed never steps
-                again = held.replan(float(res.profile.v[0]), path, machine, stage_one, merge, sh)
-                if again is not None:
-                    held, v_c = again, again.v_end
-                    window = _plan_counted(
-                        path, grid, machine, stage_one, v_c, alpha_c, merge, sh, total
-                    )
-                    res, so, grid, note = window
+                # feed this one can start from, so that the feed never steps (again, a little
+                # lower each time, where the lower start lets this window start lower still)
+                cap = v_cap * (1.0 - REPLAN_MARGIN * (2**tries - 1))
+                again = held.replan(cap, path, machine, stage_one, merge, sh)
+                tries += 1
+                if again is None or tries > REPLAN_TRIES:
+                    break
+                held, v_c = again, again.v_end
+                window = _plan_counted(
+                    path, grid, machine, stage_one, v_c, alpha_c, merge, sh, total
+                )
+                res, so, grid, note = window
             if held is not None:
                 yield held.emit(total)
                 held = None
@@ -555,6 +597,8 @@ def plan_chunks(
 
 
 START_TOLERANCE = 1e-9  # [mm/s] a window may start this far below the committed feed
+REPLAN_TRIES = 6  # re-plans of the last window with a lower end before giving up
+REPLAN_MARGIN = 0.01  # the k-th re-plan caps the end (2^k - 1) % below the next window's start
 
 
 def _plan_counted(
@@ -594,8 +638,24 @@ def _plan_counted(
         )
     total.windows += 1
     total.grid_points += st.grid_points
-    note = {"axis_check_ratio": st.extra["axis_check_ratio"]} if unconverged else {}
+    note = {}
+    if unconverged:
+        note = {"axis_check_ratio": st.extra["axis_check_ratio"]}
+        note["axis_check_at_s"] = st.extra["axis_check_at_s"]
     return res, so, grid, note
+
+
+def _start_limited(res: JmeiResult, note: dict, v_c: float) -> float | None:
+    """The feed to cap the last window's end at when this window cannot start at ``v_c``: it
+    starts lower, or its axis check did not converge before its first corner after the start
+    (the bell out of the committed feed is what breaks the limit). None when it can."""
+    v0 = float(res.profile.v[0])
+    if v0 < v_c - START_TOLERANCE:
+        return v0
+    at = note.get("axis_check_at_s")
+    if at is not None and len(res.corner_s) > 1 and at < float(res.corner_s[1]):
+        return v_c * 0.99 * math.sqrt(CHECK_TARGET / max(note["axis_check_ratio"], CHECK_TARGET))
+    return None
 
 
 @dataclass(slots=True)

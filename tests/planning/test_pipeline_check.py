@@ -82,3 +82,52 @@ def test_axis_room_asked_again_answers_as_a_fresh_one():
         am, jm = limits(ci)
         am_f, jm_f = pipeline.axis_room(grid, so.v, machine, shares)(ci)
         assert np.array_equal(am, am_f) and np.array_equal(jm, jm_f)
+
+
+def test_lowered_caps_that_leave_the_start_no_room_fall_back_to_the_committed_feed():
+    """Stage one of a later check round starts from the committed feed when the previous
+    window's stage-one value is no longer controllable, and gives up (None) when neither is."""
+    import numpy as np
+
+    from cnc_emu.errors import InfeasibleError
+
+    calls = []
+
+    def stage_one(grid, machine, alpha_start, vmax):
+        calls.append(alpha_start)
+        if alpha_start > limit[0]:
+            raise InfeasibleError("not controllable")
+        return pipeline.StageOne(np.sqrt(np.full(3, alpha_start)), 1.0, 0.0)
+
+    limit = [50.0**2]
+    so = pipeline._stage_one_lowered(stage_one, None, None, 80.0**2, 40.0, np.zeros(3))
+    assert so is not None and calls == [80.0**2, 40.0**2]
+    assert so.v[0] == pytest.approx(40.0)
+    limit[0] = 30.0**2
+    calls.clear()
+    assert pipeline._stage_one_lowered(stage_one, None, None, 80.0**2, 40.0, np.zeros(3)) is None
+    assert calls == [80.0**2, 40.0**2]
+
+
+def test_a_raster_with_other_shares_plans_without_a_crash_or_a_feed_step():
+    """With the tangential jerk at 0.95 of the axis limit the axis check lowers the bound right
+    after a window's committed start: stage one used to raise InfeasibleError there ("start
+    state not controllable"); now the window starts from the committed feed and the chunks join
+    without a step."""
+    import numpy as np
+
+    from cnc_emu.gcode import parse_string
+    from cnc_emu.geometry import Path
+    from cnc_emu.samples.programs import raster_program
+    from cnc_emu_plugins.tfss import TfssPlanner
+
+    machine = load_machine("hsc")
+    path = Path.from_program(parse_string(raster_program(size=40.0), "r", machine), machine)
+    planner = TfssPlanner(
+        shares=pipeline.Shares(accel=0.9, tan_jerk=0.95, geo_jerk=0.75, exact=True)
+    )
+    with pytest.warns(PlanningWarning):
+        chunks = list(planner.plan_iter(path, machine))
+    for a, b in zip(chunks, chunks[1:]):
+        assert abs(a.v[-1] - b.v[0]) < 1e-6 and abs(a.s[-1] - b.s[0]) < 1e-9
+    assert np.isclose(chunks[-1].s[-1], path.length)
