@@ -5,6 +5,7 @@ Importing this module loads no plugin; a name is imported only when it is resolv
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
@@ -36,8 +37,16 @@ def unregister(group: str, name: str) -> None:
     _EXTRA.get(group, {}).pop(name, None)
 
 
+_EPS_CACHE: dict[tuple[str, tuple[str, ...]], dict[str, Any]] = {}
+
+
 def _eps(group: str) -> dict[str, Any]:
-    return {ep.name: ep for ep in entry_points(group=group)}
+    """The entry points of ``group`` (scanning the installed distributions takes ~16 ms, so
+    the answer is kept for as long as ``sys.path`` is the same)."""
+    key = (group, tuple(sys.path))
+    if key not in _EPS_CACHE:
+        _EPS_CACHE[key] = {ep.name: ep for ep in entry_points(group=group)}
+    return _EPS_CACHE[key]
 
 
 def names(group: str) -> list[str]:

@@ -7,11 +7,13 @@ from typing import Any
 
 
 def add_machine_arg(p: argparse.ArgumentParser) -> None:
+    from cnc_emu.config import preset_names
+
     p.add_argument(
         "--machine",
         default="default",
         metavar="NAME|PATH",
-        help="machine preset name (default, paper-star, paper-fan) or path to a TOML file",
+        help=f"machine preset name ({', '.join(preset_names())}) or path to a TOML file",
     )
 
 
