@@ -50,6 +50,8 @@ class Optimum:
     a: np.ndarray
     accel_ratio: float  # largest |axis accel| / limit inside the intervals
     jerk_ratio: float  # largest |axis jerk| / limit inside the intervals
+    tan_accel_ratio: float = 0.0  # largest |dv/dt| / the machine's max_accel inside the intervals
+    tan_jerk_ratio: float = 0.0  # largest |d²v/dt²| / the machine's max_jerk inside the intervals
 
 
 def arc_length_derivatives(
@@ -137,11 +139,21 @@ def _speed_caps(sm: _Samples, machine: MachineConfig) -> np.ndarray:
 
 
 def jerk_optimum(
-    path: Path, machine: MachineConfig, ds_max: float = 0.2, turn: float = 0.02
+    path: Path,
+    machine: MachineConfig,
+    ds_max: float = 0.2,
+    turn: float = 0.02,
+    tangential: bool = False,
 ) -> Optimum:
     """Minimum rest-to-rest traversal time of ``path`` under feed, chord error, axis velocity,
     axis acceleration and axis jerk (IPOPT on the transcription above, ``ds_max`` mm between
-    points at most and one point per ``turn`` rad of turning)."""
+    points at most and one point per ``turn`` rad of turning).
+
+    ``tangential``: also bound the tangential acceleration |dv/dt| = |a| by the machine's
+    ``max_accel`` and the tangential jerk |d²v/dt²| = |v da/ds| by its ``max_jerk``, at the same
+    points as the axis jerk, as TFSS's stage two does (and LinuxCNC's TRAJ
+    MAX_LINEAR_ACCELERATION for the acceleration). Without it a diagonal move may use up to √2
+    (√3 in space) times the machine's tangential acceleration."""
     import casadi as ca
 
     from cnc_emu.planning.pipeline import axis_jerk_bounded
@@ -177,6 +189,10 @@ def jerk_optimum(
         ):
             jerk = vv * (c3 * vv**2 + 3 * c2 * aa + c1 * slope)
             opti.subject_to(opti.bounded(-jl[k], jerk, jl[k]))
+    if tangential:
+        opti.subject_to(opti.bounded(-machine.max_accel, a, machine.max_accel))
+        for vv in (v[:-1], v[1:], v_mid):
+            opti.subject_to(opti.bounded(-machine.max_jerk, vv * slope, machine.max_jerk))
     opti.minimize(ca.sum1(2 * ds / (v[1:] + v[:-1] + 1e-6)))
     opti.set_initial(v, 0.5 * cap)
     opti.set_initial(a, 0.0)
@@ -193,7 +209,24 @@ def jerk_optimum(
     vs = np.maximum(vs, 0.0)
     t = float(np.sum(2 * ds / np.maximum(vs[1:] + vs[:-1], 1e-300)))
     ra, rj = solution_ratios(path, machine, sm.s, vs, as_)
-    return Optimum(t, status, cpu, sm.s, vs, as_, ra, rj)
+    ta, tj = tangential_ratios(machine, sm.s, vs, as_)
+    return Optimum(t, status, cpu, sm.s, vs, as_, ra, rj, ta, tj)
+
+
+def tangential_ratios(
+    machine: MachineConfig, s: np.ndarray, v: np.ndarray, a: np.ndarray, sub: int = 8
+) -> tuple[float, float]:
+    """Largest |dv/dt| / the machine's ``max_accel`` and |d²v/dt²| / its ``max_jerk`` of a feed
+    profile given at points (s, v, a), a linear in s between them, at ``sub`` points inside every
+    interval (d²v/dt² = v·da/ds)."""
+    f = (np.arange(sub) + 0.5) / sub
+    ds, da = np.diff(s)[:, None], np.diff(a)[:, None]
+    aa = a[:-1, None] + da * f
+    bb = v[:-1, None] ** 2 + 2 * (a[:-1, None] * ds * f + 0.5 * da * ds * f**2)
+    jj = np.sqrt(np.maximum(bb, 0.0)) * (da / ds)
+    return float(np.max(np.abs(aa))) / machine.max_accel, float(
+        np.max(np.abs(jj))
+    ) / machine.max_jerk
 
 
 def solution_ratios(

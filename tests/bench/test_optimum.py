@@ -79,3 +79,23 @@ def test_a_tangential_jerk_machine_is_refused() -> None:
     )
     with pytest.raises(ValueError, match="jerk = 'axis'"):
         jerk_optimum(path, m)
+
+
+def test_the_tangential_option_bounds_dv_dt_on_a_diagonal() -> None:
+    # on a 45° diagonal in XY the axis limits alone allow √2 × the machine's tangential accel and
+    # jerk; with tangential=True the machine's 2,500 mm/s² and 50,000 mm/s³ bind, and the problem
+    # is the one-dimensional one that ruckig solves exactly with those limits
+    m = load_machine("hsc")
+    end = np.array([30.0, 30.0, 0.0])
+    path = Path.from_segments([PathSegment(Line(np.zeros(3), end), SegmentKind.FEED, 300.0, 1)])
+    free = jerk_optimum(path, m, ds_max=0.3)
+    held = jerk_optimum(path, m, ds_max=0.3, tangential=True)
+    assert free.status == held.status == "ok"
+    assert free.tan_accel_ratio > 1.3, free.tan_accel_ratio  # uses the diagonal's √2
+    assert held.tan_accel_ratio <= 1.01 and held.tan_jerk_ratio <= 1.05, (
+        held.tan_accel_ratio,
+        held.tan_jerk_ratio,
+    )
+    ref = _ruckig(float(np.linalg.norm(end)), 300.0, m.max_accel, m.max_jerk)
+    assert ref <= held.time_s <= ref * 1.015, (held.time_s, ref)
+    assert held.time_s > free.time_s * 1.05
