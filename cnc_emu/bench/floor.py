@@ -209,9 +209,11 @@ def _polyline(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
             np.asarray(rapid))  # fmt: skip
 
 
-def corner_caps(path: Path, machine: MachineConfig) -> list[CornerCap]:
+def corner_caps(path: Path, machine: MachineConfig, outside: bool = True) -> list[CornerCap]:
     """Speed caps of every corner and corner cluster of ``path`` (built with smoothing "off", so
-    that its moves are the programmed ones)."""
+    that its moves are the programmed ones). ``outside=False``: for paths that never pass outside
+    the programmed moves (e ≤ e_max, as every corner blend does): the band is P/cos(θ/2)
+    narrower, so the caps are lower — not a floor for every path, one for blends."""
     pts, _, tol, _, _ = _polyline(path)
     jl = np.asarray(machine.axis_array("max_jerk"), dtype=float)
     al = np.asarray(machine.axis_array("max_accel"), dtype=float)
@@ -259,7 +261,7 @@ def corner_caps(path: Path, machine: MachineConfig) -> list[CornerCap]:
             for q in cross:
                 f = -bb[q] / (bb[q + 1] - bb[q])
                 e_lo = min(e_lo, float(nn[q] + f * (nn[q + 1] - nn[q])))
-            band = e_hi - e_lo + 2.0 * p_tol / cos_h
+            band = e_hi - e_lo + (2.0 if outside else 1.0) * p_tol / cos_h
             j_n = float(np.sum(jl * np.abs(nrm)))
             t0 = (band / j_n) ** (1.0 / 3.0)
             a_n = float(np.sum(al * np.abs(nrm))) * t0 * t0 / band

@@ -129,16 +129,18 @@ def test_tfss_never_passes_a_corner_faster_than_its_cap() -> None:
     m = load_machine("hsc")
     prog = parse_string(ZIGZAG, "zigzag", m)
     off = Path.from_program(prog, m, smoothing="off")
-    caps = [c for c in F.corner_caps(off, m) if c.moves == 0]
-    assert len(caps) >= 30
     path = Path.from_program(prog, m, smoothing="compress")
     prof = get_planner("tfss").plan(path, m)
     t = np.arange(0.0, prof.duration, 2e-4)
     s, v, _, _ = prof.at(t)
     xyz = path.position(s)
-    verts = np.array([off.position(c.s) for c in caps])
-    for c, x in zip(caps, verts, strict=True):
-        near = np.linalg.norm(xyz - x, axis=1) <= 0.05  # one pass: the zig-zag never returns
-        assert near.any()
-        assert float(np.min(v[near])) <= c.v, (c, float(np.min(v[near])))
-    assert F.time_floor(off, m, caps).time_s <= prof.duration
+    # TFSS's blends cut inside the corners, so the caps for such paths (outside=False) hold too
+    both = {o: [c for c in F.corner_caps(off, m, outside=o) if c.moves == 0] for o in (True, False)}
+    assert len(both[True]) == len(both[False]) >= 30
+    for caps in both.values():
+        for c in caps:
+            near = np.linalg.norm(xyz - off.position(c.s), axis=1) <= 0.05  # one pass each
+            assert near.any()
+            assert float(np.min(v[near])) <= c.v, (c, float(np.min(v[near])))
+    assert all(a.v > b.v for a, b in zip(both[True], both[False], strict=True))
+    assert F.time_floor(off, m, both[True]).time_s <= prof.duration
