@@ -45,7 +45,9 @@ import numpy as np
 
 from cnc_emu.bench.figures import Benchmark, Figure, benchmark
 from cnc_emu.config import MachineConfig
+from cnc_emu.gcode.program import PathMode
 from cnc_emu.geometry import Path, SegmentKind
+from cnc_emu.geometry.path import stops_motion
 
 CLUSTER = (0, 1, 2, 3, 5, 8)  # moves between the two arms of a corner's V
 MAX_TURN = math.radians(150.0)  # sharper corners are left to the feed and the stop rule
@@ -189,6 +191,7 @@ class TimeFloor:
 def _polyline(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Vertices, per-move feed, tolerance, stop flag at the move's start, rapid flag."""
     pts, feed, tol, stop, rapid = [], [], [], [], []
+    event_s = {round(float(e.s), 9) for e in path.events if stops_motion(e.event)}
     for i, seg in enumerate(path.segments):
         c = seg.curve
         u0, u1 = c.interval
@@ -197,7 +200,7 @@ def _polyline(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         p = np.asarray(c.derivatives(us, 0)[0], dtype=float)
         if not pts:
             pts.append(p[0])
-        stopped = i == 0 or path.junctions[i - 1].stop
+        stopped = i == 0 or _must_stop(path, i - 1, event_s)
         p_tol = seg.blend_tolerance if seg.blend_tolerance is not None else math.nan
         for q in range(k):
             pts.append(p[q + 1])
@@ -207,6 +210,22 @@ def _polyline(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
             rapid.append(seg.kind is SegmentKind.RAPID)
     return (np.asarray(pts), np.asarray(feed), np.asarray(tol), np.asarray(stop),
             np.asarray(rapid))  # fmt: skip
+
+
+def _must_stop(path: Path, k: int, event_s: set[float]) -> bool:
+    """Whether the program itself makes motion rest at junction k: a dwell, an exact stop mode
+    (G61, G61.1) after a feed move, a reversal, or a pause, tool change or program end there. Not
+    the planners' own stops at rapids (LinuxCNC blends those)."""
+    j = path.junctions[k]
+    if not j.stop:
+        return False
+    a = path.segments[k]
+    return (
+        j.dwell_s > 0.0
+        or (a.kind is SegmentKind.FEED and a.path_mode is not PathMode.BLEND)
+        or j.turn_angle > math.pi * 0.999
+        or round(float(path.s_start[k + 1]), 9) in event_s
+    )
 
 
 def corner_caps(path: Path, machine: MachineConfig, outside: bool = True) -> list[CornerCap]:
@@ -278,9 +297,10 @@ def time_floor(
     path: Path, machine: MachineConfig, caps: list[CornerCap] | None = None
 ) -> TimeFloor:
     """The fastest profile along the programmed polyline of ``path`` (smoothing "off") under the
-    corner caps, the programmed feed (rapids at their speed), stops where the path stops, and the
-    machine's tangential acceleration, with no jerk limit along the path: a floor under any
-    jerk-bounded run within P (module docstring)."""
+    corner caps, the programmed feed (rapids at their speed), stops where the program makes motion
+    rest (:func:`_must_stop`; not at rapids, which LinuxCNC blends) and the machine's tangential
+    acceleration, with no jerk limit along the path, dwells added: a floor under any jerk-bounded
+    run within P (module docstring)."""
     pts, feed, _, stop, _ = _polyline(path)
     if caps is None:
         caps = corner_caps(path, machine)
@@ -298,6 +318,7 @@ def time_floor(
         v2[k] = min(v2[k], v2[k + 1] + 2.0 * acc * ln[k])
     v = np.sqrt(v2)
     t = sum(_move_time(ln[k], v[k], v[k + 1], feed[k], acc) for k in range(len(ln)))
+    t += sum(j.dwell_s for j in path.junctions) + path.start_dwell_s + path.end_dwell_s
     return TimeFloor(float(t), caps, s, v)
 
 

@@ -144,3 +144,25 @@ def test_tfss_never_passes_a_corner_faster_than_its_cap() -> None:
             assert float(np.min(v[near])) <= c.v, (c, float(np.min(v[near])))
     assert all(a.v > b.v for a, b in zip(both[True], both[False], strict=True))
     assert F.time_floor(off, m, both[True]).time_s <= prof.duration
+
+
+def test_the_floor_does_not_stop_where_only_the_planners_do() -> None:
+    # a rapid into a collinear feed: the planners stop between them, the program does not (and
+    # LinuxCNC blends them); a dwell is the program's own stop
+    m = load_machine("hsc")
+    text = "G21 G90 G64 P0.02\nG0 X0 Y0 Z0\nG0 X20\nG1 X40 F6000\n{}G1 X60\nM2"
+    floors = []
+    for dwell in ("", "G4 P0.5\n"):
+        prog = parse_string(text.format(dwell), "rapid-feed", m)
+        off = Path.from_program(prog, m, smoothing="off")
+        assert off.junctions[0].stop  # the planners' stop at the rapid → feed change
+        floors.append(F.time_floor(off, m).time_s)
+    v, a = 100.0, m.max_accel
+    # the rapid: from rest, a triangle down to the feed at X20 (no stop there)
+    peak = math.sqrt(v * v / 2 + a * 20.0)
+    rapid = peak / a + (peak - v) / a
+    # then 40 mm at the feed down to rest at X60, or 20 + 20 mm with a stop at X40
+    assert floors[0] == pytest.approx(rapid + (40.0 - v * v / (2 * a)) / v + v / a, rel=1e-12)
+    first = (20.0 - v * v / (2 * a)) / v + v / a
+    second = (20.0 - v * v / a) / v + 2 * v / a
+    assert floors[1] == pytest.approx(rapid + first + 0.5 + second, rel=1e-12)  # and the dwell
