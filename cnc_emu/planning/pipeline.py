@@ -201,6 +201,8 @@ def axis_room(
         v_i = vi[idx][:, None]
 
         def at(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if jit.HAVE_NUMBA:
+                return _ROOM(np.ascontiguousarray(c), lo, hi, *geo)
             w = np.minimum(v_i, c[sid])[:, None, :]  # (intervals, 1, shares)
             with np.errstate(invalid="ignore"):
                 ra = np.min(np.where(mv, (al[None, :, None] - c2_ * w * w) * inv_, np.inf), 1)
@@ -227,10 +229,6 @@ def axis_room(
         """(A_t, J_t) of the spans lo[i] → hi[i] (grid indices, hi > lo)."""
         at, v1, v2, dist, top = spans(lo, hi)
         c = np.maximum(top, np.maximum(v1, v2))
-        if jit.HAVE_NUMBA:
-            args = (np.ascontiguousarray(x) for x in (c, v1, v2, dist))
-            c, a_t, j_t = _PEAK_ROOM(*args, lo, hi, *geo, ROOM_BISECTIONS)
-            return _fastest(v1, v2, dist, c, a_t, j_t)
         a_t, j_t = at(c)
         # the highest peak c the bell reaches with the room at c, where it does not reach the
         # top (bisection: the room shrinks as c rises, the distance the bell needs grows); the
@@ -248,7 +246,13 @@ def axis_room(
                 c_hi = np.where(ok, c_hi, mid)
             c[short] = np.where(reach, c[short], c_hi)
             a_t[short], j_t[short] = at_s(c[short])
-        return _fastest(v1, v2, dist, c, a_t, j_t)
+        # the fastest share (ties: the first, the largest A_t)
+        f1, f2, fd, fc, fa, fj = (x.ravel() for x in (v1, v2, dist, c, a_t, j_t))
+        peak = _reachable_peaks(f1, f2, fd, fc, fa, fj)
+        t = bell_durations(f1, f2, peak, fd, fa, fj).reshape(a_t.shape)
+        best = np.argmin(t, axis=1)
+        rows = np.arange(len(lo))
+        return a_t[rows, best], j_t[rows, best]
 
     def limits(ci: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         starts = ci[:-1]
@@ -266,94 +270,36 @@ def axis_room(
     return limits
 
 
-def _fastest(v1, v2, dist, c, a_t, j_t) -> tuple[np.ndarray, np.ndarray]:
-    """Of each span's shares (columns), the (A_t, J_t) whose bell (peak at most c) is fastest
-    (ties: the first, the largest A_t)."""
-    f1, f2, fd, fc, fa, fj = (x.ravel() for x in (v1, v2, dist, c, a_t, j_t))
-    peak = _reachable_peaks(f1, f2, fd, fc, fa, fj)
-    t = bell_durations(f1, f2, peak, fd, fa, fj).reshape(a_t.shape)
-    best = np.argmin(t, axis=1)
-    rows = np.arange(len(t))
-    return a_t[rows, best], j_t[rows, best]
-
-
-def _peak_room_kernel(
-    c0,
-    v1,
-    v2,
-    dist,
-    lo,
-    hi,
-    vi,
-    mv,
-    inv_t,
-    c2,
-    c3,
-    al,
-    jl,
-    w_a,
-    floor_a,
-    max_a,
-    floor_j,
-    max_j,
-    bounded,
-    iters,
-):  # numba kernel of axis_room's peak bisection and room (the numpy version's float operations)
-    n, k_n = c0.shape
-    c_out = np.empty((n, k_n))
+def _room_kernel(
+    c, lo, hi, vi, mv, inv_t, c2, c3, al, jl, w_a, floor_a, max_a, floor_j, max_j, bounded
+):  # numba kernel of axis_room's room at c (plain loops, the numpy version's float operations)
+    n, k_n = c.shape
     a_out = np.empty((n, k_n))
     j_out = np.empty((n, k_n))
     for i in range(n):
         for k in range(k_n):
-            x1, x2, d = v1[i, k], v2[i, k], dist[i, k]
-            c_lo = max(x1, x2)
-            c_hi = c0[i, k]
-            c = c_hi
-            a_t = 0.0
-            j_t = 0.0
-            for it in range(iters + 2):
-                # the room with the feed at most c
-                ra = np.inf
-                for q in range(lo[i], hi[i]):
-                    w = min(vi[q], c)
-                    for ax in range(al.shape[0]):
-                        if mv[q, ax]:
-                            ra = min(ra, (al[ax] - c2[q, ax] * w * w) * inv_t[q, ax])
-                a_t = w_a[k] * min(max(ra, floor_a), max_a)
-                if bounded:
-                    rj = np.inf
-                    for q in range(lo[i], hi[i]):
-                        w = min(vi[q], c)
-                        for ax in range(al.shape[0]):
-                            if mv[q, ax]:
-                                g = jl[ax] - c3[q, ax] * (w * w * w) - 3.0 * c2[q, ax] * w * a_t
-                                rj = min(rj, g * inv_t[q, ax])
-                    j_t = min(max(rj, floor_j), max_j)
-                else:
-                    j_t = floor_j
-                if it == iters + 1:
-                    break  # the room at the upper end
-                # does the bell reach c? (scurve.transition_distance up and down)
-                need = 0.0
-                for y0, y1 in ((x1, c), (c, x2)):
-                    dv = abs(y1 - y0)
-                    if dv > a_t * a_t / j_t:
-                        need += 0.5 * (y0 + y1) * (a_t / j_t + dv / max(a_t, 1e-300))
-                    else:
-                        need += (y0 + y1) * np.sqrt(dv / j_t)
-                ok = need <= d
-                if it == 0 and ok:
-                    break  # reaches the top
-                if it > 0:
-                    if ok:
-                        c_lo = c
-                    else:
-                        c_hi = c
-                c = 0.5 * (c_lo + c_hi) if it < iters else c_hi
-            c_out[i, k] = c
+            ck = c[i, k]
+            ra = np.inf
+            for q in range(lo[i], hi[i]):
+                w = min(vi[q], ck)
+                for ax in range(al.shape[0]):
+                    if mv[q, ax]:
+                        r = (al[ax] - c2[q, ax] * w * w) * inv_t[q, ax]
+                        ra = min(ra, r)
+            a_t = w_a[k] * min(max(ra, floor_a), max_a)
             a_out[i, k] = a_t
-            j_out[i, k] = j_t
-    return c_out, a_out, j_out
+            if not bounded:
+                j_out[i, k] = floor_j
+                continue
+            rj = np.inf
+            for q in range(lo[i], hi[i]):
+                w = min(vi[q], ck)
+                for ax in range(al.shape[0]):
+                    if mv[q, ax]:
+                        g = jl[ax] - c3[q, ax] * (w * w * w) - 3.0 * c2[q, ax] * w * a_t
+                        rj = min(rj, g * inv_t[q, ax])
+            j_out[i, k] = min(max(rj, floor_j), max_j)
+    return a_out, j_out
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -923,4 +869,4 @@ def _with_bound(
 
 
 _EXCESS = jit.lazy_njit(_excess_kernel)
-_PEAK_ROOM = jit.lazy_njit(_peak_room_kernel)
+_ROOM = jit.lazy_njit(_room_kernel)
