@@ -32,10 +32,10 @@ from cnc_emu.errors import PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
-from cnc_emu.planning.jmei import JmeiResult, SpanLimits, _reachable_peaks, jmei, probe_profile
+from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
-from cnc_emu.planning.scurve import bell_durations, transition_distance
+from cnc_emu.planning.scurve import transition_distance
 
 ACCEL_SHARE = 0.9  # tangential A used by stage two, share of the smallest axis acceleration
 TAN_JERK_SHARE = 0.55  # tangential J used by stage two, share of the smallest axis jerk
@@ -47,9 +47,6 @@ REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
 EXACT_SHARE = 0.95  # exact axis-wise bounds (axis_room) use this share of each axis limit
-A_SHARES = tuple(0.85**k for k in range(8))  # axis_room: shares of a span's acceleration room
-# (down to 0.32) tried for A_t, the fastest bell's is kept
-ROOM_BISECTIONS = 14  # axis_room: bisection steps of the peak a span's bell reaches
 AXIS_VELOCITY_MARGIN = 1e-3  # the tangent turns ≤ 0.04 rad between grid points: |T_k| varies
 # by less than this between neighbours beyond the larger of the two
 
@@ -126,180 +123,65 @@ def axis_room(
     """Exact axis-wise tangential limits of every span between corners, from the geometry.
 
     Axis k on the path: a_k = C_ss,k·v² + T_k·a_t and j_k = C_sss,k·v³ + 3C_ss,k·v·a_t + T_k·j_t.
-    With the feed on the span at most c (and at most the stage-one bound ``v`` on each grid
-    interval) and |a_t| ≤ A_t, the span may use
+    With v at most the stage-one bound ``v`` on each grid interval (the bells stay below it) and
+    |a_t| ≤ A_t, the span may use
 
-        A_t ≤ min over its intervals and axes of (η·A_k − |C_ss,k|·w²) / |T_k|
-        J_t = min over its intervals and axes of (η·J_k − |C_sss,k|·w³ − 3|C_ss,k|·w·A_t) / |T_k|
+        A_t = min over its intervals and axes of (η·A_k − |C_ss,k|·v²) / |T_k|
+        J_t = min over its intervals and axes of (η·J_k − |C_sss,k|·v³ − 3|C_ss,k|·v·A_t) / |T_k|
 
-    with w = min(v, c) (each interval takes the larger |T_k|, |C_ss,k|, |C_sss,k| and v of its
-    two ends; η = ``EXACT_SHARE`` leaves the axis check its margin), capped by the machine's
-    tangential limits and at least the derated shares of :func:`tangential_limits` (where the
-    geometry leaves less, the axis check lowers the bound as before). A straight move along one
-    axis gets η·A, η·J of that axis instead of the shares of the smallest axis limit.
-
-    Two choices per span make the limits monotone in the machine's limits (raising one never
-    leaves a span less room; issue 11):
-
-    - c is the highest peak the span's bell can reach (from the bound at its corners, over its
-      length) with the room left at c, found by bisection, and at most the bound's top on the
-      span. The room is not spent on feeds the bell cannot reach: a higher bound (e.g. from a
-      higher ``max_feed``) no longer shrinks the room of a span whose bell stays below it.
-    - A_t trades against J_t through the mixed term 3|C_ss|·w·A_t: the span takes, of
-      ``A_SHARES`` of its acceleration room, the one whose bell is fastest (a
-      higher axis acceleration limit no longer takes the jerk room of a jerk-limited bell:
-      A_t may go below the derated floor where that buys J_t).
+    (each interval takes the larger |T_k|, |C_ss,k|, |C_sss,k| and v of its two ends; η =
+    ``EXACT_SHARE`` leaves the axis check its margin), capped by the machine's tangential limits
+    and at least the derated shares of :func:`tangential_limits` (where the geometry leaves less,
+    the axis check lowers the bound as before). A straight move along one axis gets η·A, η·J of
+    that axis instead of the shares of the smallest axis limit.
     """
     sh = shares or Shares()
     floor_a, floor_j = tangential_limits(machine, sh)
     al = EXACT_SHARE * np.asarray(machine.axis_array("max_accel"), dtype=float)
     jl = EXACT_SHARE * np.asarray(machine.axis_array("max_jerk"), dtype=float)
     bounded = axis_jerk_bounded(machine)
-    w_a = np.asarray(A_SHARES, dtype=float)
-    n_c = len(w_a)
 
     def both(x: np.ndarray) -> np.ndarray:
         x = np.abs(x)
         return np.maximum(x[:-1], x[1:]) if len(x) > 1 else x[:0]
 
-    vb = np.asarray(v, dtype=float)
     t1, c2, c3 = both(grid.t1), both(grid.t2), both(grid.t3)
-    vi = both(vb)
-    moving = t1 > 1e-12
-    with np.errstate(divide="ignore"):
-        inv_t = np.where(moving, 1.0 / np.where(moving, t1, 1.0), np.inf)
-    # the room of each span asked for from each start point: (end, A_t, J_t); stage two asks
+    vv = both(np.asarray(v, dtype=float))[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_t = np.where(t1 > 1e-12, 1.0 / t1, np.inf)
+        room_a = np.min(np.where(t1 > 1e-12, (al - c2 * vv * vv) * inv_t, np.inf), axis=1)
+    g3 = c3 * vv**3
+    g2 = 3.0 * c2 * vv
+    # the jerk room of the last span asked for from each start point: (end, J_t); stage two asks
     # again for the same spans as corners are added (a span's room depends on the span only)
-    geo = (
-        vi,
-        np.ascontiguousarray(moving),
-        np.ascontiguousarray(inv_t),
-        np.ascontiguousarray(c2),
-        np.ascontiguousarray(c3),
-        al,
-        jl,
-        w_a,
-        floor_a,
-        float(machine.max_accel),
-        floor_j,
-        float(machine.max_jerk),
-        bounded,
-    )
-    seen_end = np.full(len(vi) + 1, -1)
-    seen_am = np.zeros(len(vi) + 1)
-    seen_jm = np.zeros(len(vi) + 1)
-
-    def spans(lo: np.ndarray, hi: np.ndarray):
-        """The room at a peak c of the spans lo[i] → hi[i] (grid indices, hi > lo): a function
-        c (spans, shares) → (A_t, J_t) (spans, shares), and the spans' v1, v2, length, top."""
-        cnt = hi - lo
-        idx = _ranges(lo, hi)  # the spans' intervals
-        offsets = np.concatenate(([0], np.cumsum(cnt)[:-1]))
-        sid = np.repeat(np.arange(len(lo)), cnt)
-        mv, inv_ = moving[idx][:, :, None], inv_t[idx][:, :, None]
-        c2_, c3_ = c2[idx][:, :, None], c3[idx][:, :, None]
-        v_i = vi[idx][:, None]
-
-        def at(c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            if jit.HAVE_NUMBA:
-                return _ROOM(np.ascontiguousarray(c), lo, hi, *geo)
-            w = np.minimum(v_i, c[sid])[:, None, :]  # (intervals, 1, shares)
-            with np.errstate(invalid="ignore"):
-                ra = np.min(np.where(mv, (al[None, :, None] - c2_ * w * w) * inv_, np.inf), 1)
-            a_max = np.clip(np.minimum.reduceat(ra, offsets), floor_a, machine.max_accel)
-            a_t = w_a * a_max
-            if not bounded:
-                return a_t, np.full_like(a_t, floor_j)
-            g = jl[None, :, None] - c3_ * (w * w * w) - 3.0 * c2_ * w * a_t[sid][:, None, :]
-            with np.errstate(invalid="ignore"):
-                rj = np.min(np.where(mv, g * inv_, np.inf), 1)
-            return a_t, np.clip(np.minimum.reduceat(rj, offsets), floor_j, machine.max_jerk)
-
-        def col(x: np.ndarray) -> np.ndarray:
-            return np.repeat(x[:, None], n_c, axis=1)
-
-        top = np.maximum.reduceat(vi[idx], offsets)
-        return at, col(vb[lo]), col(vb[hi]), col(grid.s[hi] - grid.s[lo]), col(top)
-
-    def fits(c, a_t, j_t, v1, v2, dist) -> np.ndarray:
-        need = transition_distance(v1, c, a_t, j_t) + transition_distance(c, v2, a_t, j_t)
-        return need <= dist
-
-    def room(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(A_t, J_t) of the spans lo[i] → hi[i] (grid indices, hi > lo)."""
-        at, v1, v2, dist, top = spans(lo, hi)
-        c = np.maximum(top, np.maximum(v1, v2))
-        a_t, j_t = at(c)
-        # the highest peak c the bell reaches with the room at c, where it does not reach the
-        # top (bisection: the room shrinks as c rises, the distance the bell needs grows); the
-        # upper end, where the bell does not reach c, is kept: the limits found there hold for
-        # the bell that is planned
-        short = np.flatnonzero(~np.all(fits(c, a_t, j_t, v1, v2, dist), axis=1))
-        if len(short):
-            at_s, v1_s, v2_s, d_s, _ = spans(lo[short], hi[short])
-            reach = fits(c[short], a_t[short], j_t[short], v1_s, v2_s, d_s)
-            c_lo, c_hi = np.maximum(v1_s, v2_s), c[short].copy()
-            for _ in range(ROOM_BISECTIONS):
-                mid = 0.5 * (c_lo + c_hi)
-                ok = fits(mid, *at_s(mid), v1_s, v2_s, d_s) | reach
-                c_lo = np.where(ok, mid, c_lo)
-                c_hi = np.where(ok, c_hi, mid)
-            c[short] = np.where(reach, c[short], c_hi)
-            a_t[short], j_t[short] = at_s(c[short])
-        # the fastest share (ties: the first, the largest A_t)
-        f1, f2, fd, fc, fa, fj = (x.ravel() for x in (v1, v2, dist, c, a_t, j_t))
-        peak = _reachable_peaks(f1, f2, fd, fc, fa, fj)
-        t = bell_durations(f1, f2, peak, fd, fa, fj).reshape(a_t.shape)
-        best = np.argmin(t, axis=1)
-        rows = np.arange(len(lo))
-        return a_t[rows, best], j_t[rows, best]
+    seen_end = np.full(len(room_a) + 1, -1)
+    seen_jm = np.zeros(len(room_a) + 1)
 
     def limits(ci: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         starts = ci[:-1]
         if len(starts) == 0:
             return np.zeros(0), np.zeros(0)
-        am, jm = seen_am[starts].copy(), seen_jm[starts].copy()
+        am = np.clip(np.minimum.reduceat(room_a, starts), floor_a, machine.max_accel)
+        if not bounded:
+            return am, np.full(len(am), floor_j)
+        jm = seen_jm[starts].copy()
         new = np.flatnonzero(seen_end[starts] != ci[1:])
         if len(new):
             lo, hi = ci[new], ci[new + 1]
-            am_new, jm_new = room(lo, hi)
-            am[new], jm[new] = am_new, jm_new
-            seen_end[lo], seen_am[lo], seen_jm[lo] = hi, am_new, jm_new
+            idx = _ranges(lo, hi)  # the intervals of the new spans
+            a_i = np.repeat(am[new], hi - lo)[:, None]
+            t1_, inv_ = t1[idx], inv_t[idx]
+            with np.errstate(invalid="ignore"):
+                room_j = np.min(
+                    np.where(t1_ > 1e-12, (jl - g3[idx] - g2[idx] * a_i) * inv_, np.inf), axis=1
+                )
+            offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
+            jm_new = np.clip(np.minimum.reduceat(room_j, offsets), floor_j, machine.max_jerk)
+            jm[new] = jm_new
+            seen_end[lo], seen_jm[lo] = hi, jm_new
         return am, jm
 
     return limits
-
-
-def _room_kernel(
-    c, lo, hi, vi, mv, inv_t, c2, c3, al, jl, w_a, floor_a, max_a, floor_j, max_j, bounded
-):  # numba kernel of axis_room's room at c (plain loops, the numpy version's float operations)
-    n, k_n = c.shape
-    a_out = np.empty((n, k_n))
-    j_out = np.empty((n, k_n))
-    for i in range(n):
-        for k in range(k_n):
-            ck = c[i, k]
-            ra = np.inf
-            for q in range(lo[i], hi[i]):
-                w = min(vi[q], ck)
-                for ax in range(al.shape[0]):
-                    if mv[q, ax]:
-                        r = (al[ax] - c2[q, ax] * w * w) * inv_t[q, ax]
-                        ra = min(ra, r)
-            a_t = w_a[k] * min(max(ra, floor_a), max_a)
-            a_out[i, k] = a_t
-            if not bounded:
-                j_out[i, k] = floor_j
-                continue
-            rj = np.inf
-            for q in range(lo[i], hi[i]):
-                w = min(vi[q], ck)
-                for ax in range(al.shape[0]):
-                    if mv[q, ax]:
-                        g = jl[ax] - c3[q, ax] * (w * w * w) - 3.0 * c2[q, ax] * w * a_t
-                        rj = min(rj, g * inv_t[q, ax])
-            j_out[i, k] = min(max(rj, floor_j), max_j)
-    return a_out, j_out
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -869,4 +751,3 @@ def _with_bound(
 
 
 _EXCESS = jit.lazy_njit(_excess_kernel)
-_ROOM = jit.lazy_njit(_room_kernel)

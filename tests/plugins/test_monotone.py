@@ -2,16 +2,14 @@
 than 0.5 %. Seeded sweeps over random NURBS the planner was not tuned on.
 
 Not achieved yet: the scan merge (the default) removes Algorithm 1's lowering of whole corner
-runs, and each span's axis room is taken at the peak its bell reaches, with the acceleration and
-jerk traded (pipeline.axis_room), but the limiting points added where a bell crosses the bound
-still make some plans slower when a limit is raised (README, "Monotone in the limits?").
-Measured 2026-12-22: of the six sweeps here only seed 0's max_accel ×0.7 → ×1.0 rises,
-2.6197 s → 2.6567 s (+1.41 %; it was 2.6540 s → 2.6811 s, +1.02 %): with the higher limit the
-first bell after the dip at s ≈ 257 mm accelerates harder, crosses a part of the bound that
-rises more slowly than the bell 2 mm earlier, and the limiting points added
-there, each lowered to the speed reachable from the dip, make a staircase of corners with a = 0
-up the flank. The test is a strict xfail: it fails the suite as soon as the planner becomes
-monotone on these inputs, so the marker goes.
+runs, but the bells between the bound's minima still make some plans slower when the axis
+acceleration limit is raised (README, "Monotone in the limits?"). Measured 2026-12-22, after spans
+without a peak cruise at their higher corner speed: of the six sweeps here only seed 0's
+max_accel ×0.7 → ×1.0 rises, 2.6540 s → 2.6811 s (+1.0 %; it was +1.8 %, and max_feed rose too):
+the higher bound decelerates into a plateau of the bound earlier, the bell crosses it earlier, the
+limiting point added there as a corner shortens the first span and lowers its peak. The test is a
+strict xfail: it fails the suite as soon as the planner becomes monotone on these inputs, so the
+marker goes.
 """
 
 from __future__ import annotations
