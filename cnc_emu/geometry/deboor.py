@@ -23,7 +23,15 @@ _COMPILED: dict[str, Any] = {}
 
 
 # called from other kernels: compiled first, in this order (each before its callers)
-_HELPERS = ("_span", "_basis_table", "_speed_at", "_pspeed_in", "_pspeed_at", "_padapt")
+_HELPERS = (
+    "_span",
+    "_basis_table",
+    "_speed_at",
+    "_pspeed_in",
+    "_pspeed_at",
+    "_pspeed_d",
+    "_padapt",
+)
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
 
@@ -346,6 +354,51 @@ def _pspeed_in(coef: np.ndarray, k: int, tau: float) -> float:
     return np.sqrt(gx * gx + gy * gy + gz * gz) / abs(a0w)
 
 
+def _pspeed_d(coef: np.ndarray, k: int, tau: float) -> tuple[float, float]:
+    """(‖C′‖, d‖C′‖/du) from span ``k``'s Taylor polynomial at ``tau`` past its start (Horner
+    for the value and the first two derivatives of the homogeneous curve, then the quotient
+    rule: C′ = (H′ − w′C)/w, C″ = (H″ − 2w′C′ − w″C)/w, d‖C′‖/du = C′·C″/‖C′‖)."""
+    deg = coef.shape[1] - 1
+    a0x = coef[k, deg, 0]
+    a0y = coef[k, deg, 1]
+    a0z = coef[k, deg, 2]
+    a0w = coef[k, deg, 3]
+    a1x = 0.0
+    a1y = 0.0
+    a1z = 0.0
+    a1w = 0.0
+    a2x = 0.0  # H″/2
+    a2y = 0.0
+    a2z = 0.0
+    a2w = 0.0
+    for j in range(deg - 1, -1, -1):
+        a2x = a2x * tau + a1x
+        a2y = a2y * tau + a1y
+        a2z = a2z * tau + a1z
+        a2w = a2w * tau + a1w
+        a1x = a1x * tau + a0x
+        a1y = a1y * tau + a0y
+        a1z = a1z * tau + a0z
+        a1w = a1w * tau + a0w
+        a0x = a0x * tau + coef[k, j, 0]
+        a0y = a0y * tau + coef[k, j, 1]
+        a0z = a0z * tau + coef[k, j, 2]
+        a0w = a0w * tau + coef[k, j, 3]
+    cx = a0x / a0w
+    cy = a0y / a0w
+    cz = a0z / a0w
+    d1x = (a1x - a1w * cx) / a0w
+    d1y = (a1y - a1w * cy) / a0w
+    d1z = (a1z - a1w * cz) / a0w
+    d2x = 2.0 * (a2x - a1w * d1x - a2w * cx) / a0w
+    d2y = 2.0 * (a2y - a1w * d1y - a2w * cy) / a0w
+    d2z = 2.0 * (a2z - a1w * d1z - a2w * cz) / a0w
+    sp = np.sqrt(d1x * d1x + d1y * d1y + d1z * d1z)
+    if not sp > 0.0:
+        return 0.0, 0.0
+    return sp, (d1x * d2x + d1y * d2y + d1z * d2z) / sp
+
+
 def _padapt(
     coef: np.ndarray,
     k: int,
@@ -360,18 +413,22 @@ def _padapt(
     st_hi: np.ndarray,
     st_whole: np.ndarray,
     st_depth: np.ndarray,
+    c_x: np.ndarray,
+    c_w: np.ndarray,
 ) -> float:
     """Adaptive Gauss–Legendre arc length on [lo0, hi0] inside span ``k`` (starting at
     ``origin``), by the halving rule of ``_gl_lengths_kernel``; ``st_*``: scratch stacks of
-    max_depth + 2 entries."""
+    max_depth + 2 entries. The first estimate of the whole interval is by the rule ``c_x``,
+    ``c_w`` (``gl_*`` itself for the halving rule as it is; a coarser rule only makes the test
+    of the first halves stricter, the value accepted is the ``gl_*`` rule's on the halves)."""
     if not hi0 > lo0:
         return 0.0
     ng = gl_x.shape[0]
     half = (hi0 - lo0) / 2.0
     mid = (lo0 + hi0) / 2.0
     acc = 0.0
-    for g in range(ng):
-        acc += _pspeed_in(coef, k, mid + half * gl_x[g] - origin) * gl_w[g]
+    for g in range(c_x.shape[0]):
+        acc += _pspeed_in(coef, k, mid + half * c_x[g] - origin) * c_w[g]
     st_lo[0], st_hi[0], st_whole[0], st_depth[0] = lo0, hi0, half * acc, 0
     n = 1
     total = 0.0
@@ -414,6 +471,7 @@ def _batch_map_kernel(
     tick_hi: np.ndarray,
     ref_u: np.ndarray,
     ref_s: np.ndarray,
+    ref_r: np.ndarray,
     s: np.ndarray,
     rel_tol: float,
     max_depth: int,
@@ -422,12 +480,17 @@ def _batch_map_kernel(
     gl_w: np.ndarray,
     nt_x: np.ndarray,
     nt_w: np.ndarray,
+    sm_x: np.ndarray,
+    sm_w: np.ndarray,
+    small: float,
     out_u: np.ndarray,
     out_xyz: np.ndarray,
+    out_r: np.ndarray,
 ) -> None:
     """u with S(u) = s, and the point there, for the ticks of many NURBS (see
     :func:`nurbs_arc_map_batch`)."""
     ng = nt_x.shape[0]
+    nsm = sm_x.shape[0]
     st_lo = np.empty(max_depth + 2)
     st_hi = np.empty(max_depth + 2)
     st_whole = np.empty(max_depth + 2)
@@ -439,6 +502,7 @@ def _batch_map_kernel(
         ns = c_starts.shape[0]
         x_ref = ref_u[g]
         s_ref = ref_s[g]
+        r_ref = ref_r[g]  # S(x_ref) − s_ref as computed: the residual the tick before left
         k = 0  # the span of x_ref
         while k + 1 < ns and c_starts[k + 1] <= x_ref:
             k += 1
@@ -446,19 +510,31 @@ def _batch_map_kernel(
             si = s[i]
             x = x_ref
             tol = 4.0 * eps * max(1.0, abs(si))
-            while si - s_ref > tol:
+            moved = False
+            f = 0.0
+            while (si - s_ref) - r_ref > tol:
+                moved = True
                 b = min(c_starts[k + 1], u_end[g]) if k + 1 < ns else u_end[g]
-                sp = _pspeed_in(c_coef, k, x_ref - c_starts[k])
-                x = x_ref + (si - s_ref) / sp if sp > 0.0 else b
+                ds = (si - s_ref) - r_ref
+                # second-order predictor: u(s) ≈ x_ref + ds/σ − σ′·ds²/(2σ³), σ = ‖C′‖ at
+                # x_ref (the first-order one where the second term is not small against it)
+                sp, dsp = _pspeed_d(c_coef, k, x_ref - c_starts[k])
+                if sp > 0.0:
+                    step = ds / sp
+                    corr = dsp * step * step / (2.0 * sp)
+                    x = x_ref + (step - corr if abs(corr) <= 0.5 * step else step)
+                else:
+                    x = b
                 x = min(max(x, x_ref), b)
                 # the residual by the adaptive rule, then safeguarded Newton in [x_ref, b]:
                 # each Newton step changes it by the fixed rule on the step (tiny: exact to
                 # round-off), a bisection step (where C′ vanishes) by the adaptive rule
-                f = s_ref - si
+                f = (s_ref - si) + r_ref
                 f += _padapt(
                     c_coef, k, c_starts[k], x_ref, x, rel_tol, max_depth, gl_x, gl_w,
-                    st_lo, st_hi, st_whole, st_depth,
+                    st_lo, st_hi, st_whole, st_depth, sm_x, sm_w,
                 )  # fmt: skip
+                width = x - x_ref  # the predictor's interval (its quadrature checked above)
                 lo_b = x_ref
                 hi_b = b
                 for _ in range(max_newton + 64):
@@ -474,10 +550,18 @@ def _batch_map_kernel(
                         half = (xn - x) / 2.0
                         mid = (x + xn) / 2.0
                         acc = 0.0
-                        for q in range(ng):
-                            acc += (
-                                _pspeed_in(c_coef, k, mid + half * nt_x[q] - c_starts[k]) * nt_w[q]
-                            )
+                        if abs(xn - x) <= small * width:  # a step far inside the checked one
+                            for q in range(nsm):
+                                acc += (
+                                    _pspeed_in(c_coef, k, mid + half * sm_x[q] - c_starts[k])
+                                    * sm_w[q]
+                                )
+                        else:
+                            for q in range(ng):
+                                acc += (
+                                    _pspeed_in(c_coef, k, mid + half * nt_x[q] - c_starts[k])
+                                    * nt_w[q]
+                                )
                         f += half * acc
                     else:
                         if f < 0.0 and hi_b == b and xn >= b:
@@ -488,7 +572,7 @@ def _batch_map_kernel(
                                 break
                         d = _padapt(
                             c_coef, k, c_starts[k], min(x, xn), max(x, xn), rel_tol, max_depth,
-                            gl_x, gl_w, st_lo, st_hi, st_whole, st_depth,
+                            gl_x, gl_w, st_lo, st_hi, st_whole, st_depth, gl_x, gl_w,
                         )  # fmt: skip
                         f += d if xn > x else -d
                     if xn == x:
@@ -496,19 +580,26 @@ def _batch_map_kernel(
                     x = xn
                 if x >= b and f < -tol:  # the target lies in a later span
                     if k + 1 < ns and b < u_end[g]:
-                        sb = s_ref + _padapt(
-                            c_coef, k, c_starts[k], x_ref, b, rel_tol, max_depth, gl_x, gl_w,
-                            st_lo, st_hi, st_whole, st_depth,
+                        sb = s_ref + (
+                            r_ref
+                            + _padapt(
+                                c_coef, k, c_starts[k], x_ref, b, rel_tol, max_depth, gl_x,
+                                gl_w, st_lo, st_hi, st_whole, st_depth, gl_x, gl_w,
+                            )
                         )  # fmt: skip
-                        x_ref, s_ref, k = b, sb, k + 1
+                        x_ref, s_ref, r_ref, k = b, sb, 0.0, k + 1
                         x = x_ref
                         continue
                     x = b  # the curve's end
                 break
             out_u[i] = x
             x_ref = x
-            if si > s_ref:
-                s_ref = si
+            # the next tick starts at x with the residual this one left under the tolerance,
+            # kept apart from s (added to s, its rounding would add up along the curve;
+            # dropped, the residuals would); where u did not move, its residual against this s
+            r_ref = f if moved else (s_ref - si) + r_ref
+            s_ref = si
+            out_r[i] = r_ref
             # the point: the span's Taylor polynomial by Horner
             kk = k
             while kk + 1 < ns and c_starts[kk + 1] <= x:
@@ -693,16 +784,30 @@ def nurbs_arc_map_batch(
     gl_w: np.ndarray,
     nt_x: np.ndarray,
     nt_w: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray] | None:
-    """(u, points (m, 3)): the arc-length inverse of many NURBS at once, in one compiled pass.
+    sm_x: np.ndarray | None = None,
+    sm_w: np.ndarray | None = None,
+    small: float = 0.0,
+    ref_r: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(u, points (m, 3), residuals (m,)): the arc-length inverse of many NURBS at once, in
+    one compiled pass.
 
     Curve g (its :func:`power_spans` ``spans[g]``, its piece ends at ``u_end[g]``) has the next
     ``counts[g]`` ticks of ``s`` (local arc lengths, non-decreasing), measured from the
     reference parameter ``ref_u[g]`` at arc length ``ref_s[g]`` (its start, or the tick before).
-    Tick by tick, from the one before: Newton on S(u) = s with the ``nt_*`` Gauss–Legendre rule,
-    then Newton steps on the residual by the adaptive quadrature of ``gl_*`` (``rel_tol``,
-    ``max_depth``: the rule of the curves' own arc length) until it is at round-off; a knot
-    span is crossed at its exact arc length. The point is the span's Taylor polynomial at u.
+    Tick by tick, from the one before: a second-order predictor of u(s) (‖C′‖ and its
+    derivative at the tick before), the residual S(u) − s there by the adaptive quadrature of
+    ``gl_*`` (``rel_tol``, ``max_depth``: halved until the halves agree; the whole interval's
+    first estimate by the ``sm_*`` rule, which only makes that first test stricter), then
+    Newton steps, each adding the integral over the step by the ``nt_*`` Gauss–Legendre rule,
+    or by the ``sm_*`` rule when the step is at most ``small`` times the predictor's interval
+    (its error is then far below round-off), until the residual is at round-off; a knot span is
+    crossed at its exact arc length. The point is the span's Taylor polynomial at u. ``sm_*``
+    defaults to ``nt_*`` and ``small`` to 0 (the fixed rule for every step).
+    The residual S(u) − s that Newton leaves under its tolerance (≤ 4 ulp of s) is returned per
+    tick and carried into the next tick apart from s, so that it does not add up along the
+    curve; ``ref_r[g]`` is the one at ``ref_u[g]`` (0 by default: a curve's start, or a tick
+    whose residual is not known).
     None without numba.
     """
     if not HAVE_NUMBA:
@@ -719,6 +824,7 @@ def nurbs_arc_map_batch(
     m = int(tick_hi[-1])
     out_u = np.empty(m)
     out_xyz = np.empty((m, 3))
+    out_r = np.empty(m)
     _compiled("_batch_map_kernel")(
         starts,
         coef,
@@ -729,6 +835,7 @@ def nurbs_arc_map_batch(
         tick_hi,
         np.ascontiguousarray(ref_u, dtype=f64),
         np.ascontiguousarray(ref_s, dtype=f64),
+        np.zeros(len(spans)) if ref_r is None else np.ascontiguousarray(ref_r, dtype=f64),
         np.ascontiguousarray(s, dtype=f64),
         float(rel_tol),
         int(max_depth),
@@ -737,10 +844,14 @@ def nurbs_arc_map_batch(
         np.ascontiguousarray(gl_w, dtype=f64),
         np.ascontiguousarray(nt_x, dtype=f64),
         np.ascontiguousarray(nt_w, dtype=f64),
+        np.ascontiguousarray(nt_x if sm_x is None else sm_x, dtype=f64),
+        np.ascontiguousarray(nt_w if sm_w is None else sm_w, dtype=f64),
+        float(small),
         out_u,
         out_xyz,
+        out_r,
     )
-    return out_u, out_xyz
+    return out_u, out_xyz, out_r
 
 
 def bspline_derivatives(
@@ -772,6 +883,7 @@ _KERNELS = (
     "_newton_kernel",
     "_gl_lengths_kernel",
     "_pspeed_in",
+    "_pspeed_d",
     "_padapt",
     "_batch_map_kernel",
 )

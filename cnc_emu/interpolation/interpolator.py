@@ -187,15 +187,17 @@ class Interpolator:
                 ok = self.mapper.batchable  # type: ignore[attr-defined]
                 nurbs = [g for g, c in enumerate(curves) if ok(c)]
             done = set()
+            resid: dict[int, float] = {}  # the residual the NURBS map left at a run's end
             if batch is not None and nurbs:
                 prevs = [None] * len(nurbs)
                 if self._last is not None and nurbs[0] == 0 and self._last[0] == idx[runs[0][0]]:
                     prevs[0] = self._last[1]
                 out = batch([curves[g] for g in nurbs], [local[runs[g]] for g in nurbs], prevs)
                 if out is not None:
-                    for g, uu, pts in zip(nurbs, out[0], out[1], strict=True):
+                    for g, uu, pts, rr in zip(nurbs, out[0], out[1], out[2], strict=True):
                         u[runs[g]] = uu
                         xyz[runs[g]] = pts
+                        resid[g] = float(rr[-1])
                     done = set(nurbs)
             for g, run in enumerate(runs):
                 seg = int(idx[run[0]])
@@ -208,7 +210,13 @@ class Interpolator:
                     xyz[run] = curve(uu)
                 self._last = (
                     seg,
-                    PrevTick(float(u[last]), float(v[last]), float(a[last]), float(local[last])),
+                    PrevTick(
+                        float(u[last]),
+                        float(v[last]),
+                        float(a[last]),
+                        float(local[last]),
+                        resid.get(g, 0.0),
+                    ),
                 )
         if len(s) and kind[-1] != _KIND_OTHER:
             self._last = None

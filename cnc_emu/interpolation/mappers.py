@@ -4,8 +4,9 @@ Entry-point group ``cnc_emu.mappers``:
 
 - ``exact`` (default): on a NURBS or a trimmed piece of one (with numba), every run of a window's
   ticks on such curves in one compiled pass (``ExactMapper.map_nurbs``): tick by tick from the one
-  before, a first-order predictor, then Newton on S(u) = s with the residual by adaptive
-  Gauss–Legendre (6 points, halved until the halves agree to 1e-11), knot spans crossed at their
+  before, a second-order predictor, then Newton on S(u) = s with the residual by adaptive
+  Gauss–Legendre (6 points, halved until the halves agree to 1e-11), each step's integral by the
+  6-point rule (3 points on a step under 1 % of the predictor's), knot spans crossed at their
   exact arc length, until |S(u) − s| is at round-off; no per-curve table. On other curves (and
   without numba): a piecewise cubic Hermite predictor of u(S) on a table of exact arc lengths,
   then Newton with a 6-point Gauss–Legendre integral from the nearest table node.
@@ -39,6 +40,11 @@ from cnc_emu.geometry.smoothing import SubCurve
 from cnc_emu.registry import MAPPER_GROUP, resolve
 
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(6)
+# the compiled NURBS map's rule for Newton steps at most _SMALL_STEP of the predictor's interval
+# (and its first, stricter estimate of that interval): its error on such a step is about
+# (_SMALL_STEP)^6 times the 6-point rule's on the interval, far below round-off
+_GL3_X, _GL3_W = np.polynomial.legendre.leggauss(3)
+_SMALL_STEP = 1e-2
 
 
 @dataclass(frozen=True, slots=True)
@@ -49,6 +55,7 @@ class PrevTick:
     v: float  # [mm/s] commanded feed at that tick
     a: float  # [mm/s²] commanded tangential acceleration at that tick
     s: float = float("nan")  # [mm] local arc length at that tick (nan: unknown, from v and a)
+    r: float = 0.0  # [mm] S(u) − s left by the exact mapper's NURBS map (carried on by it)
 
 
 def is_arc_length_parametrized(curve: Curve) -> bool:
@@ -228,12 +235,13 @@ class ExactMapper(Mapper):
 
     def map_nurbs(
         self, curves: list[Curve], s_runs: list[np.ndarray], prevs: list[PrevTick | None]
-    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
-        """(u, points) of the ticks of many NURBS at once (consecutive runs of a window): the
-        arc-length inverse in one compiled pass (:func:`~cnc_emu.geometry.deboor.
+    ) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]] | None:
+        """(u, points, residuals) of the ticks of many NURBS at once (consecutive runs of a
+        window): the arc-length inverse in one compiled pass (:func:`~cnc_emu.geometry.deboor.
         nurbs_arc_map_batch`: tick by tick from the one before, the residual of the curves' own
-        adaptive arc length at round-off), with no per-curve table. None without numba (the
-        caller then maps curve by curve)."""
+        adaptive arc length at round-off), with no per-curve table. A run continues from its
+        ``prevs`` tick (u, s and the residual ``r`` it left: the same tick chain as one run).
+        None without numba (the caller then maps curve by curve)."""
         if not deboor.HAVE_NUMBA or not curves:
             return None
         spans = []
@@ -251,9 +259,10 @@ class ExactMapper(Mapper):
             spans.append(sp)
         counts = np.array([len(r) for r in s_runs], dtype=np.int64)
         ref_s = np.zeros(len(curves))
+        ref_r = np.zeros(len(curves))
         for g, pv in enumerate(prevs):
             if pv is not None and np.isfinite(pv.s):
-                ref_u[g], ref_s[g] = pv.u, pv.s
+                ref_u[g], ref_s[g], ref_r[g] = pv.u, pv.s, pv.r
         lengths = np.array([c.length for c in curves])
         s = np.concatenate(s_runs)
         s = np.clip(s, 0.0, np.repeat(lengths, counts))
@@ -271,12 +280,16 @@ class ExactMapper(Mapper):
             _GL_W,
             _GL_X,
             _GL_W,
+            _GL3_X,
+            _GL3_W,
+            _SMALL_STEP,
+            ref_r,
         )
         if out is None:  # pragma: no cover - numba checked above
             return None
-        u, xyz = out
+        u, xyz, r = out
         cut = np.cumsum(counts)[:-1]
-        return np.split(u, cut), np.split(xyz, cut)
+        return np.split(u, cut), np.split(xyz, cut), np.split(r, cut)
 
     def _prepare(self, curve: Curve) -> _Table:
         spans = (

@@ -144,3 +144,107 @@ def test_compiled_arc_lengths_match_the_curve_quadrature():
     ref = curve.arc_length_between(u[:-1], u[1:])
     np.testing.assert_allclose(ours, ref, rtol=1e-12, atol=0)
     assert abs(float(np.sum(ours)) - curve.length) < 1e-11 * curve.length
+
+
+def _random_rational(rng: np.random.Generator, p: int) -> tuple[np.ndarray, np.ndarray]:
+    n_ctrl = int(rng.integers(p + 2, p + 9))
+    inner = np.sort(rng.uniform(0, 1, n_ctrl - p - 1))
+    t = np.concatenate([np.zeros(p + 1), inner, np.ones(p + 1)])
+    w = rng.uniform(0.4, 2.5, (n_ctrl, 1))
+    return t, np.hstack([rng.uniform(-30, 30, (n_ctrl, 3)) * w, w])
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_power_span_speed_derivative_is_the_quotient_rule(compiled):
+    """_pspeed_d (the exact mapper's predictor): ‖C′‖ and d‖C′‖/du = C′·C″/‖C′‖ from the
+    per-span polynomials, against the de Boor derivatives (scipy's BSpline without numba);
+    the compiled kernel and its Python source alike."""
+    if compiled and not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    fn = deboor._compiled("_pspeed_d") if compiled else deboor._PY["_pspeed_d"]
+    rng = np.random.default_rng(31)
+    for _trial in range(20):
+        p = int(rng.integers(2, 6))
+        t, hom = _random_rational(rng, p)
+        starts, coef = deboor.power_spans(t, hom, p)
+        u = rng.uniform(0, 1, 40)
+        d = nurbs_derivatives(t, hom, p, u, 2)
+        sp_ref = np.linalg.norm(d[1], axis=1)
+        dsp_ref = np.einsum("ij,ij->i", d[1], d[2]) / sp_ref
+        k = np.clip(np.searchsorted(starts, u, side="right") - 1, 0, len(starts) - 1)
+        got = np.array([fn(coef, int(kk), float(uu - starts[kk])) for kk, uu in zip(k, u)])
+        np.testing.assert_allclose(got[:, 0], sp_ref, rtol=1e-10)
+        np.testing.assert_allclose(got[:, 1], dsp_ref, rtol=1e-8, atol=1e-8 * np.max(sp_ref))
+
+
+def _batch_inputs(rng: np.random.Generator) -> tuple:
+    """Three rational NURBS (degrees 2, 3, 5) with increasing arc-length ticks on each, as
+    the exact mapper passes them to nurbs_arc_map_batch (the 6-point rule, halved to 1e-11)."""
+    from cnc_emu.geometry import curves
+    from cnc_emu.geometry.curves import Nurbs
+
+    spans, runs, ncurves = [], [], []
+    for p in (2, 3, 5):
+        t, hom = _random_rational(rng, p)
+        c = Nurbs(p, t, hom[:, :3] / hom[:, 3:], hom[:, 3])
+        spans.append(deboor.power_spans(c.knots, c._hom, c.degree))
+        runs.append(np.sort(rng.uniform(0, c.length, 150)))
+        ncurves.append(c)
+    gx, gw = np.polynomial.legendre.leggauss(6)
+    args = (
+        spans,
+        np.ones(3),
+        np.array([len(r) for r in runs], dtype=np.int64),
+        np.zeros(3),
+        np.zeros(3),
+        np.concatenate(runs),
+        curves._REL_TOL,
+        curves._MAX_DEPTH,
+        8,
+        gx,
+        gw,
+        gx,
+        gw,
+    )
+    return ncurves, runs, args
+
+
+def test_batch_map_kernel_matches_its_python_source(monkeypatch):
+    """The compiled arc-length map (with the small-step rule the exact mapper uses) gives
+    its Python source's u and points, run uncompiled with the Python helpers."""
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    from cnc_emu.interpolation import mappers
+
+    _, _, args = _batch_inputs(np.random.default_rng(41))
+    extra = (mappers._GL3_X, mappers._GL3_W, mappers._SMALL_STEP)
+    u_c, xyz_c, r_c = deboor.nurbs_arc_map_batch(*args, *extra)
+    for name in ("_pspeed_in", "_pspeed_d", "_padapt"):
+        monkeypatch.setattr(deboor, name, deboor._PY[name])
+    monkeypatch.setitem(deboor._COMPILED, "_batch_map_kernel", deboor._PY["_batch_map_kernel"])
+    u_p, xyz_p, r_p = deboor.nurbs_arc_map_batch(*args, *extra)
+    np.testing.assert_allclose(u_p, u_c, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(xyz_p, xyz_c, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(r_p, r_c, rtol=0, atol=1e-14)
+
+
+def test_batch_map_small_step_rule_changes_nothing_but_round_off():
+    """The 3-point rule on Newton steps ≤ 1 % of the predictor's interval (and as the first,
+    stricter estimate of it) against the 6-point rule on every step: the same points to
+    1e-11 mm, and both at the curves' arc length to 1e-9 mm, checked against scipy's BSpline."""
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    from cnc_emu.interpolation import mappers
+
+    ncurves, runs, args = _batch_inputs(np.random.default_rng(43))
+    u_f, xyz_f, _ = deboor.nurbs_arc_map_batch(*args)  # the 6-point rule on every step
+    u_s, xyz_s, _ = deboor.nurbs_arc_map_batch(
+        *args, mappers._GL3_X, mappers._GL3_W, mappers._SMALL_STEP
+    )
+    assert np.max(np.abs(xyz_s - xyz_f)) < 1e-11
+    cut = np.cumsum([len(r) for r in runs])[:-1]
+    for c, s, u, xyz in zip(ncurves, runs, np.split(u_s, cut), np.split(xyz_s, cut)):
+        err = c.arc_length_between(np.zeros_like(u), u) - s
+        assert np.max(np.abs(err)) < 1e-9 * max(1.0, c.length)
+        h = BSpline(c.knots, c._hom, c.degree)(u)
+        assert np.max(np.abs(xyz - h[:, :3] / h[:, 3:])) < 1e-9

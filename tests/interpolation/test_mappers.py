@@ -252,9 +252,9 @@ def test_exact_batch_over_many_curves_is_exact_and_as_one_by_one():
     rnd = np.random.default_rng(9)
     runs = [np.sort(rnd.uniform(0, c.length, 40 + 30 * k)) for k, c in enumerate(curves)]
     runs[0][-1] = curves[0].length  # the curve's end
-    u_all, xyz_all = ExactMapper().map_nurbs(curves, runs, [None] * len(curves))
+    u_all, xyz_all, _ = ExactMapper().map_nurbs(curves, runs, [None] * len(curves))
     for c, s, u, xyz in zip(curves, runs, u_all, xyz_all, strict=True):
-        one_u, one_xyz = ExactMapper().map_nurbs([c], [s], [None])
+        one_u, one_xyz, _ = ExactMapper().map_nurbs([c], [s], [None])
         assert np.array_equal(u, one_u[0]) and np.array_equal(xyz, one_xyz[0])
         err = c.arc_length_between(np.full_like(u, c.interval[0]), u) - s
         assert np.max(np.abs(err)) < 1e-9 * max(1.0, c.length)
@@ -275,7 +275,33 @@ def test_exact_batch_continues_from_the_previous_tick():
     s = np.linspace(0, c.length, 500)
     whole = ExactMapper().map(c, s, s * 0, s * 0, 1e-3)
     m = ExactMapper()
-    first = m.map(c, s[:200], s[:200] * 0, s[:200] * 0, 1e-3)
-    prev = PrevTick(float(first[-1]), 0.0, 0.0, float(s[199]))
+    (first,), _, (res,) = m.map_nurbs([c], [s[:200]], [None])
+    # the tick before: its u, its s and the residual S(u) − s the map left there
+    prev = PrevTick(float(first[-1]), 0.0, 0.0, float(s[199]), float(res[-1]))
     rest = m.map(c, s[200:], s[200:] * 0, s[200:] * 0, 1e-3, prev)
     assert np.array_equal(np.concatenate([first, rest]), whole)  # the same tick chain
+    assert np.max(np.abs(res)) <= 4 * np.finfo(float).eps * max(1.0, c.length)
+    # without the residual the chain differs at round-off only
+    rest0 = m.map(c, s[200:], s[200:] * 0, s[200:] * 0, 1e-3, PrevTick(prev.u, 0, 0, prev.s))
+    assert np.max(np.abs(c(rest0) - c(rest))) < 1e-12
+
+
+def test_exact_batch_does_not_drift_into_the_curve_end():
+    """Ticks all along the 250 mm star (steps of 137 µm down to 10 µm), then ticks of 1 µm into
+    its end: each tick's own arc length (the curve's quadrature between consecutive u) is its
+    commanded Δs to 3e-7 relative (measured 7.7e-8). The map carries the residual Newton leaves
+    under its tolerance into the next tick, apart from s: left out, or added to s, the residuals
+    or the roundings of s add up along the curve (up to 9e-7 here, 1.2e-5 on the fan's end)."""
+    from cnc_emu.geometry import deboor
+
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    curve = star_nurbs(3.0)
+    L = curve.length
+    end = L - np.array([4e-6, 3e-6, 2e-6, 1e-6, 0.0])
+    for step in (0.137, 0.05, 0.02, 0.01):
+        s = np.concatenate([np.arange(0.0, L - 0.01, step), end])
+        u = ExactMapper().map(curve, s, s * 0, s * 0, 1e-3)
+        arc = curve.arc_length_between(u[-5:-1], u[-4:])
+        rel = np.abs(arc - np.diff(end)) / np.diff(end)
+        assert np.max(rel) < 3e-7, (step, rel)
