@@ -690,11 +690,29 @@ def power_spans(knots: np.ndarray, hom: np.ndarray, degree: int) -> tuple[np.nda
     t = np.ascontiguousarray(knots, dtype=float)
     p = int(degree)
     inner = t[p : len(t) - p - 1]  # non-decreasing: its distinct values, as np.unique's
-    starts = inner[np.concatenate(([True], inner[1:] != inner[:-1]))]
-    d = bspline_derivatives(t, hom, p, starts, p)  # (p+1, k, 4): right limits at the starts
-    fact = np.array([math.factorial(j) for j in range(p + 1)], dtype=float)
-    coef = np.ascontiguousarray(np.transpose(d, (1, 0, 2)) / fact[None, :, None])
-    return np.ascontiguousarray(starts), coef
+    keep = np.empty(len(inner), dtype=bool)
+    keep[0] = True
+    np.not_equal(inner[1:], inner[:-1], out=keep[1:])
+    starts = np.ascontiguousarray(inner[keep])
+    if HAVE_NUMBA:  # bspline_derivatives' kernel without its clip (the starts are knots)
+        c = np.ascontiguousarray(hom, dtype=float)
+        d = _compiled("_kernel")(t, c, p, starts, p)
+    else:
+        d = bspline_derivatives(t, hom, p, starts, p)  # (p+1, k, 4): right limits at the starts
+    coef = np.ascontiguousarray(np.transpose(d, (1, 0, 2)) / _factorials(p)[None, :, None])
+    return starts, coef
+
+
+_FACTORIALS: dict[int, np.ndarray] = {}
+
+
+def _factorials(p: int) -> np.ndarray:
+    """(p+1,): 0!, 1!, …, p! as floats (kept per degree)."""
+    out = _FACTORIALS.get(p)
+    if out is None:
+        out = np.array([math.factorial(j) for j in range(p + 1)], dtype=float)
+        _FACTORIALS[p] = out
+    return out
 
 
 def nurbs_arc_newton(

@@ -288,8 +288,13 @@ class ExactMapper(Mapper):
         if out is None:  # pragma: no cover - numba checked above
             return None
         u, xyz, r = out
-        cut = np.cumsum(counts)[:-1]
-        return np.split(u, cut), np.split(xyz, cut), np.split(r, cut)
+        hi = np.cumsum(counts).tolist()
+        lo = [0, *hi[:-1]]  # (slices: np.split swaps axes per piece)
+        return (
+            [u[a:b] for a, b in zip(lo, hi, strict=True)],
+            [xyz[a:b] for a, b in zip(lo, hi, strict=True)],
+            [r[a:b] for a, b in zip(lo, hi, strict=True)],
+        )
 
     def _prepare(self, curve: Curve) -> _Table:
         spans = (
