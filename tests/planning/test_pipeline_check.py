@@ -115,11 +115,11 @@ def test_a_raster_with_other_shares_plans_without_a_crash_or_a_feed_step():
     state not controllable"); now the window starts from the committed feed and the chunks join
     without a step."""
     import numpy as np
+    from cnc_emu_plugins.tfss import TfssPlanner
 
     from cnc_emu.gcode import parse_string
     from cnc_emu.geometry import Path
     from cnc_emu.samples.programs import raster_program
-    from cnc_emu_plugins.tfss import TfssPlanner
 
     machine = load_machine("hsc")
     path = Path.from_program(parse_string(raster_program(size=40.0), "r", machine), machine)
