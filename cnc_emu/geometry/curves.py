@@ -209,18 +209,20 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
     idx = np.arange(n)
     lo, hi = a.astype(float), b.astype(float)
     if len(breaks):
-        # split every interval at the inner breakpoints it contains
-        parts_lo, parts_hi, parts_idx = [], [], []
-        for bp in breaks:
-            inside = (lo < bp) & (bp < hi)
-            if np.any(inside):
-                parts_lo.append(lo[inside])
-                parts_hi.append(np.full(int(inside.sum()), bp))
-                parts_idx.append(idx[inside])
-                lo = np.where(inside, bp, lo)
-        lo = np.concatenate([lo, *parts_lo])
-        hi = np.concatenate([hi, *parts_hi])
-        idx = np.concatenate([idx, *parts_idx])
+        # split every interval at the (sorted) inner breakpoints it contains
+        breaks = np.sort(np.asarray(breaks, dtype=float))
+        first = np.searchsorted(breaks, lo, side="right")  # breaks[first:last] in (lo, hi)
+        inner = np.maximum(np.searchsorted(breaks, hi, side="left") - first, 0)
+        if np.any(inner):
+            pieces = inner + 1
+            start = np.cumsum(pieces) - pieces  # each interval's first piece
+            k = np.arange(int(np.sum(pieces))) - np.repeat(start, pieces)  # piece in interval
+            owner = np.repeat(np.arange(n), pieces)
+            nb = np.repeat(inner, pieces)
+            at = np.repeat(first, pieces) + k
+            lo_p = np.where(k == 0, lo[owner], breaks[np.clip(at - 1, 0, len(breaks) - 1)])
+            hi_p = np.where(k == nb, hi[owner], breaks[np.clip(at, 0, len(breaks) - 1)])
+            lo, hi, idx = lo_p, hi_p, idx[owner]
     keep = hi > lo
     lo, hi, idx = lo[keep], hi[keep], idx[keep]
     whole = _fixed_gl(speed, lo, hi)

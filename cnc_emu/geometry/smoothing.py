@@ -87,6 +87,10 @@ class SubCurve(Curve):
     def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
         return self.base.derivatives(np.clip(_as_u(u), self._u0, self._u1), n)
 
+    def speed(self, u: ArrayLike) -> np.ndarray:
+        """The base curve's ‖C′(u)‖ (a NURBS base: its compiled pass, not the derivatives)."""
+        return self.base.speed(np.clip(_as_u(u), self._u0, self._u1))
+
     def breakpoints(self) -> np.ndarray:
         b = self.base.breakpoints()
         return b[(b > self._u0) & (b < self._u1)]

@@ -397,6 +397,13 @@ def refine_grid(
         new["t3"].append(np.zeros((len(um), 3)))
         new["vmax"].append(feed[ix])
         new["v_feed"].append(feed[ix])
+    # arc length of each new point from the one before it in its interval (the first from the
+    # interval's left grid point): short integrals, not from the curve's start
+    first_new = np.cumsum(reps) - reps
+    u_prev = np.concatenate(([0.0], u_m[:-1]))
+    u_prev[first_new] = u_li
+    s_left = np.repeat(grid.s[idx], reps)
+    group_all = np.repeat(np.arange(len(reps)), reps)
     for k in uniq:
         seg = path.segments[int(k)]
         c = seg.curve
@@ -405,8 +412,12 @@ def refine_grid(
         sel = seg_l == k
         um = u_m[sel]
         c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
-        s_loc = c.arc_length_between(np.full(len(um), c.interval[0]), um)
-        new["s"].append(path.s_start[int(k)] + s_loc)
+        step = c.arc_length_between(u_prev[sel], um)
+        group = group_all[sel]
+        cs = np.cumsum(step)
+        starts = np.flatnonzero(np.concatenate(([True], group[1:] != group[:-1])))
+        base = np.repeat(cs[starts] - step[starts], np.diff(np.append(starts, len(cs))))
+        new["s"].append(s_left[sel] + (cs - base))
         new["seg"].append(np.full(len(um), int(k)))
         new["u"].append(um)
         new["t1"].append(c1)

@@ -198,3 +198,27 @@ def test_arc_with_radius_mismatch_ends_exactly_at_the_end_point():
     assert a.curvature([7.0])[0] == pytest.approx(
         10.0002 / (10.0002**2 + (0.5 / (np.pi / 2)) ** 2), rel=1e-4
     )
+
+
+def test_arc_length_between_splits_at_every_inner_breakpoint():
+    """Intervals spanning many degree-1 knots (corners of the speed) integrate each span alone:
+    against the exact polyline lengths, in any order of the intervals and across none, one and
+    many breakpoints."""
+    rnd = np.random.default_rng(11)
+    pts = rnd.uniform(-20, 20, size=(40, 3))
+    knots = np.concatenate(([0.0], np.sort(rnd.uniform(0, 1, 38)), [1.0]))
+    c = Nurbs(1, np.concatenate(([0.0], knots, [1.0])), pts)
+    kn = c.knots[1:-1]  # the polyline's vertices are at these parameters
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    cum = np.concatenate(([0.0], np.cumsum(seg)))
+
+    def exact(u: np.ndarray) -> np.ndarray:  # arc length from 0 to u along the polyline
+        k = np.clip(np.searchsorted(kn, u, side="right") - 1, 0, len(seg) - 1)
+        return cum[k] + seg[k] * (u - kn[k]) / (kn[k + 1] - kn[k])
+
+    a = rnd.uniform(0, 1, 300)
+    b = rnd.uniform(0, 1, 300)
+    b[:20] = a[:20]  # empty intervals
+    b[20:40] = np.minimum(a[20:40] + 1e-6, 1.0)  # inside one span mostly
+    got = c.arc_length_between(a, b)
+    np.testing.assert_allclose(got, exact(b) - exact(a), rtol=1e-10, atol=1e-10)

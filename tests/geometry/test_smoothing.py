@@ -311,3 +311,22 @@ def test_a_tiny_move_next_to_a_long_line_is_merged_into_it(lazy):
     poly = _polyline_of(TINY_AFTER_LONG)
     for s in segs:
         assert seg_dist(s.curve(np.linspace(*s.curve.interval, 400)), poly).max() <= 0.1
+
+
+def test_sub_curve_speed_is_the_norm_of_its_first_derivative() -> None:
+    """SubCurve.speed asks the base curve's own pass (the NURBS' compiled one), clipped to the
+    piece: the same values as the norm of the piece's first derivative."""
+    from cnc_emu.geometry import Nurbs
+    from cnc_emu.geometry.smoothing import SubCurve
+
+    rnd = np.random.default_rng(3)
+    base = Nurbs(
+        5,
+        np.concatenate((np.zeros(6), np.sort(rnd.uniform(0, 1, 7)), np.ones(6))),
+        rnd.uniform(-5, 5, size=(13, 3)),
+    )
+    sub = SubCurve(base, 0.2, 0.7)
+    u = np.linspace(0.1, 0.8, 301)  # outside the piece too: clipped to its ends
+    want = np.linalg.norm(sub.derivatives(u, 1)[1], axis=1)
+    np.testing.assert_allclose(sub.speed(u), want, rtol=1e-14, atol=0.0)
+    assert sub.speed(np.array([0.1]))[0] == sub.speed(np.array([0.2]))[0]

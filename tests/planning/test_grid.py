@@ -65,3 +65,32 @@ def test_segments_refined_together_get_what_each_gets_alone() -> None:
             assert all(np.array_equal(x, y) for x, y in zip(d, d1))
             refined += 1
     assert refined >= 2
+
+
+def test_refined_points_lie_at_their_arc_length_from_the_segment_start() -> None:
+    """refine_grid integrates each new point's arc length from its left neighbour: the sum
+    must equal the length from the segment's start (graded and equal steps, fitted splines and
+    blends of a compressed path)."""
+    from cnc_emu.planning.grid import build_grid, refine_grid
+
+    m = load_machine("hsc")
+    text = "G64 P0.01\nG1 F3000 X0 Y0\n" + "".join(
+        f"G1 X{0.4 * k:.3f} Y{3.0 * np.sin(0.3 * k):.4f}\n" for k in range(1, 60)
+    )
+    path = Path.from_program(parse_string(text, "<wave>", m), m, smoothing="compress")
+    grid = build_grid(path, m, 0, len(path.segments) - 1)
+    n = grid.size - 1
+    split = np.where(np.arange(n) % 3 == 0, 5, 1)
+    grading = np.where(np.arange(n) % 2 == 0, np.where(np.arange(n) % 4 == 0, 1, -1), 0)
+    fine = refine_grid(path, m, grid, split, grading)
+    assert fine.size == grid.size + int(np.sum(split - 1))
+    curved = 0
+    for k in range(fine.size):
+        c = path.segments[int(fine.seg[k])].curve
+        if type(c).__name__ == "Line":
+            continue
+        s_ref = path.s_start[int(fine.seg[k])] + c.arc_length(c.interval[0], float(fine.u[k]))
+        assert abs(fine.s[k] - s_ref) <= 1e-9 * max(1.0, s_ref), k
+        curved += 1
+    assert curved > grid.size // 2
+    assert np.all(np.diff(fine.s) > 0.0)
