@@ -20,8 +20,10 @@ from cnc_emu.geometry.deboor import nurbs_derivatives, nurbs_speed
 
 ArrayLike = float | Sequence[float] | np.ndarray
 
-# Gauss–Legendre rule on [-1, 1]; 10 points integrate degree-19 polynomials exactly.
+# Gauss–Legendre rules on [-1, 1]; 10 points integrate degree-19 polynomials exactly.
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(10)
+_GL5_X, _GL5_W = np.polynomial.legendre.leggauss(5)  # the error estimate of the 10-point rule
+_GL_X15 = np.concatenate((_GL_X, _GL5_X))
 _REL_TOL = 1e-11  # per-interval acceptance (well under the 1e-9 contract)
 _MAX_DEPTH = 40
 
@@ -191,19 +193,19 @@ def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     return np.sqrt(np.einsum("...i,...i->...", d, d))
 
 
-def _fixed_gl(speed, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """10-point Gauss–Legendre on each [a_i, b_i] (short intervals)."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
+def _gl_pair(speed, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """10- and 5-point Gauss–Legendre on each [a_i, b_i], the speed evaluated in one call."""
     half = (b - a) / 2.0
     mid = (a + b) / 2.0
-    x = mid[:, None] + half[:, None] * _GL_X[None, :]
+    x = mid[:, None] + half[:, None] * _GL_X15[None, :]
     f = speed(x.ravel()).reshape(x.shape)
-    return half * (f @ _GL_W)
+    return half * (f[:, :10] @ _GL_W), half * (f[:, 10:] @ _GL5_W)
 
 
 def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.ndarray:
-    """Adaptive Gauss–Legendre (10-point, halving) of ``speed`` over many intervals at once."""
+    """Adaptive Gauss–Legendre of ``speed`` over many intervals at once: the 10-point rule where
+    the 5-point one agrees with it to ``_REL_TOL`` (its error is far below that difference),
+    halving the other intervals."""
     n = len(a)
     out = np.zeros(n)
     idx = np.arange(n)
@@ -225,25 +227,22 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
             lo, hi, idx = lo_p, hi_p, idx[owner]
     keep = hi > lo
     lo, hi, idx = lo[keep], hi[keep], idx[keep]
-    whole = _fixed_gl(speed, lo, hi)
     for _ in range(_MAX_DEPTH):
         if len(lo) == 0:
             break
-        mid = (lo + hi) / 2.0
-        left = _fixed_gl(speed, lo, mid)
-        right = _fixed_gl(speed, mid, hi)
-        fine = left + right
-        ok = np.abs(fine - whole) <= _REL_TOL * np.abs(fine) + 1e-300
-        np.add.at(out, idx[ok], fine[ok])
+        g10, g5 = _gl_pair(speed, lo, hi)
+        ok = np.abs(g10 - g5) <= _REL_TOL * np.abs(g10) + 1e-300
+        np.add.at(out, idx[ok], g10[ok])
         nok = ~ok
+        lo, hi, idx = lo[nok], hi[nok], idx[nok]
+        mid = (lo + hi) / 2.0
         lo, hi, idx = (
-            np.concatenate([lo[nok], mid[nok]]),
-            np.concatenate([mid[nok], hi[nok]]),
-            np.concatenate([idx[nok], idx[nok]]),
+            np.concatenate([lo, mid]),
+            np.concatenate([mid, hi]),
+            np.concatenate([idx, idx]),
         )
-        whole = np.concatenate([left[nok], right[nok]])
     if len(lo):
-        np.add.at(out, idx, whole)
+        np.add.at(out, idx, _gl_pair(speed, lo, hi)[0])
     return out
 
 
