@@ -839,25 +839,44 @@ def _limiting_points(
     s_star, _, s_a, s_b = (np.asarray(x, dtype=float) for x in zip(*cross))
     ia = np.searchsorted(gs, s_a).tolist()
     ib = np.searchsorted(gs, s_b).tolist()
-    ks = np.searchsorted(gs, s_star).tolist()
-    g_s, g_v = gs.tolist(), gv.tolist()
-    n = len(g_v)
-    for a, b, k, s in zip(ia, ib, ks, s_star.tolist()):
+    ks = np.searchsorted(gs, s_star)
+    n = len(gv)
+    ks = np.minimum(np.maximum(ks, 1), n - 1)
+    # the nearer of the two grid points around each worst point
+    ks = np.where(np.abs(gs[ks] - s_star) < np.abs(gs[ks - 1] - s_star), ks, ks - 1).tolist()
+    for a, b, k in zip(ia, ib, ks):
         if stride and b - a > 2:
             # long runs: also every few grid points inside (a staircase that follows the bound)
             step = max(1, (b - a) // RUN_CORNERS)
             new |= set(range(a, b, step)) - corner_set
-        k = min(max(k, 1), n - 1)
-        k = k if abs(g_s[k] - s) < abs(g_s[k - 1] - s) else k - 1
         # extend over a flat stretch of the bound
-        lo = up = k
-        lim = g_v[k] * (1.0 + 1e-3)
-        while lo > 0 and g_v[lo - 1] <= lim:
-            lo -= 1
-        while up < n - 1 and g_v[up + 1] <= lim:
-            up += 1
-        new |= {k, lo, up} - corner_set
+        lim = float(gv[k]) * (1.0 + 1e-3)
+        new |= {k, _flat_end(gv, k, lim, -1), _flat_end(gv, k, lim, 1)} - corner_set
     return new
+
+
+def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) -> int:
+    """The last index from ``k`` in direction ``step`` (±1) before the bound rises above
+    ``lim`` (or the grid ends), looked at ``chunk`` points at a time."""
+    n = len(gv)
+    i = k
+    while True:
+        if step < 0:
+            lo = max(i - chunk, 0)
+            above = np.flatnonzero(~(gv[lo:i] <= lim))
+            if len(above):
+                return lo + int(above[-1]) + 1
+            if lo == 0:
+                return 0
+            i = lo
+        else:
+            hi = min(i + 1 + chunk, n)
+            above = np.flatnonzero(~(gv[i + 1 : hi] <= lim))
+            if len(above):
+                return i + int(above[0])
+            if hi == n:
+                return n - 1
+            i = hi - 1
 
 
 _SCAN = jit.lazy_njit(_scan_kernel)
