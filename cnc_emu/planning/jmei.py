@@ -286,6 +286,10 @@ def _build_spans(
     n = len(s_c) - 1
     am = _per_pair(am, n)
     jm = _per_pair(jm, n)
+    if jit.HAVE_NUMBA and n > 0:
+        dt, jj, s0, v0, a0 = _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise)
+        keep = dt > 0.0  # the kernel zeroes the slots of at most 1e-11 s
+        return _flatten_spans(s_c, v_c, dt, jj, s0, v0, a0, keep)
     v1, v2 = v_c[:-1], v_c[1:]
     vp = np.asarray(peaks, dtype=float).copy()
     dist = np.diff(s_c)
@@ -336,6 +340,11 @@ def _build_spans(
         S = S + h * (V + h * (A / 2.0 + h * j / 6.0))
         V = V + h * (A + h * j / 2.0)
         A = A + h * j
+    return _flatten_spans(s_c, v_c, dt, jj, s0, v0, a0, keep)
+
+
+def _flatten_spans(s_c, v_c, dt, jj, s0, v0, a0, keep):
+    """The profile of the spans' used slots (:func:`_build_spans`' second half)."""
     counts = np.sum(keep, axis=1)
     anchors = np.concatenate(([0], np.cumsum(counts))).astype(int)
     flat = keep.ravel()
@@ -350,6 +359,111 @@ def _build_spans(
     t = np.concatenate(([0.0], np.cumsum(d)))
     prof = FeedProfile(t=t, s=s, v=np.maximum(v, 0.0), a=a, j=jj.ravel()[flat])
     return prof, anchors, np.hstack((dt, jj, s0, v0, a0)), d
+
+
+def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
+    """The nine slots of every span (dt, j, start s, v, a) by the numba kernel: the same float
+    operations as the numpy code of :func:`_build_spans` (its reference)."""
+    n = len(s_c) - 1
+    lowc = np.zeros(n, dtype=np.bool_) if low_cruise is None else np.asarray(low_cruise, bool)
+    lowc = np.ascontiguousarray(lowc)
+    vp = np.array(peaks, dtype=float)
+    force = np.zeros(n, dtype=np.bool_)
+    args = (np.ascontiguousarray(s_c), np.ascontiguousarray(v_c), am, jm, lowc)
+    out = _SPANS(*args, vp, force)
+    tiny = out[5]
+    if np.any(tiny):
+        # cannot cruise at rest: a bell with a tiny peak instead (as the numpy code)
+        v1, v2 = v_c[:-1][tiny], v_c[1:][tiny]
+        dist = np.diff(s_c)[tiny]
+        hi = np.maximum(v1, v2)
+        vp[tiny] = _reachable_peaks(v1, v2, dist, hi * 4 + 1.0, am[tiny], jm[tiny])
+        out = _SPANS(*args, vp, tiny)
+    return out[:5]
+
+
+def _spans_kernel(s_c, v_c, am, jm, lowc, vp, force):  # numba kernel of _build_spans' slots
+    n = s_c.shape[0] - 1
+    dt = np.zeros((n, 9))
+    jj = np.zeros((n, 9))
+    s0 = np.empty((n, 9))
+    v0 = np.empty((n, 9))
+    a0 = np.empty((n, 9))
+    tiny = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        v1, v2, a_, j_ = v_c[i], v_c[i + 1], am[i], jm[i]
+        dist = s_c[i + 1] - s_c[i]
+        hi = max(v1, v2)
+        low = min(v1, v2)
+        bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
+        at = low if lowc[i] else hi
+        r = a_ * a_ / j_
+        # transition_distance(v1, v2)
+        dv = abs(v2 - v1)
+        if dv > r:
+            d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+        else:
+            d_tr = (v1 + v2) * np.sqrt(dv / j_)
+        cruise = dist - d_tr
+        no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
+        if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
+            tiny[i] = True
+        plain = (not bell) and (not no_cruise)
+        p = vp[i]
+        # slots 1-3: up to the peak (bell) or the one transition v1 -> v2; 5-7 down (bells)
+        for half in range(2):
+            if half == 0:
+                va, vb, base = v1, (p if bell else v2), 1
+            else:
+                if not bell:
+                    continue
+                va, vb, base = p, v2, 5
+            d = vb - va
+            sg = 1.0 if d >= 0.0 else -1.0
+            ad = abs(d)
+            if ad > r:
+                tj = a_ / j_
+                ta = max(ad / a_ - a_ / j_, 0.0)
+            else:
+                tj = np.sqrt(ad / j_)
+                ta = 0.0
+            if not ad > 0.0:
+                tj = 0.0
+            sj = sg * j_
+            dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
+            jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
+        # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
+        dv = abs(p - v1)
+        if dv > r:
+            d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
+        else:
+            d_up = (v1 + p) * np.sqrt(dv / j_)
+        dv = abs(v2 - p)
+        if dv > r:
+            d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+        else:
+            d_dn = (p + v2) * np.sqrt(dv / j_)
+        mid = dist - (d_up + d_dn)
+        slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
+        t_cr = cruise / max(at, 1e-300) if plain else 0.0
+        first = (v1 < v2) == lowc[i]
+        dt[i, 0] = t_cr if first else 0.0
+        dt[i, 4] = slot4 + (0.0 if first else t_cr)
+        if dist <= 0.0:
+            for k in range(9):
+                dt[i, k] = 0.0
+        for k in range(9):
+            if not dt[i, k] > 1e-11:
+                dt[i, k] = 0.0
+        # integrate the span slot by slot from its corner state (s, v, a = 0)
+        S, V, A = s_c[i], v1, 0.0
+        for k in range(9):
+            h, jk = dt[i, k], jj[i, k]
+            s0[i, k], v0[i, k], a0[i, k] = S, V, A
+            S = S + h * (V + h * (A / 2.0 + h * jk / 6.0))
+            V = V + h * (A + h * jk / 2.0)
+            A = A + h * jk
+    return dt, jj, s0, v0, a0, tiny
 
 
 def build_profile_reference(
@@ -882,3 +996,4 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
 _SCAN = jit.lazy_njit(_scan_kernel)
 _PEAKS = jit.lazy_njit(_peak_kernel)
 _INVERT = jit.lazy_njit(_invert_pieces)
+_SPANS = jit.lazy_njit(_spans_kernel)
