@@ -165,19 +165,28 @@ def _segments_params(
         ]
         dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
         kap_m, vb_m = bounds(dm, msid)
-        # merge by (segment, u); of equal parameters the one there before is kept
-        uu, ss = np.concatenate((u, mids)), np.concatenate((sid, msid))
-        order = np.lexsort((uu, ss))
-        uo, so = uu[order], ss[order]
-        order = order[np.concatenate(([True], (uo[1:] != uo[:-1]) | (so[1:] != so[:-1])))]
-        u, sid = uu[order], ss[order]
-        d = [np.concatenate((x, y))[order] for x, y in zip(d, dm)]
-        kap = np.concatenate((kap, kap_m))[order]
-        vb = np.concatenate((vb, vb_m))[order]
+        # insert each midpoint after its pair's first point (u is sorted within a segment and
+        # the segments in order, so this is the merge by (segment, u)); a midpoint equal to an
+        # end of its pair (adjacent floats) is dropped: the point there before is kept
+        new = np.flatnonzero((mids != u[pair]) & (mids != u[pair + 1]))
+        at = pair[new] + 1 + np.arange(len(new))
+        is_mid = np.zeros(len(u) + len(new), dtype=bool)
+        is_mid[at] = True
+        u, sid = _insert(u, mids[new], is_mid), _insert(sid, msid[new], is_mid)
+        d = [_insert(x, y[new], is_mid) for x, y in zip(d, dm)]
+        kap, vb = _insert(kap, kap_m[new], is_mid), _insert(vb, vb_m[new], is_mid)
     edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
     for k, i in enumerate(ids):
         lo, hi = edges[k], edges[k + 1]
         out[i] = (u[lo:hi], [x[lo:hi] for x in d])
+    return out
+
+
+def _insert(old: np.ndarray, add: np.ndarray, is_new: np.ndarray) -> np.ndarray:
+    """``old`` with the rows ``add`` at the positions where ``is_new`` is True."""
+    out = np.empty((len(is_new),) + old.shape[1:], dtype=old.dtype)
+    out[~is_new] = old
+    out[is_new] = add
     return out
 
 
