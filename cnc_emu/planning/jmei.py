@@ -974,6 +974,11 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
     ``lim`` (or the grid ends), looked at ``chunk`` points at a time."""
     n = len(gv)
     i = k
+    for _ in range(8):  # most stretches are short: a few scalar steps first
+        j = i + step
+        if j < 0 or j >= n or not gv[j] <= lim:
+            return i
+        i = j
     while True:
         if step < 0:
             lo = max(i - chunk, 0)
