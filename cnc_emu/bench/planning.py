@@ -336,14 +336,15 @@ def planning_time(quick: bool) -> list[Figure]:
             Figure(group, f"{label}: planning time", d["wall_s"], "s", d["machining_s"],
                    "machining time", note)
         )  # fmt: skip
-    if LINUXCNC_CHIPS.is_file() and not quick:
-        # the issue's setting (#11): `hsc`, whole path smoothed by compression; CPU time (the
-        # machine may be shared), acceptance ≤ 5 % of the machining time
-        d = planning_rate(str(LINUXCNC_CHIPS), "hsc", smoothing="compress")
+    if not quick:
+        # the issue's setting (#11) for the CAM program: `hsc`, the whole path smoothed by
+        # compression; CPU time (the machine may be shared), acceptance ≤ 5 % of the machining
+        # time (3D_Chips and the other dense programs: the group "dense G64 program")
+        d = planning_rate(cam, "hsc", smoothing="compress")
         figs.append(
-            Figure(group, "3D_Chips.ngc, hsc, compress: planning CPU time", d["cpu_s"], "s",
-                   d["machining_s"], "machining time",
-                   f"{int(d['segments'])} segments; wall {d['wall_s']:.3g} s")
+            Figure(group, f"CAM program {n} blocks, hsc, compress: planning CPU time",
+                   d["cpu_s"], "s", d["machining_s"], "machining time",
+                   f"{int(d['segments'])} segments; wall {d['wall_s']:.3g} s; aim ≤ 0.05")
         )  # fmt: skip
     return figs
 
@@ -362,8 +363,11 @@ def scurve(quick: bool) -> list[Figure]:
     ]
 
 
-def dense_program_times(text: str, machine: str = "hsc") -> list[tuple[str, str, float, float]]:
-    """(smoothing, planner, machining time, planning time) of one G-code program."""
+def dense_program_times(
+    text: str, machine: str = "hsc"
+) -> list[tuple[str, str, float, float, float, float]]:
+    """(smoothing, planner, machining time, path + planning wall time, planning CPU time, path
+    CPU time) of one G-code program (CPU: ``time.process_time``)."""
     from cnc_emu.config import load_machine
     from cnc_emu.gcode import parse_string
     from cnc_emu.geometry import Path as GPath
@@ -373,13 +377,14 @@ def dense_program_times(text: str, machine: str = "hsc") -> list[tuple[str, str,
     prog = parse_string(text, "<dense>", m)
     out = []
     for smoothing in ("compress", "blend", "off"):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         path = GPath.from_program(prog, m, smoothing=smoothing)
-        t_path = time.perf_counter() - t0
+        t_path, c_path = time.perf_counter() - t0, time.process_time() - c0
         for planner in ("tfss", "scd", "cte"):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             prof = get_planner(planner).plan(path, m)
-            out.append((smoothing, planner, prof.duration, t_path + time.perf_counter() - t0))
+            wall, cpu = t_path + time.perf_counter() - t0, time.process_time() - c0
+            out.append((smoothing, planner, prof.duration, wall, cpu, c_path))
     return out
 
 
@@ -396,11 +401,12 @@ def dense(quick: bool) -> list[Figure]:
     figs = []
     for label, text in programs:
         rows = dense_program_times(text)
-        off = {p: t for s, p, t, _ in rows if s == "off"}
-        for smoothing, planner, t, t_plan in rows:
+        off = {p: t for s, p, t, *_ in rows if s == "off"}
+        group = f"dense G64 program: {label}"
+        for smoothing, planner, t, t_plan, _, _ in rows:
             figs.append(
                 Figure(
-                    f"dense G64 program: {label}",
+                    group,
                     f"{planner}, smoothing {smoothing}: machining time",
                     t,
                     "s",
@@ -409,4 +415,12 @@ def dense(quick: bool) -> list[Figure]:
                     f"path + planning {t_plan:.3g} s",
                 )
             )
+        # issue 11: TFSS planning (CPU) against the machining time, aim ≤ 5 %
+        for smoothing, planner, t, _, cpu, c_path in rows:
+            if planner == "tfss" and smoothing == "compress":
+                figs.append(
+                    Figure(group, "tfss, smoothing compress: planning CPU time", cpu, "s", t,
+                           "machining time",
+                           f"aim ≤ 0.05; path build {c_path:.3g} s CPU, not included")
+                )  # fmt: skip
     return figs
