@@ -91,7 +91,10 @@ def find_corners(v: np.ndarray, prominence: float = 0.0) -> np.ndarray:
 
 
 def _per_pair(x, n: int) -> np.ndarray:
-    """Scalar or per-span limit as an array of ``n`` floats."""
+    """Scalar or per-span limit as an array of ``n`` floats (``x`` itself when it is one
+    already: the callers do not write to it)."""
+    if isinstance(x, np.ndarray) and x.shape == (n,) and x.dtype == np.float64:
+        return x
     return np.broadcast_to(np.asarray(x, dtype=float), (n,)).astype(float)
 
 
