@@ -336,15 +336,11 @@ def planning_time(quick: bool) -> list[Figure]:
             Figure(group, f"{label}: planning time", d["wall_s"], "s", d["machining_s"],
                    "machining time", note)
         )  # fmt: skip
-    if not quick:
-        # the issue's setting (#11) for the CAM program: `hsc`, the whole path smoothed by
-        # compression; CPU time (the machine may be shared), acceptance ≤ 5 % of the machining
-        # time (3D_Chips and the other dense programs: the group "dense G64 program")
-        d = planning_rate(cam, "hsc", smoothing="compress")
+        # issue 11's figure: CPU time (the machine may be shared), aim ≤ 5 % of the machining
+        # time (3D_Chips on `hsc` with compression: the group "dense G64 program")
         figs.append(
-            Figure(group, f"CAM program {n} blocks, hsc, compress: planning CPU time",
-                   d["cpu_s"], "s", d["machining_s"], "machining time",
-                   f"{int(d['segments'])} segments; wall {d['wall_s']:.3g} s; aim ≤ 0.05")
+            Figure(group, f"{label}: planning CPU time", d["cpu_s"], "s", d["machining_s"],
+                   "machining time", "aim ≤ 0.05")
         )  # fmt: skip
     return figs
 
