@@ -172,9 +172,10 @@ def _segments_params(
         at = pair[new] + 1 + np.arange(len(new))
         is_mid = np.zeros(len(u) + len(new), dtype=bool)
         is_mid[at] = True
-        u, sid = _insert(u, mids[new], is_mid), _insert(sid, msid[new], is_mid)
-        d = [_insert(x, y[new], is_mid) for x, y in zip(d, dm)]
-        kap, vb = _insert(kap, kap_m[new], is_mid), _insert(vb, vb_m[new], is_mid)
+        pos = (np.flatnonzero(~is_mid), at)  # where the old points and the midpoints go
+        u, sid = _insert(u, mids[new], pos), _insert(sid, msid[new], pos)
+        d = [_insert(x, y[new], pos) for x, y in zip(d, dm)]
+        kap, vb = _insert(kap, kap_m[new], pos), _insert(vb, vb_m[new], pos)
     edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
     for k, i in enumerate(ids):
         lo, hi = edges[k], edges[k + 1]
@@ -182,11 +183,12 @@ def _segments_params(
     return out
 
 
-def _insert(old: np.ndarray, add: np.ndarray, is_new: np.ndarray) -> np.ndarray:
-    """``old`` with the rows ``add`` at the positions where ``is_new`` is True."""
-    out = np.empty((len(is_new),) + old.shape[1:], dtype=old.dtype)
-    out[~is_new] = old
-    out[is_new] = add
+def _insert(old: np.ndarray, add: np.ndarray, pos: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The rows of ``old`` at ``pos[0]`` and those of ``add`` at ``pos[1]`` (together every
+    position once)."""
+    out = np.empty((len(old) + len(add),) + old.shape[1:], dtype=old.dtype)
+    out[pos[0]] = old
+    out[pos[1]] = add
     return out
 
 
