@@ -522,12 +522,18 @@ def probe_profile(
     first = np.searchsorted(gs, prof.s[sel], side="left")
     last = np.searchsorted(gs, prof.s[sel + 1], side="right")
     counts = np.clip(per_interval * (last - first + 1), min_per_piece, 100000)
-    k = np.repeat(sel, counts)
-    starts = np.cumsum(counts) - counts
-    frac = (np.arange(int(np.sum(counts))) - np.repeat(starts, counts)) / np.repeat(counts, counts)
-    tau = frac * ((prof.t[k + 1] - prof.t[k]) if dt is None else dt[k])
-    v0, a0, jj = prof.v[k], prof.a[k], prof.j[k]
-    s, v, a = constant_jerk_state(prof.s[k], v0, a0, jj, tau)
+    if jit.HAVE_NUMBA and len(sel):
+        h = (prof.t[sel + 1] - prof.t[sel]) if dt is None else dt[sel]
+        s, v, a, jj = _PROBE(prof.s, prof.v, prof.a, prof.j, sel, counts, h)
+    else:
+        k = np.repeat(sel, counts)
+        starts = np.cumsum(counts) - counts
+        frac = (np.arange(int(np.sum(counts))) - np.repeat(starts, counts)) / np.repeat(
+            counts, counts
+        )
+        tau = frac * ((prof.t[k + 1] - prof.t[k]) if dt is None else dt[k])
+        v0, a0, jj = prof.v[k], prof.a[k], prof.j[k]
+        s, v, a = constant_jerk_state(prof.s[k], v0, a0, jj, tau)
     if pieces is not None:
         return s, v, a, jj
     s = np.concatenate((s, prof.s[-1:]))
@@ -535,6 +541,29 @@ def probe_profile(
     a = np.concatenate((a, a[-1:] if len(a) else np.zeros(1)))
     jj = np.concatenate((jj, jj[-1:] if len(jj) else np.zeros(1)))
     return s, v, a, jj
+
+
+def _probe_kernel(ps, pv, pa, pj, sel, counts, h):  # numba kernel of probe_profile's samples
+    total = 0
+    for q in range(sel.shape[0]):
+        total += counts[q]
+    s = np.empty(total)
+    v = np.empty(total)
+    a = np.empty(total)
+    j = np.empty(total)
+    i = 0
+    for q in range(sel.shape[0]):
+        k, c, hk = sel[q], counts[q], h[q]
+        s0, v0, a0, j0 = ps[k], pv[k], pa[k], pj[k]
+        for m in range(c):
+            tau = (m / c) * hk
+            # constant_jerk_state(s0, v0, a0, j0, tau)
+            s[i] = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * j0 / 6.0))
+            v[i] = v0 + tau * (a0 + tau * j0 / 2.0)
+            a[i] = a0 + tau * j0
+            j[i] = j0
+            i += 1
+    return s, v, a, j
 
 
 def velocity_at_s(
@@ -1005,3 +1034,4 @@ _SCAN = jit.lazy_njit(_scan_kernel)
 _PEAKS = jit.lazy_njit(_peak_kernel)
 _INVERT = jit.lazy_njit(_invert_pieces)
 _SPANS = jit.lazy_njit(_spans_kernel)
+_PROBE = jit.lazy_njit(_probe_kernel)

@@ -41,3 +41,27 @@ def test_compiled_spans_equal_the_numpy_reference(monkeypatch, seed: int) -> Non
     bell = peaks > np.maximum(v_c[:-1], v_c[1:]) * (1 + 1e-12) + 1e-12
     assert np.any(bell) and np.any(~bell)
     assert np.any((np.minimum(v_c[:-1], v_c[1:]) == 0.0) & low & (dist > 5.0))
+
+
+@pytest.mark.parametrize("pieces", [None, "some"])
+def test_compiled_probe_equals_the_numpy_reference(monkeypatch, pieces) -> None:
+    """probe_profile's samples (all pieces, or some with their durations given) by the numba
+    kernel and by numpy: the same to the bit."""
+    pytest.importorskip("numba")
+    from cnc_emu.planning import jit
+    from cnc_emu.planning.jmei import jmei, probe_profile
+
+    gs = np.linspace(0.0, 100.0, 301)
+    gv = 100.0 + 80.0 * np.sin(gs / 7.0)
+    gv[0] = gv[-1] = 0.0
+    prof = jmei(gs, gv, 2000.0, 20000.0).profile
+    dt = np.diff(prof.t)
+    sel = None if pieces is None else np.arange(1, prof.pieces, 3)
+    kw = {} if pieces is None else {"dt": dt, "pieces": sel}
+    out = []
+    for compiled in (True, False):
+        monkeypatch.setattr(jit, "HAVE_NUMBA", compiled)
+        out.append(probe_profile(prof, gs, per_interval=4, min_per_piece=5, **kw))
+    assert len(out[0][0]) > 4 * len(gs) // 2
+    for x, y in zip(*out):
+        assert np.array_equal(x, y)
