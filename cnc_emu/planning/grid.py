@@ -415,12 +415,16 @@ def refine_grid(
     u_prev[first_new] = u_li
     s_left = np.repeat(grid.s[idx], reps)
     group_all = np.repeat(np.arange(len(reps)), reps)
-    for k in uniq:
+    # seg_l is sorted where the grid's segments are in order (always, from build_grid): each
+    # segment's new points are one slice then, not a mask over all of them
+    in_order = bool(np.all(np.diff(seg_l) >= 0))
+    bounds = np.searchsorted(seg_l, uniq, side="left"), np.searchsorted(seg_l, uniq, side="right")
+    for k, lo_k, hi_k in zip(uniq, *bounds):
         seg = path.segments[int(k)]
         c = seg.curve
         if isinstance(c, Line):
             continue
-        sel = seg_l == k
+        sel = slice(int(lo_k), int(hi_k)) if in_order else seg_l == k
         um = u_m[sel]
         c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
         step = c.arc_length_between(u_prev[sel], um)
