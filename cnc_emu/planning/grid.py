@@ -165,19 +165,30 @@ def _segments_params(
         ]
         dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
         kap_m, vb_m = bounds(dm, msid)
-        # merge by (segment, u); of equal parameters the one there before is kept
-        uu, ss = np.concatenate((u, mids)), np.concatenate((sid, msid))
-        order = np.lexsort((uu, ss))
-        uo, so = uu[order], ss[order]
-        order = order[np.concatenate(([True], (uo[1:] != uo[:-1]) | (so[1:] != so[:-1])))]
-        u, sid = uu[order], ss[order]
-        d = [np.concatenate((x, y))[order] for x, y in zip(d, dm)]
-        kap = np.concatenate((kap, kap_m))[order]
-        vb = np.concatenate((vb, vb_m))[order]
+        # insert each midpoint after its pair's first point (u is sorted within a segment and
+        # the segments in order, so this is the merge by (segment, u)); a midpoint equal to an
+        # end of its pair (adjacent floats) is dropped: the point there before is kept
+        new = np.flatnonzero((mids != u[pair]) & (mids != u[pair + 1]))
+        at = pair[new] + 1 + np.arange(len(new))
+        is_mid = np.zeros(len(u) + len(new), dtype=bool)
+        is_mid[at] = True
+        pos = (np.flatnonzero(~is_mid), at)  # where the old points and the midpoints go
+        u, sid = _insert(u, mids[new], pos), _insert(sid, msid[new], pos)
+        d = [_insert(x, y[new], pos) for x, y in zip(d, dm)]
+        kap, vb = _insert(kap, kap_m[new], pos), _insert(vb, vb_m[new], pos)
     edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
     for k, i in enumerate(ids):
         lo, hi = edges[k], edges[k + 1]
         out[i] = (u[lo:hi], [x[lo:hi] for x in d])
+    return out
+
+
+def _insert(old: np.ndarray, add: np.ndarray, pos: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """The rows of ``old`` at ``pos[0]`` and those of ``add`` at ``pos[1]`` (together every
+    position once)."""
+    out = np.empty((len(old) + len(add),) + old.shape[1:], dtype=old.dtype)
+    out[pos[0]] = old
+    out[pos[1]] = add
     return out
 
 
@@ -397,16 +408,31 @@ def refine_grid(
         new["t3"].append(np.zeros((len(um), 3)))
         new["vmax"].append(feed[ix])
         new["v_feed"].append(feed[ix])
-    for k in uniq:
+    # arc length of each new point from the one before it in its interval (the first from the
+    # interval's left grid point): short integrals, not from the curve's start
+    first_new = np.cumsum(reps) - reps
+    u_prev = np.concatenate(([0.0], u_m[:-1]))
+    u_prev[first_new] = u_li
+    s_left = np.repeat(grid.s[idx], reps)
+    group_all = np.repeat(np.arange(len(reps)), reps)
+    # seg_l is sorted where the grid's segments are in order (always, from build_grid): each
+    # segment's new points are one slice then, not a mask over all of them
+    in_order = bool(np.all(np.diff(seg_l) >= 0))
+    bounds = np.searchsorted(seg_l, uniq, side="left"), np.searchsorted(seg_l, uniq, side="right")
+    for k, lo_k, hi_k in zip(uniq, *bounds):
         seg = path.segments[int(k)]
         c = seg.curve
         if isinstance(c, Line):
             continue
-        sel = seg_l == k
+        sel = slice(int(lo_k), int(hi_k)) if in_order else seg_l == k
         um = u_m[sel]
         c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
-        s_loc = c.arc_length_between(np.full(len(um), c.interval[0]), um)
-        new["s"].append(path.s_start[int(k)] + s_loc)
+        step = c.arc_length_between(u_prev[sel], um)
+        group = group_all[sel]
+        cs = np.cumsum(step)
+        starts = np.flatnonzero(np.concatenate(([True], group[1:] != group[:-1])))
+        base = np.repeat(cs[starts] - step[starts], np.diff(np.append(starts, len(cs))))
+        new["s"].append(s_left[sel] + (cs - base))
         new["seg"].append(np.full(len(um), int(k)))
         new["u"].append(um)
         new["t1"].append(c1)
