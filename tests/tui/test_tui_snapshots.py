@@ -181,15 +181,15 @@ def test_run_from_line_dialog(snap_compare, session: Session) -> None:
 
 def test_compare_picture(snap_compare, session: Session) -> None:
     """The planners' feed profiles overlaid (the real compare; the wall-clock planning time row
-    is blanked, it differs from run to run)."""
+    is blanked, it differs from run to run, and so is the feed-fluctuation row: its 1e-7 values
+    are arc-length round-off, which moves with every change of the arithmetic)."""
     from cnc_emu.tui.screens import CompareScreen
 
     session.planner = "constant"
     session.load(SAMPLES / "star.ngc")
     (cols, rows), curves, figures = session.compare()
-    rows = [
-        r if not r[0].startswith("planning time") else [r[0]] + ["–"] * (len(r) - 1) for r in rows
-    ]
+    noisy = ("planning time", "max feed fluctuation")
+    rows = [r if not r[0].startswith(noisy) else [r[0]] + ["–"] * (len(r) - 1) for r in rows]
     app = _app(session, SAMPLES / "star.ngc")
 
     async def picture(pilot: Pilot) -> None:
