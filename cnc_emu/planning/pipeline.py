@@ -318,8 +318,12 @@ def plan_window(
     alpha_start: float,
     merge: str = "paper",
     shares: Shares | None = None,
+    corner_at: float | None = None,
 ) -> tuple[JmeiResult, StageOne, WindowStats, PathGrid]:
-    """Stage one (with a-posteriori grid refinement), stage two and the axis check."""
+    """Stage one (with a-posteriori grid refinement), stage two and the axis check.
+
+    ``corner_at``: an arc length that must be a corner of the plan (the grid point there; the
+    re-plan of a committed part keeps its end a corner, whatever the refinement does)."""
     sh = shares or Shares()
     am, jm = tangential_limits(machine, sh)
     stats = WindowStats(windows=1)
@@ -361,6 +365,7 @@ def plan_window(
             jm,
             v_start=v_start,
             merge=merge,
+            extra_corners=_corner_index(grid, corner_at),
             span_limits=axis_room(grid, so.v, machine, sh) if sh.exact else None,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
@@ -394,6 +399,16 @@ def plan_window(
     stats.corners_added = res.corners_added
     stats.mttp_time_s = first.time_s
     return res, first, stats, grid
+
+
+def _corner_index(grid: PathGrid, s: float | None) -> np.ndarray | None:
+    """The grid point at arc length ``s`` (within 1e-9 mm) as an extra corner, or None."""
+    if s is None:
+        return None
+    k = int(np.searchsorted(grid.s, s - 1e-9))
+    if 0 < k < grid.size and abs(float(grid.s[k]) - s) <= 1e-9:
+        return np.array([k])
+    return None
 
 
 def _stage_one_lowered(
@@ -611,6 +626,7 @@ def _plan_counted(
     merge: str,
     sh: Shares,
     total: WindowStats,
+    corner_at: float | None = None,
 ) -> tuple[JmeiResult, StageOne, PathGrid, dict]:
     """One window by :func:`plan_window`, its figures added to ``total``."""
     t0 = time.perf_counter()
@@ -623,6 +639,7 @@ def _plan_counted(
         alpha_start=alpha_start,
         merge=merge,
         shares=sh,
+        corner_at=corner_at,
     )
     total.extra["stage_two_s"] = total.extra.get("stage_two_s", 0.0) + (
         time.perf_counter() - t0 - st.stage_one_solve_s
@@ -711,6 +728,7 @@ class _Held:
             merge,
             sh,
             scratch,
+            corner_at=self.s1,
         )
         at = np.flatnonzero(np.abs(res.corner_s - self.s1) <= 1e-9)
         if len(at) == 0 or res.profile.v[0] < self.v_start - START_TOLERANCE:

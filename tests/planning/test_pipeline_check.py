@@ -109,20 +109,25 @@ def test_lowered_caps_that_leave_the_start_no_room_fall_back_to_the_committed_fe
     assert calls == [80.0**2, 40.0**2]
 
 
-def test_a_raster_with_other_shares_plans_without_a_crash_or_a_feed_step():
+@pytest.mark.parametrize("program", ["raster", "pocket"])
+def test_other_shares_plan_without_a_crash_or_a_feed_step(program):
     """With the tangential jerk at 0.95 of the axis limit the axis check lowers the bound right
     after a window's committed start: stage one used to raise InfeasibleError there ("start
-    state not controllable"); now the window starts from the committed feed and the chunks join
-    without a step."""
+    state not controllable", the raster); now the window starts from the committed feed. On the
+    pocket the next window could not start at the committed feed and the re-plan of the last
+    one lost its corner at the commit point to the grid refinement (a feed step, PlanningError
+    "arc length jumps"); the re-plan now keeps that point a corner. The chunks join without a
+    step."""
     import numpy as np
     from cnc_emu_plugins.tfss import TfssPlanner
 
     from cnc_emu.gcode import parse_string
     from cnc_emu.geometry import Path
-    from cnc_emu.samples.programs import raster_program
+    from cnc_emu.samples.programs import pocket_program, raster_program
 
     machine = load_machine("hsc")
-    path = Path.from_program(parse_string(raster_program(size=40.0), "r", machine), machine)
+    text = raster_program(size=40.0) if program == "raster" else pocket_program(radius=20.0)
+    path = Path.from_program(parse_string(text, program, machine), machine)
     planner = TfssPlanner(
         shares=pipeline.Shares(accel=0.9, tan_jerk=0.95, geo_jerk=0.75, exact=True)
     )
