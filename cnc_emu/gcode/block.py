@@ -27,7 +27,7 @@ from cnc_emu.gcode.modal import (
 )
 from cnc_emu.gcode.moves import AXES, AXIS_SET, INCH, BlockError, MotionMixin
 from cnc_emu.gcode.nurbs_modes import NurbsModes
-from cnc_emu.gcode.program import Dwell, Event, EventKind, PathMode
+from cnc_emu.gcode.program import Dwell, Event, EventKind, PathMode, StraightRecord
 from cnc_emu.gcode.tooling import ToolMixin
 from cnc_emu.gcode.tools import ToolTable
 
@@ -55,6 +55,7 @@ class BlockExecutor(MotionMixin, ToolMixin, CycleMixin, CompMixin, LatheCycleMix
         self.tools = tools.copy() if tools is not None else ToolTable()  # G10 L1 writes here
         self.has_table = tools is not None
         self.items: list = []
+        self.straight = StraightRecord()  # the G1 moves, as appended (moves.py _feed_move)
         self.limits = SoftLimits(machine)
         absent = set(self.limits.absent_axes)  # words for these take the checked slow path
         self._fast_ok = _FAST_OK - absent

@@ -268,7 +268,9 @@ class Interpreter:
             blk.finish(last + 1)
         except BlockError as exc:
             raise self._located(last, exc) from None
-        return Program(items=tuple(blk.items), file=self.file, source_lines=n)
+        items = tuple(blk.items)
+        straight = blk.straight.bind(items)
+        return Program(items=items, file=self.file, source_lines=n, straight=straight)
 
     @staticmethod
     def _first_col(pl: ParsedLine) -> int:

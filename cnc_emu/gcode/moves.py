@@ -35,6 +35,8 @@ def _slot_setters(cls: type, names: tuple[str, ...]) -> tuple:
     return tuple(out)
 
 
+_dist = math.dist
+
 _LINE_FIELDS = ("line", "start", "end", "feed", "path_mode", "blend_tolerance", "naive_tolerance")
 try:
     _LINE_SET = _slot_setters(LineMove, _LINE_FIELDS)
@@ -377,7 +379,9 @@ class MotionMixin:
 
     def _feed_move(self, end: list[float], w: dict[str, float], line: int) -> None:
         start = self.pos
-        dx, dy, dz = end[0] - start[0], end[1] - start[1], end[2] - start[2]
+        x0, y0, z0 = start
+        x1, y1, z1 = end
+        dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
         length = math.sqrt(dx * dx + dy * dy + dz * dz)
         if self.inverse_time or self.feed == 0.0:
             feed = self.feed_for_length(length, w, "G1")  # raises on a zero feed
@@ -388,11 +392,12 @@ class MotionMixin:
             return
         if self.limits.enabled:
             self.limits.check_line(start, end, line, "Linear")
-        self.items.append(
-            new_line_move(
-                line, tuple(start), tuple(end), feed, self.path_mode, self.blend_tol, self.naive_tol
-            )
-        )
+        a, b, items, rec = tuple(start), tuple(end), self.items, self.straight
+        move = new_line_move(line, a, b, feed, self.path_mode, self.blend_tol, self.naive_tol)
+        # the columnar record (program.StraightRecord): index, chord, coordinate sum, feed
+        rec.values.extend((len(items), _dist(a, b), x0 + y0 + z0 + x1 + y1 + z1, feed))
+        rec.moves.append(move)
+        items.append(move)
         self.pos = end
 
     def _arc(self, ccw: bool, w: dict[str, float], line: int) -> None:

@@ -7,6 +7,8 @@ mm/s, times in s. Each item carries the 1-based source line (and file) it came f
 from __future__ import annotations
 
 import enum
+import operator
+from array import array
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -120,13 +122,50 @@ Item = RapidMove | LineMove | ArcMove | NurbsMove | Dwell | Event
 FeedMove = LineMove | ArcMove | NurbsMove
 
 
+class StraightRecord:
+    """A columnar record of the G1 moves the interpreter appended, filled as it creates them.
+
+    ``values`` holds four floats per recorded move: its index in the items, its chord
+    ``math.dist(start, end)``, the sum ``s0 + s1 + s2 + e0 + e1 + e2`` of its coordinates (finite
+    exactly where ``math.isfinite`` of that sum is, the geometry's own test of its ends) and its
+    feed; ``moves`` the move objects themselves, so that a reader can check that each is still the
+    item at its index (items may be replaced later). Raw figures only: thresholds are the
+    reader's.
+    """
+
+    __slots__ = ("items", "moves", "values")
+
+    def __init__(self) -> None:
+        self.values: array = array("d")
+        self.moves: list[LineMove] = []
+        self.items: tuple[Item, ...] | None = None  # what it was checked against (bind)
+
+    def bind(self, items: tuple[Item, ...]) -> StraightRecord | None:
+        """This record, checked against the final ``items`` (each recorded move is the item at
+        its index) and bound to them; None where some is not (the interpreter replaced or
+        removed recorded moves: cutter compensation, lathe cycles)."""
+        at = list(map(int, self.values[0::4]))
+        if not at or len(at) != len(self.moves) or at[-1] >= len(items):
+            return None
+        picked = operator.itemgetter(*at)(items) if len(at) > 1 else (items[at[0]],)
+        if not all(map(operator.is_, picked, self.moves)):
+            return None
+        self.items = items
+        return self
+
+
 @dataclass(frozen=True, slots=True)
 class Program:
-    """An ordered, validated list of canonical items."""
+    """An ordered, validated list of canonical items.
+
+    ``straight`` (optional, the interpreter's): a :class:`StraightRecord` of its G1 moves, valid
+    only while its ``items`` is this program's ``items`` (it is not part of the program's value).
+    """
 
     items: tuple[Item, ...]
     file: str = "<string>"
     source_lines: int = 0
+    straight: StraightRecord | None = field(default=None, compare=False, repr=False)
 
     @property
     def motions(self) -> list[Motion]:

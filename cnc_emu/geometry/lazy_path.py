@@ -187,16 +187,37 @@ def _rapid_feeds(rapids: list[RapidMove], vmax: np.ndarray) -> np.ndarray:
         return np.min(np.where(d > 1e-12, vmax / d, np.inf), axis=1)
 
 
+def _sure_lines(program: Program) -> np.ndarray | None:
+    """The items (a bool mask over them) that the interpreter's :class:`StraightRecord` shows
+    to be G1 moves whose segment certainly builds and is kept (as :func:`_line_ok`: a finite
+    coordinate sum, a chord from _SURE up to _HUGE); None without a record bound to these very
+    items (a Program built or changed elsewhere: then every item is screened one by one)."""
+    rec = program.straight
+    items = program.items
+    if rec is None or rec.items is not items:
+        return None
+    vals = np.frombuffer(rec.values, dtype=float).reshape(-1, 4)
+    idx = vals[:, 0].astype(np.intp)
+    n = len(items)
+    d = vals[:, 1]
+    ok = np.isfinite(vals[:, 2]) & (d >= _SURE) & (d < _HUGE)
+    mask = np.zeros(n, dtype=bool)
+    mask[idx[ok]] = True
+    return mask
+
+
 def _deferred_program(
-    program: Program, machine: MachineConfig
+    program: Program, machine: MachineConfig, use_record: bool = True
 ) -> tuple[list[Any], set[int], dict[int, float], list[tuple[int, Event]], np.ndarray, float]:
     """As :func:`~cnc_emu.geometry.path._program_segments`, but every move whose segment
     certainly builds and is kept stays its programmed move (built when a window needs it);
     the others are built now, so a bad move is a GcodeError at its line before any motion.
     Also returns each kept move's feed (as its segment's) and the programmed length estimate.
+
+    The runs of G1 moves the interpreter's record (:func:`_sure_lines`) shows to be sure are
+    taken whole (``use_record=False``: screened one by one as the others; the same result).
     """
     segs: list[Any] = []
-    feeds: list[float] = []
     stops: set[int] = set()
     dwell: dict[int, float] = {}
     events: list[tuple[int, Event]] = []
@@ -205,13 +226,39 @@ def _deferred_program(
     vmax = np.array(machine.axis_array("max_velocity"))
     cap = machine.max_feed
     absent = [k for k, a in enumerate(("x", "y", "z")) if a not in machine.axes]
-    total = 0.0
     file = program.file
+    items = program.items
+    n = len(items)
+    sure_mask = _sure_lines(program) if use_record else None
+    # per item: its feed and its length estimate where it is kept (0.0 elsewhere: the sum in
+    # item order, np.cumsum, is then the one a running total gives)
+    feed_of = np.zeros(n)
+    est_of = np.zeros(n)
+    if sure_mask is None:
+        kept = np.zeros(n, dtype=bool)
+        visit: Any = range(n)
+    else:
+        kept = sure_mask.copy()
+        vals = np.frombuffer(program.straight.values, dtype=float).reshape(-1, 4)  # type: ignore[union-attr]
+        idx = vals[:, 0].astype(np.intp)
+        sel = sure_mask[idx]
+        feed_of[idx[sel]] = vals[sel, 3]
+        est_of[idx[sel]] = vals[sel, 1]
+        visit = np.flatnonzero(~sure_mask).tolist()
+    at: list[int] = []  # the other kept items, their feeds and estimates
+    at_feed: list[float] = []
+    at_est: list[float] = []
+    keep, keep_feed, keep_est = at.append, at_feed.append, at_est.append
+    add_seg = segs.append
     dist, isfinite, sure, huge = math.dist, math.isfinite, _SURE, _HUGE
-    add_seg, add_feed = segs.append, feeds.append
-    for it in program.items:
+    prev = 0
+    for i in visit:
+        if i > prev:  # a run of sure G1 moves
+            segs.extend(items[prev:i])
+        prev = i + 1
+        it = items[i]
         t = type(it)
-        if t is LineMove:  # inlined _line_ok (most of a program)
+        if t is LineMove:  # inlined _line_ok
             a, b = it.start, it.end
             try:
                 d = dist(a, b)
@@ -222,24 +269,27 @@ def _deferred_program(
                 ok = False
             if ok and sure <= d < huge:
                 add_seg(it)
-                add_feed(it.feed)  # capped below, as _segment: min(feed, max_feed)
-                total += d
+                keep(i)
+                keep_feed(it.feed)  # capped below, as _segment: min(feed, max_feed)
+                keep_est(d)
                 continue
         elif t is NurbsMove or t is ArcMove:
             est = _nurbs_ok(it) if t is NurbsMove else _arc_ok(it)
             if est:
                 add_seg(it)
-                add_feed(it.feed)
-                total += est
+                keep(i)
+                keep_feed(it.feed)
+                keep_est(est)
                 continue
         elif t is RapidMove:
             est = _line_ok(it)
             if est and not (absent and any(it.start[k] != it.end[k] for k in absent)):
                 rapid_at.append(len(segs))
                 rapids.append(it)
-                segs.append(it)
-                feeds.append(0.0)  # below, all rapids at once
-                total += est
+                add_seg(it)
+                keep(i)
+                keep_feed(0.0)  # below, all rapids at once
+                keep_est(est)
                 continue
         elif isinstance(it, Dwell):
             last = len(segs) - 1
@@ -254,18 +304,26 @@ def _deferred_program(
         # only its segment can tell (a bad move raises here, at its line)
         seg = program_segment(it, machine, vmax, file)
         if seg is not None:
-            segs.append(seg)
-            feeds.append(seg.feed)
+            add_seg(seg)
+            keep(i)
+            keep_feed(seg.feed)
             c = seg.curve
-            total += (
+            keep_est(
                 float(np.sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1)))
                 if isinstance(c, Nurbs)
                 else c.length
             )
+    if prev < n:
+        segs.extend(items[prev:])
     if not segs:
         raise GeometryError("the program has no motion")
+    if at:
+        kept[at] = True
+        feed_of[at] = at_feed
+        est_of[at] = at_est
+    total = float(np.cumsum(est_of)[-1]) if n else 0.0
     # a built segment's feed is capped already (and a rapid's is its own, set after)
-    out = np.minimum(np.array(feeds, dtype=float), cap)
+    out = np.minimum(feed_of[kept], cap)
     out[rapid_at] = _rapid_feeds(rapids, vmax)
     return segs, stops, dwell, events, out, total
 
