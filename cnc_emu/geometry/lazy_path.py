@@ -5,10 +5,12 @@ every move at once, in one pass of plain float arithmetic (``_deferred_program``
 segment certainly builds and is kept (finite ends apart by more than twice MIN_LENGTH; an arc
 with a radius; a NURBS that passes its constructor's checks with margins) stays its programmed
 move, and only the others have their segment built there, so a bad move is a GcodeError before
-any motion. The segments (curves, arc lengths), the G64 corner smoothing (blends, merged and
-compressed G1 runs: ``cnc_emu.geometry.smoothing``) are built on demand. Asking for segment
-``i``, junction ``i`` or ``s_start[i]`` builds the path up to there; ``len(path)``,
-``path.length`` or iterating to the end build all of it.
+any motion. The G1 moves the interpreter recorded (``Program.straight``: chord and coordinate sum
+of each, as it created them) are screened from that record by a numpy mask, whole runs at a
+time; only the other items go through the loop. The segments (curves, arc lengths), the G64
+corner smoothing (blends, merged and compressed G1 runs: ``cnc_emu.geometry.smoothing``) are
+built on demand. Asking for segment ``i``, junction ``i`` or ``s_start[i]`` builds the path up
+to there; ``len(path)``, ``path.length`` or iterating to the end build all of it.
 
 The windows give the same geometry as :meth:`Path.from_program` (the same segments, junctions,
 arc lengths and events, bit for bit): each one calls :func:`smooth_segments` on a slice of the
