@@ -257,10 +257,19 @@ def _knot_vector(inner: np.ndarray) -> np.ndarray:
 def _banded(A: sp.spmatrix, nb: int) -> np.ndarray:
     """Upper banded storage of a symmetric sparse matrix for ``solveh_banded``."""
     n = A.shape[0]
+    dense = A.toarray()  # small (the inner coefficients); its diagonals are A's entries
     ab = np.zeros((nb + 1, n))
     for k in range(nb + 1):
-        ab[nb - k, k:] = A.diagonal(k)
+        ab[nb - k, k:] = np.diagonal(dense, k)
     return ab
+
+
+def _column(B: sp.csc_matrix, j: int) -> np.ndarray:
+    """Column j of the CSC matrix B, dense."""
+    out = np.zeros(B.shape[0])
+    lo, hi = B.indptr[j], B.indptr[j + 1]
+    np.add.at(out, B.indices[lo:hi], B.data[lo:hi])
+    return out
 
 
 class _Fitter:
@@ -274,7 +283,10 @@ class _Fitter:
         nc = len(kv) - DEGREE - 1
         B = BSpline.design_matrix(t, kv, DEGREE).tocsc()
         self.nc, self.pts = nc, pts
-        rhs = pts - B[:, [0]] @ pts[[0]] - B[:, [nc - 1]] @ pts[[-1]]
+        # the fixed end coefficients' share: column j of B times the end point (as the sparse
+        # product, + 0.0 turning its -0.0 into the +0.0 that product starts from)
+        rhs = pts - (_column(B, 0)[:, None] * pts[0] + 0.0)
+        rhs = rhs - (_column(B, nc - 1)[:, None] * pts[-1] + 0.0)
         Bi = B[:, 1 : nc - 1]
         self.btb = _banded((Bi.T @ Bi).tocsc(), _BW)
         self.btr = np.asarray(Bi.T @ rhs)

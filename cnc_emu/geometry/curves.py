@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from cnc_emu.errors import GeometryError
-from cnc_emu.geometry.deboor import nurbs_derivatives, nurbs_speed
+from cnc_emu.geometry.deboor import clamp, nurbs_derivatives, nurbs_speed
 
 ArrayLike = float | Sequence[float] | np.ndarray
 
@@ -134,8 +134,8 @@ class Curve(ABC):
     def u_at_length(self, s: ArrayLike) -> np.ndarray:
         """Parameter u with arc length s from u0 (clamped to [0, length]); exact to ~1e-12 mm."""
         ug, sg = self._length_grid()
-        ss = np.clip(_as_u(s), 0.0, sg[-1])
-        k = np.clip(np.searchsorted(sg, ss, side="right") - 1, 0, len(ug) - 2)
+        ss = clamp(_as_u(s), 0.0, sg[-1])
+        k = clamp(np.searchsorted(sg, ss, side="right") - 1, 0, len(ug) - 2)
         lo, hi = ug[k], ug[k + 1]
         s_lo = sg[k]
         seg = np.maximum(sg[k + 1] - s_lo, 1e-300)
@@ -188,7 +188,8 @@ def segment_distances(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray
     num = np.einsum("...i,...i->...", ap, ab)
     num, den = np.broadcast_arrays(num, den)
     t = np.divide(num, den, out=np.zeros(num.shape), where=den > 0.0)
-    np.clip(t, 0.0, 1.0, out=t)
+    np.maximum(t, 0.0, out=t)
+    np.minimum(t, 1.0, out=t)
     d = ap - t[..., None] * ab
     return np.sqrt(np.einsum("...i,...i->...", d, d))
 
@@ -222,8 +223,8 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
             owner = np.repeat(np.arange(n), pieces)
             nb = np.repeat(inner, pieces)
             at = np.repeat(first, pieces) + k
-            lo_p = np.where(k == 0, lo[owner], breaks[np.clip(at - 1, 0, len(breaks) - 1)])
-            hi_p = np.where(k == nb, hi[owner], breaks[np.clip(at, 0, len(breaks) - 1)])
+            lo_p = np.where(k == 0, lo[owner], breaks[clamp(at - 1, 0, len(breaks) - 1)])
+            hi_p = np.where(k == nb, hi[owner], breaks[clamp(at, 0, len(breaks) - 1)])
             lo, hi, idx = lo_p, hi_p, idx[owner]
     keep = hi > lo
     lo, hi, idx = lo[keep], hi[keep], idx[keep]
@@ -283,7 +284,7 @@ class Line(Curve):
         return _as_u(ub) - _as_u(ua)
 
     def u_at_length(self, s: ArrayLike) -> np.ndarray:
-        return np.clip(_as_u(s), 0.0, self._len)
+        return clamp(_as_u(s), 0.0, self._len)
 
     def curvature(self, u: ArrayLike) -> np.ndarray:
         return np.zeros(len(_as_u(u)))
@@ -401,7 +402,7 @@ class Arc(Curve):
     def u_at_length(self, s: ArrayLike) -> np.ndarray:
         if self.spiral:
             return super().u_at_length(s)
-        return np.clip(_as_u(s), 0.0, self._len)
+        return clamp(_as_u(s), 0.0, self._len)
 
     def curvature(self, u: ArrayLike) -> np.ndarray:
         if self.spiral:
@@ -474,10 +475,10 @@ class Nurbs(Curve):
         return self._breaks
 
     def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
-        uu = np.clip(_as_u(u), 0.0, 1.0)
+        uu = clamp(_as_u(u), 0.0, 1.0)
         # value and derivatives in one batched de Boor pass (scipy's BSpline without numba)
         return list(nurbs_derivatives(self.knots, self._hom, self.degree, uu, n))
 
     def speed(self, u: ArrayLike) -> np.ndarray:
         """‖C′(u)‖ in one compiled pass (bit-identical to the norm of the first derivative)."""
-        return nurbs_speed(self.knots, self._hom, self.degree, np.clip(_as_u(u), 0.0, 1.0))
+        return nurbs_speed(self.knots, self._hom, self.degree, clamp(_as_u(u), 0.0, 1.0))

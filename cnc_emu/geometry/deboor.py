@@ -668,11 +668,17 @@ def nurbs_derivatives(
     return out
 
 
+def clamp(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``np.clip(x, lo, hi)`` as two ufunc calls, without np.clip's Python-level dispatch (the
+    path build calls it tens of thousands of times on a handful of values)."""
+    return np.minimum(np.maximum(x, lo), hi)
+
+
 def nurbs_speed(knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray) -> np.ndarray:
     """(m,): ‖C′(u)‖ of a NURBS (homogeneous control points ``hom`` (N, 4)) at ``u`` (clamped to
     the knot range), bit-identical to the norm of :func:`nurbs_derivatives` (…, 1)[1]."""
     t = np.ascontiguousarray(knots, dtype=float)
-    uu = np.ascontiguousarray(np.clip(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
+    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     if HAVE_NUMBA:
         c = np.ascontiguousarray(hom, dtype=float)
         return _compiled("_speed_kernel")(t, c, int(degree), uu)
@@ -880,7 +886,7 @@ def bspline_derivatives(
     degree are zero."""
     t = np.ascontiguousarray(knots, dtype=float)
     c = np.ascontiguousarray(coeffs, dtype=float)
-    uu = np.ascontiguousarray(np.clip(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
+    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     if HAVE_NUMBA:
         return _compiled("_kernel")(t, c, int(degree), uu, int(n))
     from scipy.interpolate import BSpline

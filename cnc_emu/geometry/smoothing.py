@@ -52,6 +52,7 @@ from cnc_emu.geometry.curves import (
     s_derivatives,
     segment_distances,
 )
+from cnc_emu.geometry.deboor import clamp
 
 TANGENT_ANGLE = 1e-4  # [rad] as in the Path: smaller turns are tangent joins
 MAX_TURN = math.radians(170.0)  # [rad] near-reversals are not blended (a hairpin: a stop anyway)
@@ -85,11 +86,11 @@ class SubCurve(Curve):
         return (self._u0, self._u1)
 
     def derivatives(self, u: ArrayLike, n: int = 3) -> list[np.ndarray]:
-        return self.base.derivatives(np.clip(_as_u(u), self._u0, self._u1), n)
+        return self.base.derivatives(clamp(_as_u(u), self._u0, self._u1), n)
 
     def speed(self, u: ArrayLike) -> np.ndarray:
         """The base curve's ‖C′(u)‖ (a NURBS base: its compiled pass, not the derivatives)."""
-        return self.base.speed(np.clip(_as_u(u), self._u0, self._u1))
+        return self.base.speed(clamp(_as_u(u), self._u0, self._u1))
 
     def breakpoints(self) -> np.ndarray:
         b = self.base.breakpoints()
