@@ -309,10 +309,12 @@ class _Fitter:
         ab += full[:, 1 : nc - 1]
         b = self.btr.copy()
         wd = w[:, None] * self.d
+        nw = len(w)
         for q in range(m):
-            idx = np.arange(len(w)) + q - 1  # coefficient r+q, inner index r+q-1
-            ok = (idx >= 0) & (idx < nc - 2)
-            np.add.at(b, idx[ok], c[q] * wd[ok])
+            # coefficient r+q is inner index r+q-1: rows r with 0 <= r+q-1 < nc-2 (one each)
+            r0, r1 = max(0, 1 - q), min(nw, nc - 1 - q)
+            if r1 > r0:
+                b[r0 + q - 1 : r1 + q - 1] += c[q] * wd[r0:r1]
         inner = solveh_banded(ab, b, check_finite=False)
         return np.vstack([self.pts[0], inner, self.pts[-1]])
 
@@ -340,10 +342,23 @@ def _samples(
     return ts, np.concatenate([seg, [n - 1]])
 
 
-def _deviation(spl: BSpline, ts: np.ndarray, seg: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Spline-to-polyline distance at the samples (against their interval and two either side)."""
+def _near_segments(seg: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) (n, 5, 3) of each sample's data interval and the two either side."""
     k = np.clip(seg[:, None] + np.arange(-2, 3)[None, :], 0, len(pts) - 2)
-    return segment_distances(spl(ts)[:, None, :], pts[k], pts[k + 1]).min(axis=1)
+    return pts[k], pts[k + 1]
+
+
+def _deviation(
+    spl: BSpline,
+    ts: np.ndarray,
+    seg: np.ndarray,
+    pts: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """Spline-to-polyline distance at the samples (against their interval and two either side);
+    ``near``: :func:`_near_segments` of (seg, pts), where the caller reuses it."""
+    a, b = _near_segments(seg, pts) if near is None else near
+    return segment_distances(spl(ts)[:, None, :], a, b).min(axis=1)
 
 
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
@@ -362,6 +377,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
     ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty
+    intervals = _near_segments(seg, pts)  # their data intervals, the same for every penalty too
     lim = FIT_MARGIN * tol
 
     def attempt(weight: float, fine: bool):
@@ -373,7 +389,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
         if not np.all(np.isfinite(ctrl)):
             return None
         spl = BSpline(kv, ctrl, DEGREE)
-        dev = _deviation(spl, ts, seg, pts)
+        dev = _deviation(spl, ts, seg, pts, intervals)
         ok = bool(np.all(dev <= lim))
         worst = float(np.max(dev))
         if ok and fine:
