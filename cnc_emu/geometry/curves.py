@@ -228,14 +228,19 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
             lo, hi, idx = lo_p, hi_p, idx[owner]
     keep = hi > lo
     lo, hi, idx = lo[keep], hi[keep], idx[keep]
-    for _ in range(_MAX_DEPTH):
+    for depth in range(_MAX_DEPTH):
         if len(lo) == 0:
             break
         g10, g5 = _gl_pair(speed, lo, hi)
         ok = np.abs(g10 - g5) <= _REL_TOL * np.abs(g10) + 1e-300
-        np.add.at(out, idx[ok], g10[ok])
+        if depth == 0:  # onto zeros: bincount sums in the same order as np.add.at, faster
+            out = np.bincount(idx[ok], weights=g10[ok], minlength=n).astype(float, copy=False)
+        else:
+            np.add.at(out, idx[ok], g10[ok])
         nok = ~ok
         lo, hi, idx = lo[nok], hi[nok], idx[nok]
+        if len(lo) == 0:
+            break
         mid = (lo + hi) / 2.0
         lo, hi, idx = (
             np.concatenate([lo, mid]),
