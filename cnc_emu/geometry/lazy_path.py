@@ -194,18 +194,25 @@ def _sure_lines(program: Program) -> np.ndarray | None:
     to be G1 moves whose segment certainly builds and is kept (as :func:`_line_ok`: a finite
     coordinate sum, a chord from _SURE up to _HUGE); None without a record bound to these very
     items (a Program built or changed elsewhere: then every item is screened one by one)."""
+    sure = _sure_records(program)
+    return None if sure is None else sure[0]
+
+
+def _sure_records(program: Program) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """:func:`_sure_lines`' mask, and the item indices and record rows (index, chord, sum,
+    feed) of the sure moves; None without a bound record."""
     rec = program.straight
     items = program.items
     if rec is None or rec.items is not items:
         return None
     vals = np.frombuffer(rec.values, dtype=float).reshape(-1, 4)
-    idx = vals[:, 0].astype(np.intp)
-    n = len(items)
     d = vals[:, 1]
     ok = np.isfinite(vals[:, 2]) & (d >= _SURE) & (d < _HUGE)
-    mask = np.zeros(n, dtype=bool)
-    mask[idx[ok]] = True
-    return mask
+    vals = vals[ok]
+    idx = vals[:, 0].astype(np.intp)
+    mask = np.zeros(len(items), dtype=bool)
+    mask[idx] = True
+    return mask, idx, vals
 
 
 def _deferred_program(
@@ -231,22 +238,19 @@ def _deferred_program(
     file = program.file
     items = program.items
     n = len(items)
-    sure_mask = _sure_lines(program) if use_record else None
+    sure = _sure_records(program) if use_record else None
     # per item: its feed and its length estimate where it is kept (0.0 elsewhere: the sum in
     # item order, np.cumsum, is then the one a running total gives)
     feed_of = np.zeros(n)
     est_of = np.zeros(n)
-    if sure_mask is None:
+    if sure is None:
         kept = np.zeros(n, dtype=bool)
         visit: Any = range(n)
     else:
-        kept = sure_mask.copy()
-        vals = np.frombuffer(program.straight.values, dtype=float).reshape(-1, 4)  # type: ignore[union-attr]
-        idx = vals[:, 0].astype(np.intp)
-        sel = sure_mask[idx]
-        feed_of[idx[sel]] = vals[sel, 3]
-        est_of[idx[sel]] = vals[sel, 1]
-        visit = np.flatnonzero(~sure_mask).tolist()
+        kept, idx, vals = sure
+        feed_of[idx] = vals[:, 3]
+        est_of[idx] = vals[:, 1]
+        visit = np.flatnonzero(~kept).tolist()
     at: list[int] = []  # the other kept items, their feeds and estimates
     at_feed: list[float] = []
     at_est: list[float] = []
