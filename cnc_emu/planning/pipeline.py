@@ -655,10 +655,8 @@ def _plan_counted(
         )
     total.windows += 1
     total.grid_points += st.grid_points
-    note = {}
-    if unconverged:
-        note = {"axis_check_ratio": st.extra["axis_check_ratio"]}
-        note["axis_check_at_s"] = st.extra["axis_check_at_s"]
+    keys = ("axis_check_ratio", "axis_check_at_s") if unconverged else ()
+    note = {k: st.extra[k] for k in keys}
     return res, so, grid, note
 
 
