@@ -28,6 +28,7 @@ from cnc_emu.gcode.lexer import (
     lex_line,
 )
 from cnc_emu.gcode.program import Program
+from cnc_emu.gcode.screen import screen_items
 from cnc_emu.gcode.tools import ToolTable
 
 cam_match = CAM_LINE.fullmatch
@@ -270,7 +271,11 @@ class Interpreter:
             raise self._located(last, exc) from None
         items = tuple(blk.items)
         straight = blk.straight.bind(items)
-        return Program(items=items, file=self.file, source_lines=n, straight=straight)
+        # the figures of the load screen, now (the G1 moves from their record, by columns)
+        screen = screen_items(items, straight)
+        return Program(
+            items=items, file=self.file, source_lines=n, straight=straight, screen=screen
+        )
 
     @staticmethod
     def _first_col(pl: ParsedLine) -> int:

@@ -154,18 +154,48 @@ class StraightRecord:
         return self
 
 
+class MoveScreen:
+    """Columns, one row per item, of the figures the lazy path's load screen decides on
+    (:func:`cnc_emu.gcode.screen.screen_items`, which documents them): ``kind`` (the class
+    constants below), ``chord`` [mm] (NaN where only building the move's segment can tell),
+    ``estimate`` [mm] (a length estimate) and ``feed`` [mm/s] (0.0 for a rapid, a dwell or an
+    event); ``items`` the items they describe (a reader checks that they are its program's).
+    """
+
+    OTHER, LINE, RAPID, ARC, NURBS = 0, 1, 2, 3, 4  # kind: a dwell or an event is OTHER
+
+    __slots__ = ("chord", "estimate", "feed", "items", "kind")
+
+    def __init__(
+        self,
+        items: tuple[Item, ...],
+        kind: Any,
+        chord: Any,
+        estimate: Any,
+        feed: Any,
+    ) -> None:
+        self.items = items
+        self.kind = kind  # numpy arrays (uint8, float64 ×3), of len(items)
+        self.chord = chord
+        self.estimate = estimate
+        self.feed = feed
+
+
 @dataclass(frozen=True, slots=True)
 class Program:
     """An ordered, validated list of canonical items.
 
-    ``straight`` (optional, the interpreter's): a :class:`StraightRecord` of its G1 moves, valid
-    only while its ``items`` is this program's ``items`` (it is not part of the program's value).
+    ``straight`` (optional, the interpreter's): a :class:`StraightRecord` of its G1 moves, and
+    ``screen`` (optional, the interpreter's): the :class:`MoveScreen` of all its items; each is
+    valid only while its ``items`` is this program's ``items`` (neither is part of the
+    program's value).
     """
 
     items: tuple[Item, ...]
     file: str = "<string>"
     source_lines: int = 0
     straight: StraightRecord | None = field(default=None, compare=False, repr=False)
+    screen: MoveScreen | None = field(default=None, compare=False, repr=False)
 
     @property
     def motions(self) -> list[Motion]:

@@ -23,9 +23,7 @@ next window (the overlap).
 
 from __future__ import annotations
 
-import itertools
 import math
-import operator
 import threading
 from collections.abc import Iterator, Sequence
 from typing import Any, overload
@@ -35,15 +33,14 @@ import numpy as np
 from cnc_emu.config import SMOOTHING_MODES, MachineConfig
 from cnc_emu.errors import GeometryError
 from cnc_emu.gcode.program import (
-    ArcMove,
     Dwell,
     Event,
-    LineMove,
     Motion,
-    NurbsMove,
+    MoveScreen,
     Program,
     RapidMove,
 )
+from cnc_emu.gcode.screen import HUGE, screen_items
 from cnc_emu.geometry import compress
 from cnc_emu.geometry.curves import Nurbs
 from cnc_emu.geometry.path import (
@@ -63,116 +60,6 @@ WINDOW = 512  # programmed moves in the later windows
 
 
 _SURE = 2.0 * MIN_LENGTH  # [mm] a move whose chord is this long is kept whatever the rounding
-_HUGE = 1e150  # [mm] beyond this a chord may overflow in the curves' own arithmetic
-
-
-def _line_ok(it: LineMove | RapidMove) -> float:
-    """The length of a straight move whose segment certainly builds and is kept (finite ends,
-    apart by at least _SURE); 0.0 where only :func:`program_segment` can tell."""
-    a, b = it.start, it.end
-    try:
-        d = math.dist(a, b)
-        # finite: (a0 + a1) + a2 is Line's own check of a point (the sum of both may overflow
-        # only where they are finite: then it is built now)
-        ok = math.isfinite(a[0] + a[1] + a[2] + b[0] + b[1] + b[2])
-    except (TypeError, ValueError, IndexError):
-        return 0.0
-    return d if ok and _SURE <= d < _HUGE else 0.0
-
-
-def _bounded(values: Any) -> bool:
-    """Every value a number of magnitude below 1e300 (a sum of a few of them stays finite)."""
-    try:
-        return math.fsum(map(abs, values)) < 1e300  # (an inf or a nan: inf, nan or overflow)
-    except (TypeError, ValueError, OverflowError):
-        return False
-
-
-def _arc_ok(it: ArcMove) -> float:
-    """An arc length estimate (mean-radius helix) of an arc whose :class:`Arc` certainly builds
-    and is kept; 0.0 where only :func:`program_segment` can tell (then it builds it now)."""
-    try:
-        p0, p1, c, n = it.start, it.end, it.center, it.normal
-        if len(p0) != 3 or len(p1) != 3 or len(c) != 3 or len(n) != 3:
-            return 0.0
-        if not _bounded((*p0, *p1, *c, *n)) or type(it.turns) is not int or it.turns == 0:
-            return 0.0
-        chord = math.dist(p0, p1)
-        nn = math.hypot(*n)
-        if not (_SURE <= chord < _HUGE and 1e-100 < nn < _HUGE):
-            return 0.0
-        nx, ny, nz = n[0] / nn, n[1] / nn, n[2] / nn
-        rx, ry, rz = p0[0] - c[0], p0[1] - c[1], p0[2] - c[2]
-        full = math.hypot(rx, ry, rz)
-        h0 = rx * nx + ry * ny + rz * nz
-        rx, ry, rz = rx - nx * h0, ry - ny * h0, rz - nz * h0
-        radius = math.hypot(rx, ry, rz)
-        # Arc computes the same in numpy: only rounding (a few ulp of |p0 - c|) apart
-        if not (radius > 1e-9 * full and full < _HUGE):
-            return 0.0
-        qx, qy, qz = p1[0] - c[0], p1[1] - c[1], p1[2] - c[2]
-        h1 = qx * nx + qy * ny + qz * nz
-        qx, qy, qz = qx - nx * h1, qy - ny * h1, qz - nz * h1
-        e2 = (ny * rz - nz * ry, nz * rx - nx * rz, nx * ry - ny * rx)
-        ang = math.atan2(qx * e2[0] + qy * e2[1] + qz * e2[2], qx * rx + qy * ry + qz * rz)
-        ccw = ang % (2 * math.pi) or 2 * math.pi
-        turns = it.turns
-        sweep = (
-            ccw + 2 * math.pi * (abs(turns) - 1)
-            if turns > 0
-            else ((2 * math.pi - ccw or 2 * math.pi) + 2 * math.pi * (abs(turns) - 1))
-        )
-        r_mean = 0.5 * (radius + math.hypot(qx, qy, qz))
-        # the length is at least the chord (so above MIN_LENGTH): the estimate only informs
-        return max(math.hypot(r_mean * sweep, (h1 - h0)), chord)
-    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
-        return 0.0
-
-
-def _nurbs_ok(it: NurbsMove) -> float:
-    """The control polygon's length of a NURBS whose :class:`Nurbs` certainly builds and is
-    kept (the checks of its constructor, with margins); 0.0 where only
-    :func:`program_segment` can tell."""
-    try:
-        p, kv, pts, w = it.degree, it.knots, it.points, it.weights
-        if type(p) is not int or p < 1:
-            return 0.0
-        n = len(pts)
-        if n < p + 1 or len(w) != n or len(kv) != n + p + 1 or set(map(len, pts)) != {3}:
-            return 0.0
-        # every number finite (an inf or a nan makes the sum inf or nan), the weights positive
-        if not (sum(map(abs, itertools.chain(kv, w, *pts))) < _HUGE and min(w) > 0):
-            return 0.0
-        k0, k1 = kv[0], kv[-1]
-        span = k1 - k0
-        if not span > 1e-290:
-            return 0.0
-        head, tail = kv[: p + 1], kv[n:]
-        if min(head) != k0 or max(head) != k0 or min(tail) != k1 or max(tail) != k1:
-            return 0.0  # not clamped (normalized, the end knots are then exactly 0 and 1)
-        # the inner knots: strictly inside, non-decreasing, runs ≤ p, and distinct knots far
-        # enough apart that normalizing them cannot make them equal
-        gap = 1e-9 * span
-        mid = kv[p : n + 1]
-        if min(map(operator.sub, mid[1:], mid[:-1])) < gap:  # (else all distinct: runs of 1)
-            prev, run = k0, p + 1
-            for x in kv[p + 1 : n]:
-                if x == prev:
-                    run += 1
-                    if run > p:
-                        return 0.0
-                elif x - prev >= gap:
-                    run = 1
-                else:
-                    return 0.0
-                prev = x
-            if k1 - prev < gap:
-                return 0.0
-        if not _SURE <= math.dist(pts[0], pts[-1]):  # (nearly) closed: its length decides
-            return 0.0
-        return sum(map(math.dist, pts, pts[1:]))
-    except (TypeError, ValueError, OverflowError, ZeroDivisionError):
-        return 0.0
 
 
 def _rapid_feeds(rapids: list[RapidMove], vmax: np.ndarray) -> np.ndarray:
@@ -189,30 +76,23 @@ def _rapid_feeds(rapids: list[RapidMove], vmax: np.ndarray) -> np.ndarray:
         return np.min(np.where(d > 1e-12, vmax / d, np.inf), axis=1)
 
 
-def _sure_lines(program: Program) -> np.ndarray | None:
-    """The items (a bool mask over them) that the interpreter's :class:`StraightRecord` shows
-    to be G1 moves whose segment certainly builds and is kept (as :func:`_line_ok`: a finite
-    coordinate sum, a chord from _SURE up to _HUGE); None without a record bound to these very
-    items (a Program built or changed elsewhere: then every item is screened one by one)."""
-    sure = _sure_records(program)
-    return None if sure is None else sure[0]
-
-
-def _sure_records(program: Program) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """:func:`_sure_lines`' mask, and the item indices and record rows (index, chord, sum,
-    feed) of the sure moves; None without a bound record."""
-    rec = program.straight
+def _screen(program: Program, use_record: bool = True) -> MoveScreen:
+    """The program's :class:`MoveScreen`: the interpreter's where it is bound to these very
+    items, else computed now (from the G1 record where that is bound; ``use_record=False``:
+    every item one by one; the same figures)."""
+    scr = program.screen
     items = program.items
-    if rec is None or rec.items is not items:
-        return None
-    vals = np.frombuffer(rec.values, dtype=float).reshape(-1, 4)
-    d = vals[:, 1]
-    ok = np.isfinite(vals[:, 2]) & (d >= _SURE) & (d < _HUGE)
-    vals = vals[ok]
-    idx = vals[:, 0].astype(np.intp)
-    mask = np.zeros(len(items), dtype=bool)
-    mask[idx] = True
-    return mask, idx, vals
+    if use_record and scr is not None and scr.items is items:
+        return scr
+    rec = program.straight
+    return screen_items(items, rec if use_record and rec is not None else None)
+
+
+def _sure_moves(scr: MoveScreen) -> np.ndarray:
+    """The items (a bool mask) whose segment certainly builds and is kept: a move the screen
+    vouches for (a chord, not NaN) whose chord is from _SURE up to HUGE."""
+    chord = scr.chord
+    return (chord >= _SURE) & (chord < HUGE)  # (NaN: False)
 
 
 def _deferred_program(
@@ -223,86 +103,48 @@ def _deferred_program(
     the others are built now, so a bad move is a GcodeError at its line before any motion.
     Also returns each kept move's feed (as its segment's) and the programmed length estimate.
 
-    The runs of G1 moves the interpreter's record (:func:`_sure_lines`) shows to be sure are
-    taken whole (``use_record=False``: screened one by one as the others; the same result).
+    The sure moves come from the program's :class:`MoveScreen` (:func:`_screen`) by numpy
+    masks, whole runs at a time; only the dwells, the events and the moves it cannot vouch
+    for go through the loop (``use_record=False``: the screen is computed item by item; the
+    same result).
     """
     segs: list[Any] = []
     stops: set[int] = set()
     dwell: dict[int, float] = {}
     events: list[tuple[int, Event]] = []
-    rapids: list[RapidMove] = []
-    rapid_at: list[int] = []
     vmax = np.array(machine.axis_array("max_velocity"))
     cap = machine.max_feed
     absent = [k for k, a in enumerate(("x", "y", "z")) if a not in machine.axes]
     file = program.file
     items = program.items
     n = len(items)
-    sure = _sure_records(program) if use_record else None
+    scr = _screen(program, use_record)
+    kept = _sure_moves(scr)
+    rapid = kept & (scr.kind == MoveScreen.RAPID)
+    if absent:  # a rapid that moves along an axis the machine lacks: its segment raises
+        for i in np.flatnonzero(rapid).tolist():
+            it = items[i]
+            if any(it.start[k] != it.end[k] for k in absent):
+                rapid[i] = kept[i] = False
     # per item: its feed and its length estimate where it is kept (0.0 elsewhere: the sum in
     # item order, np.cumsum, is then the one a running total gives)
-    feed_of = np.zeros(n)
-    est_of = np.zeros(n)
-    if sure is None:
-        kept = np.zeros(n, dtype=bool)
-        visit: Any = range(n)
-    else:
-        kept, idx, vals = sure
-        feed_of[idx] = vals[:, 3]
-        est_of[idx] = vals[:, 1]
-        visit = np.flatnonzero(~kept).tolist()
-    at: list[int] = []  # the other kept items, their feeds and estimates
+    feed_of = np.where(kept, scr.feed, 0.0)
+    est_of = np.where(kept, scr.estimate, 0.0)
+    at: list[int] = []  # the moves built now that are kept, their feeds and estimates
     at_feed: list[float] = []
     at_est: list[float] = []
-    keep, keep_feed, keep_est = at.append, at_feed.append, at_est.append
-    add_seg = segs.append
-    dist, isfinite, sure, huge = math.dist, math.isfinite, _SURE, _HUGE
     prev = 0
-    for i in visit:
-        if i > prev:  # a run of sure G1 moves
+    for i in np.flatnonzero(~kept).tolist():
+        if i > prev:  # a run of sure moves
             segs.extend(items[prev:i])
         prev = i + 1
         it = items[i]
-        t = type(it)
-        if t is LineMove:  # inlined _line_ok
-            a, b = it.start, it.end
-            try:
-                d = dist(a, b)
-                # (a0 + a1) + a2 is Line's own finiteness check of a point (the sum of both
-                # may overflow only where they are finite: then it is built now)
-                ok = isfinite(a[0] + a[1] + a[2] + b[0] + b[1] + b[2])
-            except (TypeError, ValueError, IndexError):
-                ok = False
-            if ok and sure <= d < huge:
-                add_seg(it)
-                keep(i)
-                keep_feed(it.feed)  # capped below, as _segment: min(feed, max_feed)
-                keep_est(d)
-                continue
-        elif t is NurbsMove or t is ArcMove:
-            est = _nurbs_ok(it) if t is NurbsMove else _arc_ok(it)
-            if est:
-                add_seg(it)
-                keep(i)
-                keep_feed(it.feed)
-                keep_est(est)
-                continue
-        elif t is RapidMove:
-            est = _line_ok(it)
-            if est and not (absent and any(it.start[k] != it.end[k] for k in absent)):
-                rapid_at.append(len(segs))
-                rapids.append(it)
-                add_seg(it)
-                keep(i)
-                keep_feed(0.0)  # below, all rapids at once
-                keep_est(est)
-                continue
-        elif isinstance(it, Dwell):
+        if isinstance(it, Dwell):
             last = len(segs) - 1
             dwell[last] = dwell.get(last, 0.0) + it.seconds
             stops.add(last)
             continue
-        elif isinstance(it, Event):
+        if isinstance(it, Event):
             events.append((len(segs), it))
             if stops_motion(it):
                 stops.add(len(segs) - 1)
@@ -310,11 +152,11 @@ def _deferred_program(
         # only its segment can tell (a bad move raises here, at its line)
         seg = program_segment(it, machine, vmax, file)
         if seg is not None:
-            add_seg(seg)
-            keep(i)
-            keep_feed(seg.feed)
+            segs.append(seg)
+            at.append(i)
+            at_feed.append(seg.feed)
             c = seg.curve
-            keep_est(
+            at_est.append(
                 float(np.sum(np.linalg.norm(np.diff(c.points, axis=0), axis=1)))
                 if isinstance(c, Nurbs)
                 else c.length
@@ -330,7 +172,7 @@ def _deferred_program(
     total = float(np.cumsum(est_of)[-1]) if n else 0.0
     # a built segment's feed is capped already (and a rapid's is its own, set after)
     out = np.minimum(feed_of[kept], cap)
-    out[rapid_at] = _rapid_feeds(rapids, vmax)
+    out[rapid[kept]] = _rapid_feeds([items[i] for i in np.flatnonzero(rapid).tolist()], vmax)
     return segs, stops, dwell, events, out, total
 
 

@@ -77,8 +77,9 @@ def test_record_screen_equals_item_screen(seed: int) -> None:
 
 def test_record_on_a_cam_program() -> None:
     prog = parse_string(generate_cam_program(400, SEED), "cam", MACHINE)
-    mask = lp._sure_lines(prog)
-    assert mask is not None and mask.sum() > len(prog.items) // 2
+    assert prog.screen is not None and prog.screen.items is prog.items
+    mask = lp._sure_moves(prog.screen)
+    assert mask.sum() > len(prog.items) // 2
     _same(lp._deferred_program(prog, MACHINE), lp._deferred_program(prog, MACHINE, False))
 
 
@@ -88,8 +89,9 @@ def test_record_ignored_for_other_items() -> None:
     k = next(i for i, it in enumerate(items) if isinstance(it, LineMove))
     items[k] = dataclasses.replace(items[k], end=(1e-12, 0.0, 0.0), feed=1.0)
     changed = dataclasses.replace(prog, items=tuple(items))
-    assert changed.straight is prog.straight
-    assert lp._sure_lines(changed) is None  # bound to the original items only
+    assert changed.straight is prog.straight and changed.screen is prog.screen
+    # both bound to the original items only: the screen of the changed ones is computed anew
+    assert lp._screen(changed) is not prog.screen
     _same(
         lp._deferred_program(changed, MACHINE),
         lp._deferred_program(changed, MACHINE, use_record=False),
