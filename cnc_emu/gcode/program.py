@@ -160,11 +160,13 @@ class MoveScreen:
     constants below), ``chord`` [mm] (NaN where only building the move's segment can tell),
     ``estimate`` [mm] (a length estimate) and ``feed`` [mm/s] (0.0 for a rapid, a dwell or an
     event); ``items`` the items they describe (a reader checks that they are its program's).
+    ``rapids``: the rows of the rapids with a chord, ``rapid_dir`` (one row each) their unit
+    directions' magnitudes, from which the axis limits give their speeds.
     """
 
     OTHER, LINE, RAPID, ARC, NURBS = 0, 1, 2, 3, 4  # kind: a dwell or an event is OTHER
 
-    __slots__ = ("chord", "estimate", "feed", "items", "kind")
+    __slots__ = ("chord", "estimate", "feed", "items", "kind", "rapid_dir", "rapids")
 
     def __init__(
         self,
@@ -173,12 +175,16 @@ class MoveScreen:
         chord: Any,
         estimate: Any,
         feed: Any,
+        rapids: Any,
+        rapid_dir: Any,
     ) -> None:
         self.items = items
-        self.kind = kind  # numpy arrays (uint8, float64 ×3), of len(items)
+        self.kind = kind  # numpy arrays: uint8, float64 ×3 of len(items); intp; (k, 3)
         self.chord = chord
         self.estimate = estimate
         self.feed = feed
+        self.rapids = rapids
+        self.rapid_dir = rapid_dir
 
 
 @dataclass(frozen=True, slots=True)

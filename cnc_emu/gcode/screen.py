@@ -37,9 +37,12 @@ _NAN = math.nan
 
 
 def line_chord(it: LineMove | RapidMove) -> float:
-    """``math.dist`` of a straight move's ends where they are finite, else NaN."""
+    """``math.dist`` of a straight move's ends where they are 3 finite numbers each, else
+    NaN."""
     a, b = it.start, it.end
     try:
+        if len(a) != 3 or len(b) != 3:
+            return _NAN
         d = math.dist(a, b)
         # finite: (a0 + a1) + a2 is Line's own check of a point (the sum of both may overflow
         # only where they are finite: then the reader builds it)
@@ -165,12 +168,15 @@ def screen_items(items: tuple[Item, ...], straight: StraightRecord | None = None
         est[idx] = d
         feed[idx] = vals[:, 3]
         rest = np.flatnonzero(kind == MoveScreen.OTHER).tolist()
+    rapid_at: list[int] = []
     for i in rest:
         it = items[i]
         t = type(it)
         if t is RapidMove:
-            chord[i] = est[i] = line_chord(it)
+            chord[i] = est[i] = c = line_chord(it)
             kind[i] = MoveScreen.RAPID
+            if c == c:  # (not NaN: 3 finite numbers at each end)
+                rapid_at.append(i)
             continue
         if t is LineMove:
             chord[i] = est[i] = line_chord(it)
@@ -187,4 +193,21 @@ def screen_items(items: tuple[Item, ...], straight: StraightRecord | None = None
             feed[i] = it.feed
         except (TypeError, ValueError):  # not a number: its segment tells
             chord[i] = _NAN
-    return MoveScreen(items, kind, chord, est, feed)
+    rapids = [items[i] for i in rapid_at]
+    return MoveScreen(
+        items, kind, chord, est, feed, np.array(rapid_at, dtype=np.intp), rapid_directions(rapids)
+    )
+
+
+def rapid_directions(rapids: Sequence[RapidMove]) -> np.ndarray:
+    """|unit direction| (rows) of rapids with finite ends, by the same float operations as
+    their :class:`Line`'s ``direction`` (element-wise ones on all rapids at once, the squared
+    length by the same 3-vector product per rapid): the machine's axis limits then give each
+    rapid's speed as its segment's (a zero-length one: NaN)."""
+    if not rapids:
+        return np.zeros((0, 3))
+    ends = np.array([(*r.start, *r.end) for r in rapids], dtype=float)
+    d = ends[:, 3:] - ends[:, :3]
+    length = np.sqrt(np.array([float(row @ row) for row in d]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.abs(d / length[:, None])

@@ -38,7 +38,6 @@ from cnc_emu.gcode.program import (
     Motion,
     MoveScreen,
     Program,
-    RapidMove,
 )
 from cnc_emu.gcode.screen import HUGE, screen_items
 from cnc_emu.geometry import compress
@@ -60,20 +59,6 @@ WINDOW = 512  # programmed moves in the later windows
 
 
 _SURE = 2.0 * MIN_LENGTH  # [mm] a move whose chord is this long is kept whatever the rounding
-
-
-def _rapid_feeds(rapids: list[RapidMove], vmax: np.ndarray) -> np.ndarray:
-    """[mm/s] each rapid's axis-limited speed, by the same float operations as its segment's
-    (:func:`~cnc_emu.geometry.path._segment` on a :class:`Line`: element-wise ones on all
-    rapids at once, the squared length by the same 3-vector product per rapid)."""
-    if not rapids:
-        return np.zeros(0)
-    ends = np.array([(*r.start, *r.end) for r in rapids], dtype=float)
-    d = ends[:, 3:] - ends[:, :3]
-    length = np.sqrt(np.array([float(row @ row) for row in d]))
-    d = np.abs(d / length[:, None])
-    with np.errstate(divide="ignore"):
-        return np.min(np.where(d > 1e-12, vmax / d, np.inf), axis=1)
 
 
 def _screen(program: Program, use_record: bool = True) -> MoveScreen:
@@ -172,7 +157,10 @@ def _deferred_program(
     total = float(np.cumsum(est_of)[-1]) if n else 0.0
     # a built segment's feed is capped already (and a rapid's is its own, set after)
     out = np.minimum(feed_of[kept], cap)
-    out[rapid[kept]] = _rapid_feeds([items[i] for i in np.flatnonzero(rapid).tolist()], vmax)
+    # the kept rapids' speeds, as their segments' (_segment: vmax over the direction's parts)
+    d = scr.rapid_dir[rapid[scr.rapids]]
+    with np.errstate(divide="ignore"):
+        out[rapid[kept]] = np.min(np.where(d > 1e-12, vmax / d, np.inf), axis=1)
     return segs, stops, dwell, events, out, total
 
 
