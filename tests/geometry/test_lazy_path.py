@@ -193,8 +193,10 @@ def test_programmed_feeds_and_length_before_any_build():
         "line",  # a line with an infinite end
     ],
 )
-def test_every_kind_of_bad_move_fails_at_load(bad):
+@pytest.mark.parametrize("screened", [False, True])
+def test_every_kind_of_bad_move_fails_at_load(bad, screened):
     from cnc_emu.gcode.program import ArcMove, NurbsMove
+    from cnc_emu.gcode.screen import screen_items
 
     m = load_machine("default")
     if bad == "axis":
@@ -217,9 +219,40 @@ def test_every_kind_of_bad_move_fails_at_load(bad):
         move = RapidMove(900, p, (300.0, 0.0, 5.0))
     else:
         move = LineMove(900, p, (float("inf"), 0.0, 0.0), 40.0)
-    program = Program((*good, move, *good[:5]))
+    items = (*good, move, *good[:5])
+    # screened: with the screen's figures computed beforehand (as the interpreter does)
+    program = Program(items, screen=screen_items(items) if screened else None)
+    assert lp._screen(program) is program.screen or not screened
     with pytest.raises(GcodeError) as exc:
         LazyPath.from_program(program, m)
     assert ":900:" in str(exc.value)
     with pytest.raises(GcodeError):  # and the eager path says so too
+        Path.from_program(program, m)
+
+
+def test_a_degenerate_nurbs_far_ahead_fails_at_load_before_any_motion():
+    # a degree-1 G6.2 whose two inner knots differ by one ulp: the interpreter takes it, but
+    # normalized to [0, 1] they are equal (multiplicity 2 > degree 1), which Nurbs rejects;
+    # the NURBS comes 3000 blocks after the start, far beyond the first window
+    from cnc_emu.controller import Controller
+
+    m = load_machine("default")
+    body = "".join(f"G1 X{k % 50 + 1} Y{k % 2}\n" for k in range(3000))
+    text = (
+        "G21 G90 G17 G64 P0.01\nG1 X0 Y0 F600\n"
+        + body
+        + "G1 X0 Y0\nG6.2 P2 K0 X0 Y0 R1\nK0 X1 Y1\nK3.5 X2 Y0\nK3.5000000000000004 X3 Y1\n"
+        + "K6\nK6\nG1 X5 Y5\nM2\n"
+    )
+    program = parse_string(text, "long.ngc", m)
+    assert program.screen is not None and program.screen.items is program.items
+    ctl = Controller(m, "tfss", "exact", "none")
+    with pytest.raises(GcodeError) as exc:
+        ctl.load(program)
+    assert str(exc.value).startswith("long.ngc:3004:1: ")  # FILE:LINE:COL of its G6.2 block
+    assert "multiplicity" in str(exc.value)
+    assert ctl.path is None  # nothing to start: no motion
+    with pytest.raises(RuntimeError):
+        ctl.start()
+    with pytest.raises(GcodeError, match="long.ngc:3004:1: "):  # the eager path agrees
         Path.from_program(program, m)

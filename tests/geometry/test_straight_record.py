@@ -106,3 +106,36 @@ def test_record_with_cutter_compensation() -> None:
     prog = parse_string(src, "comp", MACHINE)
     assert prog.straight is None  # the compensation replaced recorded moves: not bound
     _same(lp._deferred_program(prog, MACHINE), lp._deferred_program(prog, MACHINE, False))
+
+
+def _same_screen(a, b) -> None:
+    """Bit-identical columns (NaN where NaN)."""
+    assert a.items is b.items
+    for name in ("kind", "chord", "estimate", "feed", "rapids", "rapid_dir"):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x.dtype == y.dtype and x.shape == y.shape, name
+        assert x.tobytes() == y.tobytes(), name
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_interpreter_screen_equals_item_screen(seed: int) -> None:
+    from cnc_emu.gcode.program import MoveScreen
+    from cnc_emu.gcode.screen import screen_items
+
+    prog = parse_string(_degenerate_program(random.Random(seed), 600), "t", MACHINE)
+    scr = prog.screen
+    assert scr is not None and scr.items is prog.items and lp._screen(prog) is scr
+    _same_screen(scr, screen_items(prog.items))  # every item one by one
+    kinds = set(scr.kind.tolist())
+    assert {MoveScreen.LINE, MoveScreen.RAPID, MoveScreen.ARC, MoveScreen.OTHER} <= kinds
+    assert np.isnan(scr.chord[scr.kind == MoveScreen.OTHER]).all()  # dwells, events
+
+
+def test_interpreter_screen_of_a_cam_program() -> None:
+    from cnc_emu.gcode.program import MoveScreen
+    from cnc_emu.gcode.screen import screen_items
+
+    prog = parse_string(generate_cam_program(400, SEED), "cam", MACHINE)
+    _same_screen(prog.screen, screen_items(prog.items))
+    assert (prog.screen.kind == MoveScreen.NURBS).any()
+    _same(lp._deferred_program(prog, MACHINE), lp._deferred_program(prog, MACHINE, False))
