@@ -1,16 +1,18 @@
 """A Path whose geometry is built window by window, as the planner and the interpolator ask.
 
 :meth:`LazyPath.from_program` interprets nothing itself: it takes a validated Program and screens
-every move at once, in one pass of plain float arithmetic (``_deferred_program``): a move whose
-segment certainly builds and is kept (finite ends apart by more than twice MIN_LENGTH; an arc
-with a radius; a NURBS that passes its constructor's checks with margins) stays its programmed
-move, and only the others have their segment built there, so a bad move is a GcodeError before
-any motion. The G1 moves the interpreter recorded (``Program.straight``: chord and coordinate sum
-of each, as it created them) are screened from that record by a numpy mask, whole runs at a
-time; only the other items go through the loop. The segments (curves, arc lengths), the G64
-corner smoothing (blends, merged and compressed G1 runs: ``cnc_emu.geometry.smoothing``) are
-built on demand. Asking for segment ``i``, junction ``i`` or ``s_start[i]`` builds the path up
-to there; ``len(path)``, ``path.length`` or iterating to the end build all of it.
+every move at once (``_deferred_program``): a move whose segment certainly builds and is kept
+(finite ends apart by more than twice MIN_LENGTH; an arc with a radius; a NURBS that passes its
+constructor's checks with margins) stays its programmed move, and only the others have their
+segment built there, so a bad move is a GcodeError before any motion. The figures it decides on
+(chord, length estimate, feed of each item: :mod:`cnc_emu.gcode.screen`) are the interpreter's,
+computed once its items are final (``Program.screen``; a Program built elsewhere has them
+computed here, by the same functions), so the screen itself is numpy masks over them: only the
+dwells, the events and the moves it cannot vouch for go through a loop. The segments (curves,
+arc lengths), the G64 corner smoothing (blends, merged and compressed G1 runs:
+``cnc_emu.geometry.smoothing``) are built on demand. Asking for segment ``i``, junction ``i`` or
+``s_start[i]`` builds the path up to there; ``len(path)``, ``path.length`` or iterating to the
+end build all of it.
 
 The windows give the same geometry as :meth:`Path.from_program` (the same segments, junctions,
 arc lengths and events, bit for bit): each one calls :func:`smooth_segments` on a slice of the
