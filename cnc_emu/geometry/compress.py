@@ -9,7 +9,8 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
 - ``compress_runs``: a run of short lines with gentle turns (``MAX_RUN_TURN``, ``MAX_RUN_MOVE``)
   becomes one clamped quintic B-spline (C⁴: curvature and its derivative continuous, so the v³
   jerk term of the planners is continuous too) that starts and ends at the run's end points.
-  It is a penalized least-squares fit (P-spline: uniform knots, one span per move, a penalty on
+  It is a penalized least-squares fit (P-spline: uniform knots, one span per move, or two where
+  one per move does not fit, a penalty on
   the third differences of the control points, i.e. on ∫|C‴|²) on chord-length parameters. The
   penalty is the stiffest one (bisection in log scale) that keeps the spline within the
   tolerance, measured from samples of the spline to the polyline and verified finely where it
@@ -50,6 +51,7 @@ _BW = max(DEGREE, len(PENALTY_STENCIL) - 1)  # bandwidth of the normal equations
 WEIGHT_STEP = 0.3  # the bisection stops when the bracket is this narrow (ratio)
 FIT_MARGIN = 0.98  # the samples' deviation must stay this far under the tolerance
 MOVES_PER_SPAN = 1.0  # data moves per (uniform) knot span
+RETRY_MOVES_PER_SPAN = 0.5  # a run no spline of MOVES_PER_SPAN fits is tried with more spans
 MERGE_MAX = 200  # moves merged into one line at most
 LEFTOVER_SHARE = 0.5  # share of the tolerance a merge of moves no spline fits may use
 
@@ -229,7 +231,12 @@ def _fit_or_split(segments: list, i0: int, i1: int, tol_of: Callable) -> list[It
     """Fit moves i0..i1; where no spline fits, split at the sharpest inner turn and try again."""
     if i1 - i0 + 1 < MIN_RUN_MOVES:
         return _leftover(segments, i0, i1, tol_of)
-    fit = fit_polyline(_points(segments, i0, i1), FIT_SHARE_SPLINE * tol_of(segments[i0]))
+    pts, tol = _points(segments, i0, i1), FIT_SHARE_SPLINE * tol_of(segments[i0])
+    fit = fit_polyline(pts, tol)
+    if fit is None:
+        # moves of very different lengths, or turns whose chords sag by a good share of the
+        # tolerance: one uniform span per move cannot follow them, twice as many can
+        fit = fit_polyline(pts, tol, RETRY_MOVES_PER_SPAN)
     if fit is not None:
         return [(i0, i1, fit, fit.deviation)]
     if i1 - i0 + 1 < 2 * MIN_RUN_MOVES:
@@ -361,7 +368,9 @@ def _deviation(
     return segment_distances(spl(ts)[:, None, :], a, b).min(axis=1)
 
 
-def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
+def fit_polyline(
+    pts: np.ndarray, tol: float, moves_per_span: float = MOVES_PER_SPAN
+) -> FittedSpline | None:
     """A clamped quintic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
 
     See the module docstring; None where no penalty down to ``MIN_WEIGHT`` fits.
@@ -373,7 +382,7 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
         return None
     t = np.concatenate(([0.0], np.cumsum(chord))) / total
     t[-1] = 1.0
-    spans = max(4, int(math.ceil(n / MOVES_PER_SPAN)))
+    spans = max(4, int(math.ceil(n / moves_per_span)))
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
     ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty

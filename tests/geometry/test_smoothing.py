@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 from cnc_emu.config import load_machine
 from cnc_emu.errors import ConfigError
 from cnc_emu.gcode import parse_string
-from cnc_emu.geometry import Arc, Line, Path
+from cnc_emu.geometry import Arc, Line, Path, compress
 from cnc_emu.geometry.blend import BezierCurve, g2_blend
 from cnc_emu.geometry.compress import FittedSpline, fit_polyline
 from cnc_emu.geometry.curves import s_derivatives
@@ -330,3 +330,45 @@ def test_sub_curve_speed_is_the_norm_of_its_first_derivative() -> None:
     want = np.linalg.norm(sub.derivatives(u, 1)[1], axis=1)
     np.testing.assert_allclose(sub.speed(u), want, rtol=1e-14, atol=0.0)
     assert sub.speed(np.array([0.1]))[0] == sub.speed(np.array([0.2]))[0]
+
+
+def _lobed_run(seed: int) -> np.ndarray:
+    """A closed-ish lobed curve as CAM-like chords of very different lengths (0.1–0.7 mm, up to
+    9° turns, sagging by up to ~0.6 of a 0.02 mm tolerance), its depth following arc length."""
+    rng = np.random.default_rng(seed)
+    th = np.cumsum(rng.uniform(0.01, 0.06, 120))
+    a, ph = rng.uniform(0.0, 0.2, 4), rng.uniform(0.0, 6.3, 4)
+    r = 8.0 * (1 + sum(a[i] * np.sin((i + 2) * th + ph[i]) for i in range(4)))
+    xy = np.column_stack([r * np.cos(th), r * np.sin(th)])
+    sl = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))))
+    return np.column_stack([xy, -0.2 - 0.4 * (1 + np.sin(6.0 * sl / sl[-1]))])
+
+
+def test_irregular_chords_are_fitted_with_two_spans_per_move(monkeypatch):
+    """One uniform span per move cannot follow chords of very different lengths within the
+    tolerance; the compressor then fits the run with two spans per move instead of splitting
+    it at its sharpest turns into pieces with corner blends between (which hold the feed far
+    lower)."""
+    pts = _lobed_run(4)
+    tol = 0.02
+    assert fit_polyline(pts, 0.95 * tol) is None  # one span per move cannot fit it
+    fit = fit_polyline(pts, 0.95 * tol, compress.RETRY_MOVES_PER_SPAN)
+    assert fit is not None
+    assert seg_dist(fit(np.linspace(0.0, 1.0, 20_001)), pts).max() <= 0.95 * tol
+    src = "G21 G90 G64 P0.02\n" + f"G0 X{pts[0, 0]:.4f} Y{pts[0, 1]:.4f} Z{pts[0, 2]:.4f}\n"
+    src += "F6000\n" + "".join(f"G1 X{x:.4f} Y{y:.4f} Z{z:.4f}\n" for x, y, z in pts[1:]) + "M2\n"
+    m = load_machine("hsc")
+
+    def smoothed() -> Path:
+        return Path.from_program(parse_string(src, "lobes.ngc", m), m, smoothing="compress")
+
+    path = smoothed()
+    assert _max_deviation(path, _polyline_of(src)) <= tol
+    monkeypatch.setattr(compress, "RETRY_MOVES_PER_SPAN", compress.MOVES_PER_SPAN)
+    one_span = smoothed()  # without the retry: split at the sharpest turns, blends between
+
+    got, old = path.extras["smoothing"], one_span.extras["smoothing"]
+    assert got["fitted_moves"] == len(pts) - 1
+    # one spline, against pieces with a blend between
+    assert (got["fitted_runs"], got["blends"]) == (1, 0)
+    assert old["fitted_runs"] > 1 and old["blends"] > 0
