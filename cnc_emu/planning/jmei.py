@@ -43,7 +43,8 @@ CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
 
-SpanLimits = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+# (corner grid indices, the bound) -> the tangential (A, J) of each span between the corners
+SpanLimits = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -932,7 +933,7 @@ def _plan_corners(
     v_c = gv[ci].copy()
     dist = np.diff(s_c)
     if span_limits is not None:
-        am, jm = span_limits(ci)
+        am, jm = span_limits(ci, gv)
     else:
         am, jm = _per_pair(am, len(dist)), _per_pair(jm, len(dist))
     is_added = np.zeros(len(gs), dtype=bool)

@@ -33,6 +33,7 @@ from cnc_emu.geometry import Path
 from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
 from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile
+from cnc_emu.planning.jmei import _reachable_peaks as reachable_peaks
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
 from cnc_emu.planning.scurve import transition_distance
@@ -123,7 +124,10 @@ def axis_room(
     """Exact axis-wise tangential limits of every span between corners, from the geometry.
 
     Axis k on the path: a_k = C_ss,k·v² + T_k·a_t and j_k = C_sss,k·v³ + 3C_ss,k·v·a_t + T_k·j_t.
-    With v at most the stage-one bound ``v`` on each grid interval (the bells stay below it) and
+    With v on each grid interval at most the stage-one bound ``v`` (the bells stay below it), the
+    peak a bell between the span's corners reaches with the machine's tangential limits, and the
+    feed the fastest start from either corner (a = 0 there) with those limits has there (a
+    span's A_t, J_t are at most those limits, and none of these grows when they shrink), and with
     |a_t| ≤ A_t, the span may use
 
         A_t = min over its intervals and axes of (η·A_k − |C_ss,k|·v²) / |T_k|
@@ -146,42 +150,81 @@ def axis_room(
         return np.maximum(x[:-1], x[1:]) if len(x) > 1 else x[:0]
 
     t1, c2, c3 = both(grid.t1), both(grid.t2), both(grid.t3)
-    vv = both(np.asarray(v, dtype=float))[:, None]
+    v_grid = np.asarray(v, dtype=float)
+    vv = both(v_grid)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_t = np.where(t1 > 1e-12, 1.0 / t1, np.inf)
-        room_a = np.min(np.where(t1 > 1e-12, (al - c2 * vv * vv) * inv_t, np.inf), axis=1)
-    g3 = c3 * vv**3
-    g2 = 3.0 * c2 * vv
-    # the jerk room of the last span asked for from each start point: (end, J_t); stage two asks
+    # the room of the last span asked for from each start point: (end, A_t, J_t); stage two asks
     # again for the same spans as corners are added (a span's room depends on the span only)
-    seen_end = np.full(len(room_a) + 1, -1)
-    seen_jm = np.zeros(len(room_a) + 1)
+    seen_end = np.full(len(vv) + 1, -1)
+    seen_am = np.zeros(len(vv) + 1)
+    seen_jm = np.zeros(len(vv) + 1)
 
-    def limits(ci: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def limits(ci: np.ndarray, gv: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         starts = ci[:-1]
         if len(starts) == 0:
             return np.zeros(0), np.zeros(0)
-        am = np.clip(np.minimum.reduceat(room_a, starts), floor_a, machine.max_accel)
-        if not bounded:
-            return am, np.full(len(am), floor_j)
-        jm = seen_jm[starts].copy()
+        am, jm = seen_am[starts].copy(), seen_jm[starts].copy()
         new = np.flatnonzero(seen_end[starts] != ci[1:])
-        if len(new):
-            lo, hi = ci[new], ci[new + 1]
-            idx = _ranges(lo, hi)  # the intervals of the new spans
-            a_i = np.repeat(am[new], hi - lo)[:, None]
-            t1_, inv_ = t1[idx], inv_t[idx]
+        if len(new) == 0:
+            return am, jm
+        lo, hi = ci[new], ci[new + 1]
+        idx = _ranges(lo, hi)  # the intervals of the new spans
+        offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
+        # the feed of each interval: at most the bound, the span's peak with the machine's
+        # tangential limits, and the fastest start from either corner (near a corner, where the
+        # bound rises steeply, the feed is still low)
+        g = v_grid if gv is None else np.asarray(gv, dtype=float)
+        a_mx, j_mx = machine.max_accel, machine.max_jerk
+        top = np.maximum.reduceat(vv[idx], offsets)
+        peak = reachable_peaks(g[lo], g[hi], grid.s[hi] - grid.s[lo], top, a_mx, j_mx)
+        n_i = hi - lo
+        fwd = fastest_speed(
+            np.repeat(g[lo], n_i), grid.s[idx + 1] - np.repeat(grid.s[lo], n_i), a_mx, j_mx
+        )
+        bwd = fastest_speed(
+            np.repeat(g[hi], n_i), np.repeat(grid.s[hi], n_i) - grid.s[idx], a_mx, j_mx
+        )
+        v_i = np.minimum.reduce((vv[idx], np.repeat(peak, n_i), fwd, bwd)) * (1.0 + 1e-9)
+        v_i = v_i[:, None]
+        t1_, inv_, c2_ = t1[idx], inv_t[idx], c2[idx]
+        moves = t1_ > 1e-12
+        with np.errstate(invalid="ignore"):
+            room_a = np.min(np.where(moves, (al - c2_ * v_i * v_i) * inv_, np.inf), axis=1)
+        am_new = np.clip(np.minimum.reduceat(room_a, offsets), floor_a, machine.max_accel)
+        if bounded:
+            a_i = np.repeat(am_new, n_i)[:, None]
             with np.errstate(invalid="ignore"):
-                room_j = np.min(
-                    np.where(t1_ > 1e-12, (jl - g3[idx] - g2[idx] * a_i) * inv_, np.inf), axis=1
-                )
-            offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
+                room_j = (jl - c3[idx] * v_i**3 - 3.0 * c2_ * v_i * a_i) * inv_
+                room_j = np.min(np.where(moves, room_j, np.inf), axis=1)
             jm_new = np.clip(np.minimum.reduceat(room_j, offsets), floor_j, machine.max_jerk)
-            jm[new] = jm_new
-            seen_end[lo], seen_jm[lo] = hi, jm_new
+        else:
+            jm_new = np.full(len(new), floor_j)
+        am[new], jm[new] = am_new, jm_new
+        seen_end[lo], seen_am[lo], seen_jm[lo] = hi, am_new, jm_new
         return am, jm
 
     return limits
+
+
+def fastest_speed(v0: np.ndarray, dist: np.ndarray, am: float, jm: float) -> np.ndarray:
+    """The highest feed a jerk-limited motion starting at feed ``v0`` with zero acceleration has
+    after ``dist`` (jerk ``jm`` until the acceleration is ``am``, then ``am``): an upper bound of
+    any bell's feed at that distance from its corner with limits at most (``am``, ``jm``)."""
+    v0 = np.asarray(v0, dtype=float)
+    dist = np.maximum(np.asarray(dist, dtype=float), 0.0)
+    t1 = am / jm
+    s1 = v0 * t1 + jm * t1**3 / 6.0
+    # jerk phase: jm t³/6 + v0 t − dist = 0 (one real root, Cardano, then Newton)
+    p, q = 6.0 * v0 / jm, -6.0 * dist / jm
+    r = np.sqrt(q * q / 4.0 + p**3 / 27.0)
+    t = np.maximum(np.cbrt(-q / 2.0 + r) + np.cbrt(-q / 2.0 - r), 0.0)
+    for _ in range(2):
+        t -= (jm * t**3 / 6.0 + v0 * t - dist) / (0.5 * jm * t * t + v0 + 1e-300)
+    v_jerk = v0 + 0.5 * jm * t * t
+    va = v0 + 0.5 * am * t1
+    v_acc = np.sqrt(va * va + 2.0 * am * np.maximum(dist - s1, 0.0))
+    return np.where(dist <= s1, v_jerk, v_acc)
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
