@@ -20,6 +20,7 @@ A mapper is called once per run of consecutive ticks on one curve (a whole windo
 
 from __future__ import annotations
 
+import math
 import weakref
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
@@ -598,14 +599,46 @@ class Taylor1Mapper(Mapper):
         return u
 
     def _step(self, curve: Curve, u: float, v: float, a: float, period: float) -> float:
+        breaks = curve.breakpoints()
+        rest = period
+        c1, c2 = self._coefficients(curve, u, v, a)
+        while True:
+            du = c1 * rest + c2 * rest**2
+            k = int(np.searchsorted(breaks, u, side="right"))
+            if k == len(breaks) or u + du <= breaks[k] or rest <= 0.0:
+                return u + du
+            # the step crosses a knot, where the curve's third derivative jumps: step to the
+            # knot (the time τ this side's polynomial takes), then on from it with the other
+            # side's derivatives, so that no step uses a polynomial beyond its own span
+            b = float(breaks[k])
+            tau = _time_to(b - u, c1, c2, rest)
+            _, d1 = curve.derivatives(np.array([b]), 1)
+            if not float(d1[0] @ d1[0]) > 0.0:
+                return u + du  # a cusp at the knot: no derivatives to go on with there
+            u, v, rest = b, v + a * tau, rest - tau
+            c1, c2 = self._coefficients(curve, u, v, a)
+
+    def _coefficients(self, curve: Curve, u: float, v: float, a: float) -> tuple[float, float]:
+        """(c1, c2) of the step u(t) ≈ u + c1·t + c2·t² from u at feed v, acceleration a."""
         _, d1, d2 = curve.derivatives(np.array([u]), 2)
         sp2 = float(d1[0] @ d1[0])
         sp = sp2**0.5
-        du = v * period / sp
-        if self.order >= 2:
-            dot = float(d1[0] @ d2[0])
-            du += 0.5 * period**2 * (a / sp - v * v * dot / (sp2 * sp2))
-        return u + du
+        c1 = v / sp
+        if self.order < 2:
+            return c1, 0.0
+        dot = float(d1[0] @ d2[0])
+        return c1, 0.5 * (a / sp - v * v * dot / (sp2 * sp2))
+
+
+def _time_to(du: float, c1: float, c2: float, period: float) -> float:
+    """The t in [0, period] with c1·t + c2·t² = du (the step's own polynomial reaching a knot
+    ``du`` ahead; du ≤ the whole step, so a root exists in the period)."""
+    if abs(c2) * period < 1e-12 * max(abs(c1), 1e-300):
+        t = du / c1 if c1 > 0 else period
+    else:
+        disc = max(c1 * c1 + 4.0 * c2 * du, 0.0)
+        t = 2.0 * du / (c1 + math.sqrt(disc)) if c1 + math.sqrt(disc) > 0 else period
+    return min(max(t, 0.0), period)
 
 
 class Taylor2Mapper(Taylor1Mapper):
