@@ -294,3 +294,53 @@ def versus_optimum(quick: bool) -> list[Figure]:
                        opt.time_s, "optimum", note)
             )  # fmt: skip
     return figs
+
+
+CHIPS = "/usr/share/linuxcnc/ncfiles/3D_Chips.ngc"
+
+
+def _dense_slices(quick: bool) -> list[tuple[str, str]]:
+    """(label, G-code) of dense G64 programs short enough for IPOPT: a V-carving-like program and
+    the opening of LinuxCNC's 3D_Chips.ngc where it is installed (read in place)."""
+    import os
+
+    from cnc_emu.samples.programs import carving_program
+
+    n = 1 if quick else 6
+    out = [(f"V-carving-like contours, {n} shapes", carving_program(1, shapes=n))]
+    if not quick and os.path.isfile(CHIPS):
+        with open(CHIPS) as fh:
+            head = fh.read().splitlines()[:400]
+        out.append(("3D_Chips.ngc, first 400 lines", "\n".join(head + ["M2"]) + "\n"))
+    return out
+
+
+@benchmark(BENCHMARKS, "dense G64 programs vs the jerk-bounded optimum")
+def dense_versus_optimum(quick: bool) -> list[Figure]:
+    """Machining time of TFSS, SCD and CTE on smoothed dense G64 programs (`hsc`, compress)
+    against the jerk-bounded optimum of the same path and axis limits: how much of the gap to a
+    jerk-free planner (CTE, like LinuxCNC's) the axis jerk limit itself costs."""
+    from cnc_emu.gcode import parse_string
+    from cnc_emu.planning import get_planner
+
+    m = load_machine("hsc")
+    figs = []
+    for label, text in _dense_slices(quick):
+        group = f"dense G64 program vs the jerk-bounded optimum: {label}"
+        path = Path.from_program(parse_string(text, "<dense>", m), m, smoothing="compress")
+        opt = jerk_optimum(path, m, ds_max=0.5 if quick else 0.05)
+        note = (
+            f"optimum {opt.status}, {len(opt.s)} points, IPOPT {opt.cpu_s:.3g} s CPU; its axis "
+            f"accel {opt.accel_ratio:.3f}, jerk {opt.jerk_ratio:.3f} of the limits"
+        )
+        times = {p: get_planner(p).plan(path, m).duration for p in ("tfss", "scd", "cte")}
+        for planner in ("tfss", "scd"):
+            figs.append(
+                Figure(group, f"{planner} machining time", times[planner], "s", opt.time_s,
+                       "optimum", note)
+            )  # fmt: skip
+        figs.append(
+            Figure(group, "jerk-bounded optimum", opt.time_s, "s", times["cte"],
+                   "CTE (no jerk limit)", "what the jerk limit itself costs")
+        )  # fmt: skip
+    return figs

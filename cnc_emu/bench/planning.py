@@ -35,7 +35,7 @@ from cnc_emu.planning.scurve import (
 )
 from cnc_emu.samples.cam import generate_cam_program
 from cnc_emu.samples.curves import pentagram_nurbs
-from cnc_emu.samples.programs import pocket_program, raster_program
+from cnc_emu.samples.programs import carving_program, pocket_program, raster_program
 
 BENCHMARKS: list[Benchmark] = []  # this module's, in table order
 
@@ -391,6 +391,7 @@ def dense(quick: bool) -> list[Figure]:
     programs = [
         ("pocket (G1 chords)", pocket_program(radius=8.0 if quick else 20.0)),
         ("raster surface", raster_program(size=12.0 if quick else 40.0)),
+        ("V-carving-like contours", carving_program(1, shapes=4 if quick else 30)),
     ]
     if LINUXCNC_CHIPS.is_file() and not quick:
         programs.append(("3D_Chips.ngc", LINUXCNC_CHIPS.read_text()))

@@ -163,3 +163,63 @@ def raster_program(
         forward = not forward
     lines += ["G0 Z5", "M2", "%"]
     return "\n".join(lines) + "\n"
+
+
+def carving_program(
+    seed: int = 1,
+    shapes: int = 30,
+    feed_mm_min: float = 6000.0,
+    blend: float = 0.02,
+) -> str:
+    """A V-carving-like program as CAM output writes it: ``shapes`` contours of G1 chords at a
+    depth that follows the arc length, with rapids and plunges between them (seeded).
+
+    Three kinds of contour: smooth lobed curves of chords 0.1–0.7 mm turning up to ~10° each,
+    polygons with sharp corners whose edges are cut in chords, and open zig-zag strokes (sharp
+    and obtuse turns every 0.3–3 mm) — corner-dense work, where the jerk limit costs most.
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    lines = ["%", f"(V-carving-like contours, seed {seed})"]
+    lines.append(f"G21 G90 G17 G94 G40 G49 G80 G54 G64 P{num(blend)}")
+    lines.append("G0 X0 Y0 Z5")
+    for _ in range(shapes):
+        cx, cy = rng.uniform(-40.0, 40.0, 2)
+        r0 = rng.uniform(3.0, 12.0)
+        kind = int(rng.integers(3))
+        if kind == 0:  # a smooth lobed curve
+            th = np.cumsum(rng.uniform(0.01, 0.06, 400))
+            th = th[th < 2 * np.pi]
+            a, ph = rng.uniform(0.0, 0.3, 4), rng.uniform(0.0, 6.3, 4)
+            r = r0 * (1 + sum(a[i] * np.sin((i + 2) * th + ph[i]) for i in range(4)))
+            pts = np.column_stack([cx + r * np.cos(th), cy + r * np.sin(th)])
+        elif kind == 1:  # a polygon, its edges in chords
+            m = int(rng.integers(3, 9))
+            ang = np.sort(rng.uniform(0.0, 2 * np.pi, m))
+            rad = r0 * rng.uniform(0.5, 1.0, m)
+            corners = np.column_stack([cx + rad * np.cos(ang), cy + rad * np.sin(ang)])
+            chunks = []
+            for i in range(m):
+                p, q = corners[i], corners[(i + 1) % m]
+                n = max(1, int(np.linalg.norm(q - p) / rng.uniform(0.2, 1.5)))
+                chunks.append(p + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (q - p))
+            pts = np.vstack(chunks)
+        else:  # an open zig-zag stroke
+            m = int(rng.integers(6, 20))
+            steps, turn = rng.uniform(0.3, 3.0, m), np.cumsum(rng.uniform(-2.5, 2.5, m))
+            pts = np.column_stack(
+                [cx + np.cumsum(steps * np.cos(turn)), cy + np.cumsum(steps * np.sin(turn))]
+            )
+        sl = np.concatenate(([0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))))
+        phase = rng.uniform(2.0, 12.0) * sl / max(sl[-1], 1e-9) + rng.uniform(0.0, 6.0)
+        z = -0.2 - 0.8 * (0.5 + 0.5 * np.sin(phase))
+        if kind != 2:  # closed contours end where they began
+            pts, z = np.vstack([pts, pts[:1]]), np.concatenate([z, z[:1]])
+        lines.append(f"G0 X{num(pts[0, 0])} Y{num(pts[0, 1])}")
+        lines.append(f"G1 Z{num(z[0])} F{num(feed_mm_min / 5)}")
+        lines.append(f"F{num(feed_mm_min)}")
+        lines += [f"X{num(x)} Y{num(y)} Z{num(zz)}" for (x, y), zz in zip(pts[1:], z[1:])]
+        lines.append("G0 Z5")
+    lines += ["G0 X0 Y0", "M2", "%"]
+    return "\n".join(lines) + "\n"
