@@ -16,7 +16,7 @@ import pytest
 
 from cnc_emu.config import load_machine
 from cnc_emu.controller import run_program
-from cnc_emu.samples.programs import pocket_program, raster_program
+from cnc_emu.samples.programs import carving_program, pocket_program, raster_program
 
 HERE = pathlib.Path(__file__).parent
 _spec = importlib.util.spec_from_file_location("check_tolerance", HERE / "check_tolerance.py")
@@ -26,6 +26,7 @@ _spec.loader.exec_module(check_tolerance)
 PROGRAMS = {
     "pocket": (pocket_program(radius=6.0, step=2.0, blend=0.01), 0.01),
     "raster": (raster_program(size=10.0, stepover=2.5, blend=0.02), 0.02),
+    "carving": (carving_program(3, shapes=3, blend=0.02), 0.02),
     "zigzag": (
         "G21 G90 G64 P0.05\nG0 X0 Y0 Z0\nF6000\n"
         + "".join(f"G1 X{0.4 * k:.3f} Y{(k % 2) * 0.3:.3f}\n" for k in range(1, 60))
