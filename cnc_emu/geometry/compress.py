@@ -24,6 +24,8 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
 from __future__ import annotations
 
 import math
+import threading
+from collections import OrderedDict
 from collections.abc import Callable
 
 import numpy as np
@@ -32,6 +34,7 @@ from scipy.interpolate import BSpline
 from scipy.linalg import solveh_banded
 
 from cnc_emu.geometry.curves import Curve, Line, Nurbs, segment_distances
+from cnc_emu.geometry.deboor import HAVE_NUMBA, design_normal_equations, polyline_distances
 
 FIT_SHARE = 0.5  # share of the G64 tolerance a collinear merge may use
 FIT_SHARE_SPLINE = 0.95  # share a fitted spline may use (blends are measured against the program)
@@ -264,11 +267,12 @@ def _banded(A: sp.spmatrix, nb: int) -> np.ndarray:
     return ab
 
 
-def _column(B: sp.csc_matrix, j: int) -> np.ndarray:
-    """Column j of the CSC matrix B, dense."""
+def _csr_column(B: sp.csr_array, j: int) -> np.ndarray:
+    """Column j of the CSR matrix B, dense (its entries added onto 0.0)."""
     out = np.zeros(B.shape[0])
-    lo, hi = B.indptr[j], B.indptr[j + 1]
-    np.add.at(out, B.indices[lo:hi], B.data[lo:hi])
+    at = np.flatnonzero(B.indices == j)
+    rows = np.searchsorted(B.indptr, at, side="right") - 1
+    np.add.at(out, rows, B.data[at])
     return out
 
 
@@ -281,15 +285,19 @@ class _Fitter:
 
     def __init__(self, t: np.ndarray, pts: np.ndarray, kv: np.ndarray) -> None:
         nc = len(kv) - DEGREE - 1
-        B = BSpline.design_matrix(t, kv, DEGREE).tocsc()
+        D = BSpline.design_matrix(t, kv, DEGREE)
         self.nc, self.pts = nc, pts
         # the fixed end coefficients' share: column j of B times the end point (as the sparse
         # product, + 0.0 turning its -0.0 into the +0.0 that product starts from)
-        rhs = pts - (_column(B, 0)[:, None] * pts[0] + 0.0)
-        rhs = rhs - (_column(B, nc - 1)[:, None] * pts[-1] + 0.0)
-        Bi = B[:, 1 : nc - 1]
-        self.btb = _banded((Bi.T @ Bi).tocsc(), _BW)
-        self.btr = np.asarray(Bi.T @ rhs)
+        rhs = pts - (_csr_column(D, 0)[:, None] * pts[0] + 0.0)
+        rhs = rhs - (_csr_column(D, nc - 1)[:, None] * pts[-1] + 0.0)
+        fast = design_normal_equations(D.indptr, D.indices, D.data, rhs, nc, _BW)
+        if fast is not None:
+            self.btb, self.btr = fast
+        else:
+            Bi = D.tocsc()[:, 1 : nc - 1]
+            self.btb = _banded((Bi.T @ Bi).tocsc(), _BW)
+            self.btr = np.asarray(Bi.T @ rhs)
         c = np.asarray(PENALTY_STENCIL)
         self.c = c
         self.nw = nc - len(c) + 1
@@ -356,16 +364,55 @@ def _deviation(
     near: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Spline-to-polyline distance at the samples (against their interval and two either side);
-    ``near``: :func:`_near_segments` of (seg, pts), where the caller reuses it."""
+    ``near``: :func:`_near_segments` of (seg, pts), where the caller reuses it (numpy only: the
+    compiled kernel reads the polyline itself, with the same float operations)."""
+    x = spl(ts)
+    fast = polyline_distances(x, seg, pts, 2)
+    if fast is not None:
+        return fast
+    return _deviation_reference(x, seg, pts, near)
+
+
+def _deviation_reference(
+    x: np.ndarray,
+    seg: np.ndarray,
+    pts: np.ndarray,
+    near: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """:func:`_deviation` of the spline points ``x`` in numpy (the compiled kernel's reference)."""
     a, b = _near_segments(seg, pts) if near is None else near
-    return segment_distances(spl(ts)[:, None, :], a, b).min(axis=1)
+    return segment_distances(x[:, None, :], a, b).min(axis=1)
+
+
+FIT_CACHE_SIZE = 512  # fits kept for a repeated run (the lazy path's overlap smooths it again)
+_fit_cache: OrderedDict[tuple, FittedSpline | None] = OrderedDict()
+_fit_cache_lock = threading.Lock()
 
 
 def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     """A clamped quintic B-spline through the ends of ``pts`` within ``tol`` of the polyline.
 
-    See the module docstring; None where no penalty down to ``MIN_WEIGHT`` fits.
+    See the module docstring; None where no penalty down to ``MIN_WEIGHT`` fits. The last
+    ``FIT_CACHE_SIZE`` results are kept by the exact bytes of ``pts`` and ``tol``: a window of
+    the lazy path smooths the last run of the window before it again (its overlap), and gets
+    that window's fit (the same object: a fit is not changed after it is made).
     """
+    pts = np.ascontiguousarray(pts, dtype=float)
+    key = (pts.shape, pts.tobytes(), float(tol))
+    with _fit_cache_lock:
+        if key in _fit_cache:
+            _fit_cache.move_to_end(key)
+            return _fit_cache[key]
+    fit = _fit_polyline(pts, tol)
+    with _fit_cache_lock:
+        _fit_cache[key] = fit
+        while len(_fit_cache) > FIT_CACHE_SIZE:
+            _fit_cache.popitem(last=False)
+    return fit
+
+
+def _fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
+    """:func:`fit_polyline` without the cache."""
     chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     total = float(np.sum(chord))
     n = len(pts) - 1
@@ -377,7 +424,8 @@ def fit_polyline(pts: np.ndarray, tol: float) -> FittedSpline | None:
     kv = _knot_vector(np.linspace(0.0, 1.0, spans + 1)[1:-1])  # uniform: the penalty is ∫|C‴|²
     fitter = _Fitter(t, pts, kv)
     ts, seg = _samples(t, pts, tol)  # the coarse samples, the same for every penalty
-    intervals = _near_segments(seg, pts)  # their data intervals, the same for every penalty too
+    # their data intervals, the same for every penalty too (for the numpy form only)
+    intervals = None if HAVE_NUMBA else _near_segments(seg, pts)
     lim = FIT_MARGIN * tol
 
     def attempt(weight: float, fine: bool):

@@ -898,6 +898,104 @@ def bspline_derivatives(
     return out
 
 
+def _polyline_kernel(x: np.ndarray, seg: np.ndarray, pts: np.ndarray, reach: int) -> np.ndarray:
+    """Distance of each point x[i] to the polyline ``pts``, over its interval seg[i] and the
+    ``reach`` intervals either side (clipped to the polyline): the float operations of
+    ``curves.segment_distances``, then the minimum. Its dot products are numpy's ``einsum`` over
+    three components, which sums (x + z) + y (SIMD pairs); so do these, to give the same bits."""
+    n = x.shape[0]
+    last = pts.shape[0] - 2
+    out = np.empty(n)
+    for i in range(n):
+        best = 0.0
+        for off in range(-reach, reach + 1):
+            k = seg[i] + off
+            if k < 0:
+                k = 0
+            elif k > last:
+                k = last
+            ab0 = pts[k + 1, 0] - pts[k, 0]
+            ab1 = pts[k + 1, 1] - pts[k, 1]
+            ab2 = pts[k + 1, 2] - pts[k, 2]
+            ap0 = x[i, 0] - pts[k, 0]
+            ap1 = x[i, 1] - pts[k, 1]
+            ap2 = x[i, 2] - pts[k, 2]
+            den = (ab0 * ab0 + ab2 * ab2) + ab1 * ab1
+            num = (ap0 * ab0 + ap2 * ab2) + ap1 * ab1
+            t = num / den if den > 0.0 else 0.0
+            if t < 0.0:
+                t = 0.0
+            if t > 1.0:
+                t = 1.0
+            d0 = ap0 - t * ab0
+            d1 = ap1 - t * ab1
+            d2 = ap2 - t * ab2
+            d = math.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+            if off == -reach or d < best:
+                best = d
+        out[i] = best
+    return out
+
+
+def polyline_distances(
+    x: np.ndarray, seg: np.ndarray, pts: np.ndarray, reach: int = 2
+) -> np.ndarray | None:
+    """(m,): distance of the points ``x`` (m, 3) to the polyline ``pts`` (n+1, 3), each over its
+    interval ``seg`` and the ``reach`` intervals either side (clipped), compiled; None without
+    numba (the caller's numpy form is the reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_polyline_kernel")(
+        np.ascontiguousarray(x, dtype=float),
+        np.ascontiguousarray(seg, dtype=np.int64),
+        np.ascontiguousarray(pts, dtype=float),
+        int(reach),
+    )
+
+
+def _normal_kernel(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rhs: np.ndarray, nc: int, nb: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inner columns 1..nc-2 of a CSR design matrix B: BᵢᵀBᵢ in upper banded storage
+    (ab[nb - (k - j), k] = A[j, k]) and Bᵢᵀ·rhs, each entry summed over the rows in order from
+    0.0 (as scipy's sparse products do)."""
+    m = nc - 2
+    ab = np.zeros((nb + 1, m))
+    btr = np.zeros((m, rhs.shape[1]))
+    for i in range(indptr.shape[0] - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j < 1 or j > m:
+                continue
+            bj = data[p]
+            for q in range(indptr[i], indptr[i + 1]):
+                k = indices[q]
+                if k < j or k > m or k - j > nb:
+                    continue
+                ab[nb - (k - j), k - 1] += bj * data[q]
+            for c in range(rhs.shape[1]):
+                btr[j - 1, c] += bj * rhs[i, c]
+    return ab, btr
+
+
+def design_normal_equations(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rhs: np.ndarray, nc: int, nb: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(banded BᵢᵀBᵢ (nb+1, nc-2), Bᵢᵀ·rhs (nc-2, d)) of a CSR design matrix with ``nc`` columns
+    (Bᵢ: its inner columns, band ``nb`` at least its own), compiled; None without numba (the
+    caller's sparse products are the reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_normal_kernel")(
+        np.ascontiguousarray(indptr, dtype=np.int64),
+        np.ascontiguousarray(indices, dtype=np.int64),
+        np.ascontiguousarray(data, dtype=float),
+        np.ascontiguousarray(rhs, dtype=float),
+        int(nc),
+        int(nb),
+    )
+
+
 _KERNELS = (
     "_span",
     "_basis_table",

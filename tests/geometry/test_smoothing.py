@@ -330,3 +330,62 @@ def test_sub_curve_speed_is_the_norm_of_its_first_derivative() -> None:
     want = np.linalg.norm(sub.derivatives(u, 1)[1], axis=1)
     np.testing.assert_allclose(sub.speed(u), want, rtol=1e-14, atol=0.0)
     assert sub.speed(np.array([0.1]))[0] == sub.speed(np.array([0.2]))[0]
+
+
+def _run_points(seed: int, n: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    th = np.linspace(0.0, rng.uniform(0.5, 4.0), n + 1)
+    r = rng.uniform(3.0, 40.0)
+    pts = np.column_stack([r * np.cos(th), r * np.sin(th), rng.uniform(-0.2, 0.2) * th])
+    pts[1:-1] += rng.normal(scale=rng.uniform(0.0, 0.002), size=(n - 1, 3))
+    return pts
+
+
+def test_compiled_fit_is_the_numpy_fit_bit_for_bit(monkeypatch):
+    """The compiled deviation and normal-equation kernels give the numpy form's fits (same
+    control points, deviations and samples)."""
+    from cnc_emu.geometry import compress, deboor
+
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    runs = [(_run_points(seed, n), tol) for seed, n in enumerate((5, 9, 30, 120, 400))
+            for tol in (0.005, 0.05)]  # fmt: skip
+    fast = [compress._fit_polyline(p, tol) for p, tol in runs]
+    monkeypatch.setattr(deboor, "HAVE_NUMBA", False)
+    monkeypatch.setattr(compress, "HAVE_NUMBA", False)
+    slow = [compress._fit_polyline(p, tol) for p, tol in runs]
+    assert sum(f is not None for f in fast) >= 5
+    for f, s in zip(fast, slow):
+        assert (f is None) == (s is None)
+        if f is not None:
+            assert np.array_equal(f.points, s.points) and np.array_equal(f.knots, s.knots)
+            assert f.deviation == s.deviation and np.array_equal(f._dev, s._dev)
+            assert np.array_equal(f._dev_u, s._dev_u)
+
+
+def test_polyline_distance_kernel_matches_segment_distances():
+    from cnc_emu.geometry import deboor
+    from cnc_emu.geometry.compress import _deviation_reference
+
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(3)
+    pts = np.cumsum(rng.normal(size=(40, 3)), axis=0)
+    pts[7] = pts[6]  # a degenerate interval (a point)
+    seg = rng.integers(0, 39, 3000)
+    x = pts[seg] + rng.normal(scale=0.5, size=(3000, 3))
+    got = deboor.polyline_distances(x, seg, pts, 2)
+    ref = _deviation_reference(x, seg, pts)
+    # the same float operations (to the last bit where numpy's einsum sums as it does here)
+    assert np.allclose(got, ref, rtol=1e-15, atol=1e-15)
+
+
+def test_a_repeated_run_gets_the_same_fit_object():
+    from cnc_emu.geometry import compress
+
+    pts = _run_points(11, 40)
+    a = fit_polyline(pts, 0.05)
+    assert a is not None
+    assert fit_polyline(pts.copy(), 0.05) is a
+    assert fit_polyline(pts, 0.04) is not a
+    assert len(compress._fit_cache) <= compress.FIT_CACHE_SIZE
