@@ -263,6 +263,13 @@ def build_grid(
     """
     ss, segs, us, t1s, t2s, t3s, vbs, vfs = [], [], [], [], [], [], [], []
     caps: list[tuple[int, float]] = []  # (grid index, feed cap)
+    # curvature-jump caps, computed after the loop: the curve's derivatives left of each jump,
+    # right of it (None: a tangent junction, whose right side is in tangent_c2) and the grid
+    # indices they cap
+    jump_l: list[list[np.ndarray]] = []
+    jump_r: list[list[np.ndarray] | None] = []
+    jump_at: list[np.ndarray] = []
+    tangent_c2: list[np.ndarray] = []
     n_total = 0
     segments = [path.segments[i] for i in range(first, last + 1)]
     params = _segments_params(
@@ -286,17 +293,16 @@ def build_grid(
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
         vb = vb_all[lo:hi].copy()
-        # curvature jumps at inner breakpoints
+        # curvature jumps at inner breakpoints (their caps below, all at once)
         ub = np.asarray(c.breakpoints(), dtype=float) if limits else np.zeros(0)
         if len(ub):
             eps = 1e-9
-            dl = s_derivatives(c.derivatives(ub - eps, 3))[1]
-            dr = s_derivatives(c.derivatives(ub + eps, 3))[1]
+            jump_l.append(c.derivatives(ub - eps, 3))
+            jump_r.append(c.derivatives(ub + eps, 3))
             # the nearest grid point (the first of two equally near ones)
             k = np.clip(np.searchsorted(u, ub), 1, len(u) - 1)
             k = np.where(np.abs(u[k - 1] - ub) <= np.abs(u[k] - ub), k - 1, k)
-            for kk, cap in zip(k.tolist(), curvature_jump_speeds(dl, dr, machine).tolist()):
-                caps.append((n_total + kk, cap))
+            jump_at.append(n_total + k)
         if i > first:
             # the junction point: keep the following segment's geometry, merge the bounds
             j = path.junctions[i - 1]
@@ -306,21 +312,27 @@ def build_grid(
             n_total -= 1
             vb[0] = min(vb[0], prev_vb)
             feed[0] = min(feed[0], prev_feed)
-            t_in = path.segments[i - 1].curve.end_tangent()
+            cap: float | None
             if j.stop:
                 cap = 0.0
             elif j.tangent and not limits:
                 cap = np.inf
             elif j.tangent:
+                # the curvature jump across the junction: with the breakpoints' caps below
                 pc = path.segments[i - 1].curve
-                c2_in = s_derivatives(pc.derivatives(np.array([pc.interval[1]]), 3))[1][0]
-                cap = curvature_jump_speed(c2_in, c2[0], machine)
+                jump_l.append(pc.derivatives(np.array([pc.interval[1]]), 3))
+                jump_r.append(None)
+                jump_at.append(np.array([n_total]))
+                tangent_c2.append(c2[0])
+                cap = None
             else:
                 prev = path.segments[i - 1]
                 tol = prev.blend_tolerance
                 tol = machine.corner_tolerance if tol is None else tol
+                t_in = prev.curve.end_tangent()
                 cap = corner_speed(t_in, c1[0], tol, machine, jerk=limits)
-            caps.append((n_total, cap))
+            if cap is not None:
+                caps.append((n_total, cap))
         ss.append(path.s_start[i] + s_loc)
         segs.append(np.full(len(u), i))
         us.append(u)
@@ -334,6 +346,31 @@ def build_grid(
     vmax = np.concatenate(vbs)
     for k, cap in caps:
         vmax[k] = min(vmax[k], cap)
+    if jump_at:
+        # C_ss either side of every breakpoint and tangent junction in one chain rule (row by
+        # row: the same values as one at a time); a junction's right side is the next
+        # segment's first point
+        left = s_derivatives([np.concatenate([d[q] for d in jump_l]) for q in range(4)])[1]
+        rights = [d for d in jump_r if d is not None]
+        right = (
+            s_derivatives([np.concatenate([d[q] for d in rights]) for q in range(4)])[1]
+            if rights
+            else np.zeros((0, 3))
+        )
+        c2_out = np.empty_like(left)
+        at, r_at, t_at = 0, 0, 0
+        for d, r in zip(jump_l, jump_r):
+            n = len(d[0])
+            if r is None:
+                c2_out[at] = tangent_c2[t_at]
+                t_at += 1
+            else:
+                c2_out[at : at + n] = right[r_at : r_at + n]
+                r_at += n
+            at += n
+        ks = np.concatenate(jump_at)
+        for kk, cap in zip(ks.tolist(), curvature_jump_speeds(left, c2_out, machine).tolist()):
+            vmax[kk] = min(vmax[kk], cap)
     # enforce strict increase (tiny NURBS spans can collapse numerically)
     keep = np.concatenate(([True], np.diff(s) > 1e-12))
     return PathGrid(
@@ -419,6 +456,7 @@ def refine_grid(
     # segment's new points are one slice then, not a mask over all of them
     in_order = bool(np.all(np.diff(seg_l) >= 0))
     bounds = np.searchsorted(seg_l, uniq, side="left"), np.searchsorted(seg_l, uniq, side="right")
+    ders: list[list[np.ndarray]] = []  # the curves' derivatives, segment by segment
     for k, lo_k, hi_k in zip(uniq, *bounds):
         seg = path.segments[int(k)]
         c = seg.curve
@@ -426,7 +464,7 @@ def refine_grid(
             continue
         sel = slice(int(lo_k), int(hi_k)) if in_order else seg_l == k
         um = u_m[sel]
-        c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
+        ders.append(c.derivatives(um, 3))
         step = c.arc_length_between(u_prev[sel], um)
         group = group_all[sel]
         cs = np.cumsum(step)
@@ -435,11 +473,16 @@ def refine_grid(
         new["s"].append(s_left[sel] + (cs - base))
         new["seg"].append(np.full(len(um), int(k)))
         new["u"].append(um)
+        new["v_feed"].append(np.full(len(um), seg.feed))
+    if ders:
+        # the chain rule and the bounds of every curve's new points at once (row by row: the
+        # same values as segment by segment), after the lines' points as s, seg, u above
+        c1, c2, c3 = s_derivatives([np.concatenate([d[q] for d in ders]) for q in range(4)])
+        feeds = np.concatenate(new["v_feed"][1 if lines else 0 :])  # the curves' points' feeds
         new["t1"].append(c1)
         new["t2"].append(c2)
         new["t3"].append(c3)
-        new["vmax"].append(_point_bound(c2, c3, seg.feed, machine, True, geo_jerk))
-        new["v_feed"].append(np.full(len(um), seg.feed))
+        new["vmax"].append(_point_bound(c2, c3, feeds, machine, True, geo_jerk))
     cat = {k: np.concatenate(v) for k, v in new.items()}
     s = np.concatenate((grid.s, cat["s"]))
     order = np.argsort(s, kind="stable")
