@@ -134,12 +134,104 @@ class ReachPrep:
     b_b: np.ndarray
     gf: np.ndarray  # forward maps x_{i+1} ≤ gf·x_i + hf
     hf: np.ndarray
-    back: tuple[list, np.ndarray]  # the unit-slope runs of the backward and forward maps
-    fwd: tuple[list, np.ndarray]
+    back: tuple[np.ndarray, np.ndarray]  # the unit-slope runs of the backward and forward maps
+    fwd: tuple[np.ndarray, np.ndarray]  # (rows lo, hi, unit: :func:`_runs_of`; their c)
 
 
 def prepare_reach(prob: MttpProblem) -> ReachPrep:
-    """The α-independent part of :func:`solve_reach` for ``prob``'s grid and axis limits."""
+    """The α-independent part of :func:`solve_reach` for ``prob``'s grid and axis limits
+    (compiled with numba when it is installed: the same float operations as
+    :func:`prepare_reach_reference`, so the same result)."""
+    if prob.size < 2:
+        raise PlanningError("MTTP grid needs at least 2 points")
+    if not jit.HAVE_NUMBA:
+        return prepare_reach_reference(prob)
+    f64 = np.float64
+    static, a_b, b_b, gf, hf = _PREPARE(
+        np.ascontiguousarray(prob.p, dtype=f64),
+        np.ascontiguousarray(prob.d1, dtype=f64),
+        np.ascontiguousarray(prob.d2, dtype=f64),
+        np.ascontiguousarray(np.broadcast_to(prob.a_lo, (3,)), dtype=f64),
+        np.ascontiguousarray(np.broadcast_to(prob.a_hi, (3,)), dtype=f64),
+    )
+    return ReachPrep(static, a_b, b_b, gf, hf, _unit_runs(a_b, b_b), _unit_runs(gf, hf))
+
+
+def _prepare_kernel(p, d1, d2, a_lo, a_hi):  # numba kernel of prepare_reach
+    n = p.shape[0]
+    static = np.empty(n)
+    cl = np.empty((n, 3))
+    el = np.empty((n, 3))
+    cu = np.empty((n, 3))
+    eu = np.empty((n, 3))
+    inf = np.inf
+    for i in range(n):
+        xs = inf
+        for k in range(3):
+            x1, x2 = d1[i, k], d2[i, k]
+            # _control_bounds
+            inv = 1.0 / x1 if abs(x1) > 1e-12 else 0.0
+            c_lo = a_lo[k] * inv
+            c_hi = a_hi[k] * inv
+            e = -x2 * inv
+            if inv > 0:
+                lo_, hi_, ee = c_lo, c_hi, e
+            elif inv < 0:
+                lo_, hi_, ee = c_hi, c_lo, e
+            else:
+                lo_, hi_, ee = -inf, inf, 0.0
+            if np.isfinite(lo_):
+                cl[i, k], el[i, k] = lo_, ee
+            else:
+                cl[i, k], el[i, k] = -inf, 0.0
+            if np.isfinite(hi_):
+                cu[i, k], eu[i, k] = hi_, ee
+            else:
+                cu[i, k], eu[i, k] = inf, 0.0
+            # _static_caps: axes with C'_k = 0
+            if abs(x1) <= 1e-12:
+                cap_hi = a_hi[k] / x2 if x2 > 0 else inf
+                cap_lo = a_lo[k] / x2 if x2 < 0 else inf
+                c = cap_hi if cap_hi < cap_lo else cap_lo
+                if c < xs:
+                    xs = c
+        for k in range(3):
+            for m in range(3):
+                g = el[i, k] - eu[i, m]
+                h = cu[i, m] - cl[i, k]
+                if g > 1e-300 and np.isfinite(h):
+                    c = h / g
+                    if c < xs:
+                        xs = c
+        static[i] = xs
+    a_b = np.empty((n - 1, 3))
+    b_b = np.empty((n - 1, 3))
+    gf = np.empty((n - 1, 3))
+    hf = np.empty((n - 1, 3))
+    for i in range(n - 1):
+        t = 2.0 * (p[i + 1] - p[i])
+        for k in range(3):
+            gb = 1.0 + t * el[i, k]
+            hb = t * cl[i, k]
+            if np.isfinite(hb) and gb > 1e-12:
+                inv_gb = 1.0 / gb
+                a_b[i, k] = inv_gb
+                b_b[i, k] = -hb * inv_gb
+            else:
+                a_b[i, k] = 0.0
+                b_b[i, k] = inf
+            hh = t * cu[i, k]
+            if np.isfinite(hh):
+                gf[i, k] = 1.0 + t * eu[i, k]
+                hf[i, k] = hh
+            else:
+                gf[i, k] = 0.0
+                hf[i, k] = inf
+    return static, a_b, b_b, gf, hf
+
+
+def prepare_reach_reference(prob: MttpProblem) -> ReachPrep:
+    """:func:`prepare_reach` in numpy (the reference of the compiled kernel)."""
     if prob.size < 2:
         raise PlanningError("MTTP grid needs at least 2 points")
     dp = np.diff(prob.p)
@@ -185,19 +277,56 @@ def solve_reach(prob: MttpProblem, prep: ReachPrep | None = None) -> MttpSolutio
     return MttpSolution(prob.p, alpha, traversal_time(prob.p, alpha), dt, "reach")
 
 
-def _runs_of(flag: np.ndarray) -> list[tuple[int, int, bool]]:
-    """Maximal runs [lo, hi] of equal ``flag`` values."""
+def _runs_of(flag: np.ndarray) -> np.ndarray:
+    """Maximal runs [lo, hi] of equal ``flag`` values: rows (lo, hi, flag) of an (R, 3) array."""
     if len(flag) == 0:
-        return []
+        return np.zeros((0, 3), dtype=np.int64)
     edges = np.flatnonzero(np.diff(flag.astype(np.int8))) + 1
     lo = np.concatenate(([0], edges))
     hi = np.concatenate((edges - 1, [len(flag) - 1]))
-    return [(int(a), int(b), bool(flag[a])) for a, b in zip(lo, hi)]
+    return np.column_stack((lo, hi, flag[lo])).astype(np.int64)
 
 
-def _unit_runs(g: np.ndarray, h: np.ndarray) -> tuple[list, np.ndarray]:
+def _unit_runs(g: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The runs of steps whose active maps g·x + h (inactive: h = inf) all have slope 1, and
-    each step's smallest h (the min-plus recursion of those runs)."""
+    each step's smallest h (the min-plus recursion of those runs); compiled with numba when it
+    is installed (:func:`_unit_runs_reference`: the same result)."""
+    if jit.HAVE_NUMBA:
+        return _UNIT_RUNS(np.ascontiguousarray(g), np.ascontiguousarray(h))
+    return _unit_runs_reference(g, h)
+
+
+def _unit_runs_kernel(g, h):  # numba kernel of _unit_runs
+    n, w = h.shape
+    c = np.empty(n)
+    flag = np.empty(n, dtype=np.int64)
+    runs = np.empty((n, 3), dtype=np.int64)
+    r = 0
+    for i in range(n):
+        unit = True
+        any_active = False
+        ci = np.inf
+        for k in range(w):
+            if np.isfinite(h[i, k]):
+                any_active = True
+                if g[i, k] != 1.0:
+                    unit = False
+                if h[i, k] < ci:
+                    ci = h[i, k]
+        c[i] = ci
+        flag[i] = 1 if (unit and any_active and np.isfinite(ci) and ci >= 0.0) else 0
+        if i == 0 or flag[i] != flag[i - 1]:
+            runs[r, 0], runs[r, 2] = i, flag[i]
+            if r > 0:
+                runs[r - 1, 1] = i - 1
+            r += 1
+    if r > 0:
+        runs[r - 1, 1] = n - 1
+    return runs[:r].copy(), c
+
+
+def _unit_runs_reference(g: np.ndarray, h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_unit_runs` in numpy (the reference of the compiled kernel)."""
     active = np.isfinite(h)
     unit = np.all(~active | (g == 1.0), axis=1) & np.any(active, axis=1)
     c = np.min(np.where(active, h, np.inf), axis=1)
@@ -223,7 +352,10 @@ def _backward(
     kb = np.empty(n)
     kb[-1] = k_end
     nxt = k_end
-    for lo, hi, is_unit in reversed(unit_runs):
+    if jit.HAVE_NUMBA:
+        _BACKWARD_PASS(xs, a_b, b_b, float(k_end), unit_runs, c, kb)
+        return kb
+    for lo, hi, is_unit in reversed(unit_runs.tolist()):
         if is_unit:
             q = np.concatenate(([0.0], np.cumsum(c[lo : hi + 1])))  # Q_lo..Q_hi+1
             terms = xs[lo : hi + 1] + q[:-1]
@@ -231,9 +363,6 @@ def _backward(
             k = np.minimum(suffix, nxt + q[-1]) - q[:-1]
             kb[lo : hi + 1] = np.maximum(k, 0.0)
             nxt = float(kb[lo])
-            continue
-        if jit.HAVE_NUMBA:
-            nxt = _BACKWARD(xs, a_b, b_b, lo, hi, nxt, kb)
             continue
         rows = zip(
             xs[lo : hi + 1].tolist(),
@@ -250,15 +379,37 @@ def _backward(
     return kb
 
 
-def _backward_run(xs, a_b, b_b, lo, hi, nxt, kb):  # numba kernel of one run of _backward
-    for m in range(hi, lo - 1, -1):
-        best = min(
-            xs[m], nxt * a_b[m, 0] + b_b[m, 0], nxt * a_b[m, 1] + b_b[m, 1],
-            nxt * a_b[m, 2] + b_b[m, 2],
-        )  # fmt: skip
-        nxt = best if best > 0.0 else 0.0
-        kb[m] = nxt
-    return nxt
+def _backward_pass(xs, a_b, b_b, k_end, runs, c, kb):  # numba kernel of _backward
+    n = xs.shape[0]
+    kb[n - 1] = k_end
+    nxt = k_end
+    for r in range(runs.shape[0] - 1, -1, -1):
+        lo, hi = runs[r, 0], runs[r, 1]
+        if runs[r, 2]:
+            # the unit-slope run as the numpy form computes it: prefix sums Q, the suffix
+            # minimum of xs + Q, then min(suffix, nxt + Q_end) − Q, at least 0
+            m_len = hi - lo + 1
+            q = np.empty(m_len + 1)
+            q[0] = 0.0
+            for m in range(m_len):
+                q[m + 1] = q[m] + c[lo + m]
+            top = nxt + q[m_len]
+            suf = 0.0
+            for m in range(m_len - 1, -1, -1):
+                t = xs[lo + m] + q[m]
+                if m == m_len - 1 or t < suf:
+                    suf = t
+                k = (suf if suf <= top else top) - q[m]
+                kb[lo + m] = k if k >= 0.0 else 0.0
+            nxt = kb[lo]
+            continue
+        for m in range(hi, lo - 1, -1):
+            best = min(
+                xs[m], nxt * a_b[m, 0] + b_b[m, 0], nxt * a_b[m, 1] + b_b[m, 1],
+                nxt * a_b[m, 2] + b_b[m, 2],
+            )  # fmt: skip
+            nxt = best if best > 0.0 else 0.0
+            kb[m] = nxt
 
 
 def _forward(
@@ -275,7 +426,10 @@ def _forward(
     x = np.empty(n)
     x[0] = x0
     xi = x0
-    for lo, hi, is_unit in unit_runs:
+    if jit.HAVE_NUMBA:
+        _FORWARD_PASS(kb, gf, hf, float(x0), unit_runs, d, x)
+        return x
+    for lo, hi, is_unit in unit_runs.tolist():
         if is_unit:
             r = np.concatenate(([0.0], np.cumsum(d[lo : hi + 1])))  # R_lo..R_hi+1
             cand = kb[lo + 1 : hi + 2] - r[1:]
@@ -283,9 +437,6 @@ def _forward(
             xs = np.maximum(best + r[1:], 0.0)
             x[lo + 1 : hi + 2] = xs
             xi = float(xs[-1])
-            continue
-        if jit.HAVE_NUMBA:
-            xi = _FORWARD(kb, gf, hf, lo, hi, xi, x)
             continue
         fwd = zip(
             kb[lo + 1 : hi + 2].tolist(),
@@ -302,19 +453,39 @@ def _forward(
     return x
 
 
-def _forward_run(kb, gf, hf, lo, hi, xi, x):  # numba kernel of one run of _forward
-    for i in range(lo, hi + 1):
-        best = min(
-            kb[i + 1], xi * gf[i, 0] + hf[i, 0], xi * gf[i, 1] + hf[i, 1],
-            xi * gf[i, 2] + hf[i, 2],
-        )  # fmt: skip
-        xi = best if best > 0.0 else 0.0
-        x[i + 1] = xi
-    return xi
+def _forward_pass(kb, gf, hf, x0, runs, d, x):  # numba kernel of _forward
+    x[0] = x0
+    xi = x0
+    for r in range(runs.shape[0]):
+        lo, hi = runs[r, 0], runs[r, 1]
+        if runs[r, 2]:
+            # the numpy form: prefix sums R, the running minimum of kb − R, capped by the
+            # start, plus R, at least 0
+            acc = 0.0
+            rr = 0.0
+            for m in range(hi - lo + 1):
+                rr = rr + d[lo + m]
+                cand = kb[lo + 1 + m] - rr
+                if m == 0 or cand < acc:
+                    acc = cand
+                best = acc if acc <= xi else xi
+                v = best + rr
+                x[lo + 1 + m] = v if v >= 0.0 else 0.0
+            xi = x[hi + 1]
+            continue
+        for i in range(lo, hi + 1):
+            best = min(
+                kb[i + 1], xi * gf[i, 0] + hf[i, 0], xi * gf[i, 1] + hf[i, 1],
+                xi * gf[i, 2] + hf[i, 2],
+            )  # fmt: skip
+            xi = best if best > 0.0 else 0.0
+            x[i + 1] = xi
 
 
-_BACKWARD = jit.lazy_njit(_backward_run)
-_FORWARD = jit.lazy_njit(_forward_run)
+_BACKWARD_PASS = jit.lazy_njit(_backward_pass)
+_FORWARD_PASS = jit.lazy_njit(_forward_pass)
+_PREPARE = jit.lazy_njit(_prepare_kernel)
+_UNIT_RUNS = jit.lazy_njit(_unit_runs_kernel)
 
 
 def _axis_rows(prob: MttpProblem, a_alpha: sp.spmatrix, a_beta: sp.spmatrix, rows: np.ndarray):

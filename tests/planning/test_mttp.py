@@ -100,6 +100,27 @@ def test_compiled_passes_equal_the_python_loops(monkeypatch) -> None:
     ref = solve_reach(prob).alpha
     assert np.array_equal(fast, ref)
     assert np.all(ref[1:-1] > 0.0)
+    # lines and corners: unit-slope runs (straight steps) between the curved ones
+    import sys
+    from pathlib import Path as FsPath
+
+    sys.path.insert(0, str(FsPath(__file__).parents[1] / "plugins"))
+    from cnc_emu_plugins.tfss import mttp_problem
+    from planner_cases import zigzag
+
+    from cnc_emu.config import load_machine
+    from cnc_emu.planning.grid import build_grid
+    from cnc_emu.planning.mttp import prepare_reach
+
+    m = load_machine("default")
+    path = zigzag(60)
+    grid = build_grid(path, m, 0, len(path.segments) - 1)
+    prob = mttp_problem(grid, m, 0.0, grid.vmax)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+    fast = solve_reach(prob).alpha
+    assert np.any(prepare_reach(prob).back[0][:, 2] == 1)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+    assert np.array_equal(fast, solve_reach(prob).alpha)
 
 
 def test_a_kept_preparation_solves_as_a_fresh_one() -> None:
@@ -118,3 +139,41 @@ def test_a_kept_preparation_solves_as_a_fresh_one() -> None:
         fresh = solve_reach(low).alpha
         assert np.array_equal(solve_reach(low, prep).alpha, fresh)
         assert not np.array_equal(fresh, solve_reach(prob).alpha)  # the caps changed the result
+
+
+def test_compiled_preparation_equals_the_numpy_one() -> None:
+    """prepare_reach's kernel does the float operations of prepare_reach_reference: the same
+    maps and caps to the bit, on the star and on random problems with axes that do not move
+    (C'_k = 0) and unbounded axes."""
+    pytest.importorskip("numba")
+    from dataclasses import replace
+
+    from cnc_emu.planning.mttp import (
+        _unit_runs,
+        _unit_runs_reference,
+        prepare_reach,
+        prepare_reach_reference,
+    )
+
+    probs = [pentagram_problem(500)]
+    rng = np.random.default_rng(5)
+    for _ in range(4):
+        n = 300
+        d1 = rng.normal(size=(n, 3))
+        d1[rng.random((n, 3)) < 0.2] = 0.0
+        d2 = rng.normal(size=(n, 3)) * 0.3
+        a_hi = rng.uniform(500.0, 3000.0, 3)
+        a_hi[rng.integers(0, 3)] = np.inf
+        p = np.cumsum(rng.uniform(1e-3, 0.5, n))
+        probs.append(replace(probs[0], p=p, d1=d1, d2=d2, a_lo=-a_hi, a_hi=a_hi,
+                             alpha_max=np.full(n, 1e4)))  # fmt: skip
+    for prob in probs:
+        fast, ref = prepare_reach(prob), prepare_reach_reference(prob)
+        for name in ("static", "a_b", "b_b", "gf", "hf"):
+            assert np.array_equal(getattr(fast, name), getattr(ref, name)), name
+        assert np.array_equal(fast.back[0], ref.back[0]) and np.array_equal(fast.fwd[0], ref.fwd[0])
+        assert np.array_equal(solve_reach(prob, fast).alpha, solve_reach(prob, ref).alpha)
+        for g, h in ((ref.a_b, ref.b_b), (ref.gf, ref.hf)):
+            runs, c = _unit_runs(g, h)
+            runs_ref, c_ref = _unit_runs_reference(g, h)
+            assert np.array_equal(runs, runs_ref) and np.array_equal(c, c_ref)
