@@ -168,20 +168,67 @@ def axis_room(
         new = np.flatnonzero(seen_end[starts] != ci[1:])
         if len(new):
             lo, hi = ci[new], ci[new + 1]
-            idx = _ranges(lo, hi)  # the intervals of the new spans
-            a_i = np.repeat(am[new], hi - lo)[:, None]
-            t1_, inv_ = t1[idx], inv_t[idx]
-            with np.errstate(invalid="ignore"):
-                room_j = np.min(
-                    np.where(t1_ > 1e-12, (jl - g3[idx] - g2[idx] * a_i) * inv_, np.inf), axis=1
-                )
-            offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
-            jm_new = np.clip(np.minimum.reduceat(room_j, offsets), floor_j, machine.max_jerk)
+            if jit.HAVE_NUMBA:
+                jm_new = _SPAN_JERK(
+                    np.ascontiguousarray(lo, dtype=np.int64),
+                    np.ascontiguousarray(hi, dtype=np.int64),
+                    np.ascontiguousarray(am[new], dtype=float),
+                    t1, inv_t, g3, g2, jl, float(floor_j), float(machine.max_jerk),
+                )  # fmt: skip
+            else:
+                jm_new = _span_jerk_reference(lo, hi, am[new], t1, inv_t, g3, g2, jl, floor_j,
+                                              machine.max_jerk)  # fmt: skip
             jm[new] = jm_new
             seen_end[lo], seen_jm[lo] = hi, jm_new
         return am, jm
 
     return limits
+
+
+def _span_jerk_reference(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    am: np.ndarray,
+    t1: np.ndarray,
+    inv_t: np.ndarray,
+    g3: np.ndarray,
+    g2: np.ndarray,
+    jl: np.ndarray,
+    floor_j: float,
+    max_jerk: float,
+) -> np.ndarray:
+    """J_t of the spans [lo[i], hi[i]) (each non-empty) with A_t = am[i] (:func:`axis_room`), in
+    numpy: the reference of the compiled kernel."""
+    idx = _ranges(lo, hi)  # the intervals of the spans
+    a_i = np.repeat(am, hi - lo)[:, None]
+    t1_, inv_ = t1[idx], inv_t[idx]
+    with np.errstate(invalid="ignore"):
+        room_j = np.min(
+            np.where(t1_ > 1e-12, (jl - g3[idx] - g2[idx] * a_i) * inv_, np.inf), axis=1
+        )
+    offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
+    return np.clip(np.minimum.reduceat(room_j, offsets), floor_j, max_jerk)
+
+
+def _span_jerk_kernel(lo, hi, am, t1, inv_t, g3, g2, jl, floor_j, max_jerk):
+    # numba kernel of _span_jerk_reference (the same float operations, min over the same set)
+    out = np.empty(lo.shape[0])
+    for n in range(lo.shape[0]):
+        a_i = am[n]
+        best = np.inf
+        for i in range(lo[n], hi[n]):
+            for k in range(t1.shape[1]):
+                if t1[i, k] > 1e-12:
+                    r = (jl[k] - g3[i, k] - g2[i, k] * a_i) * inv_t[i, k]
+                    if r < best or (r != r and best == best):
+                        best = r
+        # np.clip: maximum with the floor, then minimum with the cap (NaN passes through)
+        if best < floor_j:
+            best = floor_j
+        if best > max_jerk:
+            best = max_jerk
+        out[n] = best
+    return out
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -827,3 +874,4 @@ def _with_bound(
 
 
 _EXCESS = jit.lazy_njit(_excess_kernel)
+_SPAN_JERK = jit.lazy_njit(_span_jerk_kernel)

@@ -84,6 +84,25 @@ def test_axis_room_asked_again_answers_as_a_fresh_one():
         assert np.array_equal(am, am_f) and np.array_equal(jm, jm_f)
 
 
+def test_compiled_span_jerk_room_equals_the_numpy_reference(monkeypatch):
+    """axis_room's compiled jerk room of the new spans gives the numpy form's, to the bit."""
+    pytest.importorskip("numba")
+    from cnc_emu.planning import jit
+
+    machine, grid, so, shares, _, np = _star_window()
+    rng = np.random.default_rng(4)
+    n = grid.size
+    for _ in range(20):
+        inner = rng.choice(np.arange(1, n - 1), size=int(rng.integers(1, 30)), replace=False)
+        ci = np.unique(np.concatenate(([0, n - 1], inner)))
+        monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+        am, jm = pipeline.axis_room(grid, so.v, machine, shares)(ci)
+        monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+        am_r, jm_r = pipeline.axis_room(grid, so.v, machine, shares)(ci)
+        assert np.array_equal(am, am_r) and np.array_equal(jm, jm_r)
+        assert np.any(jm < machine.max_jerk)
+
+
 def test_lowered_caps_that_leave_the_start_no_room_fall_back_to_the_committed_feed():
     """Stage one of a later check round starts from the committed feed when the previous
     window's stage-one value is no longer controllable, and gives up (None) when neither is."""
