@@ -95,12 +95,16 @@ def _initial_params(curve, min_points: int) -> tuple[np.ndarray, bool]:
         min_points = BLEND_POINTS
     edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
     per = max(4, int(math.ceil(min_points / max(1, len(edges) - 1))))
-    u = np.unique(
-        np.concatenate(
-            [np.linspace(edges[i], edges[i + 1], per + 1) for i in range(len(edges) - 1)]
-        )
-    )
-    return u, True
+    return np.unique(_spans_linspace(edges, per + 1)), True
+
+
+def _spans_linspace(edges: np.ndarray, num: int) -> np.ndarray:
+    """``np.linspace(edges[i], edges[i + 1], num)`` for every i, as rows (the same values: one
+    array call does linspace's arithmetic per row, unless a step is zero)."""
+    lo, hi = edges[:-1], edges[1:]
+    if len(lo) == 0 or np.any((hi - lo) / (num - 1) == 0.0):
+        return np.array([np.linspace(a, b, num) for a, b in zip(lo, hi)]).reshape(len(lo), num)
+    return np.linspace(lo, hi, num, axis=1)
 
 
 def _segment_params(
@@ -267,9 +271,12 @@ def build_grid(
     # right of it (None: a tangent junction, whose right side is in tangent_c2) and the grid
     # indices they cap
     jump_l: list[list[np.ndarray]] = []
-    jump_r: list[list[np.ndarray] | None] = []
+    jump_r: list[list[np.ndarray]] = []
     jump_at: list[np.ndarray] = []
-    tangent_c2: list[np.ndarray] = []
+    # tangent junctions: the grid index capped, and the rows of c_all either side
+    tangent_at: list[int] = []
+    tangent_in: list[int] = []
+    tangent_out: list[int] = []
     n_total = 0
     segments = [path.segments[i] for i in range(first, last + 1)]
     params = _segments_params(
@@ -318,12 +325,11 @@ def build_grid(
             elif j.tangent and not limits:
                 cap = np.inf
             elif j.tangent:
-                # the curvature jump across the junction: with the breakpoints' caps below
-                pc = path.segments[i - 1].curve
-                jump_l.append(pc.derivatives(np.array([pc.interval[1]]), 3))
-                jump_r.append(None)
-                jump_at.append(np.array([n_total]))
-                tangent_c2.append(c2[0])
+                # the curvature jump across the junction (with the breakpoints' caps below):
+                # C_ss at the previous segment's last point (its end, u1) and at this one's first
+                tangent_at.append(n_total)
+                tangent_in.append(lo - 1)
+                tangent_out.append(lo)
                 cap = None
             else:
                 prev = path.segments[i - 1]
@@ -346,30 +352,20 @@ def build_grid(
     vmax = np.concatenate(vbs)
     for k, cap in caps:
         vmax[k] = min(vmax[k], cap)
+    # the curvature-jump caps: C_ss either side of every breakpoint in one chain rule (row by
+    # row: the same values as one at a time), of every tangent junction from c_all
+    lefts, rights, ats = [], [], []
     if jump_at:
-        # C_ss either side of every breakpoint and tangent junction in one chain rule (row by
-        # row: the same values as one at a time); a junction's right side is the next
-        # segment's first point
-        left = s_derivatives([np.concatenate([d[q] for d in jump_l]) for q in range(4)])[1]
-        rights = [d for d in jump_r if d is not None]
-        right = (
-            s_derivatives([np.concatenate([d[q] for d in rights]) for q in range(4)])[1]
-            if rights
-            else np.zeros((0, 3))
-        )
-        c2_out = np.empty_like(left)
-        at, r_at, t_at = 0, 0, 0
-        for d, r in zip(jump_l, jump_r):
-            n = len(d[0])
-            if r is None:
-                c2_out[at] = tangent_c2[t_at]
-                t_at += 1
-            else:
-                c2_out[at : at + n] = right[r_at : r_at + n]
-                r_at += n
-            at += n
-        ks = np.concatenate(jump_at)
-        for kk, cap in zip(ks.tolist(), curvature_jump_speeds(left, c2_out, machine).tolist()):
+        lefts.append(s_derivatives([np.concatenate([d[q] for d in jump_l]) for q in range(4)])[1])
+        rights.append(s_derivatives([np.concatenate([d[q] for d in jump_r]) for q in range(4)])[1])
+        ats.append(np.concatenate(jump_at))
+    if tangent_at:
+        lefts.append(c_all[1][tangent_in])
+        rights.append(c_all[1][tangent_out])
+        ats.append(np.asarray(tangent_at))
+    if ats:
+        speeds = curvature_jump_speeds(np.concatenate(lefts), np.concatenate(rights), machine)
+        for kk, cap in zip(np.concatenate(ats).tolist(), speeds.tolist()):
             vmax[kk] = min(vmax[kk], cap)
     # enforce strict increase (tiny NURBS spans can collapse numerically)
     keep = np.concatenate(([True], np.diff(s) > 1e-12))
@@ -410,18 +406,21 @@ def refine_grid(
     seg_i = grid.seg[idx]
     seg_r = grid.seg[idx + 1]
     u_li = grid.u[idx]
-    u_ri = np.where(
-        seg_i == seg_r,
-        grid.u[idx + 1],
-        np.array([path.segments[k].curve.interval[1] for k in seg_i]),
-    )
+    # an interval that ends at a junction point ends at its own segment's end parameter
+    u_ri = grid.u[idx + 1].copy()
+    cross = seg_i != seg_r
+    if np.any(cross):
+        ks = seg_i[cross]
+        uk = np.unique(ks)
+        ends = np.array([path.segments[int(k)].curve.interval[1] for k in uk], dtype=float)
+        u_ri[cross] = ends[np.searchsorted(uk, ks)]
     reps = counts[idx] - 1
     grade = np.zeros(len(counts), dtype=int) if grading is None else np.asarray(grading)
-    parts = []
-    for r, g in zip(reps, grade[idx]):
-        f = np.arange(1, r + 1) / (r + 1)
-        parts.append(f * f if g > 0 else (1.0 - (1.0 - f) ** 2 if g < 0 else f))
-    frac = np.concatenate(parts)
+    # the fractions k / (r + 1), k = 1..r, of each interval (graded: f², 1 − (1 − f)²)
+    start = np.repeat(np.cumsum(reps) - reps, reps)
+    f = (np.arange(int(np.sum(reps))) - start + 1) / np.repeat(reps + 1, reps)
+    g = np.repeat(grade[idx], reps)
+    frac = np.where(g > 0, f * f, np.where(g < 0, 1.0 - (1.0 - f) ** 2, f))
     seg_l = np.repeat(seg_i, reps)
     u_l = np.repeat(u_li, reps)
     u_m = u_l + frac * (np.repeat(u_ri, reps) - u_l)

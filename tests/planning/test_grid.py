@@ -94,3 +94,15 @@ def test_refined_points_lie_at_their_arc_length_from_the_segment_start() -> None
         curved += 1
     assert curved > grid.size // 2
     assert np.all(np.diff(fine.s) > 0.0)
+
+
+def test_spans_linspace_is_linspace_span_by_span():
+    from cnc_emu.planning.grid import _spans_linspace
+
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        edges = np.unique(np.concatenate(([0.0, 1.0], rng.uniform(0, 1, int(rng.integers(0, 40))))))
+        num = int(rng.integers(2, 30))
+        rows = _spans_linspace(edges, num)
+        for i in range(len(edges) - 1):
+            assert np.array_equal(rows[i], np.linspace(edges[i], edges[i + 1], num))
