@@ -31,6 +31,10 @@ _HELPERS = (
     "_pspeed_at",
     "_pspeed_d",
     "_padapt",
+    "_kernel",
+    "_rational",
+    "_speed_kernel",
+    "_clamped",
 )
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
@@ -646,15 +650,43 @@ def _rational(h: np.ndarray) -> np.ndarray:
     return out
 
 
+def _clamped(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``clamp(u, lo, hi)`` in a kernel (np.maximum, then np.minimum: NaN stays NaN)."""
+    out = np.empty(u.shape[0])
+    for i in range(u.shape[0]):
+        x = u[i]
+        if x < lo:
+            x = lo
+        if x > hi:
+            x = hi
+        out[i] = x
+    return out
+
+
+def _nurbs_kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray, n: int) -> np.ndarray:
+    """:func:`nurbs_derivatives` in one compiled call: clamp, ``_kernel``, ``_rational``."""
+    return _rational(_kernel(t, c, p, _clamped(u, t[0], t[t.shape[0] - 1]), n))
+
+
+def _nurbs_speed_kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray) -> np.ndarray:
+    """:func:`nurbs_speed` in one compiled call: clamp, then ``_speed_kernel``."""
+    return _speed_kernel(t, c, p, _clamped(u, t[0], t[t.shape[0] - 1]))
+
+
+def _as_f64(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
 def nurbs_derivatives(
     knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray, n: int = 3
 ) -> np.ndarray:
     """(n+1, m, 3): a NURBS (homogeneous control points ``hom`` (N, 4): x·w, y·w, z·w, w) and
     its first ``n`` (≤ 3) derivatives at ``u``, by the quotient rule on
-    :func:`bspline_derivatives`."""
-    h = bspline_derivatives(knots, hom, degree, u, n)
+    :func:`bspline_derivatives` (compiled: one call for both, the same float operations)."""
     if HAVE_NUMBA:
-        return _compiled("_rational")(h)
+        uu = _as_f64(np.asarray(u, dtype=float).reshape(-1))
+        return _compiled("_nurbs_kernel")(_as_f64(knots), _as_f64(hom), int(degree), uu, int(n))
+    h = bspline_derivatives(knots, hom, degree, u, n)
     out = np.zeros((n + 1, h.shape[1], 3))
     W = h[:, :, 3:4]
     A = h[:, :, :3]
@@ -678,10 +710,10 @@ def nurbs_speed(knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray) 
     """(m,): ‖C′(u)‖ of a NURBS (homogeneous control points ``hom`` (N, 4)) at ``u`` (clamped to
     the knot range), bit-identical to the norm of :func:`nurbs_derivatives` (…, 1)[1]."""
     t = np.ascontiguousarray(knots, dtype=float)
-    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     if HAVE_NUMBA:
-        c = np.ascontiguousarray(hom, dtype=float)
-        return _compiled("_speed_kernel")(t, c, int(degree), uu)
+        uu = _as_f64(np.asarray(u, dtype=float).reshape(-1))  # clamped in the kernel
+        return _compiled("_nurbs_speed_kernel")(t, _as_f64(hom), int(degree), uu)
+    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     return np.linalg.norm(nurbs_derivatives(t, hom, degree, uu, 1)[1], axis=1)
 
 
@@ -997,6 +1029,9 @@ def design_normal_equations(
 
 
 _KERNELS = (
+    "_kernel",
+    "_rational",
+    "_clamped",
     "_span",
     "_basis_table",
     "_speed_at",

@@ -248,3 +248,23 @@ def test_batch_map_small_step_rule_changes_nothing_but_round_off():
         assert np.max(np.abs(err)) < 1e-9 * max(1.0, c.length)
         h = BSpline(c.knots, c._hom, c.degree)(u)
         assert np.max(np.abs(xyz - h[:, :3] / h[:, 3:])) < 1e-9
+
+
+def test_one_call_nurbs_kernels_equal_the_two_step_forms():
+    """nurbs_derivatives / nurbs_speed clamp and evaluate in one compiled call: the same values
+    as clamping first and evaluating the B-spline, then the quotient rule."""
+    if not deboor.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(12)
+    p, n_ctrl = 5, 14
+    t = np.concatenate(
+        [np.zeros(p + 1), np.sort(rng.uniform(0, 1, n_ctrl - p - 1)), np.ones(p + 1)]
+    )
+    hom = np.column_stack([rng.uniform(-5, 5, (n_ctrl, 3)), rng.uniform(0.5, 2.0, n_ctrl)])
+    hom[:, :3] *= hom[:, 3:]
+    u = np.concatenate([rng.uniform(-0.1, 1.1, 300), [0.0, 1.0, -0.0]])
+    uc = deboor.clamp(u, 0.0, 1.0)
+    two_step = deboor._compiled("_rational")(bspline_derivatives(t, hom, p, uc, 3))
+    assert np.array_equal(nurbs_derivatives(t, hom, p, u, 3), two_step)
+    speed = deboor._compiled("_speed_kernel")(t, hom, p, np.ascontiguousarray(uc))
+    assert np.array_equal(deboor.nurbs_speed(t, hom, p, u), speed)
