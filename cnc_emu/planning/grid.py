@@ -102,9 +102,13 @@ def _spans_linspace(edges: np.ndarray, num: int) -> np.ndarray:
     """``np.linspace(edges[i], edges[i + 1], num)`` for every i, as rows (the same values: one
     array call does linspace's arithmetic per row, unless a step is zero)."""
     lo, hi = edges[:-1], edges[1:]
-    if len(lo) == 0 or np.any((hi - lo) / (num - 1) == 0.0):
+    step = (hi - lo) / (num - 1)
+    if len(lo) == 0 or np.any(step == 0.0):
         return np.array([np.linspace(a, b, num) for a, b in zip(lo, hi)]).reshape(len(lo), num)
-    return np.linspace(lo, hi, num, axis=1)
+    # np.linspace's own arithmetic: k·step + start, the last point the end itself
+    y = np.arange(num, dtype=float)[None, :] * step[:, None] + lo[:, None]
+    y[:, -1] = hi
+    return y
 
 
 def _segment_params(
