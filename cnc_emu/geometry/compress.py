@@ -34,7 +34,12 @@ from scipy.interpolate import BSpline
 from scipy.linalg import solveh_banded
 
 from cnc_emu.geometry.curves import Curve, Line, Nurbs, segment_distances
-from cnc_emu.geometry.deboor import HAVE_NUMBA, design_normal_equations, polyline_distances
+from cnc_emu.geometry.deboor import (
+    HAVE_NUMBA,
+    design_normal_equations,
+    penalty_system,
+    polyline_distances,
+)
 
 FIT_SHARE = 0.5  # share of the G64 tolerance a collinear merge may use
 FIT_SHARE_SPLINE = 0.95  # share a fitted spline may use (blends are measured against the program)
@@ -307,6 +312,14 @@ class _Fitter:
         self.d[-1] -= c[-1] * pts[-1]
 
     def solve(self, w: np.ndarray) -> np.ndarray:
+        fast = penalty_system(self.btb, self.btr, w, self.c, self.d, self.nc, _BW)
+        ab, b = fast if fast is not None else self._system(w)
+        inner = solveh_banded(ab, b, check_finite=False)
+        return np.vstack([self.pts[0], inner, self.pts[-1]])
+
+    def _system(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The penalized normal equations (banded matrix, right side) in numpy: the reference of
+        ``deboor.penalty_system``."""
         nc, c, m = self.nc, self.c, len(self.c)
         ab = self.btb.copy()  # ab[_BW - k, j] = A[j - k, j] for the inner unknowns 1..nc-2
         full = np.zeros((_BW + 1, nc))  # DᵀWD on all coefficients, same storage
@@ -323,8 +336,7 @@ class _Fitter:
             r0, r1 = max(0, 1 - q), min(nw, nc - 1 - q)
             if r1 > r0:
                 b[r0 + q - 1 : r1 + q - 1] += c[q] * wd[r0:r1]
-        inner = solveh_banded(ab, b, check_finite=False)
-        return np.vstack([self.pts[0], inner, self.pts[-1]])
+        return ab, b
 
 
 def _samples(

@@ -1028,6 +1028,58 @@ def design_normal_equations(
     )
 
 
+def _penalty_kernel(
+    btb: np.ndarray,
+    btr: np.ndarray,
+    w: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    nc: int,
+    nb: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The penalized normal equations of ``compress._Fitter.solve``: banded BᵀB + DᵀWD and
+    Bᵀr + DᵀW·d (D: the stencil ``c`` on the nc coefficients, rows weighted by ``w``), with the
+    numpy form's float operations in its order."""
+    m = c.shape[0]
+    nw = w.shape[0]
+    full = np.zeros((nb + 1, nc))  # DᵀWD on all coefficients, banded
+    for k in range(m):
+        for q in range(m - k):
+            cq, cqk = c[q], c[q + k]
+            for r in range(nw):
+                full[nb - k, q + k + r] += w[r] * cq * cqk
+    ab = np.empty_like(btb)
+    for i in range(nb + 1):
+        for j in range(nc - 2):
+            ab[i, j] = btb[i, j] + full[i, j + 1]
+    b = btr.copy()
+    for q in range(m):
+        r0 = max(0, 1 - q)
+        r1 = min(nw, nc - 1 - q)
+        for r in range(r0, r1):
+            for col in range(b.shape[1]):
+                b[r + q - 1, col] += c[q] * (w[r] * d[r, col])
+    return ab, b
+
+
+def penalty_system(
+    btb: np.ndarray,
+    btr: np.ndarray,
+    w: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    nc: int,
+    nb: int,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_penalty_kernel` compiled; None without numba (the caller's numpy form is the
+    reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_penalty_kernel")(
+        _as_f64(btb), _as_f64(btr), _as_f64(w), _as_f64(c), _as_f64(d), int(nc), int(nb)
+    )
+
+
 _KERNELS = (
     "_kernel",
     "_rational",
