@@ -31,6 +31,10 @@ _HELPERS = (
     "_pspeed_at",
     "_pspeed_d",
     "_padapt",
+    "_kernel",
+    "_rational",
+    "_speed_kernel",
+    "_clamped",
 )
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
@@ -646,15 +650,43 @@ def _rational(h: np.ndarray) -> np.ndarray:
     return out
 
 
+def _clamped(u: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``clamp(u, lo, hi)`` in a kernel (np.maximum, then np.minimum: NaN stays NaN)."""
+    out = np.empty(u.shape[0])
+    for i in range(u.shape[0]):
+        x = u[i]
+        if x < lo:
+            x = lo
+        if x > hi:
+            x = hi
+        out[i] = x
+    return out
+
+
+def _nurbs_kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray, n: int) -> np.ndarray:
+    """:func:`nurbs_derivatives` in one compiled call: clamp, ``_kernel``, ``_rational``."""
+    return _rational(_kernel(t, c, p, _clamped(u, t[0], t[t.shape[0] - 1]), n))
+
+
+def _nurbs_speed_kernel(t: np.ndarray, c: np.ndarray, p: int, u: np.ndarray) -> np.ndarray:
+    """:func:`nurbs_speed` in one compiled call: clamp, then ``_speed_kernel``."""
+    return _speed_kernel(t, c, p, _clamped(u, t[0], t[t.shape[0] - 1]))
+
+
+def _as_f64(x: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(x, dtype=np.float64)
+
+
 def nurbs_derivatives(
     knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray, n: int = 3
 ) -> np.ndarray:
     """(n+1, m, 3): a NURBS (homogeneous control points ``hom`` (N, 4): x·w, y·w, z·w, w) and
     its first ``n`` (≤ 3) derivatives at ``u``, by the quotient rule on
-    :func:`bspline_derivatives`."""
-    h = bspline_derivatives(knots, hom, degree, u, n)
+    :func:`bspline_derivatives` (compiled: one call for both, the same float operations)."""
     if HAVE_NUMBA:
-        return _compiled("_rational")(h)
+        uu = _as_f64(np.asarray(u, dtype=float).reshape(-1))
+        return _compiled("_nurbs_kernel")(_as_f64(knots), _as_f64(hom), int(degree), uu, int(n))
+    h = bspline_derivatives(knots, hom, degree, u, n)
     out = np.zeros((n + 1, h.shape[1], 3))
     W = h[:, :, 3:4]
     A = h[:, :, :3]
@@ -678,10 +710,10 @@ def nurbs_speed(knots: np.ndarray, hom: np.ndarray, degree: int, u: np.ndarray) 
     """(m,): ‖C′(u)‖ of a NURBS (homogeneous control points ``hom`` (N, 4)) at ``u`` (clamped to
     the knot range), bit-identical to the norm of :func:`nurbs_derivatives` (…, 1)[1]."""
     t = np.ascontiguousarray(knots, dtype=float)
-    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     if HAVE_NUMBA:
-        c = np.ascontiguousarray(hom, dtype=float)
-        return _compiled("_speed_kernel")(t, c, int(degree), uu)
+        uu = _as_f64(np.asarray(u, dtype=float).reshape(-1))  # clamped in the kernel
+        return _compiled("_nurbs_speed_kernel")(t, _as_f64(hom), int(degree), uu)
+    uu = np.ascontiguousarray(clamp(np.asarray(u, dtype=float).reshape(-1), t[0], t[-1]))
     return np.linalg.norm(nurbs_derivatives(t, hom, degree, uu, 1)[1], axis=1)
 
 
@@ -898,7 +930,160 @@ def bspline_derivatives(
     return out
 
 
+def _polyline_kernel(x: np.ndarray, seg: np.ndarray, pts: np.ndarray, reach: int) -> np.ndarray:
+    """Distance of each point x[i] to the polyline ``pts``, over its interval seg[i] and the
+    ``reach`` intervals either side (clipped to the polyline): the float operations of
+    ``curves.segment_distances``, then the minimum. Its dot products are numpy's ``einsum`` over
+    three components, which sums (x + z) + y (SIMD pairs); so do these, to give the same bits."""
+    n = x.shape[0]
+    last = pts.shape[0] - 2
+    out = np.empty(n)
+    for i in range(n):
+        best = 0.0
+        for off in range(-reach, reach + 1):
+            k = seg[i] + off
+            if k < 0:
+                k = 0
+            elif k > last:
+                k = last
+            ab0 = pts[k + 1, 0] - pts[k, 0]
+            ab1 = pts[k + 1, 1] - pts[k, 1]
+            ab2 = pts[k + 1, 2] - pts[k, 2]
+            ap0 = x[i, 0] - pts[k, 0]
+            ap1 = x[i, 1] - pts[k, 1]
+            ap2 = x[i, 2] - pts[k, 2]
+            den = (ab0 * ab0 + ab2 * ab2) + ab1 * ab1
+            num = (ap0 * ab0 + ap2 * ab2) + ap1 * ab1
+            t = num / den if den > 0.0 else 0.0
+            if t < 0.0:
+                t = 0.0
+            if t > 1.0:
+                t = 1.0
+            d0 = ap0 - t * ab0
+            d1 = ap1 - t * ab1
+            d2 = ap2 - t * ab2
+            d = math.sqrt((d0 * d0 + d2 * d2) + d1 * d1)
+            if off == -reach or d < best:
+                best = d
+        out[i] = best
+    return out
+
+
+def polyline_distances(
+    x: np.ndarray, seg: np.ndarray, pts: np.ndarray, reach: int = 2
+) -> np.ndarray | None:
+    """(m,): distance of the points ``x`` (m, 3) to the polyline ``pts`` (n+1, 3), each over its
+    interval ``seg`` and the ``reach`` intervals either side (clipped), compiled; None without
+    numba (the caller's numpy form is the reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_polyline_kernel")(
+        np.ascontiguousarray(x, dtype=float),
+        np.ascontiguousarray(seg, dtype=np.int64),
+        np.ascontiguousarray(pts, dtype=float),
+        int(reach),
+    )
+
+
+def _normal_kernel(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rhs: np.ndarray, nc: int, nb: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The inner columns 1..nc-2 of a CSR design matrix B: BᵢᵀBᵢ in upper banded storage
+    (ab[nb - (k - j), k] = A[j, k]) and Bᵢᵀ·rhs, each entry summed over the rows in order from
+    0.0 (as scipy's sparse products do)."""
+    m = nc - 2
+    ab = np.zeros((nb + 1, m))
+    btr = np.zeros((m, rhs.shape[1]))
+    for i in range(indptr.shape[0] - 1):
+        for p in range(indptr[i], indptr[i + 1]):
+            j = indices[p]
+            if j < 1 or j > m:
+                continue
+            bj = data[p]
+            for q in range(indptr[i], indptr[i + 1]):
+                k = indices[q]
+                if k < j or k > m or k - j > nb:
+                    continue
+                ab[nb - (k - j), k - 1] += bj * data[q]
+            for c in range(rhs.shape[1]):
+                btr[j - 1, c] += bj * rhs[i, c]
+    return ab, btr
+
+
+def design_normal_equations(
+    indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, rhs: np.ndarray, nc: int, nb: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(banded BᵢᵀBᵢ (nb+1, nc-2), Bᵢᵀ·rhs (nc-2, d)) of a CSR design matrix with ``nc`` columns
+    (Bᵢ: its inner columns, band ``nb`` at least its own), compiled; None without numba (the
+    caller's sparse products are the reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_normal_kernel")(
+        np.ascontiguousarray(indptr, dtype=np.int64),
+        np.ascontiguousarray(indices, dtype=np.int64),
+        np.ascontiguousarray(data, dtype=float),
+        np.ascontiguousarray(rhs, dtype=float),
+        int(nc),
+        int(nb),
+    )
+
+
+def _penalty_kernel(
+    btb: np.ndarray,
+    btr: np.ndarray,
+    w: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    nc: int,
+    nb: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The penalized normal equations of ``compress._Fitter.solve``: banded BᵀB + DᵀWD and
+    Bᵀr + DᵀW·d (D: the stencil ``c`` on the nc coefficients, rows weighted by ``w``), with the
+    numpy form's float operations in its order."""
+    m = c.shape[0]
+    nw = w.shape[0]
+    full = np.zeros((nb + 1, nc))  # DᵀWD on all coefficients, banded
+    for k in range(m):
+        for q in range(m - k):
+            cq, cqk = c[q], c[q + k]
+            for r in range(nw):
+                full[nb - k, q + k + r] += w[r] * cq * cqk
+    ab = np.empty_like(btb)
+    for i in range(nb + 1):
+        for j in range(nc - 2):
+            ab[i, j] = btb[i, j] + full[i, j + 1]
+    b = btr.copy()
+    for q in range(m):
+        r0 = max(0, 1 - q)
+        r1 = min(nw, nc - 1 - q)
+        for r in range(r0, r1):
+            for col in range(b.shape[1]):
+                b[r + q - 1, col] += c[q] * (w[r] * d[r, col])
+    return ab, b
+
+
+def penalty_system(
+    btb: np.ndarray,
+    btr: np.ndarray,
+    w: np.ndarray,
+    c: np.ndarray,
+    d: np.ndarray,
+    nc: int,
+    nb: int,
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """:func:`_penalty_kernel` compiled; None without numba (the caller's numpy form is the
+    reference)."""
+    if not HAVE_NUMBA:
+        return None
+    return _compiled("_penalty_kernel")(
+        _as_f64(btb), _as_f64(btr), _as_f64(w), _as_f64(c), _as_f64(d), int(nc), int(nb)
+    )
+
+
 _KERNELS = (
+    "_kernel",
+    "_rational",
+    "_clamped",
     "_span",
     "_basis_table",
     "_speed_at",

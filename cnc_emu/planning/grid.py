@@ -95,12 +95,20 @@ def _initial_params(curve, min_points: int) -> tuple[np.ndarray, bool]:
         min_points = BLEND_POINTS
     edges = np.unique(np.concatenate(([u0], curve.breakpoints(), [u1])))
     per = max(4, int(math.ceil(min_points / max(1, len(edges) - 1))))
-    u = np.unique(
-        np.concatenate(
-            [np.linspace(edges[i], edges[i + 1], per + 1) for i in range(len(edges) - 1)]
-        )
-    )
-    return u, True
+    return np.unique(_spans_linspace(edges, per + 1)), True
+
+
+def _spans_linspace(edges: np.ndarray, num: int) -> np.ndarray:
+    """``np.linspace(edges[i], edges[i + 1], num)`` for every i, as rows (the same values: one
+    array call does linspace's arithmetic per row, unless a step is zero)."""
+    lo, hi = edges[:-1], edges[1:]
+    step = (hi - lo) / (num - 1)
+    if len(lo) == 0 or np.any(step == 0.0):
+        return np.array([np.linspace(a, b, num) for a, b in zip(lo, hi)]).reshape(len(lo), num)
+    # np.linspace's own arithmetic: k·step + start, the last point the end itself
+    y = np.arange(num, dtype=float)[None, :] * step[:, None] + lo[:, None]
+    y[:, -1] = hi
+    return y
 
 
 def _segment_params(
@@ -263,6 +271,16 @@ def build_grid(
     """
     ss, segs, us, t1s, t2s, t3s, vbs, vfs = [], [], [], [], [], [], [], []
     caps: list[tuple[int, float]] = []  # (grid index, feed cap)
+    # curvature-jump caps, computed after the loop: the curve's derivatives left of each jump,
+    # right of it (None: a tangent junction, whose right side is in tangent_c2) and the grid
+    # indices they cap
+    jump_l: list[list[np.ndarray]] = []
+    jump_r: list[list[np.ndarray]] = []
+    jump_at: list[np.ndarray] = []
+    # tangent junctions: the grid index capped, and the rows of c_all either side
+    tangent_at: list[int] = []
+    tangent_in: list[int] = []
+    tangent_out: list[int] = []
     n_total = 0
     segments = [path.segments[i] for i in range(first, last + 1)]
     params = _segments_params(
@@ -286,17 +304,16 @@ def build_grid(
         s_loc = s_loc * (c.length / max(s_loc[-1], 1e-300))
         feed = np.full(len(u), seg.feed)
         vb = vb_all[lo:hi].copy()
-        # curvature jumps at inner breakpoints
+        # curvature jumps at inner breakpoints (their caps below, all at once)
         ub = np.asarray(c.breakpoints(), dtype=float) if limits else np.zeros(0)
         if len(ub):
             eps = 1e-9
-            dl = s_derivatives(c.derivatives(ub - eps, 3))[1]
-            dr = s_derivatives(c.derivatives(ub + eps, 3))[1]
+            jump_l.append(c.derivatives(ub - eps, 3))
+            jump_r.append(c.derivatives(ub + eps, 3))
             # the nearest grid point (the first of two equally near ones)
             k = np.clip(np.searchsorted(u, ub), 1, len(u) - 1)
             k = np.where(np.abs(u[k - 1] - ub) <= np.abs(u[k] - ub), k - 1, k)
-            for kk, cap in zip(k.tolist(), curvature_jump_speeds(dl, dr, machine).tolist()):
-                caps.append((n_total + kk, cap))
+            jump_at.append(n_total + k)
         if i > first:
             # the junction point: keep the following segment's geometry, merge the bounds
             j = path.junctions[i - 1]
@@ -306,21 +323,26 @@ def build_grid(
             n_total -= 1
             vb[0] = min(vb[0], prev_vb)
             feed[0] = min(feed[0], prev_feed)
-            t_in = path.segments[i - 1].curve.end_tangent()
+            cap: float | None
             if j.stop:
                 cap = 0.0
             elif j.tangent and not limits:
                 cap = np.inf
             elif j.tangent:
-                pc = path.segments[i - 1].curve
-                c2_in = s_derivatives(pc.derivatives(np.array([pc.interval[1]]), 3))[1][0]
-                cap = curvature_jump_speed(c2_in, c2[0], machine)
+                # the curvature jump across the junction (with the breakpoints' caps below):
+                # C_ss at the previous segment's last point (its end, u1) and at this one's first
+                tangent_at.append(n_total)
+                tangent_in.append(lo - 1)
+                tangent_out.append(lo)
+                cap = None
             else:
                 prev = path.segments[i - 1]
                 tol = prev.blend_tolerance
                 tol = machine.corner_tolerance if tol is None else tol
+                t_in = prev.curve.end_tangent()
                 cap = corner_speed(t_in, c1[0], tol, machine, jerk=limits)
-            caps.append((n_total, cap))
+            if cap is not None:
+                caps.append((n_total, cap))
         ss.append(path.s_start[i] + s_loc)
         segs.append(np.full(len(u), i))
         us.append(u)
@@ -334,6 +356,21 @@ def build_grid(
     vmax = np.concatenate(vbs)
     for k, cap in caps:
         vmax[k] = min(vmax[k], cap)
+    # the curvature-jump caps: C_ss either side of every breakpoint in one chain rule (row by
+    # row: the same values as one at a time), of every tangent junction from c_all
+    lefts, rights, ats = [], [], []
+    if jump_at:
+        lefts.append(s_derivatives([np.concatenate([d[q] for d in jump_l]) for q in range(4)])[1])
+        rights.append(s_derivatives([np.concatenate([d[q] for d in jump_r]) for q in range(4)])[1])
+        ats.append(np.concatenate(jump_at))
+    if tangent_at:
+        lefts.append(c_all[1][tangent_in])
+        rights.append(c_all[1][tangent_out])
+        ats.append(np.asarray(tangent_at))
+    if ats:
+        speeds = curvature_jump_speeds(np.concatenate(lefts), np.concatenate(rights), machine)
+        for kk, cap in zip(np.concatenate(ats).tolist(), speeds.tolist()):
+            vmax[kk] = min(vmax[kk], cap)
     # enforce strict increase (tiny NURBS spans can collapse numerically)
     keep = np.concatenate(([True], np.diff(s) > 1e-12))
     return PathGrid(
@@ -373,18 +410,21 @@ def refine_grid(
     seg_i = grid.seg[idx]
     seg_r = grid.seg[idx + 1]
     u_li = grid.u[idx]
-    u_ri = np.where(
-        seg_i == seg_r,
-        grid.u[idx + 1],
-        np.array([path.segments[k].curve.interval[1] for k in seg_i]),
-    )
+    # an interval that ends at a junction point ends at its own segment's end parameter
+    u_ri = grid.u[idx + 1].copy()
+    cross = seg_i != seg_r
+    if np.any(cross):
+        ks = seg_i[cross]
+        uk = np.unique(ks)
+        ends = np.array([path.segments[int(k)].curve.interval[1] for k in uk], dtype=float)
+        u_ri[cross] = ends[np.searchsorted(uk, ks)]
     reps = counts[idx] - 1
     grade = np.zeros(len(counts), dtype=int) if grading is None else np.asarray(grading)
-    parts = []
-    for r, g in zip(reps, grade[idx]):
-        f = np.arange(1, r + 1) / (r + 1)
-        parts.append(f * f if g > 0 else (1.0 - (1.0 - f) ** 2 if g < 0 else f))
-    frac = np.concatenate(parts)
+    # the fractions k / (r + 1), k = 1..r, of each interval (graded: f², 1 − (1 − f)²)
+    start = np.repeat(np.cumsum(reps) - reps, reps)
+    f = (np.arange(int(np.sum(reps))) - start + 1) / np.repeat(reps + 1, reps)
+    g = np.repeat(grade[idx], reps)
+    frac = np.where(g > 0, f * f, np.where(g < 0, 1.0 - (1.0 - f) ** 2, f))
     seg_l = np.repeat(seg_i, reps)
     u_l = np.repeat(u_li, reps)
     u_m = u_l + frac * (np.repeat(u_ri, reps) - u_l)
@@ -419,6 +459,7 @@ def refine_grid(
     # segment's new points are one slice then, not a mask over all of them
     in_order = bool(np.all(np.diff(seg_l) >= 0))
     bounds = np.searchsorted(seg_l, uniq, side="left"), np.searchsorted(seg_l, uniq, side="right")
+    ders: list[list[np.ndarray]] = []  # the curves' derivatives, segment by segment
     for k, lo_k, hi_k in zip(uniq, *bounds):
         seg = path.segments[int(k)]
         c = seg.curve
@@ -426,7 +467,7 @@ def refine_grid(
             continue
         sel = slice(int(lo_k), int(hi_k)) if in_order else seg_l == k
         um = u_m[sel]
-        c1, c2, c3 = s_derivatives(c.derivatives(um, 3))
+        ders.append(c.derivatives(um, 3))
         step = c.arc_length_between(u_prev[sel], um)
         group = group_all[sel]
         cs = np.cumsum(step)
@@ -435,11 +476,16 @@ def refine_grid(
         new["s"].append(s_left[sel] + (cs - base))
         new["seg"].append(np.full(len(um), int(k)))
         new["u"].append(um)
+        new["v_feed"].append(np.full(len(um), seg.feed))
+    if ders:
+        # the chain rule and the bounds of every curve's new points at once (row by row: the
+        # same values as segment by segment), after the lines' points as s, seg, u above
+        c1, c2, c3 = s_derivatives([np.concatenate([d[q] for d in ders]) for q in range(4)])
+        feeds = np.concatenate(new["v_feed"][1 if lines else 0 :])  # the curves' points' feeds
         new["t1"].append(c1)
         new["t2"].append(c2)
         new["t3"].append(c3)
-        new["vmax"].append(_point_bound(c2, c3, seg.feed, machine, True, geo_jerk))
-        new["v_feed"].append(np.full(len(um), seg.feed))
+        new["vmax"].append(_point_bound(c2, c3, feeds, machine, True, geo_jerk))
     cat = {k: np.concatenate(v) for k, v in new.items()}
     s = np.concatenate((grid.s, cat["s"]))
     order = np.argsort(s, kind="stable")
