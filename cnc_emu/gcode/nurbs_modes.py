@@ -135,6 +135,8 @@ class NurbsModes:
     def continue_block(self, w: dict[str, float], groups: dict, line: int) -> None:
         st = self.fanuc
         assert st is not None
+        if not w:
+            return  # a block of comments only (a MSG, a blank N line) inside the definition
         ex = self.ex
         has_axes = any(a in w for a in AXES)
         for bad in ("I", "J", "L", "Q", "P", "S", "T"):

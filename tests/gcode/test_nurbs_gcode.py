@@ -212,3 +212,14 @@ def test_g5_cubic_and_g5_1_quadratic_splines() -> None:
     assert c2.points == ((20, 0, 0), (22, -4, 0), (29, -1, 0), (30, 0, 0))
     with pytest.raises(GcodeError, match="Cannot use axis values without a g code"):
         parse_string(PRE + "G5.1 X10 Y0 I5 J5\nX20 Y0\n")  # not modal in LinuxCNC
+
+
+def test_comment_only_blocks_inside_a_g6_2_definition_are_skipped() -> None:
+    """A (MSG, ...) or comment-only line between the K blocks is no K block: the definition goes
+    on as without it (it was a KeyError, found by the fuzz test)."""
+    lines = CUBIC.splitlines()
+    with_msg = "\n".join(lines[:4] + ["(MSG, halfway)", "(a comment)"] + lines[4:]) + "\n"
+    a, b = nurbs(CUBIC), nurbs(with_msg)
+    assert (a.knots, a.points, a.weights) == (b.knots, b.points, b.weights)
+    with pytest.raises(GcodeError, match="incomplete"):
+        parse_string(PRE + "G6.2 P4 K0 X0 Y0 Z0 R1\nK0 X10 Y20 Z1 R2\n(MSG, x)\nG1 X5\n")
