@@ -16,8 +16,10 @@ end nearer the higher corner, so they follow a monotone bound from below.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import peak_prominences
@@ -861,6 +863,18 @@ def _changed_crossings(
     changed since ``prev``, and spans of ``prev`` that crossed (the same runs, in the same
     order, as testing every span)."""
     ci = plan.ci
+    if jit.HAVE_NUMBA and plan.profile.pieces > 0:
+        if prev is None:
+            cp, prows, gvp, s_hit = ci[:0], plan.rows[:0], gv, np.zeros(0)
+        else:
+            cp, prows, gvp = prev.ci, prev.rows, gv_prev
+            s_hit = np.asarray([c[2] for c in prev_cross], dtype=float)
+        p = plan.profile
+        runs = _fused("_cross_kernel")(
+            gs, gv, gvp, ci, plan.anchors, plan.rows, p.s, p.v, p.a, p.j, plan.dt,
+            prev is not None, cp, prows, s_hit, 2 * CROSS_TOL,
+        )  # fmt: skip
+        return [tuple(r) for r in runs.tolist()]
     if prev is None:
         todo = np.arange(len(ci) - 1)
         return _crossings(
@@ -891,6 +905,153 @@ def _changed_crossings(
     pieces = _ranges(lo, hi)
     points = _ranges(ci[todo] + 1, ci[todo + 1])
     return _crossings(plan.profile, gs, gv, plan.dt, pieces, points)
+
+
+def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_prev, cp, prows,
+                  s_hit, tol2):  # fmt: skip
+    # numba kernel of _changed_crossings: which spans to test, then _crossings on them
+    n = ci.shape[0] - 1
+    todo = np.ones(n, dtype=np.bool_)
+    if has_prev:
+        ncp = cp.shape[0]
+        hit = np.zeros(ncp, dtype=np.bool_)
+        gcp = np.empty(ncp)
+        for q in range(ncp):
+            gcp[q] = gs[cp[q]]
+        for h in range(s_hit.shape[0]):
+            kp = np.searchsorted(gcp, s_hit[h], side="right") - 1
+            kp = min(max(kp, 0), ncp - 2)
+            hit[kp] = True
+        moved = np.zeros(gv.shape[0] + 1, dtype=np.int64)
+        for i in range(gv.shape[0]):
+            moved[i + 1] = moved[i] + (1 if gv[i] != gv_prev[i] else 0)
+        jmax = max(ncp - 2, 0)
+        for k in range(n):
+            jk = np.searchsorted(cp, ci[k])
+            jk = min(max(jk, 0), jmax)
+            same = cp[jk] == ci[k] and cp[min(jk + 1, ncp - 1)] == ci[k + 1]
+            if same:
+                r = min(jk, prows.shape[0] - 1)
+                for m in range(rows.shape[1]):
+                    if rows[k, m] != prows[r, m]:
+                        same = False
+                        break
+            same = same and moved[ci[k + 1] + 1] == moved[ci[k]] and not hit[jk]
+            todo[k] = not same
+    # the pieces and the inner grid points of the spans to test
+    npc = 0
+    nq = 0
+    for k in range(n):
+        if todo[k]:
+            npc += anchors[k + 1] - anchors[k]
+            nq += max(ci[k + 1] - ci[k] - 1, 0)
+    sel = np.empty(npc, dtype=np.int64)
+    gq = np.empty(nq)
+    i = 0
+    q = 0
+    for k in range(n):
+        if todo[k]:
+            for m in range(anchors[k], anchors[k + 1]):
+                sel[i] = m
+                i += 1
+            for g in range(ci[k] + 1, ci[k + 1]):
+                gq[q] = gs[g]
+                q += 1
+    # probe_profile(per_interval=3, min_per_piece=6) on the pieces
+    counts = np.empty(npc, dtype=np.int64)
+    h = np.empty(npc)
+    for i in range(npc):
+        first = np.searchsorted(gs, ps[sel[i]], side="left")
+        last = np.searchsorted(gs, ps[sel[i] + 1], side="right")
+        counts[i] = min(max(3 * (last - first + 1), 6), 100000)
+        h[i] = dt[sel[i]]
+    s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
+    # velocity_at_s at the grid points
+    npcs = pj.shape[0]
+    sq = np.empty(nq)
+    hq, s0q, v0q, a0q, jq = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
+    for q in range(nq):
+        x = gq[q]
+        if x < ps[0]:
+            x = ps[0]
+        if x > ps[-1]:
+            x = ps[-1]
+        sq[q] = x
+        kq = np.searchsorted(ps, x, side="right") - 1
+        kq = min(max(kq, 0), npcs - 1)
+        hq[q], s0q[q], v0q[q], a0q[q], jq[q] = dt[kq], ps[kq], pv[kq], pa[kq], pj[kq]
+    v2 = _nb_invert(sq, hq, s0q, v0q, a0q, jq)
+    # the samples, then the grid points, in a stable sort by s: a merge where both are sorted
+    m1 = s1.shape[0]
+    s = np.empty(m1 + nq)
+    v = np.empty(m1 + nq)
+    ordered = True
+    for i in range(1, m1):
+        if s1[i] < s1[i - 1]:
+            ordered = False
+            break
+    if ordered:  # gq is sorted (spans in order, inner grid points)
+        i = 0
+        q = 0
+        for o in range(m1 + nq):
+            if q >= nq or (i < m1 and not gq[q] < s1[i]):
+                s[o], v[o] = s1[i], v1[i]
+                i += 1
+            else:
+                s[o], v[o] = gq[q], v2[q]
+                q += 1
+    else:
+        s[:m1] = s1
+        s[m1:] = gq
+        v[:m1] = v1
+        v[m1:] = v2
+        order = np.argsort(s, kind="mergesort")
+        s = s[order]
+        v = v[order]
+    # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
+    # g with gs[g] <= x < gs[g + 1] only moves on)
+    ng = gs.shape[0]
+    b2 = np.empty(s.shape[0])
+    g = 0
+    for i in range(s.shape[0]):
+        x = s[i]
+        if x < gs[0]:
+            b2[i] = gv[0] * gv[0]
+        elif x > gs[ng - 1]:
+            b2[i] = gv[ng - 1] * gv[ng - 1]
+        else:
+            while g + 1 < ng and gs[g + 1] <= x:
+                g += 1
+            if g >= ng - 1 or gs[g] == x:
+                b2[i] = gv[g] * gv[g]
+            else:
+                y0 = gv[g] * gv[g]
+                y1 = gv[g + 1] * gv[g + 1]
+                b2[i] = (y1 - y0) / (gs[g + 1] - gs[g]) * (x - gs[g]) + y0
+    # the runs of consecutive samples above the bound
+    out = np.empty((0, 4))
+    runs = []
+    i = 0
+    ns = s.shape[0]
+    while i < ns:
+        if not v[i] * v[i] > b2[i] * (1.0 + tol2) + 1e-12:
+            i += 1
+            continue
+        a = i
+        best = -1.0
+        kb = i
+        while i < ns and v[i] * v[i] > b2[i] * (1.0 + tol2) + 1e-12:
+            r = v[i] / np.sqrt(max(b2[i], 1e-300))
+            if r > best:  # the first of the largest (np.argmax)
+                best = r
+                kb = i
+            i += 1
+        runs.append((s[kb], best, s[a], s[i - 1]))
+    if len(runs):
+        out = np.empty((len(runs), 4))
+        for r in range(len(runs)):
+            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = runs[r]
+    return out
 
 
 def _crossed_spans(plan: _CornerPlan, gs: np.ndarray, cross: list) -> set[int]:
@@ -928,34 +1089,30 @@ def _plan_corners(
     (spans between two corners of ``stair``, and the spans that start at a corner of
     ``low_from``, cruise at their lower speed)."""
     ci = np.asarray(sorted(corner_set), dtype=int)
-    s_c = gs[ci]
     v_c = gv[ci].copy()
-    dist = np.diff(s_c)
     if span_limits is not None:
         am, jm = span_limits(ci)
     else:
-        am, jm = _per_pair(am, len(dist)), _per_pair(jm, len(dist))
-    is_added = np.zeros(len(gs), dtype=bool)
-    is_added[np.fromiter(added, int, len(added))] = True
-    hard = ~is_added[ci]
+        am, jm = _per_pair(am, len(ci) - 1), _per_pair(jm, len(ci) - 1)
+    hard = ~_mask(len(gs), added)[ci]
+    low = None
+    if stair or low_from:
+        # between two staircase corners the feed must stay at the lower corner's speed (that
+        # is the staircase's guarantee); elsewhere a plain span cruises at its higher speed
+        at = _mask(len(gs), stair)[ci]
+        low = (at[:-1] & at[1:]) | _mask(len(gs), low_from)[ci[:-1]]
+    if jit.HAVE_NUMBA and len(ci) > 1:
+        return _plan_compiled(gs, gv, ci, v_c, hard, am, jm, merge, fixed_start, low)
+    s_c = gs[ci]
+    dist = np.diff(s_c)
     if merge == "scan":
         v_c, merged = scan_reachable(v_c, dist, am, jm)
         merged &= hard  # count the corners of the bound only, not added limiting points
     else:
         # Algorithm 1 on the corners of the bound; added limiting points are then made
         # consistent by the reachability scan (which also guarantees every pair fits)
-        hard[0] = hard[-1] = True
-        hk = np.flatnonzero(hard)
-        fixed = np.zeros(len(hk), dtype=bool)
-        fixed[0] = fixed_start
-        # a pair of corners of the bound spans one or more spans: their smallest limits
-        am_h = np.minimum.reduceat(am, hk[:-1]) if len(hk) > 1 else am[:0]
-        jm_h = np.minimum.reduceat(jm, hk[:-1]) if len(hk) > 1 else jm[:0]
-        v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am_h, jm_h, fixed)
-        v_c[hk] = v_h
+        merged = _paper_merge(v_c, s_c, hard, am, jm, fixed_start)
         v_c, _ = scan_reachable(v_c, dist, am, jm)
-        merged = np.zeros(len(ci), dtype=bool)
-        merged[hk] = merged_h
     # boundary value F_m: the largest bound at grid points between two corners
     fm = np.maximum(v_c[:-1], v_c[1:])
     inner = np.flatnonzero(np.diff(ci) > 1)
@@ -965,14 +1122,165 @@ def _plan_corners(
         tops = np.maximum.reduceat(gv, np.stack((ci[inner] + 1, ci[inner + 1])).T.ravel())[::2]
         fm[inner] = np.maximum(fm[inner], tops)
     peaks = _reachable_peaks(v_c[:-1], v_c[1:], dist, fm, am, jm)
-    low = None
-    if stair or low_from:
-        # between two staircase corners the feed must stay at the lower corner's speed (that
-        # is the staircase's guarantee); elsewhere a plain span cruises at its higher speed
-        at = np.isin(ci, np.fromiter(stair or (), int))
-        low = (at[:-1] & at[1:]) | np.isin(ci[:-1], np.fromiter(low_from or (), int))
     prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low)
     return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
+
+
+def _paper_merge(
+    v_c: np.ndarray,
+    s_c: np.ndarray,
+    hard: np.ndarray,
+    am: np.ndarray,
+    jm: np.ndarray,
+    fixed_start: bool,
+) -> np.ndarray:
+    """Algorithm 1 on the corners of the bound (``hard``; the ends count as such): lowers
+    ``v_c`` in place and returns the corners it lowered."""
+    hard = hard.copy()
+    hard[0] = hard[-1] = True
+    hk = np.flatnonzero(hard)
+    fixed = np.zeros(len(hk), dtype=bool)
+    fixed[0] = fixed_start
+    # a pair of corners of the bound spans one or more spans: their smallest limits
+    am_h = np.minimum.reduceat(am, hk[:-1]) if len(hk) > 1 else am[:0]
+    jm_h = np.minimum.reduceat(jm, hk[:-1]) if len(hk) > 1 else jm[:0]
+    v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am_h, jm_h, fixed)
+    v_c[hk] = v_h
+    merged = np.zeros(len(v_c), dtype=bool)
+    merged[hk] = merged_h
+    return merged
+
+
+def _plan_compiled(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    ci: np.ndarray,
+    v_c: np.ndarray,
+    hard: np.ndarray,
+    am: np.ndarray,
+    jm: np.ndarray,
+    merge: str,
+    fixed_start: bool,
+    low: np.ndarray | None,
+) -> _CornerPlan:
+    """:func:`_plan_corners` after its corner set: the scan, the peaks and the spans in one
+    numba kernel (:func:`_plan_kernel`: the same float operations as the reference)."""
+    n = len(ci) - 1
+    if merge != "scan":
+        merged = _paper_merge(v_c, gs[ci], hard, am, jm, fixed_start)  # lowers v_c
+    lowc = np.zeros(n, dtype=np.bool_) if low is None else np.asarray(low, dtype=np.bool_)
+    out = _fused("_plan_kernel")(
+        gs,
+        gv,
+        ci,
+        v_c,
+        np.ascontiguousarray(am, dtype=float),
+        np.ascontiguousarray(jm, dtype=float),
+        lowc,
+    )
+    v_out, dt, rows, anchors, t, s, v, a, j = out
+    if merge == "scan":
+        merged = (v_out < v_c) & hard  # the corners of the bound only, not limiting points
+    prof = FeedProfile(t=t, s=s, v=v, a=a, j=j)
+    return _CornerPlan(prof, anchors, ci, v_out, merged, rows, dt)
+
+
+def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc):  # numba kernel of _plan_corners' plan
+    n = ci.shape[0] - 1
+    s_c = np.empty(n + 1)
+    for k in range(n + 1):
+        s_c[k] = gs[ci[k]]
+    dist = np.empty(n)
+    for k in range(n):
+        dist[k] = s_c[k + 1] - s_c[k]
+    v_c = _nb_scan(v_in.copy(), dist, am, jm)  # scan_reachable
+    # F_m: the largest bound at the grid points between two corners, at least the corners
+    fm = np.empty(n)
+    for k in range(n):
+        f = v_c[k] if v_c[k] >= v_c[k + 1] else v_c[k + 1]
+        for i in range(ci[k] + 1, ci[k + 1]):
+            if gv[i] > f:
+                f = gv[i]
+        fm[k] = f
+    v1 = v_c[:-1].copy()
+    v2 = v_c[1:].copy()
+    vp = _nb_peaks(v1, v2, dist, fm, am, jm)
+    force = np.zeros(n, dtype=np.bool_)
+    dt, jj, s0, v0, a0, tiny = _nb_spans(s_c, v_c, am, jm, lowc, vp, force)
+    nt = 0
+    for k in range(n):
+        if tiny[k]:
+            nt += 1
+    if nt > 0:
+        # cannot cruise at rest: a bell with a tiny peak instead (as _spans_compiled)
+        t1, t2, td, th = np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt)
+        ta, tj = np.empty(nt), np.empty(nt)
+        q = 0
+        for k in range(n):
+            if tiny[k]:
+                t1[q], t2[q], td[q] = v1[k], v2[k], dist[k]
+                th[q] = (v1[k] if v1[k] >= v2[k] else v2[k]) * 4 + 1.0
+                ta[q], tj[q] = am[k], jm[k]
+                q += 1
+        vt = _nb_peaks(t1, t2, td, th, ta, tj)
+        vp = vp.copy()
+        q = 0
+        for k in range(n):
+            if tiny[k]:
+                vp[k] = vt[q]
+                q += 1
+        dt, jj, s0, v0, a0, _ = _nb_spans(s_c, v_c, am, jm, lowc, vp, tiny)
+    # _flatten_spans: the used slots (dt > 0) in order, the corner states snapped
+    anchors = np.zeros(n + 1, dtype=np.int64)
+    for k in range(n):
+        c = 0
+        for m in range(9):
+            if dt[k, m] > 0.0:
+                c += 1
+        anchors[k + 1] = anchors[k] + c
+    total = anchors[n]
+    d = np.empty(total)
+    s = np.empty(total + 1)
+    v = np.empty(total + 1)
+    a = np.empty(total)
+    j = np.empty(total)
+    i = 0
+    for k in range(n):
+        for m in range(9):
+            if dt[k, m] > 0.0:
+                d[i], s[i], v[i], a[i], j[i] = dt[k, m], s0[k, m], v0[k, m], a0[k, m], jj[k, m]
+                i += 1
+    s[total] = s_c[n]
+    v[total] = v_c[n]
+    for k in range(n + 1):
+        s[anchors[k]] = s_c[k]
+        v[anchors[k]] = v_c[k]
+    t = np.empty(total + 1)
+    t[0] = 0.0
+    acc = 0.0
+    for i in range(total):
+        acc += d[i]
+        t[i + 1] = acc
+    for i in range(total + 1):
+        if not v[i] >= 0.0:
+            v[i] = 0.0
+    rows = np.empty((n, 45))
+    for k in range(n):
+        for m in range(9):
+            rows[k, m] = dt[k, m]
+            rows[k, 9 + m] = jj[k, m]
+            rows[k, 18 + m] = s0[k, m]
+            rows[k, 27 + m] = v0[k, m]
+            rows[k, 36 + m] = a0[k, m]
+    return v_c, d, rows, anchors, t, s, v, a, j
+
+
+def _mask(n: int, points: set[int] | None) -> np.ndarray:
+    """A mask of ``n`` grid points, True at ``points``."""
+    out = np.zeros(n, dtype=bool)
+    if points:
+        out[np.fromiter(points, int, len(points))] = True
+    return out
 
 
 def _limiting_points(
@@ -1028,6 +1336,43 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
             if hi == n:
                 return n - 1
             i = hi - 1
+
+
+# the helpers the fused kernels call, by these names (numba resolves them in the module's
+# globals): the Python functions until :func:`_fused` binds their compiled versions
+_nb_scan = _scan_kernel
+_nb_peaks = _peak_kernel
+_nb_spans = _spans_kernel
+_nb_probe = _probe_kernel
+_nb_invert = _invert_pieces
+_FUSED: dict[str, Any] = {}
+_FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
+
+
+def _fused(name: str) -> Any:
+    """The numba-compiled kernel ``name`` of this module that calls the other kernels (their
+    compiled versions are bound to the ``_nb_*`` names first; ``cache=True``)."""
+    fn = _FUSED.get(name)
+    if fn is None:
+        with _FUSED_LOCK:
+            fn = _FUSED.get(name)
+            if fn is not None:
+                return fn
+            from numba import njit
+
+            g = globals()
+            if not _FUSED:
+                for helper, kernel in (
+                    ("_nb_scan", _scan_kernel),
+                    ("_nb_peaks", _peak_kernel),
+                    ("_nb_spans", _spans_kernel),
+                    ("_nb_probe", _probe_kernel),
+                    ("_nb_invert", _invert_pieces),
+                ):
+                    g[helper] = njit(cache=True, nogil=True)(kernel)
+            fn = njit(cache=True, nogil=True)(g[name])
+            _FUSED[name] = fn
+    return fn
 
 
 _SCAN = jit.lazy_njit(_scan_kernel)
