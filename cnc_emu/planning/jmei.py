@@ -799,7 +799,7 @@ def jmei(
         corner_set |= new
         added |= new
         plan = _plan_corners(
-            gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair
+            gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, None, plan
         )
     if stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
@@ -807,8 +807,9 @@ def jmei(
         if cross:
             low_from = {int(plan.ci[k]) for k in _crossed_spans(plan, gs, cross)}
             plan = _plan_corners(
-                gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, low_from
-            )
+                gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair,
+                low_from, plan,
+            )  # fmt: skip
     return JmeiResult(
         profile=plan.profile,
         corners=len(base),
@@ -846,6 +847,9 @@ class _CornerPlan:
     merged: np.ndarray
     rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
     dt: np.ndarray  # piece durations
+    # the compiled plan's peak bisections per span (inputs, path, converged step, highest
+    # fits), taken over by the next plan for the spans whose inputs are the same
+    peaks: tuple | None = None
 
 
 def _changed_crossings(
@@ -1084,10 +1088,12 @@ def _plan_corners(
     span_limits: SpanLimits | None = None,
     stair: set[int] | None = None,
     low_from: set[int] | None = None,
+    prev: _CornerPlan | None = None,
 ) -> _CornerPlan:
     """Corner speeds (Algorithm 1 / scan), peaks (Algorithm 2) and the bells for one corner set
     (spans between two corners of ``stair``, and the spans that start at a corner of
-    ``low_from``, cruise at their lower speed)."""
+    ``low_from``, cruise at their lower speed). ``prev``: the last plan of the same bound, whose
+    peak bisections the compiled plan takes over where a span and its inputs are the same."""
     ci = np.asarray(sorted(corner_set), dtype=int)
     v_c = gv[ci].copy()
     if span_limits is not None:
@@ -1102,7 +1108,7 @@ def _plan_corners(
         at = _mask(len(gs), stair)[ci]
         low = (at[:-1] & at[1:]) | _mask(len(gs), low_from)[ci[:-1]]
     if jit.HAVE_NUMBA and len(ci) > 1:
-        return _plan_compiled(gs, gv, ci, v_c, hard, am, jm, merge, fixed_start, low)
+        return _plan_compiled(gs, gv, ci, v_c, hard, am, jm, merge, fixed_start, low, prev)
     s_c = gs[ci]
     dist = np.diff(s_c)
     if merge == "scan":
@@ -1162,6 +1168,7 @@ def _plan_compiled(
     merge: str,
     fixed_start: bool,
     low: np.ndarray | None,
+    prev: _CornerPlan | None,
 ) -> _CornerPlan:
     """:func:`_plan_corners` after its corner set: the scan, the peaks and the spans in one
     numba kernel (:func:`_plan_kernel`: the same float operations as the reference)."""
@@ -1169,6 +1176,11 @@ def _plan_compiled(
     if merge != "scan":
         merged = _paper_merge(v_c, gs[ci], hard, am, jm, fixed_start)  # lowers v_c
     lowc = np.zeros(n, dtype=np.bool_) if low is None else np.asarray(low, dtype=np.bool_)
+    if prev is None or prev.peaks is None:
+        none = np.zeros(0, dtype=np.bool_)
+        pc = (ci[:0], np.zeros((0, 6)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_), none)
+    else:
+        pc = (prev.ci, *prev.peaks)
     out = _fused("_plan_kernel")(
         gs,
         gv,
@@ -1177,15 +1189,17 @@ def _plan_compiled(
         np.ascontiguousarray(am, dtype=float),
         np.ascontiguousarray(jm, dtype=float),
         lowc,
+        *pc,
     )
-    v_out, dt, rows, anchors, t, s, v, a, j = out
+    v_out, dt, rows, anchors, t, s, v, a, j, peaks = out
     if merge == "scan":
         merged = (v_out < v_c) & hard  # the corners of the bound only, not limiting points
     prof = FeedProfile(t=t, s=s, v=v, a=a, j=j)
-    return _CornerPlan(prof, anchors, ci, v_out, merged, rows, dt)
+    return _CornerPlan(prof, anchors, ci, v_out, merged, rows, dt, peaks)
 
 
-def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc):  # numba kernel of _plan_corners' plan
+def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, prev_done, prev_ok):
+    # numba kernel of _plan_corners' plan (prev_*: the peaks' bisections of the last plan)
     n = ci.shape[0] - 1
     s_c = np.empty(n + 1)
     for k in range(n + 1):
@@ -1204,7 +1218,46 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc):  # numba kernel of _plan_corne
         fm[k] = f
     v1 = v_c[:-1].copy()
     v2 = v_c[1:].copy()
-    vp = _nb_peaks(v1, v2, dist, fm, am, jm)
+    # _nb_peaks(v1, v2, dist, fm, am, jm) from each span's bisection path, taken over from the
+    # last plan where the span and its inputs are the same
+    p_in = np.empty((n, 6))
+    p_path = np.empty((n, 65))
+    p_done = np.empty((n, 65), dtype=np.bool_)
+    p_ok = np.empty(n, dtype=np.bool_)
+    ncp = prev_ci.shape[0]
+    for k in range(n):
+        p_in[k, 0], p_in[k, 1], p_in[k, 2] = v1[k], v2[k], dist[k]
+        p_in[k, 3], p_in[k, 4], p_in[k, 5] = fm[k], am[k], jm[k]
+        r = -1
+        if ncp >= 2:
+            jk = np.searchsorted(prev_ci, ci[k])
+            if jk < ncp - 1 and prev_ci[jk] == ci[k] and prev_ci[jk + 1] == ci[k + 1]:
+                r = jk
+                for m in range(6):
+                    if p_in[k, m] != prev_in[jk, m]:
+                        r = -1
+                        break
+        if r >= 0:
+            p_path[k], p_done[k], p_ok[k] = prev_path[r], prev_done[r], prev_ok[r]
+        else:
+            x = p_in[k]
+            p_ok[k] = _nb_peak_path(x[0], x[1], x[2], x[3], x[4], x[5], p_path[k], p_done[k])
+    # the batch stops after the first step at which every span has converged (or after 64)
+    steps = 64
+    for it in range(1, 65):
+        every = True
+        for k in range(n):
+            if not p_done[k, it]:
+                every = False
+                break
+        if every:
+            steps = it
+            break
+    vp = np.empty(n)
+    for k in range(n):
+        lo = v1[k] if v1[k] >= v2[k] else v2[k]
+        hi = fm[k] if fm[k] >= lo else lo
+        vp[k] = hi if p_ok[k] else p_path[k, steps]
     force = np.zeros(n, dtype=np.bool_)
     dt, jj, s0, v0, a0, tiny = _nb_spans(s_c, v_c, am, jm, lowc, vp, force)
     nt = 0
@@ -1272,7 +1325,52 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc):  # numba kernel of _plan_corne
             rows[k, 18 + m] = s0[k, m]
             rows[k, 27 + m] = v0[k, m]
             rows[k, 36 + m] = a0[k, m]
-    return v_c, d, rows, anchors, t, s, v, a, j
+    return v_c, d, rows, anchors, t, s, v, a, j, (p_in, p_path, p_done, p_ok)
+
+
+def _peak_path(x1, x2, d, vmax, ai, ji, path, done):
+    """One span of :func:`_peak_kernel`: whether its highest peak fits (returned), the
+    bisection's lower end ``path[k]`` after k steps and ``done[k]``, whether it has converged
+    then (k = 1..64). The batch kernel stops after the first step at which all its spans have
+    converged and returns each span's lower end there: the same result from these paths."""
+    eps4 = 4.0 * 2.220446049250313e-16
+    lo = x1 if x1 >= x2 else x2
+    hi = vmax if vmax >= lo else lo
+    a = lo
+    b = hi
+    ok = False
+    r = ai * ai / ji
+    path[0] = a
+    done[0] = False
+    for it in range(65):
+        vp = hi if it == 0 else 0.5 * (a + b)
+        dv = abs(vp - x1)
+        if dv > r:
+            up = 0.5 * (x1 + vp) * (ai / ji + dv / max(ai, 1e-300))
+        else:
+            up = (x1 + vp) * np.sqrt(dv / ji)
+        dv = abs(x2 - vp)
+        if dv > r:
+            down = 0.5 * (vp + x2) * (ai / ji + dv / max(ai, 1e-300))
+        else:
+            down = (vp + x2) * np.sqrt(dv / ji)
+        fits = up + down <= d
+        if it == 0:
+            ok = fits
+            continue
+        a0, b0 = a, b
+        if fits:
+            a = vp
+        else:
+            b = vp
+        path[it] = a
+        done[it] = b - a <= eps4 * b
+        if a == a0 and b == b0:  # stuck: the same state from here on
+            for k in range(it + 1, 65):
+                path[k] = a
+                done[k] = done[it]
+            break
+    return ok
 
 
 def _mask(n: int, points: set[int] | None) -> np.ndarray:
@@ -1345,6 +1443,7 @@ _nb_peaks = _peak_kernel
 _nb_spans = _spans_kernel
 _nb_probe = _probe_kernel
 _nb_invert = _invert_pieces
+_nb_peak_path = _peak_path
 _FUSED: dict[str, Any] = {}
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 
@@ -1368,6 +1467,7 @@ def _fused(name: str) -> Any:
                     ("_nb_spans", _spans_kernel),
                     ("_nb_probe", _probe_kernel),
                     ("_nb_invert", _invert_pieces),
+                    ("_nb_peak_path", _peak_path),
                 ):
                     g[helper] = njit(cache=True, nogil=True)(kernel)
             fn = njit(cache=True, nogil=True)(g[name])
