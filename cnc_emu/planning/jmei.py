@@ -775,6 +775,9 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
+    room = getattr(span_limits, "kernel_args", None) if span_limits is not None else ()
+    if jit.HAVE_NUMBA and merge == "scan" and room is not None and len(gs) > 1:
+        return _jmei_compiled(gs, gv, base, corner_set, am, jm, room)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     prev: _CornerPlan | None = None
@@ -821,6 +824,216 @@ def jmei(
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
     )
+
+
+def _jmei_compiled(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    base: np.ndarray,
+    corner_set: set[int],
+    am: float,
+    jm: float,
+    room: tuple,
+) -> JmeiResult:
+    """:func:`jmei`'s crossing loop with the scan merge in one numba kernel (:func:`_loop_kernel`,
+    the same steps and float operations as the Python loop). ``room``: the arrays of
+    :func:`cnc_emu.planning.pipeline.axis_room`'s span limits (``kernel_args``), or () for the
+    constant ``am``, ``jm``."""
+    n = len(gs)
+    corner = _mask(n, corner_set)
+    if room:
+        room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded = room
+        lim = (room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded, True)
+    else:
+        z1, z2 = np.zeros(0), np.zeros((0, 1))
+        lim = (z1, z2, z2, z2, z2, np.zeros(1), float(am), float(jm), 0.0, 0.0, False, False)
+    gs = np.ascontiguousarray(gs, dtype=float)
+    out = _fused("_loop_kernel")(gs, gv, corner, *lim, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+    ci, v_c, merged, anchors, t, s, v, a, j, n_added = out
+    return JmeiResult(
+        profile=FeedProfile(t=t, s=s, v=v, a=a, j=j),
+        corners=len(base),
+        corners_merged=int(np.sum(merged)),
+        corners_added=int(n_added),
+        corner_s=gs[ci],
+        corner_v=v_c,
+        corner_piece=anchors,
+        found_s=gs[base],
+        merged_s=gs[ci][merged],
+    )
+
+
+def _room_kernel(ci, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded):
+    # numba kernel of pipeline.axis_room's span limits (the same float operations)
+    n = ci.shape[0] - 1
+    am = np.empty(n)
+    jm = np.empty(n)
+    na = room_a.shape[0]
+    for k in range(n):
+        hi = ci[k + 1] if k < n - 1 else na  # np.minimum.reduceat: the last block to the end
+        x = room_a[ci[k]]
+        for i in range(ci[k] + 1, hi):
+            if room_a[i] < x:
+                x = room_a[i]
+        am[k] = min(max(x, floor_a), top_a)
+        if not bounded:
+            jm[k] = floor_j
+            continue
+        y = np.inf
+        for i in range(ci[k], ci[k + 1]):
+            for ax in range(t1.shape[1]):
+                r = (jl[ax] - g3[i, ax] - g2[i, ax] * am[k]) * inv_t[i, ax]
+                if t1[i, ax] > 1e-12 and r < y:
+                    y = r
+        jm[k] = min(max(y, floor_j), top_j)
+    return am, jm
+
+
+def _plan_step(gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
+               floor_a, floor_j, top_a, top_j, bounded, exact, p_ci, pk):  # fmt: skip
+    # _plan_corners on masks (numba): the corner indices, their bound and the plan
+    ci = np.flatnonzero(corner)
+    if exact:
+        am, jm = _nb_room(ci, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j,
+                          bounded)  # fmt: skip
+    else:
+        am = np.full(ci.shape[0] - 1, floor_a)
+        jm = np.full(ci.shape[0] - 1, floor_j)
+    v_in = np.empty(ci.shape[0])
+    for k in range(ci.shape[0]):
+        v_in[k] = gv[ci[k]]
+    lowc = np.zeros(ci.shape[0] - 1, dtype=np.bool_)
+    if any_stair:
+        for k in range(ci.shape[0] - 1):
+            lowc[k] = (stair[ci[k]] and stair[ci[k + 1]]) or low_from[ci[k]]
+    out = _nb_plan(gs, gv, ci, v_in, am, jm, lowc, p_ci, pk[0], pk[1], pk[2], pk[3])
+    return ci, v_in, out
+
+
+def _limit_kernel(gs, gv, cross, corner, stride, new):
+    # numba kernel of _limiting_points: marks the new points in `new`, returns their count
+    n = gv.shape[0]
+    count = 0
+    for r in range(cross.shape[0]):
+        s_star = cross[r, 0]
+        a = np.searchsorted(gs, cross[r, 2])
+        b = np.searchsorted(gs, cross[r, 3])
+        k = min(max(np.searchsorted(gs, s_star), 1), n - 1)
+        if not abs(gs[k] - s_star) < abs(gs[k - 1] - s_star):
+            k -= 1  # the nearer of the two grid points around the worst point
+        if stride and b - a > 2:
+            step = max(1, (b - a) // RUN_CORNERS)
+            for i in range(a, b, step):
+                if not corner[i] and not new[i]:
+                    new[i] = True
+                    count += 1
+        # extend over a flat stretch of the bound (_flat_end both ways)
+        lim = gv[k] * (1.0 + 1e-3)
+        lo = k
+        while lo - 1 >= 0 and gv[lo - 1] <= lim:
+            lo -= 1
+        hi = k
+        while hi + 1 < n and gv[hi + 1] <= lim:
+            hi += 1
+        for i in (k, lo, hi):
+            if not corner[i] and not new[i]:
+                new[i] = True
+                count += 1
+    return count
+
+
+def _stair_kernel(gs, gv, cross, stair, new, pad):
+    # numba kernel of _staircase (lowers gv in place, marks its points in `stair` and `new`)
+    n = gv.shape[0]
+    for r in range(cross.shape[0]):
+        ia = max(np.searchsorted(gs, cross[r, 2]) - pad, 1)
+        ib = min(np.searchsorted(gs, cross[r, 3]) + pad, n - 2)
+        if ib < ia:
+            continue
+        low = np.empty(ib - ia + 1)
+        for k in range(ia, ib + 1):
+            x = gv[k - 1] if gv[k - 1] <= gv[k] else gv[k]
+            low[k - ia] = x if x <= gv[k + 1] else gv[k + 1]
+        for k in range(ia, ib + 1):
+            gv[k] = low[k - ia]
+            stair[k] = True
+            new[k] = True
+
+
+def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j,
+                 bounded, exact, max_iter, stride_after, tol2):  # fmt: skip
+    # numba kernel of jmei's crossing loop with the scan merge: the same steps as the Python
+    # loop, on masks of the grid points instead of sets
+    n = gs.shape[0]
+    corner = corner.copy()
+    added = np.zeros(n, dtype=np.bool_)
+    stair = np.zeros(n, dtype=np.bool_)
+    low_from = np.zeros(n, dtype=np.bool_)
+    any_stair = False
+    none = (np.zeros((0, 6)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
+            np.zeros(0, np.bool_))  # fmt: skip
+    ci, v_in, out = _nb_plan_step(
+        gs, gv, corner, stair, low_from, False, room_a, t1, inv_t, g3, g2, jl, floor_a,
+        floor_j, top_a, top_j, bounded, exact, np.zeros(0, np.int64), none,
+    )  # fmt: skip
+    gv_prev = gv.copy()
+    cross = np.zeros((0, 4))
+    has_prev = False
+    p_ci = ci
+    p_rows = out[2]
+    for it in range(max_iter):
+        v_c, d, rows, anchors, t, s, v, a, j, pk = out
+        if j.shape[0] == 0:
+            break
+        cross = _nb_cross(gs, gv, gv_prev, ci, anchors, rows, s, v, a, j, d, has_prev, p_ci,
+                          p_rows, cross[:, 2].copy(), tol2)  # fmt: skip
+        if cross.shape[0] == 0:
+            break
+        has_prev = True
+        p_ci, p_rows = ci, rows
+        gv_prev = gv.copy()
+        new = np.zeros(n, dtype=np.bool_)
+        count = _nb_limit(gs, gv, cross, corner, it >= stride_after, new)
+        if count == 0 or it == max_iter - 1:
+            _nb_stair(gs, gv, cross, stair, new, 2)
+            any_stair = any_stair or np.any(stair)
+        for i in range(n):
+            if new[i]:
+                corner[i] = True
+                added[i] = True
+        ci, v_in, out = _nb_plan_step(
+            gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
+            floor_a, floor_j, top_a, top_j, bounded, exact, ci, pk,
+        )  # fmt: skip
+    if any_stair:
+        # a span next to the staircase that cruises high and still crosses: cruise low there
+        v_c, d, rows, anchors, t, s, v, a, j, pk = out
+        if j.shape[0] > 0:
+            cross = _nb_cross(gs, gv, gv, ci, anchors, rows, s, v, a, j, d, False, ci[:0],
+                              rows[:0], np.zeros(0), tol2)  # fmt: skip
+            if cross.shape[0] > 0:
+                sc = np.empty(ci.shape[0])
+                for k in range(ci.shape[0]):
+                    sc[k] = gs[ci[k]]
+                last = ci.shape[0] - 2
+                for r in range(cross.shape[0]):
+                    lo = min(max(np.searchsorted(sc, cross[r, 2], side="right") - 1, 0), last)
+                    hi = min(max(np.searchsorted(sc, cross[r, 3], side="right") - 1, 0), last)
+                    for k in range(lo, hi + 1):
+                        low_from[ci[k]] = True
+                ci, v_in, out = _nb_plan_step(
+                    gs, gv, corner, stair, low_from, True, room_a, t1, inv_t, g3, g2, jl,
+                    floor_a, floor_j, top_a, top_j, bounded, exact, ci, pk,
+                )  # fmt: skip
+    v_c, d, rows, anchors, t, s, v, a, j, pk = out
+    merged = np.zeros(ci.shape[0], dtype=np.bool_)
+    for k in range(ci.shape[0]):
+        merged[k] = v_c[k] < v_in[k] and not added[ci[k]]
+    n_added = 0
+    for i in range(n):
+        if added[i]:
+            n_added += 1
+    return ci, v_c, merged, anchors, t, s, v, a, j, n_added
 
 
 def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list, pad: int = 2) -> set[int]:
@@ -1444,6 +1657,12 @@ _nb_spans = _spans_kernel
 _nb_probe = _probe_kernel
 _nb_invert = _invert_pieces
 _nb_peak_path = _peak_path
+_nb_plan = _plan_kernel
+_nb_cross = _cross_kernel
+_nb_room = _room_kernel
+_nb_limit = _limit_kernel
+_nb_stair = _stair_kernel
+_nb_plan_step = _plan_step
 _FUSED: dict[str, Any] = {}
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 
@@ -1468,6 +1687,12 @@ def _fused(name: str) -> Any:
                     ("_nb_probe", _probe_kernel),
                     ("_nb_invert", _invert_pieces),
                     ("_nb_peak_path", _peak_path),
+                    ("_nb_plan", _plan_kernel),
+                    ("_nb_cross", _cross_kernel),
+                    ("_nb_room", _room_kernel),
+                    ("_nb_limit", _limit_kernel),
+                    ("_nb_stair", _stair_kernel),
+                    ("_nb_plan_step", _plan_step),
                 ):
                     g[helper] = njit(cache=True, nogil=True)(kernel)
             fn = njit(cache=True, nogil=True)(g[name])

@@ -181,6 +181,12 @@ def axis_room(
             seen_end[lo], seen_jm[lo] = hi, jm_new
         return am, jm
 
+    # the same limits from these arrays, for stage two's compiled loop (jmei._room_kernel)
+    limits.kernel_args = (  # type: ignore[attr-defined]
+        *(np.ascontiguousarray(x, dtype=float) for x in (room_a, t1, inv_t, g3, g2, jl)),
+        *(float(x) for x in (floor_a, floor_j, machine.max_accel, machine.max_jerk)),
+        bounded,
+    )
     return limits
 
 

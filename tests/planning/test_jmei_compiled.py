@@ -1,0 +1,177 @@
+"""Stage two's compiled crossing loop against the Python loop (its reference).
+
+With numba, ``jmei(merge="scan")`` runs its whole crossing loop (corner plans, crossing tests,
+limiting points, staircase) in one kernel; without it, the Python loop with the numpy kernels
+runs. Both do the same float operations: the same plan to the bit.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+import numpy as np
+import pytest
+
+from cnc_emu.planning import jmei as jm_mod
+from cnc_emu.planning.jmei import JmeiResult, jmei
+
+STAR = FsPath(__file__).resolve().parents[2] / "gcode_samples" / "star.ngc"
+AM, JM = 2000.0, 20000.0
+
+
+def _same(a: JmeiResult, b: JmeiResult) -> None:
+    for name in ("t", "s", "v", "a", "j"):
+        assert np.array_equal(getattr(a.profile, name), getattr(b.profile, name)), name
+    for name in ("corner_s", "corner_v", "corner_piece", "found_s", "merged_s"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert (a.corners, a.corners_merged, a.corners_added) == (
+        b.corners,
+        b.corners_merged,
+        b.corners_added,
+    )
+
+
+def _both(monkeypatch, *args, **kw) -> tuple[JmeiResult, JmeiResult, list[str]]:
+    """(compiled, reference) results and the kernels the compiled run called."""
+    from cnc_emu.planning import jit
+
+    used: list[str] = []
+    real = jm_mod._fused
+
+    def spy(name: str):
+        used.append(name)
+        return real(name)
+
+    monkeypatch.setattr(jm_mod, "_fused", spy)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+    fast = jmei(*args, **kw)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+    ref = jmei(*args, **kw)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+    return fast, ref, used
+
+
+def test_compiled_loop_equals_the_python_loop(monkeypatch) -> None:
+    """Random bounds with curvature-limited plateaus (crossings, limiting points, long runs and
+    the staircase), with a committed start feed or without: the same plan and counts."""
+    pytest.importorskip("numba")
+    stairs: list[int] = []
+    real = jm_mod._staircase
+
+    def spy(*args, **kw):
+        stairs.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(jm_mod, "_staircase", spy)
+    added = 0
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        gs = np.sort(rng.uniform(0.0, 300.0, 600))
+        gv = 160.0 + 60.0 * np.sin(gs / rng.uniform(3.0, 9.0)) + 30.0 * np.sin(gs / 1.1)
+        gv = np.minimum(gv, rng.uniform(120.0, 200.0))
+        gv[0] = gv[-1] = 0.0
+        v_start = None if seed % 2 else 40.0
+        fast, ref, used = _both(monkeypatch, gs, gv, AM, JM, merge="scan", v_start=v_start)
+        assert "_loop_kernel" in used
+        _same(fast, ref)
+        added += ref.corners_added
+    assert added > 0 and stairs  # the reference added limiting points and made a staircase
+
+
+def test_compiled_tfss_plan_equals_the_reference(monkeypatch) -> None:
+    """TFSS on a random NURBS whose stage two makes a staircase that moves on point by point
+    (about 26 rounds per call, three axis-check rounds): the same plan to the bit."""
+    pytest.importorskip("numba")
+    from cnc_emu.bench.planning import random_curve
+    from cnc_emu.config import load_machine
+    from cnc_emu.geometry import Path, PathSegment, SegmentKind
+    from cnc_emu.planning import get_planner, jit
+
+    machine = load_machine("paper-star")
+    seg = PathSegment(random_curve(4), SegmentKind.FEED, machine.max_feed, 1)
+    path = Path.from_segments([seg])
+    profs = []
+    for compiled in (True, False):
+        monkeypatch.setattr(jit, "HAVE_NUMBA", compiled)
+        profs.append(get_planner("tfss").plan(path, machine))
+    for name in ("t", "s", "v", "a", "j"):
+        assert np.array_equal(getattr(profs[0], name), getattr(profs[1], name)), name
+    assert profs[0].stats["corners_added"] > 50
+
+
+def test_compiled_loop_with_axis_room_equals_the_python_loop(monkeypatch) -> None:
+    """The star's first window with the exact axis room (span limits from the geometry) and
+    with lowered caps: the compiled room and loop give the Python plan."""
+    pytest.importorskip("numba")
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning import get_planner, pipeline
+    from cnc_emu.planning.grid import build_grid
+
+    machine = load_machine("paper-star")
+    path = Path.from_program(parse_file(STAR, machine), machine)
+    grid = build_grid(path, machine, 0, len(path.segments) - 1)
+    planner = get_planner("tfss")
+    so = planner.stage_one().bound(grid, machine, 0.0, grid.vmax)
+    am, jm = pipeline.tangential_limits(machine, planner.shares)
+    added = 0
+    for cap in (1.0, 0.93):
+        v = so.v * cap
+        room = pipeline.axis_room(grid, v, machine, planner.shares)
+        fast, ref, used = _both(monkeypatch, grid.s, v, am, jm, merge="scan", span_limits=room)
+        assert "_loop_kernel" in used
+        _same(fast, ref)
+        added += ref.corners_added
+    assert added > 0
+
+
+def test_compiled_room_equals_axis_room(monkeypatch) -> None:
+    """jmei's compiled span limits from axis_room's arrays give what axis_room gives."""
+    pytest.importorskip("numba")
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning import get_planner, pipeline
+    from cnc_emu.planning.grid import build_grid
+
+    machine = load_machine("paper-star")
+    path = Path.from_program(parse_file(STAR, machine), machine)
+    grid = build_grid(path, machine, 0, len(path.segments) - 1)
+    planner = get_planner("tfss")
+    so = planner.stage_one().bound(grid, machine, 0.0, grid.vmax)
+    limits = pipeline.axis_room(grid, so.v, machine, planner.shares)
+    kernel = jm_mod._fused("_room_kernel")
+    rng = np.random.default_rng(5)
+    n = grid.size
+    for _ in range(20):
+        inner = rng.choice(np.arange(1, n - 1), size=int(rng.integers(1, 40)), replace=False)
+        ci = np.unique(np.concatenate(([0, n - 1], inner))).astype(np.int64)
+        am, jm = limits(ci)
+        am_k, jm_k = kernel(ci, *limits.kernel_args)
+        assert np.array_equal(am, am_k) and np.array_equal(jm, jm_k)
+
+
+def test_peak_paths_give_the_batch_bisection(monkeypatch) -> None:
+    """The compiled plan's peaks from the per-span bisection paths (taken over from the last
+    plan) equal the batch kernel's, whatever spans are batched together."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(2)
+    path_k = jm_mod._fused("_peak_path")
+    peaks_k = jm_mod._fused("_peak_kernel")
+    for _ in range(20):
+        n = int(rng.integers(1, 60))
+        v1, v2 = rng.uniform(0.0, 300.0, n), rng.uniform(0.0, 300.0, n)
+        dist = rng.uniform(0.0, 30.0, n)
+        vmax = np.maximum(v1, v2) + rng.uniform(0.0, 400.0, n)
+        am, jm = rng.uniform(500.0, 3000.0, n), rng.uniform(5e3, 6e4, n)
+        paths, done = np.empty((n, 65)), np.empty((n, 65), dtype=bool)
+        ok = np.array(
+            [path_k(v1[i], v2[i], dist[i], vmax[i], am[i], jm[i], paths[i], done[i]) for i in
+             range(n)]
+        )  # fmt: skip
+        steps = next((k for k in range(1, 65) if np.all(done[:, k])), 64)
+        hi = np.maximum(vmax, np.maximum(v1, v2))
+        assert np.array_equal(
+            np.where(ok, hi, paths[:, steps]), peaks_k(v1, v2, dist, vmax, am, jm)
+        )
