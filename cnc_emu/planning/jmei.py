@@ -151,7 +151,7 @@ def scan_reachable(
     n = max(len(v) - 1, 0)
     if jit.HAVE_NUMBA and n > 0:
         d = np.ascontiguousarray(dist, dtype=float)
-        v = _SCAN(v, d, _per_pair(am, n), _per_pair(jm, n))
+        v = _fused("_scan_kernel")(v, d, _per_pair(am, n), _per_pair(jm, n))
         return v, v < before
     am_l = _per_pair(am, n).tolist()
     jm_l = _per_pair(jm, n).tolist()
@@ -176,37 +176,39 @@ def _scan_kernel(v, dist, am, jm):  # numba kernel of scan_reachable (plain loop
         else:  # backward: can we decelerate from k-1 to k?
             k = 2 * n - step - 1
             lo_i, hi_i = k + 1, k
-        a_, j_, d_ = am[k], jm[k], dist[k]
-        v0, v1 = v[lo_i], v[hi_i]
-        if not v1 > v0:
-            continue
-        dv = abs(v1 - v0)
-        if dv > a_ * a_ / j_:
-            need = 0.5 * (v0 + v1) * (a_ / j_ + dv / a_)
-        else:
-            need = (v0 + v1) * math.sqrt(dv / j_)
-        if not need > d_:
-            continue
-        # reachable_speed(v0, d_, a_, j_)
-        if d_ <= 0.0:
-            v[hi_i] = v0
-            continue
-        p = 2.0 * v0 / j_
-        q = -d_ / j_
-        disc = math.sqrt(q * q / 4.0 + p**3.0 / 27.0)  # pow, as in Python
-        x = math.copysign(abs(-q / 2 + disc) ** (1 / 3), -q / 2 + disc)
-        x += math.copysign(abs(-q / 2 - disc) ** (1 / 3), -q / 2 - disc)
-        x = max(x, 0.0)
-        for _ in range(3):
-            f = j_ * x**3.0 + 2.0 * v0 * x - d_
-            x -= f / (3.0 * j_ * x * x + 2.0 * v0 + 1e-300)
-        vr = v0 + j_ * x * x
-        if vr - v0 > a_ * a_ / j_:
-            b = a_ * a_ / j_
-            c = -(v0 * v0) + v0 * b - 2.0 * d_ * a_
-            vr = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
-        v[hi_i] = vr
+        v[hi_i] = _nb_scan_step(v[lo_i], v[hi_i], am[k], jm[k], dist[k])
     return v
+
+
+def _scan_step(v0, v1, a_, j_, d_):
+    # one step of _scan_kernel: the speed v1 of the neighbour after the step from v0
+    if not v1 > v0:
+        return v1
+    dv = abs(v1 - v0)
+    if dv > a_ * a_ / j_:
+        need = 0.5 * (v0 + v1) * (a_ / j_ + dv / a_)
+    else:
+        need = (v0 + v1) * math.sqrt(dv / j_)
+    if not need > d_:
+        return v1
+    # reachable_speed(v0, d_, a_, j_)
+    if d_ <= 0.0:
+        return v0
+    p = 2.0 * v0 / j_
+    q = -d_ / j_
+    disc = math.sqrt(q * q / 4.0 + p**3.0 / 27.0)  # pow, as in Python
+    x = math.copysign(abs(-q / 2 + disc) ** (1 / 3), -q / 2 + disc)
+    x += math.copysign(abs(-q / 2 - disc) ** (1 / 3), -q / 2 - disc)
+    x = max(x, 0.0)
+    for _ in range(3):
+        f = j_ * x**3.0 + 2.0 * v0 * x - d_
+        x -= f / (3.0 * j_ * x * x + 2.0 * v0 + 1e-300)
+    vr = v0 + j_ * x * x
+    if vr - v0 > a_ * a_ / j_:
+        b = a_ * a_ / j_
+        c = -(v0 * v0) + v0 * b - 2.0 * d_ * a_
+        vr = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
+    return vr
 
 
 def _reachable(v0: float, dist: float, am: float, jm: float) -> float:
@@ -375,7 +377,7 @@ def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
     vp = np.array(peaks, dtype=float)
     force = np.zeros(n, dtype=np.bool_)
     args = (np.ascontiguousarray(s_c), np.ascontiguousarray(v_c), am, jm, lowc)
-    out = _SPANS(*args, vp, force)
+    out = _fused("_spans_kernel")(*args, vp, force)
     tiny = out[5]
     if np.any(tiny):
         # cannot cruise at rest: a bell with a tiny peak instead (as the numpy code)
@@ -383,8 +385,87 @@ def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
         dist = np.diff(s_c)[tiny]
         hi = np.maximum(v1, v2)
         vp[tiny] = _reachable_peaks(v1, v2, dist, hi * 4 + 1.0, am[tiny], jm[tiny])
-        out = _SPANS(*args, vp, tiny)
+        out = _fused("_spans_kernel")(*args, vp, tiny)
     return out[:5]
+
+
+def _span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
+    # span i of _spans_kernel (its rows of dt and jj are zero on entry): the slots and
+    # their start states; returns whether it is a span from rest that needs a tiny peak
+    tiny = False
+    v1, v2, a_, j_ = v_c[i], v_c[i + 1], am[i], jm[i]
+    dist = s_c[i + 1] - s_c[i]
+    hi = max(v1, v2)
+    low = min(v1, v2)
+    bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
+    at = low if lowc[i] else hi
+    r = a_ * a_ / j_
+    # transition_distance(v1, v2)
+    dv = abs(v2 - v1)
+    if dv > r:
+        d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_tr = (v1 + v2) * np.sqrt(dv / j_)
+    cruise = dist - d_tr
+    no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
+    if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
+        tiny = True
+    plain = (not bell) and (not no_cruise)
+    p = vp[i]
+    # slots 1-3: up to the peak (bell) or the one transition v1 -> v2; 5-7 down (bells)
+    for half in range(2):
+        if half == 0:
+            va, vb, base = v1, (p if bell else v2), 1
+        else:
+            if not bell:
+                continue
+            va, vb, base = p, v2, 5
+        d = vb - va
+        sg = 1.0 if d >= 0.0 else -1.0
+        ad = abs(d)
+        if ad > r:
+            tj = a_ / j_
+            ta = max(ad / a_ - a_ / j_, 0.0)
+        else:
+            tj = np.sqrt(ad / j_)
+            ta = 0.0
+        if not ad > 0.0:
+            tj = 0.0
+        sj = sg * j_
+        dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
+        jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
+    # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
+    dv = abs(p - v1)
+    if dv > r:
+        d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_up = (v1 + p) * np.sqrt(dv / j_)
+    dv = abs(v2 - p)
+    if dv > r:
+        d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_dn = (p + v2) * np.sqrt(dv / j_)
+    mid = dist - (d_up + d_dn)
+    slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
+    t_cr = cruise / max(at, 1e-300) if plain else 0.0
+    first = (v1 < v2) == lowc[i]
+    dt[i, 0] = t_cr if first else 0.0
+    dt[i, 4] = slot4 + (0.0 if first else t_cr)
+    if dist <= 0.0:
+        for k in range(9):
+            dt[i, k] = 0.0
+    for k in range(9):
+        if not dt[i, k] > 1e-11:
+            dt[i, k] = 0.0
+    # integrate the span slot by slot from its corner state (s, v, a = 0)
+    S, V, A = s_c[i], v1, 0.0
+    for k in range(9):
+        h, jk = dt[i, k], jj[i, k]
+        s0[i, k], v0[i, k], a0[i, k] = S, V, A
+        S = S + h * (V + h * (A / 2.0 + h * jk / 6.0))
+        V = V + h * (A + h * jk / 2.0)
+        A = A + h * jk
+    return tiny
 
 
 def _spans_kernel(s_c, v_c, am, jm, lowc, vp, force):  # numba kernel of _build_spans' slots
@@ -396,78 +477,7 @@ def _spans_kernel(s_c, v_c, am, jm, lowc, vp, force):  # numba kernel of _build_
     a0 = np.empty((n, 9))
     tiny = np.zeros(n, dtype=np.bool_)
     for i in range(n):
-        v1, v2, a_, j_ = v_c[i], v_c[i + 1], am[i], jm[i]
-        dist = s_c[i + 1] - s_c[i]
-        hi = max(v1, v2)
-        low = min(v1, v2)
-        bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
-        at = low if lowc[i] else hi
-        r = a_ * a_ / j_
-        # transition_distance(v1, v2)
-        dv = abs(v2 - v1)
-        if dv > r:
-            d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_tr = (v1 + v2) * np.sqrt(dv / j_)
-        cruise = dist - d_tr
-        no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
-        if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
-            tiny[i] = True
-        plain = (not bell) and (not no_cruise)
-        p = vp[i]
-        # slots 1-3: up to the peak (bell) or the one transition v1 -> v2; 5-7 down (bells)
-        for half in range(2):
-            if half == 0:
-                va, vb, base = v1, (p if bell else v2), 1
-            else:
-                if not bell:
-                    continue
-                va, vb, base = p, v2, 5
-            d = vb - va
-            sg = 1.0 if d >= 0.0 else -1.0
-            ad = abs(d)
-            if ad > r:
-                tj = a_ / j_
-                ta = max(ad / a_ - a_ / j_, 0.0)
-            else:
-                tj = np.sqrt(ad / j_)
-                ta = 0.0
-            if not ad > 0.0:
-                tj = 0.0
-            sj = sg * j_
-            dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
-            jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
-        # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
-        dv = abs(p - v1)
-        if dv > r:
-            d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_up = (v1 + p) * np.sqrt(dv / j_)
-        dv = abs(v2 - p)
-        if dv > r:
-            d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_dn = (p + v2) * np.sqrt(dv / j_)
-        mid = dist - (d_up + d_dn)
-        slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
-        t_cr = cruise / max(at, 1e-300) if plain else 0.0
-        first = (v1 < v2) == lowc[i]
-        dt[i, 0] = t_cr if first else 0.0
-        dt[i, 4] = slot4 + (0.0 if first else t_cr)
-        if dist <= 0.0:
-            for k in range(9):
-                dt[i, k] = 0.0
-        for k in range(9):
-            if not dt[i, k] > 1e-11:
-                dt[i, k] = 0.0
-        # integrate the span slot by slot from its corner state (s, v, a = 0)
-        S, V, A = s_c[i], v1, 0.0
-        for k in range(9):
-            h, jk = dt[i, k], jj[i, k]
-            s0[i, k], v0[i, k], a0[i, k] = S, V, A
-            S = S + h * (V + h * (A / 2.0 + h * jk / 6.0))
-            V = V + h * (A + h * jk / 2.0)
-            A = A + h * jk
+        tiny[i] = _nb_span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0)
     return dt, jj, s0, v0, a0, tiny
 
 
@@ -906,7 +916,7 @@ def _plan_step(gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3
     if any_stair:
         for k in range(ci.shape[0] - 1):
             lowc[k] = (stair[ci[k]] and stair[ci[k + 1]]) or low_from[ci[k]]
-    out = _nb_plan(gs, gv, ci, v_in, am, jm, lowc, p_ci, pk[0], pk[1], pk[2], pk[3])
+    out = _nb_plan(gs, gv, ci, v_in, am, jm, lowc, p_ci, pk)
     return ci, v_in, out
 
 
@@ -970,8 +980,9 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
     stair = np.zeros(n, dtype=np.bool_)
     low_from = np.zeros(n, dtype=np.bool_)
     any_stair = False
-    none = (np.zeros((0, 6)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
-            np.zeros(0, np.bool_))  # fmt: skip
+    none = (np.zeros((0, 8)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
+            np.zeros(0, np.bool_), np.zeros((0, 3)), np.zeros((0, 45)),
+            np.zeros(1, np.bool_))  # fmt: skip
     ci, v_in, out = _nb_plan_step(
         gs, gv, corner, stair, low_from, False, room_a, t1, inv_t, g3, g2, jl, floor_a,
         floor_j, top_a, top_j, bounded, exact, np.zeros(0, np.int64), none,
@@ -1060,8 +1071,8 @@ class _CornerPlan:
     merged: np.ndarray
     rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
     dt: np.ndarray  # piece durations
-    # the compiled plan's peak bisections per span (inputs, path, converged step, highest
-    # fits), taken over by the next plan for the spans whose inputs are the same
+    # what the compiled plan keeps for the next (:func:`_plan_kernel`): per span its inputs,
+    # peak bisection, slots; per corner its speeds before, between and after the scan
     peaks: tuple | None = None
 
 
@@ -1183,21 +1194,54 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         counts[i] = min(max(3 * (last - first + 1), 6), 100000)
         h[i] = dt[sel[i]]
     s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
-    # velocity_at_s at the grid points
+    # velocity_at_s at the grid points, inverted only where it can matter: on a piece of
+    # constant feed it is the piece's feed (the inversion gives it exactly), and where the
+    # piece's feed provably stays below the crossing threshold at the point it is left at 0
+    # (not above the bound, as the inverted feed would not be; no other use of it)
     npcs = pj.shape[0]
     sq = np.empty(nq)
     hq, s0q, v0q, a0q, jq = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
-    for q in range(nq):
-        x = gq[q]
-        if x < ps[0]:
-            x = ps[0]
-        if x > ps[-1]:
-            x = ps[-1]
-        sq[q] = x
-        kq = np.searchsorted(ps, x, side="right") - 1
-        kq = min(max(kq, 0), npcs - 1)
-        hq[q], s0q[q], v0q[q], a0q[q], jq[q] = dt[kq], ps[kq], pv[kq], pa[kq], pj[kq]
-    v2 = _nb_invert(sq, hq, s0q, v0q, a0q, jq)
+    v2 = np.zeros(nq)
+    need = np.empty(nq, dtype=np.int64)
+    nn = 0
+    q = 0
+    for k in range(n):
+        if not todo[k]:
+            continue
+        for g in range(ci[k] + 1, ci[k + 1]):
+            x = gq[q]
+            if x < ps[0]:
+                x = ps[0]
+            if x > ps[-1]:
+                x = ps[-1]
+            kq = np.searchsorted(ps, x, side="right") - 1
+            kq = min(max(kq, 0), npcs - 1)
+            h0, v0, a0, j0 = dt[kq], pv[kq], pa[kq], pj[kq]
+            if a0 == 0.0 and j0 == 0.0:
+                v2[q] = v0
+            else:
+                hi = v0
+                lo = v0
+                ve = v0 + h0 * (a0 + h0 * j0 / 2.0)
+                hi = max(hi, ve)
+                lo = min(lo, ve)
+                if j0 != 0.0:
+                    tv = -a0 / j0
+                    if 0.0 < tv < h0:
+                        vv = v0 + tv * (a0 + tv * j0 / 2.0)
+                        hi = max(hi, vv)
+                        lo = min(lo, vv)
+                top = max(abs(hi), abs(lo))
+                top += 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
+                if not top * top < gv[g] * gv[g] * (1.0 + tol2) + 1e-12:
+                    sq[nn], hq[nn], s0q[nn], v0q[nn], a0q[nn], jq[nn] = x, h0, ps[kq], v0, a0, j0
+                    need[nn] = q
+                    nn += 1
+            q += 1
+    if nn > 0:
+        vi = _nb_invert(sq[:nn], hq[:nn], s0q[:nn], v0q[:nn], a0q[:nn], jq[:nn])
+        for m in range(nn):
+            v2[need[m]] = vi[m]
     # the samples, then the grid points, in a stable sort by s: a merge where both are sorted
     m1 = s1.shape[0]
     s = np.empty(m1 + nq)
@@ -1390,10 +1434,9 @@ def _plan_compiled(
         merged = _paper_merge(v_c, gs[ci], hard, am, jm, fixed_start)  # lowers v_c
     lowc = np.zeros(n, dtype=np.bool_) if low is None else np.asarray(low, dtype=np.bool_)
     if prev is None or prev.peaks is None:
-        none = np.zeros(0, dtype=np.bool_)
-        pc = (ci[:0], np.zeros((0, 6)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_), none)
+        pc = (ci[:0], _NO_PLAN)
     else:
-        pc = (prev.ci, *prev.peaks)
+        pc = (prev.ci, prev.peaks)
     out = _fused("_plan_kernel")(
         gs,
         gv,
@@ -1411,8 +1454,12 @@ def _plan_compiled(
     return _CornerPlan(prof, anchors, ci, v_out, merged, rows, dt, peaks)
 
 
-def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, prev_done, prev_ok):
-    # numba kernel of _plan_corners' plan (prev_*: the peaks' bisections of the last plan)
+def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev):
+    # numba kernel of _plan_corners' plan. prev: what the last plan (corners prev_ci) kept of
+    # its spans and corners (see the end); where a span, its inputs and its corner speeds are
+    # the same, its scan steps, peak bisection and slots are taken over (the same operations
+    # on the same inputs: the same results)
+    prev_in, prev_path, prev_done, prev_ok, prev_vc, prev_rows, prev_tiny = prev
     n = ci.shape[0] - 1
     s_c = np.empty(n + 1)
     for k in range(n + 1):
@@ -1420,7 +1467,38 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, pr
     dist = np.empty(n)
     for k in range(n):
         dist[k] = s_c[k + 1] - s_c[k]
-    v_c = _nb_scan(v_in.copy(), dist, am, jm)  # scan_reachable
+    # the last plan's corner at each corner (-1: none) and its spans that are the same
+    ncp = prev_ci.shape[0]
+    pm = np.full(n + 1, -1, dtype=np.int64)
+    q = 0
+    for k in range(n + 1):
+        while q < ncp and prev_ci[q] < ci[k]:
+            q += 1
+        if q < ncp and prev_ci[q] == ci[k]:
+            pm[k] = q
+    same = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        r = pm[k]
+        if r >= 0 and pm[k + 1] == r + 1 and r < prev_in.shape[0]:
+            same[k] = dist[k] == prev_in[r, 2] and am[k] == prev_in[r, 4] and jm[k] == prev_in[r, 5]
+    # scan_reachable (_scan_kernel's steps: forward, then backward)
+    v_c = v_in.copy()
+    for k in range(n):
+        r = pm[k]
+        if same[k] and v_c[k] == prev_vc[r, 1] and v_c[k + 1] == prev_vc[r + 1, 0]:
+            v_c[k + 1] = prev_vc[r + 1, 1]
+        else:
+            v_c[k + 1] = _nb_scan_step(v_c[k], v_c[k + 1], am[k], jm[k], dist[k])
+    v_fwd = v_c.copy()
+    for k in range(n - 1, -1, -1):
+        r = pm[k]
+        if same[k] and v_c[k + 1] == prev_vc[r + 1, 2] and v_c[k] == prev_vc[r, 1]:
+            v_c[k] = prev_vc[r, 2]
+        else:
+            v_c[k] = _nb_scan_step(v_c[k + 1], v_c[k], am[k], jm[k], dist[k])
+    p_vc = np.empty((n + 1, 3))
+    for k in range(n + 1):
+        p_vc[k, 0], p_vc[k, 1], p_vc[k, 2] = v_in[k], v_fwd[k], v_c[k]
     # F_m: the largest bound at the grid points between two corners, at least the corners
     fm = np.empty(n)
     for k in range(n):
@@ -1433,23 +1511,19 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, pr
     v2 = v_c[1:].copy()
     # _nb_peaks(v1, v2, dist, fm, am, jm) from each span's bisection path, taken over from the
     # last plan where the span and its inputs are the same
-    p_in = np.empty((n, 6))
+    p_in = np.empty((n, 8))
     p_path = np.empty((n, 65))
     p_done = np.empty((n, 65), dtype=np.bool_)
     p_ok = np.empty(n, dtype=np.bool_)
-    ncp = prev_ci.shape[0]
     for k in range(n):
         p_in[k, 0], p_in[k, 1], p_in[k, 2] = v1[k], v2[k], dist[k]
         p_in[k, 3], p_in[k, 4], p_in[k, 5] = fm[k], am[k], jm[k]
-        r = -1
-        if ncp >= 2:
-            jk = np.searchsorted(prev_ci, ci[k])
-            if jk < ncp - 1 and prev_ci[jk] == ci[k] and prev_ci[jk + 1] == ci[k + 1]:
-                r = jk
-                for m in range(6):
-                    if p_in[k, m] != prev_in[jk, m]:
-                        r = -1
-                        break
+        r = pm[k] if same[k] else -1
+        if r >= 0:
+            for m in range(6):
+                if p_in[k, m] != prev_in[r, m]:
+                    r = -1
+                    break
         if r >= 0:
             p_path[k], p_done[k], p_ok[k] = prev_path[r], prev_done[r], prev_ok[r]
         else:
@@ -1471,31 +1545,56 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, pr
         lo = v1[k] if v1[k] >= v2[k] else v2[k]
         hi = fm[k] if fm[k] >= lo else lo
         vp[k] = hi if p_ok[k] else p_path[k, steps]
+        p_in[k, 6], p_in[k, 7] = vp[k], 1.0 if lowc[k] else 0.0
+    # the spans' slots (_nb_spans), those of the same spans with the same speeds, peak and
+    # cruise taken over; where a span needs a tiny peak, all as _spans_compiled does
+    dt = np.zeros((n, 9))
+    jj = np.zeros((n, 9))
+    s0 = np.empty((n, 9))
+    v0 = np.empty((n, 9))
+    a0 = np.empty((n, 9))
     force = np.zeros(n, dtype=np.bool_)
-    dt, jj, s0, v0, a0, tiny = _nb_spans(s_c, v_c, am, jm, lowc, vp, force)
-    nt = 0
+    any_tiny = False
     for k in range(n):
-        if tiny[k]:
-            nt += 1
-    if nt > 0:
-        # cannot cruise at rest: a bell with a tiny peak instead (as _spans_compiled)
-        t1, t2, td, th = np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt)
-        ta, tj = np.empty(nt), np.empty(nt)
-        q = 0
+        r = pm[k] if (same[k] and not prev_tiny[0]) else -1
+        if r >= 0:
+            for m in (0, 1, 4, 5, 6, 7):
+                if p_in[k, m] != prev_in[r, m]:
+                    r = -1
+                    break
+        if r >= 0:
+            for m in range(9):
+                dt[k, m], jj[k, m] = prev_rows[r, m], prev_rows[r, 9 + m]
+                s0[k, m], v0[k, m] = prev_rows[r, 18 + m], prev_rows[r, 27 + m]
+                a0[k, m] = prev_rows[r, 36 + m]
+        elif _nb_span_slots(k, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
+            any_tiny = True
+    if any_tiny:
+        force = np.zeros(n, dtype=np.bool_)
+        dt, jj, s0, v0, a0, tiny = _nb_spans(s_c, v_c, am, jm, lowc, vp, force)
+        nt = 0
         for k in range(n):
             if tiny[k]:
-                t1[q], t2[q], td[q] = v1[k], v2[k], dist[k]
-                th[q] = (v1[k] if v1[k] >= v2[k] else v2[k]) * 4 + 1.0
-                ta[q], tj[q] = am[k], jm[k]
-                q += 1
-        vt = _nb_peaks(t1, t2, td, th, ta, tj)
-        vp = vp.copy()
-        q = 0
-        for k in range(n):
-            if tiny[k]:
-                vp[k] = vt[q]
-                q += 1
-        dt, jj, s0, v0, a0, _ = _nb_spans(s_c, v_c, am, jm, lowc, vp, tiny)
+                nt += 1
+        if nt > 0:
+            # cannot cruise at rest: a bell with a tiny peak instead (as _spans_compiled)
+            t1, t2, td, th = np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt)
+            ta, tj = np.empty(nt), np.empty(nt)
+            q = 0
+            for k in range(n):
+                if tiny[k]:
+                    t1[q], t2[q], td[q] = v1[k], v2[k], dist[k]
+                    th[q] = (v1[k] if v1[k] >= v2[k] else v2[k]) * 4 + 1.0
+                    ta[q], tj[q] = am[k], jm[k]
+                    q += 1
+            vt = _nb_peaks(t1, t2, td, th, ta, tj)
+            vp = vp.copy()
+            q = 0
+            for k in range(n):
+                if tiny[k]:
+                    vp[k] = vt[q]
+                    q += 1
+            dt, jj, s0, v0, a0, _ = _nb_spans(s_c, v_c, am, jm, lowc, vp, tiny)
     # _flatten_spans: the used slots (dt > 0) in order, the corner states snapped
     anchors = np.zeros(n + 1, dtype=np.int64)
     for k in range(n):
@@ -1538,7 +1637,9 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev_in, prev_path, pr
             rows[k, 18 + m] = s0[k, m]
             rows[k, 27 + m] = v0[k, m]
             rows[k, 36 + m] = a0[k, m]
-    return v_c, d, rows, anchors, t, s, v, a, j, (p_in, p_path, p_done, p_ok)
+    p_tiny = np.zeros(1, dtype=np.bool_)
+    p_tiny[0] = any_tiny
+    return v_c, d, rows, anchors, t, s, v, a, j, (p_in, p_path, p_done, p_ok, p_vc, rows, p_tiny)
 
 
 def _peak_path(x1, x2, d, vmax, ai, ji, path, done):
@@ -1652,6 +1753,8 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
 # the helpers the fused kernels call, by these names (numba resolves them in the module's
 # globals): the Python functions until :func:`_fused` binds their compiled versions
 _nb_scan = _scan_kernel
+_nb_scan_step = _scan_step
+_nb_span_slots = _span_slots
 _nb_peaks = _peak_kernel
 _nb_spans = _spans_kernel
 _nb_probe = _probe_kernel
@@ -1664,6 +1767,15 @@ _nb_limit = _limit_kernel
 _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
 _FUSED: dict[str, Any] = {}
+_NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
+    np.zeros((0, 8)),
+    np.zeros((0, 65)),
+    np.zeros((0, 65), dtype=np.bool_),
+    np.zeros(0, dtype=np.bool_),
+    np.zeros((0, 3)),
+    np.zeros((0, 45)),
+    np.zeros(1, dtype=np.bool_),
+)
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 
 
@@ -1681,6 +1793,8 @@ def _fused(name: str) -> Any:
             g = globals()
             if not _FUSED:
                 for helper, kernel in (
+                    ("_nb_scan_step", _scan_step),
+                    ("_nb_span_slots", _span_slots),
                     ("_nb_scan", _scan_kernel),
                     ("_nb_peaks", _peak_kernel),
                     ("_nb_spans", _spans_kernel),
@@ -1700,8 +1814,6 @@ def _fused(name: str) -> Any:
     return fn
 
 
-_SCAN = jit.lazy_njit(_scan_kernel)
 _PEAKS = jit.lazy_njit(_peak_kernel)
 _INVERT = jit.lazy_njit(_invert_pieces)
-_SPANS = jit.lazy_njit(_spans_kernel)
 _PROBE = jit.lazy_njit(_probe_kernel)
