@@ -536,7 +536,7 @@ def probe_profile(
     counts = np.clip(per_interval * (last - first + 1), min_per_piece, 100000)
     if jit.HAVE_NUMBA and len(sel):
         h = (prof.t[sel + 1] - prof.t[sel]) if dt is None else dt[sel]
-        s, v, a, jj = _PROBE(prof.s, prof.v, prof.a, prof.j, sel, counts, h)
+        s, v, a, jj = _fused("_probe_kernel")(prof.s, prof.v, prof.a, prof.j, sel, counts, h)
     else:
         k = np.repeat(sel, counts)
         starts = np.cumsum(counts) - counts
@@ -592,7 +592,7 @@ def velocity_at_s(
     h = prof.t[k + 1] - prof.t[k] if dt is None else dt[k]
     s0, v0, a0, jj = prof.s[k], prof.v[k], prof.a[k], prof.j[k]
     if jit.HAVE_NUMBA:
-        return _INVERT(sq, h, s0, v0, a0, jj)
+        return _fused("_invert_pieces")(sq, h, s0, v0, a0, jj)
     return _invert_pieces_numpy(sq, h, s0, v0, a0, jj)
 
 
@@ -610,7 +610,7 @@ def _reachable_peaks(
     if not jit.HAVE_NUMBA:
         return reachable_peak(v1, v2, dist, vmax, am, jm)
     args = (v1, v2, dist, vmax, _per_pair(am, n), _per_pair(jm, n))
-    return _PEAKS(*(np.ascontiguousarray(x, dtype=float) for x in args))
+    return _fused("_peak_kernel")(*(np.ascontiguousarray(x, dtype=float) for x in args))
 
 
 def _peak_kernel(v1, v2, dist, vmax, am, jm):  # numba kernel of reachable_peak
@@ -899,6 +899,33 @@ def _room_kernel(ci, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top
     return am, jm
 
 
+def _bisect(a, x, right):
+    # np.searchsorted(a, x, side="right" if right else "left") on a sorted array (numba
+    # helper: one small function instead of numba's searchsorted at every call site)
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x or (right and a[mid] == x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def _stable_order(s):
+    # np.argsort(s, kind="stable") by insertion (numba helper, for nearly sorted s)
+    order = np.arange(s.shape[0])
+    for i in range(1, s.shape[0]):
+        k = order[i]
+        m = i
+        while m > 0 and s[k] < s[order[m - 1]]:
+            order[m] = order[m - 1]
+            m -= 1
+        order[m] = k
+    return order
+
+
 def _plan_step(gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
                floor_a, floor_j, top_a, top_j, bounded, exact, p_ci, pk):  # fmt: skip
     # _plan_corners on masks (numba): the corner indices, their bound and the plan
@@ -926,9 +953,9 @@ def _limit_kernel(gs, gv, cross, corner, stride, new):
     count = 0
     for r in range(cross.shape[0]):
         s_star = cross[r, 0]
-        a = np.searchsorted(gs, cross[r, 2])
-        b = np.searchsorted(gs, cross[r, 3])
-        k = min(max(np.searchsorted(gs, s_star), 1), n - 1)
+        a = _nb_bisect(gs, cross[r, 2], False)
+        b = _nb_bisect(gs, cross[r, 3], False)
+        k = min(max(_nb_bisect(gs, s_star, False), 1), n - 1)
         if not abs(gs[k] - s_star) < abs(gs[k - 1] - s_star):
             k -= 1  # the nearer of the two grid points around the worst point
         if stride and b - a > 2:
@@ -956,8 +983,8 @@ def _stair_kernel(gs, gv, cross, stair, new, pad):
     # numba kernel of _staircase (lowers gv in place, marks its points in `stair` and `new`)
     n = gv.shape[0]
     for r in range(cross.shape[0]):
-        ia = max(np.searchsorted(gs, cross[r, 2]) - pad, 1)
-        ib = min(np.searchsorted(gs, cross[r, 3]) + pad, n - 2)
+        ia = max(_nb_bisect(gs, cross[r, 2], False) - pad, 1)
+        ib = min(_nb_bisect(gs, cross[r, 3], False) + pad, n - 2)
         if ib < ia:
             continue
         low = np.empty(ib - ia + 1)
@@ -979,12 +1006,12 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
     added = np.zeros(n, dtype=np.bool_)
     stair = np.zeros(n, dtype=np.bool_)
     low_from = np.zeros(n, dtype=np.bool_)
-    any_stair = False
+    any_stair = n < 0  # False (not a literal: one compiled signature of the callees)
     none = (np.zeros((0, 8)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
             np.zeros(0, np.bool_), np.zeros((0, 3)), np.zeros((0, 45)),
             np.zeros(1, np.bool_))  # fmt: skip
     ci, v_in, out = _nb_plan_step(
-        gs, gv, corner, stair, low_from, False, room_a, t1, inv_t, g3, g2, jl, floor_a,
+        gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl, floor_a,
         floor_j, top_a, top_j, bounded, exact, np.zeros(0, np.int64), none,
     )  # fmt: skip
     gv_prev = gv.copy()
@@ -1020,7 +1047,8 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
         # a span next to the staircase that cruises high and still crosses: cruise low there
         v_c, d, rows, anchors, t, s, v, a, j, pk = out
         if j.shape[0] > 0:
-            cross = _nb_cross(gs, gv, gv, ci, anchors, rows, s, v, a, j, d, False, ci[:0],
+            has_prev = n < 0  # every span (False, not a literal: one compiled signature)
+            cross = _nb_cross(gs, gv, gv, ci, anchors, rows, s, v, a, j, d, has_prev, ci[:0],
                               rows[:0], np.zeros(0), tol2)  # fmt: skip
             if cross.shape[0] > 0:
                 sc = np.empty(ci.shape[0])
@@ -1028,12 +1056,12 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
                     sc[k] = gs[ci[k]]
                 last = ci.shape[0] - 2
                 for r in range(cross.shape[0]):
-                    lo = min(max(np.searchsorted(sc, cross[r, 2], side="right") - 1, 0), last)
-                    hi = min(max(np.searchsorted(sc, cross[r, 3], side="right") - 1, 0), last)
+                    lo = min(max(_nb_bisect(sc, cross[r, 2], True) - 1, 0), last)
+                    hi = min(max(_nb_bisect(sc, cross[r, 3], True) - 1, 0), last)
                     for k in range(lo, hi + 1):
                         low_from[ci[k]] = True
                 ci, v_in, out = _nb_plan_step(
-                    gs, gv, corner, stair, low_from, True, room_a, t1, inv_t, g3, g2, jl,
+                    gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
                     floor_a, floor_j, top_a, top_j, bounded, exact, ci, pk,
                 )  # fmt: skip
     v_c, d, rows, anchors, t, s, v, a, j, pk = out
@@ -1147,7 +1175,7 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         for q in range(ncp):
             gcp[q] = gs[cp[q]]
         for h in range(s_hit.shape[0]):
-            kp = np.searchsorted(gcp, s_hit[h], side="right") - 1
+            kp = _nb_bisect(gcp, s_hit[h], True) - 1
             kp = min(max(kp, 0), ncp - 2)
             hit[kp] = True
         moved = np.zeros(gv.shape[0] + 1, dtype=np.int64)
@@ -1155,7 +1183,7 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
             moved[i + 1] = moved[i] + (1 if gv[i] != gv_prev[i] else 0)
         jmax = max(ncp - 2, 0)
         for k in range(n):
-            jk = np.searchsorted(cp, ci[k])
+            jk = _nb_bisect(cp, ci[k], False)
             jk = min(max(jk, 0), jmax)
             same = cp[jk] == ci[k] and cp[min(jk + 1, ncp - 1)] == ci[k + 1]
             if same:
@@ -1189,8 +1217,8 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
     counts = np.empty(npc, dtype=np.int64)
     h = np.empty(npc)
     for i in range(npc):
-        first = np.searchsorted(gs, ps[sel[i]], side="left")
-        last = np.searchsorted(gs, ps[sel[i] + 1], side="right")
+        first = _nb_bisect(gs, ps[sel[i]], False)
+        last = _nb_bisect(gs, ps[sel[i] + 1], True)
         counts[i] = min(max(3 * (last - first + 1), 6), 100000)
         h[i] = dt[sel[i]]
     s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
@@ -1214,7 +1242,7 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                 x = ps[0]
             if x > ps[-1]:
                 x = ps[-1]
-            kq = np.searchsorted(ps, x, side="right") - 1
+            kq = _nb_bisect(ps, x, True) - 1
             kq = min(max(kq, 0), npcs - 1)
             h0, v0, a0, j0 = dt[kq], pv[kq], pa[kq], pj[kq]
             if a0 == 0.0 and j0 == 0.0:
@@ -1242,33 +1270,30 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         vi = _nb_invert(sq[:nn], hq[:nn], s0q[:nn], v0q[:nn], a0q[:nn], jq[:nn])
         for m in range(nn):
             v2[need[m]] = vi[m]
-    # the samples, then the grid points, in a stable sort by s: a merge where both are sorted
+    # the samples, then the grid points, in a stable sort by s: the samples sorted stably
+    # (they are in order but where round-off reverses a step), merged with the grid points
+    # (sorted: spans in order, inner points), a sample first where equal
     m1 = s1.shape[0]
-    s = np.empty(m1 + nq)
-    v = np.empty(m1 + nq)
     ordered = True
     for i in range(1, m1):
         if s1[i] < s1[i - 1]:
             ordered = False
             break
-    if ordered:  # gq is sorted (spans in order, inner grid points)
-        i = 0
-        q = 0
-        for o in range(m1 + nq):
-            if q >= nq or (i < m1 and not gq[q] < s1[i]):
-                s[o], v[o] = s1[i], v1[i]
-                i += 1
-            else:
-                s[o], v[o] = gq[q], v2[q]
-                q += 1
-    else:
-        s[:m1] = s1
-        s[m1:] = gq
-        v[:m1] = v1
-        v[m1:] = v2
-        order = np.argsort(s, kind="mergesort")
-        s = s[order]
-        v = v[order]
+    if not ordered:
+        order = _nb_stable_order(s1)
+        s1 = s1[order]
+        v1 = v1[order]
+    s = np.empty(m1 + nq)
+    v = np.empty(m1 + nq)
+    i = 0
+    q = 0
+    for o in range(m1 + nq):
+        if q >= nq or (i < m1 and not gq[q] < s1[i]):
+            s[o], v[o] = s1[i], v1[i]
+            i += 1
+        else:
+            s[o], v[o] = gq[q], v2[q]
+            q += 1
     # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
     # g with gs[g] <= x < gs[g + 1] only moves on)
     ng = gs.shape[0]
@@ -1290,10 +1315,10 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                 y1 = gv[g + 1] * gv[g + 1]
                 b2[i] = (y1 - y0) / (gs[g + 1] - gs[g]) * (x - gs[g]) + y0
     # the runs of consecutive samples above the bound
-    out = np.empty((0, 4))
-    runs = []
-    i = 0
     ns = s.shape[0]
+    out = np.empty(((ns + 1) // 2, 4))
+    nr = 0
+    i = 0
     while i < ns:
         if not v[i] * v[i] > b2[i] * (1.0 + tol2) + 1e-12:
             i += 1
@@ -1307,11 +1332,9 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                 best = r
                 kb = i
             i += 1
-        runs.append((s[kb], best, s[a], s[i - 1]))
-    if len(runs):
-        out = np.empty((len(runs), 4))
-        for r in range(len(runs)):
-            out[r, 0], out[r, 1], out[r, 2], out[r, 3] = runs[r]
+        out[nr, 0], out[nr, 1], out[nr, 2], out[nr, 3] = s[kb], best, s[a], s[i - 1]
+        nr += 1
+    out = out[:nr].copy()
     return out
 
 
@@ -1525,10 +1548,12 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev):
                     r = -1
                     break
         if r >= 0:
-            p_path[k], p_done[k], p_ok[k] = prev_path[r], prev_done[r], prev_ok[r]
+            p_ok[k] = prev_ok[r]
+            for m in range(65):  # (loops: row slices compile slowly)
+                p_path[k, m], p_done[k, m] = prev_path[r, m], prev_done[r, m]
         else:
-            x = p_in[k]
-            p_ok[k] = _nb_peak_path(x[0], x[1], x[2], x[3], x[4], x[5], p_path[k], p_done[k])
+            x1, x2, x3, x4, x5, x6 = v1[k], v2[k], dist[k], fm[k], am[k], jm[k]
+            p_ok[k] = _nb_peak_path(x1, x2, x3, x4, x5, x6, p_path[k], p_done[k])
     # the batch stops after the first step at which every span has converged (or after 64)
     steps = 64
     for it in range(1, 65):
@@ -1752,9 +1777,13 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
 
 # the helpers the fused kernels call, by these names (numba resolves them in the module's
 # globals): the Python functions until :func:`_fused` binds their compiled versions
-_nb_scan = _scan_kernel
+# the kernels by the names the others call them by: numba resolves a called kernel in the
+# module's globals, where _fused binds the compiled versions (until then: the Python functions)
 _nb_scan_step = _scan_step
+_nb_bisect = _bisect
+_nb_stable_order = _stable_order
 _nb_span_slots = _span_slots
+_nb_scan = _scan_kernel
 _nb_peaks = _peak_kernel
 _nb_spans = _spans_kernel
 _nb_probe = _probe_kernel
@@ -1766,6 +1795,26 @@ _nb_room = _room_kernel
 _nb_limit = _limit_kernel
 _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
+_nb_loop = _loop_kernel
+_KERNELS = {
+    "_nb_scan_step": _scan_step,
+    "_nb_bisect": _bisect,
+    "_nb_stable_order": _stable_order,
+    "_nb_span_slots": _span_slots,
+    "_nb_scan": _scan_kernel,
+    "_nb_peaks": _peak_kernel,
+    "_nb_spans": _spans_kernel,
+    "_nb_probe": _probe_kernel,
+    "_nb_invert": _invert_pieces,
+    "_nb_peak_path": _peak_path,
+    "_nb_plan": _plan_kernel,
+    "_nb_cross": _cross_kernel,
+    "_nb_room": _room_kernel,
+    "_nb_limit": _limit_kernel,
+    "_nb_stair": _stair_kernel,
+    "_nb_plan_step": _plan_step,
+    "_nb_loop": _loop_kernel,
+}
 _FUSED: dict[str, Any] = {}
 _NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
     np.zeros((0, 8)),
@@ -1780,40 +1829,15 @@ _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at o
 
 
 def _fused(name: str) -> Any:
-    """The numba-compiled kernel ``name`` of this module that calls the other kernels (their
-    compiled versions are bound to the ``_nb_*`` names first; ``cache=True``)."""
-    fn = _FUSED.get(name)
-    if fn is None:
+    """The numba-compiled kernel ``name`` (e.g. "_plan_kernel"; ``cache=True``, compiled on
+    its first call). All kernels are bound to their ``_nb_*`` names at once, so that a kernel
+    called from others and from Python is compiled once."""
+    if not _FUSED:
         with _FUSED_LOCK:
-            fn = _FUSED.get(name)
-            if fn is not None:
-                return fn
-            from numba import njit
-
-            g = globals()
             if not _FUSED:
-                for helper, kernel in (
-                    ("_nb_scan_step", _scan_step),
-                    ("_nb_span_slots", _span_slots),
-                    ("_nb_scan", _scan_kernel),
-                    ("_nb_peaks", _peak_kernel),
-                    ("_nb_spans", _spans_kernel),
-                    ("_nb_probe", _probe_kernel),
-                    ("_nb_invert", _invert_pieces),
-                    ("_nb_peak_path", _peak_path),
-                    ("_nb_plan", _plan_kernel),
-                    ("_nb_cross", _cross_kernel),
-                    ("_nb_room", _room_kernel),
-                    ("_nb_limit", _limit_kernel),
-                    ("_nb_stair", _stair_kernel),
-                    ("_nb_plan_step", _plan_step),
-                ):
-                    g[helper] = njit(cache=True, nogil=True)(kernel)
-            fn = njit(cache=True, nogil=True)(g[name])
-            _FUSED[name] = fn
-    return fn
+                from numba import njit
 
-
-_PEAKS = jit.lazy_njit(_peak_kernel)
-_INVERT = jit.lazy_njit(_invert_pieces)
-_PROBE = jit.lazy_njit(_probe_kernel)
+                compiled = {h: njit(cache=True, nogil=True)(f) for h, f in _KERNELS.items()}
+                globals().update(compiled)
+                _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
+    return _FUSED[name]

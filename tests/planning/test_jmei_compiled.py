@@ -175,3 +175,23 @@ def test_peak_paths_give_the_batch_bisection(monkeypatch) -> None:
         assert np.array_equal(
             np.where(ok, hi, paths[:, steps]), peaks_k(v1, v2, dist, vmax, am, jm)
         )
+
+
+def test_compiled_search_and_stable_order_equal_numpy() -> None:
+    """The kernels' binary search and stable order give numpy's searchsorted and stable
+    argsort (ties and nearly sorted input included)."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(9)
+    bisect = jm_mod._fused("_bisect")
+    order = jm_mod._fused("_stable_order")
+    for _ in range(20):
+        a = np.sort(np.round(rng.uniform(0.0, 10.0, int(rng.integers(1, 50))), 1))
+        for x in np.concatenate((a[:5], rng.uniform(-1.0, 11.0, 10))):
+            for right in (False, True):
+                side = "right" if right else "left"
+                assert bisect(a, float(x), right) == np.searchsorted(a, x, side=side)
+        s = np.sort(rng.uniform(0.0, 10.0, 200))
+        swap = rng.integers(0, 199, 10)
+        s[swap], s[swap + 1] = s[swap + 1], s[swap].copy()  # a few steps reversed
+        s[rng.integers(0, 200, 20)] = s[0]  # ties
+        assert np.array_equal(order(s), np.argsort(s, kind="stable"))
