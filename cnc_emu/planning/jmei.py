@@ -11,6 +11,12 @@ bound rising more slowly than the bell); then the limiting point is added as a c
 a flat stretch for a plateau) and the planning is repeated until no bell crosses. Spans whose
 peak equals the higher corner speed cruise at the lower speed and make their transition at the
 end nearer the higher corner, so they follow a monotone bound from below.
+
+With numba, the scan merge's whole crossing loop runs in one compiled kernel (:func:`_loop_kernel`
+on masks of the grid points; span limits from ``span_limits.kernel_args`` where it has them), and
+each re-plan takes over the scan steps, peak bisections and slots of the spans that did not
+change; the Python loop with the numpy references is the reference (the same float operations:
+the same plan to the bit, see tests/planning/test_jmei_compiled.py).
 """
 
 from __future__ import annotations
@@ -774,7 +780,9 @@ def jmei(
     higher corner is lowered, to the speed reachable from the lower one). ``span_limits``: maps
     the sorted corner grid indices to the tangential (A, J) of each span between them (exact
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
-    everywhere.
+    everywhere. A ``span_limits`` with a ``kernel_args`` attribute (axis_room's arrays, see
+    :func:`_room_kernel`) or none runs the compiled loop with merge "scan"; any other callable
+    the Python loop.
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
