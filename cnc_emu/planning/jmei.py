@@ -13,7 +13,7 @@ peak equals the higher corner speed cruise at the lower speed and make their tra
 end nearer the higher corner, so they follow a monotone bound from below.
 
 With numba, the scan merge's whole crossing loop runs in one compiled kernel (:func:`_loop_kernel`
-on masks of the grid points; span limits from ``span_limits.kernel_args`` where it has them), and
+on masks of the grid points; it calls the Python span limits as the Python loop does), and
 each re-plan takes over the scan steps, peak bisections and slots of the spans that did not
 change; the Python loop with the numpy references is the reference (the same float operations:
 the same plan to the bit, see tests/planning/test_jmei_compiled.py).
@@ -51,7 +51,8 @@ CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
 
-SpanLimits = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+# (corner grid indices, the bound) -> the tangential (A, J) of each span between the corners
+SpanLimits = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -780,9 +781,7 @@ def jmei(
     higher corner is lowered, to the speed reachable from the lower one). ``span_limits``: maps
     the sorted corner grid indices to the tangential (A, J) of each span between them (exact
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
-    everywhere. A ``span_limits`` with a ``kernel_args`` attribute (axis_room's arrays, see
-    :func:`_room_kernel`) or none runs the compiled loop with merge "scan"; any other callable
-    the Python loop.
+    everywhere. With numba and merge "scan" the crossing loop runs compiled (:func:`_loop_kernel`).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -793,9 +792,8 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
-    room = getattr(span_limits, "kernel_args", None) if span_limits is not None else ()
-    if jit.HAVE_NUMBA and merge == "scan" and room is not None and len(gs) > 1:
-        return _jmei_compiled(gs, gv, base, corner_set, am, jm, room)
+    if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
+        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     prev: _CornerPlan | None = None
@@ -851,22 +849,23 @@ def _jmei_compiled(
     corner_set: set[int],
     am: float,
     jm: float,
-    room: tuple,
+    span_limits: SpanLimits | None,
 ) -> JmeiResult:
     """:func:`jmei`'s crossing loop with the scan merge in one numba kernel (:func:`_loop_kernel`,
-    the same steps and float operations as the Python loop). ``room``: the arrays of
-    :func:`cnc_emu.planning.pipeline.axis_room`'s span limits (``kernel_args``), or () for the
-    constant ``am``, ``jm``."""
+    the same steps and float operations as the Python loop); ``span_limits`` (Python) is called
+    from it as the Python loop calls it, constant ``am``, ``jm`` without."""
     n = len(gs)
     corner = _mask(n, corner_set)
-    if room:
-        room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded = room
-        lim = (room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded, True)
-    else:
-        z1, z2 = np.zeros(0), np.zeros((0, 1))
-        lim = (z1, z2, z2, z2, z2, np.zeros(1), float(am), float(jm), 0.0, 0.0, False, False)
     gs = np.ascontiguousarray(gs, dtype=float)
-    out = _fused("_loop_kernel")(gs, gv, corner, *lim, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+    exact = span_limits is not None
+    a_c, j_c = (0.0, 0.0) if exact else (float(am), float(jm))
+    kernel = _fused("_loop_kernel")
+    before = getattr(_LIMITS, "fn", None)
+    _LIMITS.fn = span_limits
+    try:
+        out = kernel(gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+    finally:
+        _LIMITS.fn = before
     ci, v_c, merged, anchors, t, s, v, a, j, n_added = out
     return JmeiResult(
         profile=FeedProfile(t=t, s=s, v=v, a=a, j=j),
@@ -881,30 +880,13 @@ def _jmei_compiled(
     )
 
 
-def _room_kernel(ci, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j, bounded):
-    # numba kernel of pipeline.axis_room's span limits (the same float operations)
-    n = ci.shape[0] - 1
-    am = np.empty(n)
-    jm = np.empty(n)
-    na = room_a.shape[0]
-    for k in range(n):
-        hi = ci[k + 1] if k < n - 1 else na  # np.minimum.reduceat: the last block to the end
-        x = room_a[ci[k]]
-        for i in range(ci[k] + 1, hi):
-            if room_a[i] < x:
-                x = room_a[i]
-        am[k] = min(max(x, floor_a), top_a)
-        if not bounded:
-            jm[k] = floor_j
-            continue
-        y = np.inf
-        for i in range(ci[k], ci[k + 1]):
-            for ax in range(t1.shape[1]):
-                r = (jl[ax] - g3[i, ax] - g2[i, ax] * am[k]) * inv_t[i, ax]
-                if t1[i, ax] > 1e-12 and r < y:
-                    y = r
-        jm[k] = min(max(y, floor_j), top_j)
-    return am, jm
+_LIMITS = threading.local()  # the span limits the running compiled loop calls (per thread)
+
+
+def _limits_now(ci: np.ndarray, gv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The running compiled loop's span limits of the corners ``ci`` on the bound ``gv``."""
+    am, jm = _LIMITS.fn(ci, gv)
+    return np.ascontiguousarray(am, dtype=float), np.ascontiguousarray(jm, dtype=float)
 
 
 def _bisect(a, x, right):
@@ -934,13 +916,13 @@ def _stable_order(s):
     return order
 
 
-def _plan_step(gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
-               floor_a, floor_j, top_a, top_j, bounded, exact, p_ci, pk):  # fmt: skip
+def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk):
     # _plan_corners on masks (numba): the corner indices, their bound and the plan
     ci = np.flatnonzero(corner)
     if exact:
-        am, jm = _nb_room(ci, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j,
-                          bounded)  # fmt: skip
+        # the caller's span limits (Python, the same call as the Python loop makes)
+        with _objmode(am="float64[::1]", jm="float64[::1]"):
+            am, jm = _limits_now(ci, gv)
     else:
         am = np.full(ci.shape[0] - 1, floor_a)
         jm = np.full(ci.shape[0] - 1, floor_j)
@@ -1005,8 +987,7 @@ def _stair_kernel(gs, gv, cross, stair, new, pad):
             new[k] = True
 
 
-def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j, top_a, top_j,
-                 bounded, exact, max_iter, stride_after, tol2):  # fmt: skip
+def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2):
     # numba kernel of jmei's crossing loop with the scan merge: the same steps as the Python
     # loop, on masks of the grid points instead of sets
     n = gs.shape[0]
@@ -1018,10 +999,10 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
     none = (np.zeros((0, 8)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
             np.zeros(0, np.bool_), np.zeros((0, 3)), np.zeros((0, 45)),
             np.zeros(1, np.bool_))  # fmt: skip
+    no_ci = np.zeros(0, np.int64)
     ci, v_in, out = _nb_plan_step(
-        gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl, floor_a,
-        floor_j, top_a, top_j, bounded, exact, np.zeros(0, np.int64), none,
-    )  # fmt: skip
+        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none
+    )
     gv_prev = gv.copy()
     cross = np.zeros((0, 4))
     has_prev = False
@@ -1048,8 +1029,7 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
                 corner[i] = True
                 added[i] = True
         ci, v_in, out = _nb_plan_step(
-            gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
-            floor_a, floor_j, top_a, top_j, bounded, exact, ci, pk,
+            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
         )  # fmt: skip
     if any_stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
@@ -1069,8 +1049,7 @@ def _loop_kernel(gs, gv, corner, room_a, t1, inv_t, g3, g2, jl, floor_a, floor_j
                     for k in range(lo, hi + 1):
                         low_from[ci[k]] = True
                 ci, v_in, out = _nb_plan_step(
-                    gs, gv, corner, stair, low_from, any_stair, room_a, t1, inv_t, g3, g2, jl,
-                    floor_a, floor_j, top_a, top_j, bounded, exact, ci, pk,
+                    gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
                 )  # fmt: skip
     v_c, d, rows, anchors, t, s, v, a, j, pk = out
     merged = np.zeros(ci.shape[0], dtype=np.bool_)
@@ -1385,7 +1364,7 @@ def _plan_corners(
     ci = np.asarray(sorted(corner_set), dtype=int)
     v_c = gv[ci].copy()
     if span_limits is not None:
-        am, jm = span_limits(ci)
+        am, jm = span_limits(ci, gv)
     else:
         am, jm = _per_pair(am, len(ci) - 1), _per_pair(jm, len(ci) - 1)
     hard = ~_mask(len(gs), added)[ci]
@@ -1799,7 +1778,6 @@ _nb_invert = _invert_pieces
 _nb_peak_path = _peak_path
 _nb_plan = _plan_kernel
 _nb_cross = _cross_kernel
-_nb_room = _room_kernel
 _nb_limit = _limit_kernel
 _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
@@ -1817,13 +1795,13 @@ _KERNELS = {
     "_nb_peak_path": _peak_path,
     "_nb_plan": _plan_kernel,
     "_nb_cross": _cross_kernel,
-    "_nb_room": _room_kernel,
     "_nb_limit": _limit_kernel,
     "_nb_stair": _stair_kernel,
     "_nb_plan_step": _plan_step,
     "_nb_loop": _loop_kernel,
 }
 _FUSED: dict[str, Any] = {}
+_objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)
 _NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
     np.zeros((0, 8)),
     np.zeros((0, 65)),
@@ -1843,9 +1821,13 @@ def _fused(name: str) -> Any:
     if not _FUSED:
         with _FUSED_LOCK:
             if not _FUSED:
-                from numba import njit
+                from numba import njit, objmode
 
-                compiled = {h: njit(cache=True, nogil=True)(f) for h, f in _KERNELS.items()}
+                globals()["_objmode"] = objmode
+                # (_plan_step calls the Python span limits in object mode: it holds the GIL)
+                compiled = {
+                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in _KERNELS.items()
+                }
                 globals().update(compiled)
                 _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
     return _FUSED[name]

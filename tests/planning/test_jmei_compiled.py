@@ -100,8 +100,8 @@ def test_compiled_tfss_plan_equals_the_reference(monkeypatch) -> None:
 
 
 def test_compiled_loop_with_axis_room_equals_the_python_loop(monkeypatch) -> None:
-    """The star's first window with the exact axis room (span limits from the geometry) and
-    with lowered caps: the compiled room and loop give the Python plan."""
+    """The star's first window with the exact axis room (span limits from the geometry, called
+    from the compiled loop) and with lowered caps: the compiled loop gives the Python plan."""
     pytest.importorskip("numba")
     from cnc_emu.config import load_machine
     from cnc_emu.gcode import parse_file
@@ -124,32 +124,6 @@ def test_compiled_loop_with_axis_room_equals_the_python_loop(monkeypatch) -> Non
         _same(fast, ref)
         added += ref.corners_added
     assert added > 0
-
-
-def test_compiled_room_equals_axis_room(monkeypatch) -> None:
-    """jmei's compiled span limits from axis_room's arrays give what axis_room gives."""
-    pytest.importorskip("numba")
-    from cnc_emu.config import load_machine
-    from cnc_emu.gcode import parse_file
-    from cnc_emu.geometry import Path
-    from cnc_emu.planning import get_planner, pipeline
-    from cnc_emu.planning.grid import build_grid
-
-    machine = load_machine("paper-star")
-    path = Path.from_program(parse_file(STAR, machine), machine)
-    grid = build_grid(path, machine, 0, len(path.segments) - 1)
-    planner = get_planner("tfss")
-    so = planner.stage_one().bound(grid, machine, 0.0, grid.vmax)
-    limits = pipeline.axis_room(grid, so.v, machine, planner.shares)
-    kernel = jm_mod._fused("_room_kernel")
-    rng = np.random.default_rng(5)
-    n = grid.size
-    for _ in range(20):
-        inner = rng.choice(np.arange(1, n - 1), size=int(rng.integers(1, 40)), replace=False)
-        ci = np.unique(np.concatenate(([0, n - 1], inner))).astype(np.int64)
-        am, jm = limits(ci)
-        am_k, jm_k = kernel(ci, *limits.kernel_args)
-        assert np.array_equal(am, am_k) and np.array_equal(jm, jm_k)
 
 
 def test_peak_paths_give_the_batch_bisection(monkeypatch) -> None:
