@@ -11,13 +11,21 @@ bound rising more slowly than the bell); then the limiting point is added as a c
 a flat stretch for a plateau) and the planning is repeated until no bell crosses. Spans whose
 peak equals the higher corner speed cruise at the lower speed and make their transition at the
 end nearer the higher corner, so they follow a monotone bound from below.
+
+With numba, the scan merge's whole crossing loop runs in one compiled kernel (:func:`_loop_kernel`
+on masks of the grid points; it calls the Python span limits as the Python loop does), and
+each re-plan takes over the scan steps, peak bisections and slots of the spans that did not
+change; the Python loop with the numpy references is the reference (the same float operations:
+the same plan to the bit, see tests/planning/test_jmei_compiled.py).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.signal import peak_prominences
@@ -150,7 +158,7 @@ def scan_reachable(
     n = max(len(v) - 1, 0)
     if jit.HAVE_NUMBA and n > 0:
         d = np.ascontiguousarray(dist, dtype=float)
-        v = _SCAN(v, d, _per_pair(am, n), _per_pair(jm, n))
+        v = _fused("_scan_kernel")(v, d, _per_pair(am, n), _per_pair(jm, n))
         return v, v < before
     am_l = _per_pair(am, n).tolist()
     jm_l = _per_pair(jm, n).tolist()
@@ -175,37 +183,39 @@ def _scan_kernel(v, dist, am, jm):  # numba kernel of scan_reachable (plain loop
         else:  # backward: can we decelerate from k-1 to k?
             k = 2 * n - step - 1
             lo_i, hi_i = k + 1, k
-        a_, j_, d_ = am[k], jm[k], dist[k]
-        v0, v1 = v[lo_i], v[hi_i]
-        if not v1 > v0:
-            continue
-        dv = abs(v1 - v0)
-        if dv > a_ * a_ / j_:
-            need = 0.5 * (v0 + v1) * (a_ / j_ + dv / a_)
-        else:
-            need = (v0 + v1) * math.sqrt(dv / j_)
-        if not need > d_:
-            continue
-        # reachable_speed(v0, d_, a_, j_)
-        if d_ <= 0.0:
-            v[hi_i] = v0
-            continue
-        p = 2.0 * v0 / j_
-        q = -d_ / j_
-        disc = math.sqrt(q * q / 4.0 + p**3.0 / 27.0)  # pow, as in Python
-        x = math.copysign(abs(-q / 2 + disc) ** (1 / 3), -q / 2 + disc)
-        x += math.copysign(abs(-q / 2 - disc) ** (1 / 3), -q / 2 - disc)
-        x = max(x, 0.0)
-        for _ in range(3):
-            f = j_ * x**3.0 + 2.0 * v0 * x - d_
-            x -= f / (3.0 * j_ * x * x + 2.0 * v0 + 1e-300)
-        vr = v0 + j_ * x * x
-        if vr - v0 > a_ * a_ / j_:
-            b = a_ * a_ / j_
-            c = -(v0 * v0) + v0 * b - 2.0 * d_ * a_
-            vr = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
-        v[hi_i] = vr
+        v[hi_i] = _nb_scan_step(v[lo_i], v[hi_i], am[k], jm[k], dist[k])
     return v
+
+
+def _scan_step(v0, v1, a_, j_, d_):
+    # one step of _scan_kernel: the speed v1 of the neighbour after the step from v0
+    if not v1 > v0:
+        return v1
+    dv = abs(v1 - v0)
+    if dv > a_ * a_ / j_:
+        need = 0.5 * (v0 + v1) * (a_ / j_ + dv / a_)
+    else:
+        need = (v0 + v1) * math.sqrt(dv / j_)
+    if not need > d_:
+        return v1
+    # reachable_speed(v0, d_, a_, j_)
+    if d_ <= 0.0:
+        return v0
+    p = 2.0 * v0 / j_
+    q = -d_ / j_
+    disc = math.sqrt(q * q / 4.0 + p**3.0 / 27.0)  # pow, as in Python
+    x = math.copysign(abs(-q / 2 + disc) ** (1 / 3), -q / 2 + disc)
+    x += math.copysign(abs(-q / 2 - disc) ** (1 / 3), -q / 2 - disc)
+    x = max(x, 0.0)
+    for _ in range(3):
+        f = j_ * x**3.0 + 2.0 * v0 * x - d_
+        x -= f / (3.0 * j_ * x * x + 2.0 * v0 + 1e-300)
+    vr = v0 + j_ * x * x
+    if vr - v0 > a_ * a_ / j_:
+        b = a_ * a_ / j_
+        c = -(v0 * v0) + v0 * b - 2.0 * d_ * a_
+        vr = 0.5 * (-b + math.sqrt(b * b - 4.0 * c))
+    return vr
 
 
 def _reachable(v0: float, dist: float, am: float, jm: float) -> float:
@@ -374,7 +384,7 @@ def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
     vp = np.array(peaks, dtype=float)
     force = np.zeros(n, dtype=np.bool_)
     args = (np.ascontiguousarray(s_c), np.ascontiguousarray(v_c), am, jm, lowc)
-    out = _SPANS(*args, vp, force)
+    out = _fused("_spans_kernel")(*args, vp, force)
     tiny = out[5]
     if np.any(tiny):
         # cannot cruise at rest: a bell with a tiny peak instead (as the numpy code)
@@ -382,8 +392,87 @@ def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
         dist = np.diff(s_c)[tiny]
         hi = np.maximum(v1, v2)
         vp[tiny] = _reachable_peaks(v1, v2, dist, hi * 4 + 1.0, am[tiny], jm[tiny])
-        out = _SPANS(*args, vp, tiny)
+        out = _fused("_spans_kernel")(*args, vp, tiny)
     return out[:5]
+
+
+def _span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
+    # span i of _spans_kernel (its rows of dt and jj are zero on entry): the slots and
+    # their start states; returns whether it is a span from rest that needs a tiny peak
+    tiny = False
+    v1, v2, a_, j_ = v_c[i], v_c[i + 1], am[i], jm[i]
+    dist = s_c[i + 1] - s_c[i]
+    hi = max(v1, v2)
+    low = min(v1, v2)
+    bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
+    at = low if lowc[i] else hi
+    r = a_ * a_ / j_
+    # transition_distance(v1, v2)
+    dv = abs(v2 - v1)
+    if dv > r:
+        d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_tr = (v1 + v2) * np.sqrt(dv / j_)
+    cruise = dist - d_tr
+    no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
+    if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
+        tiny = True
+    plain = (not bell) and (not no_cruise)
+    p = vp[i]
+    # slots 1-3: up to the peak (bell) or the one transition v1 -> v2; 5-7 down (bells)
+    for half in range(2):
+        if half == 0:
+            va, vb, base = v1, (p if bell else v2), 1
+        else:
+            if not bell:
+                continue
+            va, vb, base = p, v2, 5
+        d = vb - va
+        sg = 1.0 if d >= 0.0 else -1.0
+        ad = abs(d)
+        if ad > r:
+            tj = a_ / j_
+            ta = max(ad / a_ - a_ / j_, 0.0)
+        else:
+            tj = np.sqrt(ad / j_)
+            ta = 0.0
+        if not ad > 0.0:
+            tj = 0.0
+        sj = sg * j_
+        dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
+        jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
+    # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
+    dv = abs(p - v1)
+    if dv > r:
+        d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_up = (v1 + p) * np.sqrt(dv / j_)
+    dv = abs(v2 - p)
+    if dv > r:
+        d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
+    else:
+        d_dn = (p + v2) * np.sqrt(dv / j_)
+    mid = dist - (d_up + d_dn)
+    slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
+    t_cr = cruise / max(at, 1e-300) if plain else 0.0
+    first = (v1 < v2) == lowc[i]
+    dt[i, 0] = t_cr if first else 0.0
+    dt[i, 4] = slot4 + (0.0 if first else t_cr)
+    if dist <= 0.0:
+        for k in range(9):
+            dt[i, k] = 0.0
+    for k in range(9):
+        if not dt[i, k] > 1e-11:
+            dt[i, k] = 0.0
+    # integrate the span slot by slot from its corner state (s, v, a = 0)
+    S, V, A = s_c[i], v1, 0.0
+    for k in range(9):
+        h, jk = dt[i, k], jj[i, k]
+        s0[i, k], v0[i, k], a0[i, k] = S, V, A
+        S = S + h * (V + h * (A / 2.0 + h * jk / 6.0))
+        V = V + h * (A + h * jk / 2.0)
+        A = A + h * jk
+    return tiny
 
 
 def _spans_kernel(s_c, v_c, am, jm, lowc, vp, force):  # numba kernel of _build_spans' slots
@@ -395,78 +484,7 @@ def _spans_kernel(s_c, v_c, am, jm, lowc, vp, force):  # numba kernel of _build_
     a0 = np.empty((n, 9))
     tiny = np.zeros(n, dtype=np.bool_)
     for i in range(n):
-        v1, v2, a_, j_ = v_c[i], v_c[i + 1], am[i], jm[i]
-        dist = s_c[i + 1] - s_c[i]
-        hi = max(v1, v2)
-        low = min(v1, v2)
-        bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
-        at = low if lowc[i] else hi
-        r = a_ * a_ / j_
-        # transition_distance(v1, v2)
-        dv = abs(v2 - v1)
-        if dv > r:
-            d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_tr = (v1 + v2) * np.sqrt(dv / j_)
-        cruise = dist - d_tr
-        no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
-        if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
-            tiny[i] = True
-        plain = (not bell) and (not no_cruise)
-        p = vp[i]
-        # slots 1-3: up to the peak (bell) or the one transition v1 -> v2; 5-7 down (bells)
-        for half in range(2):
-            if half == 0:
-                va, vb, base = v1, (p if bell else v2), 1
-            else:
-                if not bell:
-                    continue
-                va, vb, base = p, v2, 5
-            d = vb - va
-            sg = 1.0 if d >= 0.0 else -1.0
-            ad = abs(d)
-            if ad > r:
-                tj = a_ / j_
-                ta = max(ad / a_ - a_ / j_, 0.0)
-            else:
-                tj = np.sqrt(ad / j_)
-                ta = 0.0
-            if not ad > 0.0:
-                tj = 0.0
-            sj = sg * j_
-            dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
-            jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
-        # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
-        dv = abs(p - v1)
-        if dv > r:
-            d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_up = (v1 + p) * np.sqrt(dv / j_)
-        dv = abs(v2 - p)
-        if dv > r:
-            d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-        else:
-            d_dn = (p + v2) * np.sqrt(dv / j_)
-        mid = dist - (d_up + d_dn)
-        slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
-        t_cr = cruise / max(at, 1e-300) if plain else 0.0
-        first = (v1 < v2) == lowc[i]
-        dt[i, 0] = t_cr if first else 0.0
-        dt[i, 4] = slot4 + (0.0 if first else t_cr)
-        if dist <= 0.0:
-            for k in range(9):
-                dt[i, k] = 0.0
-        for k in range(9):
-            if not dt[i, k] > 1e-11:
-                dt[i, k] = 0.0
-        # integrate the span slot by slot from its corner state (s, v, a = 0)
-        S, V, A = s_c[i], v1, 0.0
-        for k in range(9):
-            h, jk = dt[i, k], jj[i, k]
-            s0[i, k], v0[i, k], a0[i, k] = S, V, A
-            S = S + h * (V + h * (A / 2.0 + h * jk / 6.0))
-            V = V + h * (A + h * jk / 2.0)
-            A = A + h * jk
+        tiny[i] = _nb_span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0)
     return dt, jj, s0, v0, a0, tiny
 
 
@@ -525,7 +543,7 @@ def probe_profile(
     counts = np.clip(per_interval * (last - first + 1), min_per_piece, 100000)
     if jit.HAVE_NUMBA and len(sel):
         h = (prof.t[sel + 1] - prof.t[sel]) if dt is None else dt[sel]
-        s, v, a, jj = _PROBE(prof.s, prof.v, prof.a, prof.j, sel, counts, h)
+        s, v, a, jj = _fused("_probe_kernel")(prof.s, prof.v, prof.a, prof.j, sel, counts, h)
     else:
         k = np.repeat(sel, counts)
         starts = np.cumsum(counts) - counts
@@ -581,7 +599,7 @@ def velocity_at_s(
     h = prof.t[k + 1] - prof.t[k] if dt is None else dt[k]
     s0, v0, a0, jj = prof.s[k], prof.v[k], prof.a[k], prof.j[k]
     if jit.HAVE_NUMBA:
-        return _INVERT(sq, h, s0, v0, a0, jj)
+        return _fused("_invert_pieces")(sq, h, s0, v0, a0, jj)
     return _invert_pieces_numpy(sq, h, s0, v0, a0, jj)
 
 
@@ -599,7 +617,7 @@ def _reachable_peaks(
     if not jit.HAVE_NUMBA:
         return reachable_peak(v1, v2, dist, vmax, am, jm)
     args = (v1, v2, dist, vmax, _per_pair(am, n), _per_pair(jm, n))
-    return _PEAKS(*(np.ascontiguousarray(x, dtype=float) for x in args))
+    return _fused("_peak_kernel")(*(np.ascontiguousarray(x, dtype=float) for x in args))
 
 
 def _peak_kernel(v1, v2, dist, vmax, am, jm):  # numba kernel of reachable_peak
@@ -763,7 +781,7 @@ def jmei(
     higher corner is lowered, to the speed reachable from the lower one). ``span_limits``: maps
     the sorted corner grid indices to the tangential (A, J) of each span between them (exact
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
-    everywhere.
+    everywhere. With numba and merge "scan" the crossing loop runs compiled (:func:`_loop_kernel`).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -774,6 +792,8 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
+    if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
+        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     prev: _CornerPlan | None = None
@@ -798,7 +818,7 @@ def jmei(
         corner_set |= new
         added |= new
         plan = _plan_corners(
-            gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair
+            gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, None, plan
         )
     if stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
@@ -806,8 +826,9 @@ def jmei(
         if cross:
             low_from = {int(plan.ci[k]) for k in _crossed_spans(plan, gs, cross)}
             plan = _plan_corners(
-                gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair, low_from
-            )
+                gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair,
+                low_from, plan,
+            )  # fmt: skip
     return JmeiResult(
         profile=plan.profile,
         corners=len(base),
@@ -819,6 +840,226 @@ def jmei(
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
     )
+
+
+def _jmei_compiled(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    base: np.ndarray,
+    corner_set: set[int],
+    am: float,
+    jm: float,
+    span_limits: SpanLimits | None,
+) -> JmeiResult:
+    """:func:`jmei`'s crossing loop with the scan merge in one numba kernel (:func:`_loop_kernel`,
+    the same steps and float operations as the Python loop); ``span_limits`` (Python) is called
+    from it as the Python loop calls it, constant ``am``, ``jm`` without."""
+    n = len(gs)
+    corner = _mask(n, corner_set)
+    gs = np.ascontiguousarray(gs, dtype=float)
+    exact = span_limits is not None
+    a_c, j_c = (0.0, 0.0) if exact else (float(am), float(jm))
+    kernel = _fused("_loop_kernel")
+    before = getattr(_LIMITS, "fn", None)
+    _LIMITS.fn = span_limits
+    try:
+        out = kernel(gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+    finally:
+        _LIMITS.fn = before
+    ci, v_c, merged, anchors, t, s, v, a, j, n_added = out
+    return JmeiResult(
+        profile=FeedProfile(t=t, s=s, v=v, a=a, j=j),
+        corners=len(base),
+        corners_merged=int(np.sum(merged)),
+        corners_added=int(n_added),
+        corner_s=gs[ci],
+        corner_v=v_c,
+        corner_piece=anchors,
+        found_s=gs[base],
+        merged_s=gs[ci][merged],
+    )
+
+
+_LIMITS = threading.local()  # the span limits the running compiled loop calls (per thread)
+
+
+def _limits_now(ci: np.ndarray, gv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The running compiled loop's span limits of the corners ``ci`` on the bound ``gv``."""
+    am, jm = _LIMITS.fn(ci, gv)
+    return np.ascontiguousarray(am, dtype=float), np.ascontiguousarray(jm, dtype=float)
+
+
+def _bisect(a, x, right):
+    # np.searchsorted(a, x, side="right" if right else "left") on a sorted array (numba
+    # helper: one small function instead of numba's searchsorted at every call site)
+    lo = 0
+    hi = a.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if a[mid] < x or (right and a[mid] == x):
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+def _stable_order(s):
+    # np.argsort(s, kind="stable") by insertion (numba helper, for nearly sorted s)
+    order = np.arange(s.shape[0])
+    for i in range(1, s.shape[0]):
+        k = order[i]
+        m = i
+        while m > 0 and s[k] < s[order[m - 1]]:
+            order[m] = order[m - 1]
+            m -= 1
+        order[m] = k
+    return order
+
+
+def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk):
+    # _plan_corners on masks (numba): the corner indices, their bound and the plan
+    ci = np.flatnonzero(corner)
+    if exact:
+        # the caller's span limits (Python, the same call as the Python loop makes)
+        with _objmode(am="float64[::1]", jm="float64[::1]"):
+            am, jm = _limits_now(ci, gv)
+    else:
+        am = np.full(ci.shape[0] - 1, floor_a)
+        jm = np.full(ci.shape[0] - 1, floor_j)
+    v_in = np.empty(ci.shape[0])
+    for k in range(ci.shape[0]):
+        v_in[k] = gv[ci[k]]
+    lowc = np.zeros(ci.shape[0] - 1, dtype=np.bool_)
+    if any_stair:
+        for k in range(ci.shape[0] - 1):
+            lowc[k] = (stair[ci[k]] and stair[ci[k + 1]]) or low_from[ci[k]]
+    out = _nb_plan(gs, gv, ci, v_in, am, jm, lowc, p_ci, pk)
+    return ci, v_in, out
+
+
+def _limit_kernel(gs, gv, cross, corner, stride, new):
+    # numba kernel of _limiting_points: marks the new points in `new`, returns their count
+    n = gv.shape[0]
+    count = 0
+    for r in range(cross.shape[0]):
+        s_star = cross[r, 0]
+        a = _nb_bisect(gs, cross[r, 2], False)
+        b = _nb_bisect(gs, cross[r, 3], False)
+        k = min(max(_nb_bisect(gs, s_star, False), 1), n - 1)
+        if not abs(gs[k] - s_star) < abs(gs[k - 1] - s_star):
+            k -= 1  # the nearer of the two grid points around the worst point
+        if stride and b - a > 2:
+            step = max(1, (b - a) // RUN_CORNERS)
+            for i in range(a, b, step):
+                if not corner[i] and not new[i]:
+                    new[i] = True
+                    count += 1
+        # extend over a flat stretch of the bound (_flat_end both ways)
+        lim = gv[k] * (1.0 + 1e-3)
+        lo = k
+        while lo - 1 >= 0 and gv[lo - 1] <= lim:
+            lo -= 1
+        hi = k
+        while hi + 1 < n and gv[hi + 1] <= lim:
+            hi += 1
+        for i in (k, lo, hi):
+            if not corner[i] and not new[i]:
+                new[i] = True
+                count += 1
+    return count
+
+
+def _stair_kernel(gs, gv, cross, stair, new, pad):
+    # numba kernel of _staircase (lowers gv in place, marks its points in `stair` and `new`)
+    n = gv.shape[0]
+    for r in range(cross.shape[0]):
+        ia = max(_nb_bisect(gs, cross[r, 2], False) - pad, 1)
+        ib = min(_nb_bisect(gs, cross[r, 3], False) + pad, n - 2)
+        if ib < ia:
+            continue
+        low = np.empty(ib - ia + 1)
+        for k in range(ia, ib + 1):
+            x = gv[k - 1] if gv[k - 1] <= gv[k] else gv[k]
+            low[k - ia] = x if x <= gv[k + 1] else gv[k + 1]
+        for k in range(ia, ib + 1):
+            gv[k] = low[k - ia]
+            stair[k] = True
+            new[k] = True
+
+
+def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2):
+    # numba kernel of jmei's crossing loop with the scan merge: the same steps as the Python
+    # loop, on masks of the grid points instead of sets
+    n = gs.shape[0]
+    corner = corner.copy()
+    added = np.zeros(n, dtype=np.bool_)
+    stair = np.zeros(n, dtype=np.bool_)
+    low_from = np.zeros(n, dtype=np.bool_)
+    any_stair = n < 0  # False (not a literal: one compiled signature of the callees)
+    none = (np.zeros((0, 8)), np.zeros((0, 65)), np.zeros((0, 65), np.bool_),
+            np.zeros(0, np.bool_), np.zeros((0, 3)), np.zeros((0, 45)),
+            np.zeros(1, np.bool_))  # fmt: skip
+    no_ci = np.zeros(0, np.int64)
+    ci, v_in, out = _nb_plan_step(
+        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none
+    )
+    gv_prev = gv.copy()
+    cross = np.zeros((0, 4))
+    has_prev = False
+    p_ci = ci
+    p_rows = out[2]
+    for it in range(max_iter):
+        v_c, d, rows, anchors, t, s, v, a, j, pk = out
+        if j.shape[0] == 0:
+            break
+        cross = _nb_cross(gs, gv, gv_prev, ci, anchors, rows, s, v, a, j, d, has_prev, p_ci,
+                          p_rows, cross[:, 2].copy(), tol2)  # fmt: skip
+        if cross.shape[0] == 0:
+            break
+        has_prev = True
+        p_ci, p_rows = ci, rows
+        gv_prev = gv.copy()
+        new = np.zeros(n, dtype=np.bool_)
+        count = _nb_limit(gs, gv, cross, corner, it >= stride_after, new)
+        if count == 0 or it == max_iter - 1:
+            _nb_stair(gs, gv, cross, stair, new, 2)
+            any_stair = any_stair or np.any(stair)
+        for i in range(n):
+            if new[i]:
+                corner[i] = True
+                added[i] = True
+        ci, v_in, out = _nb_plan_step(
+            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+        )  # fmt: skip
+    if any_stair:
+        # a span next to the staircase that cruises high and still crosses: cruise low there
+        v_c, d, rows, anchors, t, s, v, a, j, pk = out
+        if j.shape[0] > 0:
+            has_prev = n < 0  # every span (False, not a literal: one compiled signature)
+            cross = _nb_cross(gs, gv, gv, ci, anchors, rows, s, v, a, j, d, has_prev, ci[:0],
+                              rows[:0], np.zeros(0), tol2)  # fmt: skip
+            if cross.shape[0] > 0:
+                sc = np.empty(ci.shape[0])
+                for k in range(ci.shape[0]):
+                    sc[k] = gs[ci[k]]
+                last = ci.shape[0] - 2
+                for r in range(cross.shape[0]):
+                    lo = min(max(_nb_bisect(sc, cross[r, 2], True) - 1, 0), last)
+                    hi = min(max(_nb_bisect(sc, cross[r, 3], True) - 1, 0), last)
+                    for k in range(lo, hi + 1):
+                        low_from[ci[k]] = True
+                ci, v_in, out = _nb_plan_step(
+                    gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+                )  # fmt: skip
+    v_c, d, rows, anchors, t, s, v, a, j, pk = out
+    merged = np.zeros(ci.shape[0], dtype=np.bool_)
+    for k in range(ci.shape[0]):
+        merged[k] = v_c[k] < v_in[k] and not added[ci[k]]
+    n_added = 0
+    for i in range(n):
+        if added[i]:
+            n_added += 1
+    return ci, v_c, merged, anchors, t, s, v, a, j, n_added
 
 
 def _staircase(gs: np.ndarray, gv: np.ndarray, cross: list, pad: int = 2) -> set[int]:
@@ -845,6 +1086,9 @@ class _CornerPlan:
     merged: np.ndarray
     rows: np.ndarray  # (spans, 45) each span's slots (:func:`_build_spans`)
     dt: np.ndarray  # piece durations
+    # what the compiled plan keeps for the next (:func:`_plan_kernel`): per span its inputs,
+    # peak bisection, slots; per corner its speeds before, between and after the scan
+    peaks: tuple | None = None
 
 
 def _changed_crossings(
@@ -862,6 +1106,18 @@ def _changed_crossings(
     changed since ``prev``, and spans of ``prev`` that crossed (the same runs, in the same
     order, as testing every span)."""
     ci = plan.ci
+    if jit.HAVE_NUMBA and plan.profile.pieces > 0:
+        if prev is None:
+            cp, prows, gvp, s_hit = ci[:0], plan.rows[:0], gv, np.zeros(0)
+        else:
+            cp, prows, gvp = prev.ci, prev.rows, gv_prev
+            s_hit = np.asarray([c[2] for c in prev_cross], dtype=float)
+        p = plan.profile
+        runs = _fused("_cross_kernel")(
+            gs, gv, gvp, ci, plan.anchors, plan.rows, p.s, p.v, p.a, p.j, plan.dt,
+            prev is not None, cp, prows, s_hit, 2 * CROSS_TOL,
+        )  # fmt: skip
+        return [tuple(r) for r in runs.tolist()]
     if prev is None:
         todo = np.arange(len(ci) - 1)
         return _crossings(
@@ -894,6 +1150,181 @@ def _changed_crossings(
     return _crossings(plan.profile, gs, gv, plan.dt, pieces, points)
 
 
+def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_prev, cp, prows,
+                  s_hit, tol2):  # fmt: skip
+    # numba kernel of _changed_crossings: which spans to test, then _crossings on them
+    n = ci.shape[0] - 1
+    todo = np.ones(n, dtype=np.bool_)
+    if has_prev:
+        ncp = cp.shape[0]
+        hit = np.zeros(ncp, dtype=np.bool_)
+        gcp = np.empty(ncp)
+        for q in range(ncp):
+            gcp[q] = gs[cp[q]]
+        for h in range(s_hit.shape[0]):
+            kp = _nb_bisect(gcp, s_hit[h], True) - 1
+            kp = min(max(kp, 0), ncp - 2)
+            hit[kp] = True
+        moved = np.zeros(gv.shape[0] + 1, dtype=np.int64)
+        for i in range(gv.shape[0]):
+            moved[i + 1] = moved[i] + (1 if gv[i] != gv_prev[i] else 0)
+        jmax = max(ncp - 2, 0)
+        for k in range(n):
+            jk = _nb_bisect(cp, ci[k], False)
+            jk = min(max(jk, 0), jmax)
+            same = cp[jk] == ci[k] and cp[min(jk + 1, ncp - 1)] == ci[k + 1]
+            if same:
+                r = min(jk, prows.shape[0] - 1)
+                for m in range(rows.shape[1]):
+                    if rows[k, m] != prows[r, m]:
+                        same = False
+                        break
+            same = same and moved[ci[k + 1] + 1] == moved[ci[k]] and not hit[jk]
+            todo[k] = not same
+    # the pieces and the inner grid points of the spans to test
+    npc = 0
+    nq = 0
+    for k in range(n):
+        if todo[k]:
+            npc += anchors[k + 1] - anchors[k]
+            nq += max(ci[k + 1] - ci[k] - 1, 0)
+    sel = np.empty(npc, dtype=np.int64)
+    gq = np.empty(nq)
+    i = 0
+    q = 0
+    for k in range(n):
+        if todo[k]:
+            for m in range(anchors[k], anchors[k + 1]):
+                sel[i] = m
+                i += 1
+            for g in range(ci[k] + 1, ci[k + 1]):
+                gq[q] = gs[g]
+                q += 1
+    # probe_profile(per_interval=3, min_per_piece=6) on the pieces
+    counts = np.empty(npc, dtype=np.int64)
+    h = np.empty(npc)
+    for i in range(npc):
+        first = _nb_bisect(gs, ps[sel[i]], False)
+        last = _nb_bisect(gs, ps[sel[i] + 1], True)
+        counts[i] = min(max(3 * (last - first + 1), 6), 100000)
+        h[i] = dt[sel[i]]
+    s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
+    # velocity_at_s at the grid points, inverted only where it can matter: on a piece of
+    # constant feed it is the piece's feed (the inversion gives it exactly), and where the
+    # piece's feed provably stays below the crossing threshold at the point it is left at 0
+    # (not above the bound, as the inverted feed would not be; no other use of it)
+    npcs = pj.shape[0]
+    sq = np.empty(nq)
+    hq, s0q, v0q, a0q, jq = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
+    v2 = np.zeros(nq)
+    need = np.empty(nq, dtype=np.int64)
+    nn = 0
+    q = 0
+    for k in range(n):
+        if not todo[k]:
+            continue
+        for g in range(ci[k] + 1, ci[k + 1]):
+            x = gq[q]
+            if x < ps[0]:
+                x = ps[0]
+            if x > ps[-1]:
+                x = ps[-1]
+            kq = _nb_bisect(ps, x, True) - 1
+            kq = min(max(kq, 0), npcs - 1)
+            h0, v0, a0, j0 = dt[kq], pv[kq], pa[kq], pj[kq]
+            if a0 == 0.0 and j0 == 0.0:
+                v2[q] = v0
+            else:
+                hi = v0
+                lo = v0
+                ve = v0 + h0 * (a0 + h0 * j0 / 2.0)
+                hi = max(hi, ve)
+                lo = min(lo, ve)
+                if j0 != 0.0:
+                    tv = -a0 / j0
+                    if 0.0 < tv < h0:
+                        vv = v0 + tv * (a0 + tv * j0 / 2.0)
+                        hi = max(hi, vv)
+                        lo = min(lo, vv)
+                top = max(abs(hi), abs(lo))
+                top += 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
+                if not top * top < gv[g] * gv[g] * (1.0 + tol2) + 1e-12:
+                    sq[nn], hq[nn], s0q[nn], v0q[nn], a0q[nn], jq[nn] = x, h0, ps[kq], v0, a0, j0
+                    need[nn] = q
+                    nn += 1
+            q += 1
+    if nn > 0:
+        vi = _nb_invert(sq[:nn], hq[:nn], s0q[:nn], v0q[:nn], a0q[:nn], jq[:nn])
+        for m in range(nn):
+            v2[need[m]] = vi[m]
+    # the samples, then the grid points, in a stable sort by s: the samples sorted stably
+    # (they are in order but where round-off reverses a step), merged with the grid points
+    # (sorted: spans in order, inner points), a sample first where equal
+    m1 = s1.shape[0]
+    ordered = True
+    for i in range(1, m1):
+        if s1[i] < s1[i - 1]:
+            ordered = False
+            break
+    if not ordered:
+        order = _nb_stable_order(s1)
+        s1 = s1[order]
+        v1 = v1[order]
+    s = np.empty(m1 + nq)
+    v = np.empty(m1 + nq)
+    i = 0
+    q = 0
+    for o in range(m1 + nq):
+        if q >= nq or (i < m1 and not gq[q] < s1[i]):
+            s[o], v[o] = s1[i], v1[i]
+            i += 1
+        else:
+            s[o], v[o] = gq[q], v2[q]
+            q += 1
+    # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
+    # g with gs[g] <= x < gs[g + 1] only moves on)
+    ng = gs.shape[0]
+    b2 = np.empty(s.shape[0])
+    g = 0
+    for i in range(s.shape[0]):
+        x = s[i]
+        if x < gs[0]:
+            b2[i] = gv[0] * gv[0]
+        elif x > gs[ng - 1]:
+            b2[i] = gv[ng - 1] * gv[ng - 1]
+        else:
+            while g + 1 < ng and gs[g + 1] <= x:
+                g += 1
+            if g >= ng - 1 or gs[g] == x:
+                b2[i] = gv[g] * gv[g]
+            else:
+                y0 = gv[g] * gv[g]
+                y1 = gv[g + 1] * gv[g + 1]
+                b2[i] = (y1 - y0) / (gs[g + 1] - gs[g]) * (x - gs[g]) + y0
+    # the runs of consecutive samples above the bound
+    ns = s.shape[0]
+    out = np.empty(((ns + 1) // 2, 4))
+    nr = 0
+    i = 0
+    while i < ns:
+        if not v[i] * v[i] > b2[i] * (1.0 + tol2) + 1e-12:
+            i += 1
+            continue
+        a = i
+        best = -1.0
+        kb = i
+        while i < ns and v[i] * v[i] > b2[i] * (1.0 + tol2) + 1e-12:
+            r = v[i] / np.sqrt(max(b2[i], 1e-300))
+            if r > best:  # the first of the largest (np.argmax)
+                best = r
+                kb = i
+            i += 1
+        out[nr, 0], out[nr, 1], out[nr, 2], out[nr, 3] = s[kb], best, s[a], s[i - 1]
+        nr += 1
+    out = out[:nr].copy()
+    return out
+
+
 def _crossed_spans(plan: _CornerPlan, gs: np.ndarray, cross: list) -> set[int]:
     """Indices of the spans of ``plan`` that the crossing runs touch."""
     s_c = gs[plan.ci]
@@ -924,39 +1355,37 @@ def _plan_corners(
     span_limits: SpanLimits | None = None,
     stair: set[int] | None = None,
     low_from: set[int] | None = None,
+    prev: _CornerPlan | None = None,
 ) -> _CornerPlan:
     """Corner speeds (Algorithm 1 / scan), peaks (Algorithm 2) and the bells for one corner set
     (spans between two corners of ``stair``, and the spans that start at a corner of
-    ``low_from``, cruise at their lower speed)."""
+    ``low_from``, cruise at their lower speed). ``prev``: the last plan of the same bound, whose
+    peak bisections the compiled plan takes over where a span and its inputs are the same."""
     ci = np.asarray(sorted(corner_set), dtype=int)
-    s_c = gs[ci]
     v_c = gv[ci].copy()
-    dist = np.diff(s_c)
     if span_limits is not None:
         am, jm = span_limits(ci, gv)
     else:
-        am, jm = _per_pair(am, len(dist)), _per_pair(jm, len(dist))
-    is_added = np.zeros(len(gs), dtype=bool)
-    is_added[np.fromiter(added, int, len(added))] = True
-    hard = ~is_added[ci]
+        am, jm = _per_pair(am, len(ci) - 1), _per_pair(jm, len(ci) - 1)
+    hard = ~_mask(len(gs), added)[ci]
+    low = None
+    if stair or low_from:
+        # between two staircase corners the feed must stay at the lower corner's speed (that
+        # is the staircase's guarantee); elsewhere a plain span cruises at its higher speed
+        at = _mask(len(gs), stair)[ci]
+        low = (at[:-1] & at[1:]) | _mask(len(gs), low_from)[ci[:-1]]
+    if jit.HAVE_NUMBA and len(ci) > 1:
+        return _plan_compiled(gs, gv, ci, v_c, hard, am, jm, merge, fixed_start, low, prev)
+    s_c = gs[ci]
+    dist = np.diff(s_c)
     if merge == "scan":
         v_c, merged = scan_reachable(v_c, dist, am, jm)
         merged &= hard  # count the corners of the bound only, not added limiting points
     else:
         # Algorithm 1 on the corners of the bound; added limiting points are then made
         # consistent by the reachability scan (which also guarantees every pair fits)
-        hard[0] = hard[-1] = True
-        hk = np.flatnonzero(hard)
-        fixed = np.zeros(len(hk), dtype=bool)
-        fixed[0] = fixed_start
-        # a pair of corners of the bound spans one or more spans: their smallest limits
-        am_h = np.minimum.reduceat(am, hk[:-1]) if len(hk) > 1 else am[:0]
-        jm_h = np.minimum.reduceat(jm, hk[:-1]) if len(hk) > 1 else jm[:0]
-        v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am_h, jm_h, fixed)
-        v_c[hk] = v_h
+        merged = _paper_merge(v_c, s_c, hard, am, jm, fixed_start)
         v_c, _ = scan_reachable(v_c, dist, am, jm)
-        merged = np.zeros(len(ci), dtype=bool)
-        merged[hk] = merged_h
     # boundary value F_m: the largest bound at grid points between two corners
     fm = np.maximum(v_c[:-1], v_c[1:])
     inner = np.flatnonzero(np.diff(ci) > 1)
@@ -966,14 +1395,316 @@ def _plan_corners(
         tops = np.maximum.reduceat(gv, np.stack((ci[inner] + 1, ci[inner + 1])).T.ravel())[::2]
         fm[inner] = np.maximum(fm[inner], tops)
     peaks = _reachable_peaks(v_c[:-1], v_c[1:], dist, fm, am, jm)
-    low = None
-    if stair or low_from:
-        # between two staircase corners the feed must stay at the lower corner's speed (that
-        # is the staircase's guarantee); elsewhere a plain span cruises at its higher speed
-        at = np.isin(ci, np.fromiter(stair or (), int))
-        low = (at[:-1] & at[1:]) | np.isin(ci[:-1], np.fromiter(low_from or (), int))
     prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low)
     return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
+
+
+def _paper_merge(
+    v_c: np.ndarray,
+    s_c: np.ndarray,
+    hard: np.ndarray,
+    am: np.ndarray,
+    jm: np.ndarray,
+    fixed_start: bool,
+) -> np.ndarray:
+    """Algorithm 1 on the corners of the bound (``hard``; the ends count as such): lowers
+    ``v_c`` in place and returns the corners it lowered."""
+    hard = hard.copy()
+    hard[0] = hard[-1] = True
+    hk = np.flatnonzero(hard)
+    fixed = np.zeros(len(hk), dtype=bool)
+    fixed[0] = fixed_start
+    # a pair of corners of the bound spans one or more spans: their smallest limits
+    am_h = np.minimum.reduceat(am, hk[:-1]) if len(hk) > 1 else am[:0]
+    jm_h = np.minimum.reduceat(jm, hk[:-1]) if len(hk) > 1 else jm[:0]
+    v_h, merged_h = merge_severe(v_c[hk], np.diff(s_c[hk]), am_h, jm_h, fixed)
+    v_c[hk] = v_h
+    merged = np.zeros(len(v_c), dtype=bool)
+    merged[hk] = merged_h
+    return merged
+
+
+def _plan_compiled(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    ci: np.ndarray,
+    v_c: np.ndarray,
+    hard: np.ndarray,
+    am: np.ndarray,
+    jm: np.ndarray,
+    merge: str,
+    fixed_start: bool,
+    low: np.ndarray | None,
+    prev: _CornerPlan | None,
+) -> _CornerPlan:
+    """:func:`_plan_corners` after its corner set: the scan, the peaks and the spans in one
+    numba kernel (:func:`_plan_kernel`: the same float operations as the reference)."""
+    n = len(ci) - 1
+    if merge != "scan":
+        merged = _paper_merge(v_c, gs[ci], hard, am, jm, fixed_start)  # lowers v_c
+    lowc = np.zeros(n, dtype=np.bool_) if low is None else np.asarray(low, dtype=np.bool_)
+    if prev is None or prev.peaks is None:
+        pc = (ci[:0], _NO_PLAN)
+    else:
+        pc = (prev.ci, prev.peaks)
+    out = _fused("_plan_kernel")(
+        gs,
+        gv,
+        ci,
+        v_c,
+        np.ascontiguousarray(am, dtype=float),
+        np.ascontiguousarray(jm, dtype=float),
+        lowc,
+        *pc,
+    )
+    v_out, dt, rows, anchors, t, s, v, a, j, peaks = out
+    if merge == "scan":
+        merged = (v_out < v_c) & hard  # the corners of the bound only, not limiting points
+    prof = FeedProfile(t=t, s=s, v=v, a=a, j=j)
+    return _CornerPlan(prof, anchors, ci, v_out, merged, rows, dt, peaks)
+
+
+def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev):
+    # numba kernel of _plan_corners' plan. prev: what the last plan (corners prev_ci) kept of
+    # its spans and corners (see the end); where a span, its inputs and its corner speeds are
+    # the same, its scan steps, peak bisection and slots are taken over (the same operations
+    # on the same inputs: the same results)
+    prev_in, prev_path, prev_done, prev_ok, prev_vc, prev_rows, prev_tiny = prev
+    n = ci.shape[0] - 1
+    s_c = np.empty(n + 1)
+    for k in range(n + 1):
+        s_c[k] = gs[ci[k]]
+    dist = np.empty(n)
+    for k in range(n):
+        dist[k] = s_c[k + 1] - s_c[k]
+    # the last plan's corner at each corner (-1: none) and its spans that are the same
+    ncp = prev_ci.shape[0]
+    pm = np.full(n + 1, -1, dtype=np.int64)
+    q = 0
+    for k in range(n + 1):
+        while q < ncp and prev_ci[q] < ci[k]:
+            q += 1
+        if q < ncp and prev_ci[q] == ci[k]:
+            pm[k] = q
+    same = np.zeros(n, dtype=np.bool_)
+    for k in range(n):
+        r = pm[k]
+        if r >= 0 and pm[k + 1] == r + 1 and r < prev_in.shape[0]:
+            same[k] = dist[k] == prev_in[r, 2] and am[k] == prev_in[r, 4] and jm[k] == prev_in[r, 5]
+    # scan_reachable (_scan_kernel's steps: forward, then backward)
+    v_c = v_in.copy()
+    for k in range(n):
+        r = pm[k]
+        if same[k] and v_c[k] == prev_vc[r, 1] and v_c[k + 1] == prev_vc[r + 1, 0]:
+            v_c[k + 1] = prev_vc[r + 1, 1]
+        else:
+            v_c[k + 1] = _nb_scan_step(v_c[k], v_c[k + 1], am[k], jm[k], dist[k])
+    v_fwd = v_c.copy()
+    for k in range(n - 1, -1, -1):
+        r = pm[k]
+        if same[k] and v_c[k + 1] == prev_vc[r + 1, 2] and v_c[k] == prev_vc[r, 1]:
+            v_c[k] = prev_vc[r, 2]
+        else:
+            v_c[k] = _nb_scan_step(v_c[k + 1], v_c[k], am[k], jm[k], dist[k])
+    p_vc = np.empty((n + 1, 3))
+    for k in range(n + 1):
+        p_vc[k, 0], p_vc[k, 1], p_vc[k, 2] = v_in[k], v_fwd[k], v_c[k]
+    # F_m: the largest bound at the grid points between two corners, at least the corners
+    fm = np.empty(n)
+    for k in range(n):
+        f = v_c[k] if v_c[k] >= v_c[k + 1] else v_c[k + 1]
+        for i in range(ci[k] + 1, ci[k + 1]):
+            if gv[i] > f:
+                f = gv[i]
+        fm[k] = f
+    v1 = v_c[:-1].copy()
+    v2 = v_c[1:].copy()
+    # _nb_peaks(v1, v2, dist, fm, am, jm) from each span's bisection path, taken over from the
+    # last plan where the span and its inputs are the same
+    p_in = np.empty((n, 8))
+    p_path = np.empty((n, 65))
+    p_done = np.empty((n, 65), dtype=np.bool_)
+    p_ok = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        p_in[k, 0], p_in[k, 1], p_in[k, 2] = v1[k], v2[k], dist[k]
+        p_in[k, 3], p_in[k, 4], p_in[k, 5] = fm[k], am[k], jm[k]
+        r = pm[k] if same[k] else -1
+        if r >= 0:
+            for m in range(6):
+                if p_in[k, m] != prev_in[r, m]:
+                    r = -1
+                    break
+        if r >= 0:
+            p_ok[k] = prev_ok[r]
+            for m in range(65):  # (loops: row slices compile slowly)
+                p_path[k, m], p_done[k, m] = prev_path[r, m], prev_done[r, m]
+        else:
+            x1, x2, x3, x4, x5, x6 = v1[k], v2[k], dist[k], fm[k], am[k], jm[k]
+            p_ok[k] = _nb_peak_path(x1, x2, x3, x4, x5, x6, p_path[k], p_done[k])
+    # the batch stops after the first step at which every span has converged (or after 64)
+    steps = 64
+    for it in range(1, 65):
+        every = True
+        for k in range(n):
+            if not p_done[k, it]:
+                every = False
+                break
+        if every:
+            steps = it
+            break
+    vp = np.empty(n)
+    for k in range(n):
+        lo = v1[k] if v1[k] >= v2[k] else v2[k]
+        hi = fm[k] if fm[k] >= lo else lo
+        vp[k] = hi if p_ok[k] else p_path[k, steps]
+        p_in[k, 6], p_in[k, 7] = vp[k], 1.0 if lowc[k] else 0.0
+    # the spans' slots (_nb_spans), those of the same spans with the same speeds, peak and
+    # cruise taken over; where a span needs a tiny peak, all as _spans_compiled does
+    dt = np.zeros((n, 9))
+    jj = np.zeros((n, 9))
+    s0 = np.empty((n, 9))
+    v0 = np.empty((n, 9))
+    a0 = np.empty((n, 9))
+    force = np.zeros(n, dtype=np.bool_)
+    any_tiny = False
+    for k in range(n):
+        r = pm[k] if (same[k] and not prev_tiny[0]) else -1
+        if r >= 0:
+            for m in (0, 1, 4, 5, 6, 7):
+                if p_in[k, m] != prev_in[r, m]:
+                    r = -1
+                    break
+        if r >= 0:
+            for m in range(9):
+                dt[k, m], jj[k, m] = prev_rows[r, m], prev_rows[r, 9 + m]
+                s0[k, m], v0[k, m] = prev_rows[r, 18 + m], prev_rows[r, 27 + m]
+                a0[k, m] = prev_rows[r, 36 + m]
+        elif _nb_span_slots(k, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
+            any_tiny = True
+    if any_tiny:
+        force = np.zeros(n, dtype=np.bool_)
+        dt, jj, s0, v0, a0, tiny = _nb_spans(s_c, v_c, am, jm, lowc, vp, force)
+        nt = 0
+        for k in range(n):
+            if tiny[k]:
+                nt += 1
+        if nt > 0:
+            # cannot cruise at rest: a bell with a tiny peak instead (as _spans_compiled)
+            t1, t2, td, th = np.empty(nt), np.empty(nt), np.empty(nt), np.empty(nt)
+            ta, tj = np.empty(nt), np.empty(nt)
+            q = 0
+            for k in range(n):
+                if tiny[k]:
+                    t1[q], t2[q], td[q] = v1[k], v2[k], dist[k]
+                    th[q] = (v1[k] if v1[k] >= v2[k] else v2[k]) * 4 + 1.0
+                    ta[q], tj[q] = am[k], jm[k]
+                    q += 1
+            vt = _nb_peaks(t1, t2, td, th, ta, tj)
+            vp = vp.copy()
+            q = 0
+            for k in range(n):
+                if tiny[k]:
+                    vp[k] = vt[q]
+                    q += 1
+            dt, jj, s0, v0, a0, _ = _nb_spans(s_c, v_c, am, jm, lowc, vp, tiny)
+    # _flatten_spans: the used slots (dt > 0) in order, the corner states snapped
+    anchors = np.zeros(n + 1, dtype=np.int64)
+    for k in range(n):
+        c = 0
+        for m in range(9):
+            if dt[k, m] > 0.0:
+                c += 1
+        anchors[k + 1] = anchors[k] + c
+    total = anchors[n]
+    d = np.empty(total)
+    s = np.empty(total + 1)
+    v = np.empty(total + 1)
+    a = np.empty(total)
+    j = np.empty(total)
+    i = 0
+    for k in range(n):
+        for m in range(9):
+            if dt[k, m] > 0.0:
+                d[i], s[i], v[i], a[i], j[i] = dt[k, m], s0[k, m], v0[k, m], a0[k, m], jj[k, m]
+                i += 1
+    s[total] = s_c[n]
+    v[total] = v_c[n]
+    for k in range(n + 1):
+        s[anchors[k]] = s_c[k]
+        v[anchors[k]] = v_c[k]
+    t = np.empty(total + 1)
+    t[0] = 0.0
+    acc = 0.0
+    for i in range(total):
+        acc += d[i]
+        t[i + 1] = acc
+    for i in range(total + 1):
+        if not v[i] >= 0.0:
+            v[i] = 0.0
+    rows = np.empty((n, 45))
+    for k in range(n):
+        for m in range(9):
+            rows[k, m] = dt[k, m]
+            rows[k, 9 + m] = jj[k, m]
+            rows[k, 18 + m] = s0[k, m]
+            rows[k, 27 + m] = v0[k, m]
+            rows[k, 36 + m] = a0[k, m]
+    p_tiny = np.zeros(1, dtype=np.bool_)
+    p_tiny[0] = any_tiny
+    return v_c, d, rows, anchors, t, s, v, a, j, (p_in, p_path, p_done, p_ok, p_vc, rows, p_tiny)
+
+
+def _peak_path(x1, x2, d, vmax, ai, ji, path, done):
+    """One span of :func:`_peak_kernel`: whether its highest peak fits (returned), the
+    bisection's lower end ``path[k]`` after k steps and ``done[k]``, whether it has converged
+    then (k = 1..64). The batch kernel stops after the first step at which all its spans have
+    converged and returns each span's lower end there: the same result from these paths."""
+    eps4 = 4.0 * 2.220446049250313e-16
+    lo = x1 if x1 >= x2 else x2
+    hi = vmax if vmax >= lo else lo
+    a = lo
+    b = hi
+    ok = False
+    r = ai * ai / ji
+    path[0] = a
+    done[0] = False
+    for it in range(65):
+        vp = hi if it == 0 else 0.5 * (a + b)
+        dv = abs(vp - x1)
+        if dv > r:
+            up = 0.5 * (x1 + vp) * (ai / ji + dv / max(ai, 1e-300))
+        else:
+            up = (x1 + vp) * np.sqrt(dv / ji)
+        dv = abs(x2 - vp)
+        if dv > r:
+            down = 0.5 * (vp + x2) * (ai / ji + dv / max(ai, 1e-300))
+        else:
+            down = (vp + x2) * np.sqrt(dv / ji)
+        fits = up + down <= d
+        if it == 0:
+            ok = fits
+            continue
+        a0, b0 = a, b
+        if fits:
+            a = vp
+        else:
+            b = vp
+        path[it] = a
+        done[it] = b - a <= eps4 * b
+        if a == a0 and b == b0:  # stuck: the same state from here on
+            for k in range(it + 1, 65):
+                path[k] = a
+                done[k] = done[it]
+            break
+    return ok
+
+
+def _mask(n: int, points: set[int] | None) -> np.ndarray:
+    """A mask of ``n`` grid points, True at ``points``."""
+    out = np.zeros(n, dtype=bool)
+    if points:
+        out[np.fromiter(points, int, len(points))] = True
+    return out
 
 
 def _limiting_points(
@@ -1031,8 +1762,72 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
             i = hi - 1
 
 
-_SCAN = jit.lazy_njit(_scan_kernel)
-_PEAKS = jit.lazy_njit(_peak_kernel)
-_INVERT = jit.lazy_njit(_invert_pieces)
-_SPANS = jit.lazy_njit(_spans_kernel)
-_PROBE = jit.lazy_njit(_probe_kernel)
+# the helpers the fused kernels call, by these names (numba resolves them in the module's
+# globals): the Python functions until :func:`_fused` binds their compiled versions
+# the kernels by the names the others call them by: numba resolves a called kernel in the
+# module's globals, where _fused binds the compiled versions (until then: the Python functions)
+_nb_scan_step = _scan_step
+_nb_bisect = _bisect
+_nb_stable_order = _stable_order
+_nb_span_slots = _span_slots
+_nb_scan = _scan_kernel
+_nb_peaks = _peak_kernel
+_nb_spans = _spans_kernel
+_nb_probe = _probe_kernel
+_nb_invert = _invert_pieces
+_nb_peak_path = _peak_path
+_nb_plan = _plan_kernel
+_nb_cross = _cross_kernel
+_nb_limit = _limit_kernel
+_nb_stair = _stair_kernel
+_nb_plan_step = _plan_step
+_nb_loop = _loop_kernel
+_KERNELS = {
+    "_nb_scan_step": _scan_step,
+    "_nb_bisect": _bisect,
+    "_nb_stable_order": _stable_order,
+    "_nb_span_slots": _span_slots,
+    "_nb_scan": _scan_kernel,
+    "_nb_peaks": _peak_kernel,
+    "_nb_spans": _spans_kernel,
+    "_nb_probe": _probe_kernel,
+    "_nb_invert": _invert_pieces,
+    "_nb_peak_path": _peak_path,
+    "_nb_plan": _plan_kernel,
+    "_nb_cross": _cross_kernel,
+    "_nb_limit": _limit_kernel,
+    "_nb_stair": _stair_kernel,
+    "_nb_plan_step": _plan_step,
+    "_nb_loop": _loop_kernel,
+}
+_FUSED: dict[str, Any] = {}
+_objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)
+_NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
+    np.zeros((0, 8)),
+    np.zeros((0, 65)),
+    np.zeros((0, 65), dtype=np.bool_),
+    np.zeros(0, dtype=np.bool_),
+    np.zeros((0, 3)),
+    np.zeros((0, 45)),
+    np.zeros(1, dtype=np.bool_),
+)
+_FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
+
+
+def _fused(name: str) -> Any:
+    """The numba-compiled kernel ``name`` (e.g. "_plan_kernel"; ``cache=True``, compiled on
+    its first call). All kernels are bound to their ``_nb_*`` names at once, so that a kernel
+    called from others and from Python is compiled once."""
+    if not _FUSED:
+        with _FUSED_LOCK:
+            if not _FUSED:
+                from numba import njit, objmode
+
+                globals()["_objmode"] = objmode
+                # (_plan_step calls the Python span limits in object mode: it holds the GIL)
+                compiled = {
+                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in _KERNELS.items()
+                }
+                globals().update(compiled)
+                _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
+    return _FUSED[name]
