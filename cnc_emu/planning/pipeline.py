@@ -152,6 +152,8 @@ def axis_room(
     t1, c2, c3 = both(grid.t1), both(grid.t2), both(grid.t3)
     v_grid = np.asarray(v, dtype=float)
     vv = both(v_grid)
+    s_grid = np.asarray(grid.s, dtype=float)
+    vv_end = np.append(vv, 0.0)  # reduceat over [lo, hi) needs an index past the last interval
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_t = np.where(t1 > 1e-12, 1.0 / t1, np.inf)
     # the room of the last span asked for from each start point: (end, A_t, J_t); stage two asks
@@ -169,37 +171,19 @@ def axis_room(
         if len(new) == 0:
             return am, jm
         lo, hi = ci[new], ci[new + 1]
-        idx = _ranges(lo, hi)  # the intervals of the new spans
-        offsets = np.concatenate(([0], np.cumsum(hi - lo)[:-1]))
         # the feed of each interval: at most the bound, the span's peak with the machine's
         # tangential limits, and the fastest start from either corner (near a corner, where the
         # bound rises steeply, the feed is still low)
         g = v_grid if gv is None else np.asarray(gv, dtype=float)
         a_mx, j_mx = machine.max_accel, machine.max_jerk
-        top = np.maximum.reduceat(vv[idx], offsets)
+        top = np.maximum.reduceat(vv_end, np.stack((lo, hi)).T.ravel())[::2]
         peak = reachable_peaks(g[lo], g[hi], grid.s[hi] - grid.s[lo], top, a_mx, j_mx)
-        n_i = hi - lo
-        fwd = fastest_speed(
-            np.repeat(g[lo], n_i), grid.s[idx + 1] - np.repeat(grid.s[lo], n_i), a_mx, j_mx
-        )
-        bwd = fastest_speed(
-            np.repeat(g[hi], n_i), np.repeat(grid.s[hi], n_i) - grid.s[idx], a_mx, j_mx
-        )
-        v_i = np.minimum.reduce((vv[idx], np.repeat(peak, n_i), fwd, bwd)) * (1.0 + 1e-9)
-        v_i = v_i[:, None]
-        t1_, inv_, c2_ = t1[idx], inv_t[idx], c2[idx]
-        moves = t1_ > 1e-12
-        with np.errstate(invalid="ignore"):
-            room_a = np.min(np.where(moves, (al - c2_ * v_i * v_i) * inv_, np.inf), axis=1)
-        am_new = np.clip(np.minimum.reduceat(room_a, offsets), floor_a, machine.max_accel)
-        if bounded:
-            a_i = np.repeat(am_new, n_i)[:, None]
-            with np.errstate(invalid="ignore"):
-                room_j = (jl - c3[idx] * v_i**3 - 3.0 * c2_ * v_i * a_i) * inv_
-                room_j = np.min(np.where(moves, room_j, np.inf), axis=1)
-            jm_new = np.clip(np.minimum.reduceat(room_j, offsets), floor_j, machine.max_jerk)
+        args = (lo, hi, s_grid, vv, t1, c2, c3, inv_t, al, jl, g, peak)
+        caps = (a_mx, j_mx, floor_a, floor_j, machine.max_accel, machine.max_jerk, bounded)
+        if jit.HAVE_NUMBA:
+            am_new, jm_new = _ROOM(*(np.ascontiguousarray(x) for x in args), *caps)
         else:
-            jm_new = np.full(len(new), floor_j)
+            am_new, jm_new = span_room_reference(*args, *caps)
         am[new], jm[new] = am_new, jm_new
         seen_end[lo], seen_am[lo], seen_jm[lo] = hi, am_new, jm_new
         return am, jm
@@ -214,17 +198,120 @@ def fastest_speed(v0: np.ndarray, dist: np.ndarray, am: float, jm: float) -> np.
     v0 = np.asarray(v0, dtype=float)
     dist = np.maximum(np.asarray(dist, dtype=float), 0.0)
     t1 = am / jm
-    s1 = v0 * t1 + jm * t1**3 / 6.0
+    s1 = v0 * t1 + jm * (t1 * t1 * t1) / 6.0
     # jerk phase: jm t³/6 + v0 t − dist = 0 (one real root, Cardano, then Newton)
     p, q = 6.0 * v0 / jm, -6.0 * dist / jm
-    r = np.sqrt(q * q / 4.0 + p**3 / 27.0)
+    r = np.sqrt(q * q / 4.0 + (p * p * p) / 27.0)
     t = np.maximum(np.cbrt(-q / 2.0 + r) + np.cbrt(-q / 2.0 - r), 0.0)
     for _ in range(2):
-        t -= (jm * t**3 / 6.0 + v0 * t - dist) / (0.5 * jm * t * t + v0 + 1e-300)
+        t -= (jm * (t * t * t) / 6.0 + v0 * t - dist) / (0.5 * jm * t * t + v0 + 1e-300)
     v_jerk = v0 + 0.5 * jm * t * t
     va = v0 + 0.5 * am * t1
     v_acc = np.sqrt(va * va + 2.0 * am * np.maximum(dist - s1, 0.0))
     return np.where(dist <= s1, v_jerk, v_acc)
+
+
+def span_room_reference(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    s: np.ndarray,
+    vv: np.ndarray,
+    t1: np.ndarray,
+    c2: np.ndarray,
+    c3: np.ndarray,
+    inv_t: np.ndarray,
+    al: np.ndarray,
+    jl: np.ndarray,
+    g: np.ndarray,
+    peak: np.ndarray,
+    a_mx: float,
+    j_mx: float,
+    floor_a: float,
+    floor_j: float,
+    max_accel: float,
+    max_jerk: float,
+    bounded: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(A_t, J_t) of the spans [lo[i], hi[i]] of :func:`axis_room` (numpy; the reference of
+    its compiled kernel, the same float operations)."""
+    idx = _ranges(lo, hi)  # the intervals of the spans
+    n_i = hi - lo
+    offsets = np.concatenate(([0], np.cumsum(n_i)[:-1]))
+    fwd = fastest_speed(np.repeat(g[lo], n_i), s[idx + 1] - np.repeat(s[lo], n_i), a_mx, j_mx)
+    bwd = fastest_speed(np.repeat(g[hi], n_i), np.repeat(s[hi], n_i) - s[idx], a_mx, j_mx)
+    v_i = np.minimum.reduce((vv[idx], np.repeat(peak, n_i), fwd, bwd)) * (1.0 + 1e-9)
+    v_i = v_i[:, None]
+    t1_, inv_, c2_ = t1[idx], inv_t[idx], c2[idx]
+    moves = t1_ > 1e-12
+    with np.errstate(invalid="ignore"):
+        room_a = np.min(np.where(moves, (al - c2_ * v_i * v_i) * inv_, np.inf), axis=1)
+    am = np.clip(np.minimum.reduceat(room_a, offsets), floor_a, max_accel)
+    if not bounded:
+        return am, np.full(len(lo), floor_j)
+    a_i = np.repeat(am, n_i)[:, None]
+    with np.errstate(invalid="ignore"):
+        room_j = (jl - c3[idx] * (v_i * v_i * v_i) - 3.0 * c2_ * v_i * a_i) * inv_
+        room_j = np.min(np.where(moves, room_j, np.inf), axis=1)
+    return am, np.clip(np.minimum.reduceat(room_j, offsets), floor_j, max_jerk)
+
+
+def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, floor_a, floor_j,
+                 max_accel, max_jerk, bounded):  # fmt: skip  # numba kernel of span_room_reference
+    n = lo.shape[0]
+    am = np.empty(n)
+    jm = np.empty(n)
+    tj = a_mx / j_mx
+    for i in range(n):
+        a, b = lo[i], hi[i]
+        vbuf = np.empty(b - a)
+        ra = np.inf
+        for q in range(b - a):
+            k = a + q
+            v = min(vv[k], peak[i])
+            for side in range(2):
+                # fastest_speed from the span's start (to the interval's far end) and from its
+                # end (to the interval's near end)
+                v0 = g[a] if side == 0 else g[b]
+                d = s[k + 1] - s[a] if side == 0 else s[b] - s[k]
+                d = max(d, 0.0)
+                s1 = v0 * tj + j_mx * (tj * tj * tj) / 6.0
+                p, qq = 6.0 * v0 / j_mx, -6.0 * d / j_mx
+                r = np.sqrt(qq * qq / 4.0 + (p * p * p) / 27.0)
+                t = max(np.cbrt(-qq / 2.0 + r) + np.cbrt(-qq / 2.0 - r), 0.0)
+                for _ in range(2):
+                    t -= (j_mx * (t * t * t) / 6.0 + v0 * t - d) / (
+                        0.5 * j_mx * t * t + v0 + 1e-300
+                    )
+                if d <= s1:
+                    f = v0 + 0.5 * j_mx * t * t
+                else:
+                    va = v0 + 0.5 * a_mx * tj
+                    f = np.sqrt(va * va + 2.0 * a_mx * max(d - s1, 0.0))
+                v = min(v, f)
+            v = v * (1.0 + 1e-9)
+            vbuf[q] = v
+            for x in range(t1.shape[1]):
+                if t1[k, x] > 1e-12:
+                    ra = min(ra, (al[x] - c2[k, x] * v * v) * inv_t[k, x])
+        am[i] = min(max(ra, floor_a), max_accel)
+        if not bounded:
+            jm[i] = floor_j
+            continue
+        rj = np.inf
+        for q in range(b - a):
+            k = a + q
+            v = vbuf[q]
+            for x in range(t1.shape[1]):
+                if t1[k, x] > 1e-12:
+                    rj = min(
+                        rj,
+                        (jl[x] - c3[k, x] * (v * v * v) - 3.0 * c2[k, x] * v * am[i]) * inv_t[k, x],
+                    )
+        jm[i] = min(max(rj, floor_j), max_jerk)
+    return am, jm
+
+
+_ROOM = jit.lazy_njit(_room_kernel)
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -51,3 +51,31 @@ def test_no_bell_is_faster_than_the_fastest_start(v1, v2, length, am, jm) -> Non
     bound = np.minimum(fwd, bwd)
     worst = float(np.max(v - bound))
     assert worst <= 1e-6 * max(1.0, float(np.max(v))), (v1, v2, length, am, jm, worst)
+
+
+@pytest.mark.parametrize("bounded", [True, False])
+def test_span_room_kernel_equals_its_reference(bounded: bool) -> None:
+    """axis_room's compiled span room gives the numpy reference's (A_t, J_t) to the bit."""
+    from cnc_emu.planning import pipeline
+
+    rng = np.random.default_rng(7)
+    n = 400
+    s = np.cumsum(rng.uniform(0.01, 0.5, n + 1))
+    vv = rng.uniform(1.0, 300.0, n)
+    t1 = np.abs(rng.normal(size=(n, 3)))
+    t1[rng.random((n, 3)) < 0.1] = 0.0  # axes that do not move there
+    c2, c3 = np.abs(rng.normal(size=(n, 3))), np.abs(rng.normal(size=(n, 3)))
+    with np.errstate(divide="ignore"):
+        inv_t = np.where(t1 > 1e-12, 1.0 / np.maximum(t1, 1e-300), np.inf)
+    cuts = np.sort(rng.choice(np.arange(1, n), 30, replace=False))
+    lo, hi = np.concatenate(([0], cuts)), np.concatenate((cuts, [n]))
+    g = rng.uniform(0.0, 200.0, n + 1)
+    peak = np.maximum(np.maximum(g[lo], g[hi]), rng.uniform(0.0, 400.0, len(lo)))
+    al, jl = np.array([2375.0, 2375.0, 1900.0]), np.array([47500.0, 47500.0, 38000.0])
+    args = (lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak)
+    caps = (2500.0, 50000.0, 2250.0, 27500.0, 2500.0, 50000.0, bounded)
+    ref = pipeline.span_room_reference(*args, *caps)
+    got = pipeline._ROOM(*args, *caps)
+    np.testing.assert_array_equal(got[0], ref[0])
+    np.testing.assert_array_equal(got[1], ref[1])
+    assert np.all(ref[0] >= 2250.0) and np.all(ref[1] >= 27500.0)
