@@ -175,6 +175,13 @@ def scan_reachable(
     return v, v < before
 
 
+def _tdist(va, vb, a, j, r):  # numba helper: transition_distance(va, vb) with r = a²/j
+    dv = abs(vb - va)
+    if dv > r:
+        return 0.5 * (va + vb) * (a / j + dv / max(a, 1e-300))
+    return (va + vb) * np.sqrt(dv / j)
+
+
 def _scan_kernel(v, dist, am, jm):  # numba kernel of scan_reachable (plain loops)
     n = v.shape[0] - 1
     for step in range(2 * n):
@@ -407,12 +414,7 @@ def _span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
     bell = force[i] or vp[i] > hi * (1.0 + 1e-12) + 1e-12
     at = low if lowc[i] else hi
     r = a_ * a_ / j_
-    # transition_distance(v1, v2)
-    dv = abs(v2 - v1)
-    if dv > r:
-        d_tr = 0.5 * (v1 + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-    else:
-        d_tr = (v1 + v2) * np.sqrt(dv / j_)
+    d_tr = _nb_tdist(v1, v2, a_, j_, r)
     cruise = dist - d_tr
     no_cruise = (not bell) and (cruise <= 0.0 or at <= V_EPS)
     if no_cruise and at <= V_EPS and cruise > 1e-12 * max(dist, 1.0):
@@ -442,17 +444,7 @@ def _span_slots(i, s_c, v_c, am, jm, lowc, vp, force, dt, jj, s0, v0, a0):
         dt[i, base], dt[i, base + 1], dt[i, base + 2] = tj, ta, tj
         jj[i, base], jj[i, base + 1], jj[i, base + 2] = sj * 1.0, sj * 0.0, sj * -1.0
     # the bell's distance: transition_distance(v1, vp) + transition_distance(vp, v2)
-    dv = abs(p - v1)
-    if dv > r:
-        d_up = 0.5 * (v1 + p) * (a_ / j_ + dv / max(a_, 1e-300))
-    else:
-        d_up = (v1 + p) * np.sqrt(dv / j_)
-    dv = abs(v2 - p)
-    if dv > r:
-        d_dn = 0.5 * (p + v2) * (a_ / j_ + dv / max(a_, 1e-300))
-    else:
-        d_dn = (p + v2) * np.sqrt(dv / j_)
-    mid = dist - (d_up + d_dn)
+    mid = dist - (_nb_tdist(v1, p, a_, j_, r) + _nb_tdist(p, v2, a_, j_, r))
     slot4 = mid / max(p, 1e-300) if (bell and mid > 0.0 and p > 0.0) else 0.0
     t_cr = cruise / max(at, 1e-300) if plain else 0.0
     first = (v1 < v2) == lowc[i]
@@ -636,17 +628,7 @@ def _peak_kernel(v1, v2, dist, vmax, am, jm):  # numba kernel of reachable_peak
             vp = hi[i] if it == 0 else 0.5 * (a[i] + b[i])
             ai, ji, x1, x2 = am[i], jm[i], v1[i], v2[i]
             r = ai * ai / ji
-            dv = abs(vp - x1)
-            if dv > r:
-                up = 0.5 * (x1 + vp) * (ai / ji + dv / max(ai, 1e-300))
-            else:
-                up = (x1 + vp) * np.sqrt(dv / ji)
-            dv = abs(x2 - vp)
-            if dv > r:
-                down = 0.5 * (vp + x2) * (ai / ji + dv / max(ai, 1e-300))
-            else:
-                down = (vp + x2) * np.sqrt(dv / ji)
-            fits = up + down <= dist[i]
+            fits = _nb_tdist(x1, vp, ai, ji, r) + _nb_tdist(vp, x2, ai, ji, r) <= dist[i]
             if it == 0:
                 out[i] = 1.0 if fits else 0.0  # does the highest peak fit?
                 continue
@@ -1670,17 +1652,7 @@ def _peak_path(x1, x2, d, vmax, ai, ji, path, done):
     done[0] = False
     for it in range(65):
         vp = hi if it == 0 else 0.5 * (a + b)
-        dv = abs(vp - x1)
-        if dv > r:
-            up = 0.5 * (x1 + vp) * (ai / ji + dv / max(ai, 1e-300))
-        else:
-            up = (x1 + vp) * np.sqrt(dv / ji)
-        dv = abs(x2 - vp)
-        if dv > r:
-            down = 0.5 * (vp + x2) * (ai / ji + dv / max(ai, 1e-300))
-        else:
-            down = (vp + x2) * np.sqrt(dv / ji)
-        fits = up + down <= d
+        fits = _nb_tdist(x1, vp, ai, ji, r) + _nb_tdist(vp, x2, ai, ji, r) <= d
         if it == 0:
             ok = fits
             continue
@@ -1762,10 +1734,10 @@ def _flat_end(gv: np.ndarray, k: int, lim: float, step: int, chunk: int = 64) ->
             i = hi - 1
 
 
-# the helpers the fused kernels call, by these names (numba resolves them in the module's
-# globals): the Python functions until :func:`_fused` binds their compiled versions
-# the kernels by the names the others call them by: numba resolves a called kernel in the
-# module's globals, where _fused binds the compiled versions (until then: the Python functions)
+# the kernels and helpers by the names the others call them by: numba resolves a called kernel
+# in the module's globals, where _fused binds the compiled versions (until then: the Python
+# functions)
+_nb_tdist = _tdist
 _nb_scan_step = _scan_step
 _nb_bisect = _bisect
 _nb_stable_order = _stable_order
@@ -1783,6 +1755,7 @@ _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
 _nb_loop = _loop_kernel
 _KERNELS = {
+    "_nb_tdist": _tdist,
     "_nb_scan_step": _scan_step,
     "_nb_bisect": _bisect,
     "_nb_stable_order": _stable_order,
