@@ -612,16 +612,21 @@ class Taylor1Mapper(Mapper):
             # side's derivatives, so that no step uses a polynomial beyond its own span
             b = float(breaks[k])
             tau = _time_to(b - u, c1, c2, rest)
-            _, d1 = curve.derivatives(np.array([b]), 1)
-            if not float(d1[0] @ d1[0]) > 0.0:
+            at_knot = self._coefficients(curve, b, v + a * tau, a, cusp_ok=True)
+            if at_knot is None:
                 return u + du  # a cusp at the knot: no derivatives to go on with there
             u, v, rest = b, v + a * tau, rest - tau
-            c1, c2 = self._coefficients(curve, u, v, a)
+            c1, c2 = at_knot
 
-    def _coefficients(self, curve: Curve, u: float, v: float, a: float) -> tuple[float, float]:
-        """(c1, c2) of the step u(t) ≈ u + c1·t + c2·t² from u at feed v, acceleration a."""
+    def _coefficients(
+        self, curve: Curve, u: float, v: float, a: float, cusp_ok: bool = False
+    ) -> tuple[float, float] | None:
+        """(c1, c2) of the step u(t) ≈ u + c1·t + c2·t² from u at feed v, acceleration a
+        (``cusp_ok``: None where the curve's parametric speed is zero there)."""
         _, d1, d2 = curve.derivatives(np.array([u]), 2)
         sp2 = float(d1[0] @ d1[0])
+        if cusp_ok and not sp2 > 0.0:
+            return None
         sp = sp2**0.5
         c1 = v / sp
         if self.order < 2:
@@ -636,8 +641,8 @@ def _time_to(du: float, c1: float, c2: float, period: float) -> float:
     if abs(c2) * period < 1e-12 * max(abs(c1), 1e-300):
         t = du / c1 if c1 > 0 else period
     else:
-        disc = max(c1 * c1 + 4.0 * c2 * du, 0.0)
-        t = 2.0 * du / (c1 + math.sqrt(disc)) if c1 + math.sqrt(disc) > 0 else period
+        den = c1 + math.sqrt(max(c1 * c1 + 4.0 * c2 * du, 0.0))
+        t = 2.0 * du / den if den > 0 else period
     return min(max(t, 0.0), period)
 
 
