@@ -296,21 +296,16 @@ def versus_optimum(quick: bool) -> list[Figure]:
     return figs
 
 
-CHIPS = "/usr/share/linuxcnc/ncfiles/3D_Chips.ngc"
-
-
 def _dense_slices(quick: bool) -> list[tuple[str, str]]:
     """(label, G-code) of dense G64 programs short enough for IPOPT: a V-carving-like program and
     the opening of LinuxCNC's 3D_Chips.ngc where it is installed (read in place)."""
-    import os
-
+    from cnc_emu.bench.planning import LINUXCNC_CHIPS
     from cnc_emu.samples.programs import carving_program
 
     n = 1 if quick else 6
     out = [(f"V-carving-like contours, {n} shapes", carving_program(1, shapes=n))]
-    if not quick and os.path.isfile(CHIPS):
-        with open(CHIPS) as fh:
-            head = fh.read().splitlines()[:400]
+    if not quick and LINUXCNC_CHIPS.is_file():
+        head = LINUXCNC_CHIPS.read_text().splitlines()[:400]
         out.append(("3D_Chips.ngc, first 400 lines", "\n".join(head + ["M2"]) + "\n"))
     return out
 

@@ -10,8 +10,8 @@ become ``curve``, which stays within ``used`` [mm] of their polyline (0 for an u
   becomes one clamped quintic B-spline (C⁴: curvature and its derivative continuous, so the v³
   jerk term of the planners is continuous too) that starts and ends at the run's end points.
   It is a penalized least-squares fit (P-spline: uniform knots, one span per move, or two where
-  one per move does not fit, a penalty on
-  the third differences of the control points, i.e. on ∫|C‴|²) on chord-length parameters. The
+  one per move does not fit, a penalty on the third differences of the control points, i.e. on
+  ∫|C‴|²) on chord-length parameters. The
   penalty is the stiffest one (bisection in log scale) that keeps the spline within the
   tolerance, measured from samples of the spline to the polyline and verified finely where it
   comes close (0.95 of the G64 tolerance, all of it up to the end points: the corner blends at

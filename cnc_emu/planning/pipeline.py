@@ -177,7 +177,7 @@ def axis_room(
         g = v_grid if gv is None else np.asarray(gv, dtype=float)
         a_mx, j_mx = machine.max_accel, machine.max_jerk
         top = np.maximum.reduceat(vv_end, np.stack((lo, hi)).T.ravel())[::2]
-        peak = reachable_peaks(g[lo], g[hi], grid.s[hi] - grid.s[lo], top, a_mx, j_mx)
+        peak = reachable_peaks(g[lo], g[hi], s_grid[hi] - s_grid[lo], top, a_mx, j_mx)
         args = (lo, hi, s_grid, vv, t1, c2, c3, inv_t, al, jl, g, peak)
         caps = (a_mx, j_mx, floor_a, floor_j, machine.max_accel, machine.max_jerk, bounded)
         if jit.HAVE_NUMBA:
