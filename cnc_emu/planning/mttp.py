@@ -361,7 +361,8 @@ def _backward(
             terms = xs[lo : hi + 1] + q[:-1]
             suffix = np.minimum.accumulate(terms[::-1])[::-1]
             k = np.minimum(suffix, nxt + q[-1]) - q[:-1]
-            kb[lo : hi + 1] = np.maximum(k, 0.0)
+            # at most xs: the prefix sums' rounding is relative to Q, not to a small cap
+            kb[lo : hi + 1] = np.maximum(np.minimum(k, xs[lo : hi + 1]), 0.0)
             nxt = float(kb[lo])
             continue
         rows = zip(
@@ -400,6 +401,7 @@ def _backward_pass(xs, a_b, b_b, k_end, runs, c, kb):  # numba kernel of _backwa
                 if m == m_len - 1 or t < suf:
                     suf = t
                 k = (suf if suf <= top else top) - q[m]
+                k = k if k <= xs[lo + m] else xs[lo + m]
                 kb[lo + m] = k if k >= 0.0 else 0.0
             nxt = kb[lo]
             continue
@@ -434,7 +436,8 @@ def _forward(
             r = np.concatenate(([0.0], np.cumsum(d[lo : hi + 1])))  # R_lo..R_hi+1
             cand = kb[lo + 1 : hi + 2] - r[1:]
             best = np.minimum(np.minimum.accumulate(cand), xi)
-            xs = np.maximum(best + r[1:], 0.0)
+            # at most kb: the prefix sums' rounding is relative to R, not to a small cap
+            xs = np.maximum(np.minimum(best + r[1:], kb[lo + 1 : hi + 2]), 0.0)
             x[lo + 1 : hi + 2] = xs
             xi = float(xs[-1])
             continue
@@ -470,6 +473,7 @@ def _forward_pass(kb, gf, hf, x0, runs, d, x):  # numba kernel of _forward
                     acc = cand
                 best = acc if acc <= xi else xi
                 v = best + rr
+                v = v if v <= kb[lo + 1 + m] else kb[lo + 1 + m]
                 x[lo + 1 + m] = v if v >= 0.0 else 0.0
             xi = x[hi + 1]
             continue
