@@ -31,6 +31,9 @@ BOUND_STEP = 0.03  # max relative change of the pointwise bound between neighbou
 MAX_POINTS_PER_SEGMENT = 40000
 BLEND_POINTS = 12  # initial points on a corner blend or a fitted spline (then refined)
 LINE_POINTS = 9  # a line's bound is exact with few points (v² piecewise linear in s)
+STEP_JERK_SHARE = 0.05  # share of the axis jerk a junction's setpoint step may take: a bell
+# starts and ends at a junction with up to 0.95 of it (EXACT_SHARE), and the step's jerk spike
+# adds to that in the same period (0.5 put tort.ngc's setpoints at 1.08× the z jerk limit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,7 +215,8 @@ def corner_speed(
     Three caps: the deviation ``tolerance`` with the axis acceleration (the speed at which a blend
     arc within the tolerance would be taken, junction-deviation style), and the step the setpoints
     make at the corner: the velocity of axis k jumps by v·|Δt_k| within about one period, so
-    v·|Δt_k| ≤ A_k·T and v·|Δt_k| ≤ J_k·T².
+    v·|Δt_k| ≤ A_k·T/2 and v·|Δt_k| ≤ η·J_k·T² (η = ``STEP_JERK_SHARE``: the bells either side
+    have a = 0 at the corner but may use the rest of the jerk there).
     """
     cos_t = float(np.clip(np.dot(t_in, t_out), -1.0, 1.0))
     theta = math.acos(cos_t)
@@ -227,7 +231,8 @@ def corner_speed(
     jl = _axis_limits(machine, "max_jerk")
     with np.errstate(divide="ignore"):
         v_a = float(np.min(np.where(dt > 1e-15, 0.5 * al * machine.period / dt, np.inf)))
-        v_j = float(np.min(np.where(dt > 1e-15, 0.5 * jl * machine.period**2 / dt, np.inf)))
+        v_j = STEP_JERK_SHARE * jl * machine.period**2
+        v_j = float(np.min(np.where(dt > 1e-15, v_j / dt, np.inf)))
     return max(0.0, min(v_tol, v_a, v_j if jerk else np.inf))
 
 
@@ -238,7 +243,7 @@ def curvature_jump_speeds(
     dk = np.abs(c2_out - c2_in)
     jl = _axis_limits(machine, "max_jerk")
     with np.errstate(divide="ignore"):
-        v2 = np.where(dk > 1e-12, 0.5 * jl * machine.period / dk, np.inf)
+        v2 = np.where(dk > 1e-12, STEP_JERK_SHARE * jl * machine.period / dk, np.inf)
     return np.sqrt(np.min(v2, axis=1))
 
 
@@ -246,12 +251,13 @@ def curvature_jump_speed(c2_in: np.ndarray, c2_out: np.ndarray, machine: Machine
     """Feed cap where the curvature vector jumps (tangent join line→arc, degree-2 knots).
 
     The axis acceleration then steps by v²·|ΔC_ss,k| within about a period, an axis jerk of about
-    v²·|ΔC_ss,k|/T: keep it within half the axis jerk limit.
+    v²·|ΔC_ss,k|/T: keep it within ``STEP_JERK_SHARE`` of the axis jerk limit (the bells either
+    side may use the rest).
     """
     dk = np.abs(c2_out - c2_in)
     jl = _axis_limits(machine, "max_jerk")
     with np.errstate(divide="ignore"):
-        v2 = np.where(dk > 1e-12, 0.5 * jl * machine.period / dk, np.inf)
+        v2 = np.where(dk > 1e-12, STEP_JERK_SHARE * jl * machine.period / dk, np.inf)
     return float(np.sqrt(np.min(v2)))
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path as FsPath
 
 import numpy as np
+import pytest
 
 from cnc_emu.config import load_machine
 from cnc_emu.gcode import parse_file, parse_string
@@ -106,3 +107,57 @@ def test_spans_linspace_is_linspace_span_by_span():
         rows = _spans_linspace(edges, num)
         for i in range(len(edges) - 1):
             assert np.array_equal(rows[i], np.linspace(edges[i], edges[i + 1], num))
+
+
+def _torture(seed: int, moves: int = 40) -> str:
+    """Random lines and (helical) arcs in all three planes, joined without blends where a helix
+    meets anything (spiral arcs are not blended): every junction a corner with the feed cap."""
+    import math
+
+    rng = np.random.default_rng(seed)
+    p = np.zeros(3)
+    out = ["G21 G90", "G0 X0 Y0 Z0", "F900"]
+    planes = {17: (0, 1, 2), 18: (2, 0, 1), 19: (1, 2, 0)}  # (first, second, helix axis)
+    for _ in range(moves):
+        kind = rng.choice(["G1", "G2", "G3"], p=[0.3, 0.35, 0.35])
+        f = int(rng.integers(200, 1200))
+        if kind == "G1":
+            e = p + rng.uniform(-6, 6, 3)
+            out.append(f"G1 X{e[0]:.6f} Y{e[1]:.6f} Z{e[2]:.6f} F{f}")
+        else:
+            pl = int(rng.choice([17, 18, 19]))
+            a, b, h = planes[pl]
+            r, ang = rng.uniform(1.0, 8.0), rng.uniform(0, 2 * math.pi)
+            sweep = rng.uniform(0.3, 5.5) * (1 if kind == "G3" else -1)
+            c = p.copy()
+            c[a] -= r * math.cos(ang)
+            c[b] -= r * math.sin(ang)
+            e = c.copy()
+            e[a] += r * math.cos(ang + sweep)
+            e[b] += r * math.sin(ang + sweep)
+            e[h] = p[h] + (rng.uniform(-4, 4) if rng.random() < 0.6 else 0.0)
+            off = c - p
+            words = f"{'IJK'[a]}{off[a]:.6f} {'IJK'[b]}{off[b]:.6f}"
+            out.append(f"G{pl} {kind} X{e[0]:.6f} Y{e[1]:.6f} Z{e[2]:.6f} {words} F{f}")
+        p = e
+    return "\n".join(out) + "\nM2\n"
+
+
+@pytest.mark.parametrize("planner", ["tfss", "scd"])
+@pytest.mark.parametrize("seed", [3, 5])
+def test_corner_steps_leave_the_bells_their_jerk(tmp_path, planner, seed) -> None:
+    """At a corner without a blend the setpoints' axis velocity steps by v·|Δt_k|, a jerk spike
+    that adds to the jerk the bells either side use there: the setpoints (third differences)
+    stay within the axis jerk limits. With half of J·T² for the step (the rule before
+    STEP_JERK_SHARE) seed 5's TFSS setpoints reached 1.049× the limit."""
+    from cnc_emu.controller import run_program
+
+    prog = tmp_path / f"torture{seed}.ngc"
+    prog.write_text(_torture(seed))
+    m = load_machine("hsc")
+    res = run_program(str(prog), m, planner=planner, link="none")
+    jerk = np.abs(np.diff(res.setpoints.xyz, 3, axis=0)) / m.period**3
+    worst = float(np.max(jerk / np.array(m.axis_array("max_jerk"))))
+    print(f"seed {seed} {planner}: worst axis jerk {worst:.4f} of the limit")
+    assert worst <= 1.0, (seed, planner, worst)
+    assert res.summary["limit_violations"] == 0
