@@ -48,6 +48,8 @@ MAX_CROSS_ITER = 40
 RUN_CORNERS = 8  # limiting points added per long crossing run and iteration
 STRIDE_AFTER = 3  # iterations with one limiting point per run before adding several
 CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to be a corner
+PASSED_SHARE = 0.6  # a corner the scan lowers below this share of its bound is passed (see
+# :func:`passed_corners`)
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
 
 
@@ -774,6 +776,11 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
+    if merge == "scan":
+        keep = {0, len(gs) - 1}
+        if extra_corners is not None:
+            keep |= set(np.asarray(extra_corners, dtype=int).tolist())
+        corner_set = passed_corners(gs, gv, corner_set, keep, am, jm, span_limits)
     if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
         return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
@@ -822,6 +829,41 @@ def jmei(
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
     )
+
+
+def passed_corners(
+    gs: np.ndarray,
+    gv: np.ndarray,
+    corner_set: set[int],
+    keep: set[int],
+    am: float,
+    jm: float,
+    span_limits: SpanLimits | None = None,
+) -> set[int]:
+    """The corners of the bound less those the profile passes without stopping to accelerate.
+
+    A corner is where a bell ends with a = 0. Where the scan lowers a minimum of the bound to
+    less than ``PASSED_SHARE`` of the bound there (a shallow dip between two deep ones: the speed
+    reachable from the neighbour is far below it), a = 0 there would hold both bells next to it
+    to that speed, while the profile can pass the dip still accelerating or decelerating. Such
+    corners are dropped (again on the new spans until none is); a bell that then crosses the
+    bound gets its limiting point as a corner, as any other. ``keep``: corners never dropped.
+    """
+    cs = set(corner_set)
+    for _ in range(len(cs)):
+        ci = np.asarray(sorted(cs), dtype=int)
+        if len(ci) < 3:
+            break
+        if span_limits is not None:
+            a_c, j_c = span_limits(ci, gv)
+        else:
+            a_c, j_c = _per_pair(am, len(ci) - 1), _per_pair(jm, len(ci) - 1)
+        v_c, _ = scan_reachable(gv[ci], np.diff(gs[ci]), a_c, j_c)
+        drop = set(ci[v_c < PASSED_SHARE * gv[ci]].tolist()) - keep
+        if not drop:
+            break
+        cs -= drop
+    return cs
 
 
 def _jmei_compiled(

@@ -220,3 +220,41 @@ def test_the_changed_span_crossing_test_finds_what_testing_every_span_finds(monk
             jmei(gs, gv, AM, JM, merge=merge)
     # rounds after the first that still found crossings: the restricted test was exercised
     assert sum(p and g for p, g in calls) >= 3
+
+
+def _dip_bound(dip: float) -> tuple[np.ndarray, np.ndarray]:
+    """Deep minima (5 mm/s) at 0 and 20 mm, a bound of 100 mm/s between, dipping to ``dip``
+    at 2 mm."""
+    s = np.linspace(0.0, 20.0, 2001)
+    v = np.minimum(100.0, 5.0 + 60.0 * np.minimum(s, 20.0 - s))
+    v = np.minimum(v, dip + 40.0 * np.abs(s - 2.0))
+    return s, v
+
+
+@pytest.mark.parametrize("dip", [95.0, 90.0, 70.0, 30.0])
+def test_a_shallow_dip_the_feed_cannot_reach_is_passed_not_stopped_at(monkeypatch, dip) -> None:
+    import cnc_emu.planning.jmei as J
+
+    s, v = _dip_bound(dip)
+    k = int(np.argmin(np.abs(s - 2.0)))
+    assert k in set(find_corners(v).tolist())
+    kept = J.passed_corners(s, v, set(find_corners(v).tolist()), {0, len(s) - 1}, AM, JM)
+    reach = float(scan_reachable(v[[0, k]], np.array([2.0]), AM, JM)[0][1])
+    # from 5 mm/s at 0 the feed reaches ~53 mm/s at 2 mm with a = 0 there
+    assert (k in kept) == (reach >= J.PASSED_SHARE * dip), (dip, reach, sorted(kept))
+    res = jmei(s, v, AM, JM, merge="scan")
+    monkeypatch.setattr(J, "PASSED_SHARE", 0.0)  # every dip a corner, as before
+    old = jmei(s, v, AM, JM, merge="scan")
+    for r in (res, old):
+        prof = r.profile
+        prof.validate()
+        tt = np.linspace(0.0, prof.duration, 200001)
+        ss, vv, aa, jj = prof.at(tt)
+        b = np.sqrt(np.interp(ss, s, v * v))
+        assert np.max(vv - b) <= 1e-4 * 100.0, dip
+        assert np.max(np.abs(aa)) <= AM * (1 + 1e-9) and np.max(np.abs(jj)) <= JM * (1 + 1e-9)
+        assert prof.s[-1] == pytest.approx(20.0, abs=1e-9)
+    if k in kept:
+        assert res.profile.duration == pytest.approx(old.profile.duration, rel=1e-12)
+    else:  # passing the dip is faster than stopping to accelerate at it
+        assert res.profile.duration < old.profile.duration * (1 - 1e-3), dip
