@@ -757,6 +757,7 @@ def jmei(
     merge: str = "paper",
     extra_corners: np.ndarray | None = None,
     span_limits: SpanLimits | None = None,
+    pass_dips: bool = False,
 ) -> JmeiResult:
     """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
 
@@ -765,7 +766,10 @@ def jmei(
     higher corner is lowered, to the speed reachable from the lower one). ``span_limits``: maps
     the sorted corner grid indices to the tangential (A, J) of each span between them (exact
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
-    everywhere. With numba and merge "scan" the crossing loop runs compiled (:func:`_loop_kernel`).
+    everywhere. ``pass_dips`` (merge "scan"): the minima of the bound the scan lowers far below
+    it are passed, not corners (:func:`passed_corners`; TFSS's stage two: SCD keeps a corner at
+    every minimum, as sharp-corner detection does). With numba and merge "scan" the crossing
+    loop runs compiled (:func:`_loop_kernel`).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -776,7 +780,7 @@ def jmei(
     if extra_corners is not None:
         corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
     fixed_start = v_start is not None
-    if merge == "scan":
+    if merge == "scan" and pass_dips:
         keep = {0, len(gs) - 1}
         if extra_corners is not None:
             keep |= set(np.asarray(extra_corners, dtype=int).tolist())

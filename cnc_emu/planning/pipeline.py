@@ -92,6 +92,8 @@ class Shares:
     geo_jerk: float = GEO_JERK_SHARE
     exact: bool = False  # stage two uses each span's exact axis room (:func:`axis_room`), at
     # least ``accel`` and ``tan_jerk`` (below that, the axis check holds the limits)
+    pass_dips: bool = False  # stage two passes the bound's minima it cannot reach instead of
+    # stopping to accelerate at them (:func:`cnc_emu.planning.jmei.passed_corners`; scan merge)
 
 
 def axis_jerk_bounded(machine: MachineConfig) -> bool:
@@ -497,6 +499,7 @@ def plan_window(
             merge=merge,
             extra_corners=_corner_index(grid, corner_at),
             span_limits=axis_room(grid, so.v, machine, sh) if sh.exact else None,
+            pass_dips=sh.pass_dips,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1

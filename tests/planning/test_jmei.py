@@ -242,9 +242,12 @@ def test_a_shallow_dip_the_feed_cannot_reach_is_passed_not_stopped_at(monkeypatc
     reach = float(scan_reachable(v[[0, k]], np.array([2.0]), AM, JM)[0][1])
     # from 5 mm/s at 0 the feed reaches ~53 mm/s at 2 mm with a = 0 there
     assert (k in kept) == (reach >= J.PASSED_SHARE * dip), (dip, reach, sorted(kept))
-    res = jmei(s, v, AM, JM, merge="scan")
-    monkeypatch.setattr(J, "PASSED_SHARE", 0.0)  # every dip a corner, as before
-    old = jmei(s, v, AM, JM, merge="scan")
+    res = jmei(s, v, AM, JM, merge="scan", pass_dips=True)
+    old = jmei(s, v, AM, JM, merge="scan")  # every minimum a corner (SCD's stage two)
+    monkeypatch.setattr(J, "PASSED_SHARE", 0.0)
+    assert jmei(s, v, AM, JM, merge="scan", pass_dips=True).profile.duration == pytest.approx(
+        old.profile.duration, rel=1e-12
+    )
     for r in (res, old):
         prof = r.profile
         prof.validate()
