@@ -9,7 +9,7 @@ from cnc_emu.config import load_machine, with_overrides
 from cnc_emu.gcode import parse_string
 from cnc_emu.geometry import Path
 from cnc_emu.planning import get_planner
-from cnc_emu.planning.grid import corner_speed
+from cnc_emu.planning.grid import STEP_JERK_SHARE, corner_speed
 from cnc_emu.planning.pipeline import tangential_limits
 from cnc_emu.planning.verify import check_profile
 
@@ -70,7 +70,7 @@ def test_gcode_program_stops_and_limits(program_path, name: str) -> None:
 
 
 def test_corner_speed_follows_the_tolerance_where_it_binds() -> None:
-    m = with_overrides(load_machine("default"), {"axes.*.max_jerk": 1e9, "axes.*.max_accel": 1e6})
+    m = with_overrides(load_machine("default"), {"axes.*.max_jerk": 1e11, "axes.*.max_accel": 1e6})
     t_in = np.array([1.0, 0.0, 0.0])
     t_out = np.array([np.cos(0.3), np.sin(0.3), 0.0])
     tight = corner_speed(t_in, t_out, 0.001, m)
@@ -80,9 +80,9 @@ def test_corner_speed_follows_the_tolerance_where_it_binds() -> None:
     sin_h = np.sin(0.5 * (np.pi - 0.3))
     a_min = float(np.min(m.axis_array("max_accel")))
     assert tight == pytest.approx(np.sqrt(a_min * 0.001 * sin_h / (1 - sin_h)), rel=1e-9)
-    # with the real jerk limits the setpoint step caps the corner: v·|Δt_k| ≤ J_k·T²/2
+    # with the real jerk limits the setpoint step caps the corner: v·|Δt_k| ≤ η·J_k·T²
     d = load_machine("default")
     v = corner_speed(t_in, t_out, 0.05, d)
     dt = np.abs(t_out - t_in)
     jl = np.asarray(d.axis_array("max_jerk"))
-    assert np.max(v * dt / jl) == pytest.approx(0.5 * d.period**2, rel=1e-9)
+    assert np.max(v * dt / jl) == pytest.approx(STEP_JERK_SHARE * d.period**2, rel=1e-9)
