@@ -430,9 +430,16 @@ def _with_axis_velocity(grid: PathGrid, machine: MachineConfig) -> PathGrid:
 
 def _needs_split(grid: PathGrid, v: np.ndarray, v_scale: float) -> tuple[np.ndarray, np.ndarray]:
     """(sub-interval count, grading) per interval whose stage-one feed changes too much for the
-    piecewise-linear α between points; ramps from rest are graded (equal feed steps)."""
+    piecewise-linear α between points; ramps from rest are graded (equal feed steps).
+
+    The step is a share of the top feed ``v_scale`` and, on an interval of a slower move, of
+    that move's programmed feed: a ramp from a corner into a slow arc is followed as finely as
+    one into a fast line (one interval from a near-stop to 1 mm/s left stage two a staircase
+    that crawled at the corner's 0.001 mm/s for the whole interval)."""
     dv = np.abs(np.diff(v))
-    n = np.ceil(dv / (RAMP_STEP * max(v_scale, 1e-9))).astype(int)
+    feed = np.maximum(grid.v_feed[:-1], grid.v_feed[1:])
+    scale = np.minimum(max(v_scale, 1e-9), np.maximum(feed, 1e-9))
+    n = np.ceil(dv / (RAMP_STEP * scale)).astype(int)
     lo = np.minimum(v[:-1], v[1:])
     rest = lo < 0.25 * dv
     grading = np.where(rest, np.where(v[:-1] <= v[1:], 1, -1), 0)

@@ -66,3 +66,25 @@ def test_the_feed_is_continuous_across_windows(lower):
     assert not steps, f"feed steps at window joins (s, before, after): {steps[:5]}"
     for c in chunks:
         assert np.all(np.isfinite(c.v)) and np.all(c.v >= -1e-9)
+
+
+@pytest.mark.parametrize("planner", ["tfss", "scd"])
+def test_a_ramp_from_a_corner_into_a_slow_arc_is_refined_not_crawled(planner) -> None:
+    """A fast line, a sharp corner (feed cap ~0.001 mm/s), then a full circle at F62: the first
+    grid interval of the circle ramps from the corner's cap to 1.03 mm/s. With the refinement's
+    feed step taken from the window's top feed (57 mm/s) it stayed one interval, and stage two's
+    staircase crawled at the cap across it (tens of seconds) and put the feed above F62 near
+    the circle's end (a PlanningError). Its step now follows the slow move's own feed."""
+    import math
+
+    from cnc_emu.planning import get_planner
+
+    m = load_machine("hsc")
+    text = (
+        "G21 G90 G64 P0.005\nG0 X0 Y0 Z0\nG1 X5 Y0 Z0 F3446\nG1 X5.2 Y0.3 Z-0.1\n"
+        "G17 G2 X5.2 Y0.3 I-1.9 J-0.2 F62\nM2\n"
+    )
+    path = Path.from_program(parse_string(text, "slow_arc.ngc", m), m, smoothing="off")
+    prof = get_planner(planner).plan(path, m)  # checks the feed against the programmed one
+    at_feed = 2 * math.pi * math.hypot(1.9, 0.2) / (62 / 60)  # the circle at F62: 11.62 s
+    assert prof.duration < at_feed + 0.5, (planner, prof.duration, at_feed)
