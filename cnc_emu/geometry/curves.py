@@ -26,6 +26,9 @@ _GL5_X, _GL5_W = np.polynomial.legendre.leggauss(5)  # the error estimate of the
 _GL_X15 = np.concatenate((_GL_X, _GL5_X))
 _REL_TOL = 1e-11  # per-interval acceptance (well under the 1e-9 contract)
 _MAX_DEPTH = 40
+_ABS_TOL = 1e-12  # [mm] per unit of parameter: below it the rules' difference is rounding noise
+# (a 5e-5 mm corner blend 17 mm from the origin never met _REL_TOL and was halved 2^n times)
+_MAX_ACTIVE = 1 << 16  # intervals still refined at most (beyond: their 10-point values stand)
 
 
 def _as_u(u: ArrayLike) -> np.ndarray:
@@ -232,12 +235,16 @@ def _adaptive_gl(speed, a: np.ndarray, b: np.ndarray, breaks: np.ndarray) -> np.
         if len(lo) == 0:
             break
         g10, g5 = _gl_pair(speed, lo, hi)
-        ok = np.abs(g10 - g5) <= _REL_TOL * np.abs(g10) + 1e-300
+        ok = np.abs(g10 - g5) <= _REL_TOL * np.abs(g10) + _ABS_TOL * (hi - lo)
         if depth == 0:  # onto zeros: bincount sums in the same order as np.add.at, faster
             out = np.bincount(idx[ok], weights=g10[ok], minlength=n).astype(float, copy=False)
         else:
             np.add.at(out, idx[ok], g10[ok])
         nok = ~ok
+        if np.count_nonzero(nok) > _MAX_ACTIVE + 64 * n:  # no convergence: keep what is there
+            np.add.at(out, idx[nok], g10[nok])
+            lo = lo[:0]
+            break
         lo, hi, idx = lo[nok], hi[nok], idx[nok]
         if len(lo) == 0:
             break

@@ -222,3 +222,27 @@ def test_arc_length_between_splits_at_every_inner_breakpoint():
     b[20:40] = np.minimum(a[20:40] + 1e-6, 1.0)  # inside one span mostly
     got = c.arc_length_between(a, b)
     np.testing.assert_allclose(got, exact(b) - exact(a), rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.timeout(120)
+def test_the_arc_length_of_a_tiny_blend_far_from_the_origin_converges() -> None:
+    """A 5e-5 mm quintic corner blend 17 mm from the origin (the blend between two 1e-4 mm
+    moves): its speed carries rounding noise of about 1e-10 of itself, so the two Gauss rules
+    never agreed to 1e-11 and every interval was halved again until memory ran out."""
+    from cnc_emu.geometry.blend import BezierCurve
+
+    pts = np.array(
+        [
+            [3.4630635, -17.0942755, -5.861146],
+            [3.4630684100382827, -17.094281864864442, -5.861140908108447],
+            [3.4630733200765653, -17.094288229728882, -5.861135816216894],
+            [3.463072638467946, -17.094298642505876, -5.861132],
+            [3.4630668188802005, -17.094306171100257, -5.861132],
+            [3.463060999236845, -17.09431369965165, -5.861132],
+        ]
+    )
+    c = BezierCurve(pts)
+    length = c.length
+    x = c(np.linspace(0.0, 1.0, 200001))
+    poly = float(np.sum(np.linalg.norm(np.diff(x, axis=0), axis=1)))
+    assert length == pytest.approx(poly, rel=1e-6)
