@@ -301,16 +301,19 @@ def _build_spans(
     am: float | np.ndarray,
     jm: float | np.ndarray,
     low_cruise: np.ndarray | None = None,
+    span_floor: np.ndarray | None = None,
 ) -> tuple[FeedProfile, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`build_profile`, and also each span's nine slots (dt, j and the start states s, v,
-    a; one row per span, which fixes its pieces) and the piece durations."""
+    a; one row per span, which fixes its pieces) and the piece durations. ``span_floor``: the
+    smallest bound over each span (its corners' grid points included), which caps the tiny peak
+    of a span that cannot cruise at rest (:func:`_tiny_cap`)."""
     s_c = np.asarray(s_c, dtype=float)
     v_c = np.asarray(v_c, dtype=float)
     n = len(s_c) - 1
     am = _per_pair(am, n)
     jm = _per_pair(jm, n)
     if jit.HAVE_NUMBA and n > 0:
-        dt, jj, s0, v0, a0 = _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise)
+        dt, jj, s0, v0, a0 = _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise, span_floor)
         keep = dt > 0.0  # the kernel zeroes the slots of at most 1e-11 s
         return _flatten_spans(s_c, v_c, dt, jj, s0, v0, a0, keep)
     v1, v2 = v_c[:-1], v_c[1:]
@@ -327,8 +330,9 @@ def _build_spans(
     # cannot cruise at rest: a bell with a tiny peak instead
     tiny = no_cruise & (at <= V_EPS) & (cruise > 1e-12 * np.maximum(dist, 1.0))
     if np.any(tiny):
+        floor = None if span_floor is None else np.asarray(span_floor, dtype=float)[tiny]
         vp[tiny] = _reachable_peaks(
-            v1[tiny], v2[tiny], dist[tiny], hi[tiny] * 4 + 1.0, am[tiny], jm[tiny]
+            v1[tiny], v2[tiny], dist[tiny], _tiny_cap(hi[tiny], floor), am[tiny], jm[tiny]
         )
         bell = bell | tiny
     plain = ~bell & ~no_cruise  # one transition and a cruise (at `at`)
@@ -384,7 +388,18 @@ def _flatten_spans(s_c, v_c, dt, jj, s0, v0, a0, keep):
     return prof, anchors, np.hstack((dt, jj, s0, v0, a0)), d
 
 
-def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
+def _tiny_cap(hi: np.ndarray, floor: np.ndarray | None) -> np.ndarray:
+    """The highest peak of a span that cannot cruise at rest (its lower speed ~0): 4× its higher
+    corner + 1 mm/s, at most the smallest bound over the span where it is known, but not below
+    the higher corner (then the span cruises there). Without the bound's cap a staircase span
+    from a corner to a stop rose to 3× a slow arc's feed."""
+    cap = hi * 4 + 1.0
+    if floor is None:
+        return cap
+    return np.minimum(cap, np.maximum(floor, hi))
+
+
+def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise, span_floor=None):
     """The nine slots of every span (dt, j, start s, v, a) by the numba kernel: the same float
     operations as the numpy code of :func:`_build_spans` (its reference)."""
     n = len(s_c) - 1
@@ -400,7 +415,8 @@ def _spans_compiled(s_c, v_c, peaks, am, jm, low_cruise):
         v1, v2 = v_c[:-1][tiny], v_c[1:][tiny]
         dist = np.diff(s_c)[tiny]
         hi = np.maximum(v1, v2)
-        vp[tiny] = _reachable_peaks(v1, v2, dist, hi * 4 + 1.0, am[tiny], jm[tiny])
+        floor = None if span_floor is None else np.asarray(span_floor, dtype=float)[tiny]
+        vp[tiny] = _reachable_peaks(v1, v2, dist, _tiny_cap(hi, floor), am[tiny], jm[tiny])
         out = _fused("_spans_kernel")(*args, vp, tiny)
     return out[:5]
 
@@ -1423,7 +1439,8 @@ def _plan_corners(
         tops = np.maximum.reduceat(gv, np.stack((ci[inner] + 1, ci[inner + 1])).T.ravel())[::2]
         fm[inner] = np.maximum(fm[inner], tops)
     peaks = _reachable_peaks(v_c[:-1], v_c[1:], dist, fm, am, jm)
-    prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low)
+    floor = np.minimum(np.minimum.reduceat(gv[: ci[-1] + 1], ci[:-1]), gv[ci[1:]])
+    prof, anchors, rows, d = _build_spans(s_c, v_c, peaks, am, jm, low, floor)
     return _CornerPlan(prof, anchors, ci, v_c, merged, rows, d)
 
 
@@ -1539,12 +1556,17 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev):
         p_vc[k, 0], p_vc[k, 1], p_vc[k, 2] = v_in[k], v_fwd[k], v_c[k]
     # F_m: the largest bound at the grid points between two corners, at least the corners
     fm = np.empty(n)
+    smin = np.empty(n)  # the smallest bound over each span (corners' points included)
     for k in range(n):
         f = v_c[k] if v_c[k] >= v_c[k + 1] else v_c[k + 1]
+        g = gv[ci[k]] if gv[ci[k]] <= gv[ci[k + 1]] else gv[ci[k + 1]]
         for i in range(ci[k] + 1, ci[k + 1]):
             if gv[i] > f:
                 f = gv[i]
+            if gv[i] < g:
+                g = gv[i]
         fm[k] = f
+        smin[k] = g
     v1 = v_c[:-1].copy()
     v2 = v_c[1:].copy()
     # _nb_peaks(v1, v2, dist, fm, am, jm) from each span's bisection path, taken over from the
@@ -1624,7 +1646,10 @@ def _plan_kernel(gs, gv, ci, v_in, am, jm, lowc, prev_ci, prev):
             for k in range(n):
                 if tiny[k]:
                     t1[q], t2[q], td[q] = v1[k], v2[k], dist[k]
-                    th[q] = (v1[k] if v1[k] >= v2[k] else v2[k]) * 4 + 1.0
+                    hk = v1[k] if v1[k] >= v2[k] else v2[k]
+                    cap = hk * 4 + 1.0  # _tiny_cap(hk, smin[k])
+                    fl = smin[k] if smin[k] >= hk else hk
+                    th[q] = cap if cap <= fl else fl
                     ta[q], tj[q] = am[k], jm[k]
                     q += 1
             vt = _nb_peaks(t1, t2, td, th, ta, tj)

@@ -261,3 +261,29 @@ def test_a_shallow_dip_the_feed_cannot_reach_is_passed_not_stopped_at(monkeypatc
         assert res.profile.duration == pytest.approx(old.profile.duration, rel=1e-12)
     else:  # passing the dip is faster than stopping to accelerate at it
         assert res.profile.duration < old.profile.duration * (1 - 1e-3), dip
+
+
+@pytest.mark.parametrize("numba", [True, False])
+def test_a_span_that_cannot_cruise_at_rest_peaks_under_its_bound(monkeypatch, numba) -> None:
+    """A staircase span (cruising at its lower corner) from 1.03 mm/s to rest cannot cruise at
+    0: it gets a bell with a tiny peak. That peak was 4× the higher corner + 1 mm/s whatever the
+    bound (3.2 mm/s on an arc at F62 where the bound was the feed, 1.03 mm/s: a PlanningError);
+    it is now at most the smallest bound over the span, and the span cruises at its higher
+    corner where that is all the bound leaves."""
+    from cnc_emu.planning import jit
+    from cnc_emu.planning.jmei import _build_spans
+
+    monkeypatch.setattr(jit, "HAVE_NUMBA", numba)
+    s_c = np.array([0.0, 0.076, 0.152])
+    for v_c, floor in (([1.0333, 0.0, 0.0], [1.0333, 1.0333]), ([0.0, 0.0, 0.5], [0.8, 0.8])):
+        v_c = np.array(v_c)
+        prof, _, _, _ = _build_spans(
+            s_c, v_c, np.maximum(v_c[:-1], v_c[1:]), AM, JM, np.array([True, True]),
+            np.array(floor),
+        )  # fmt: skip
+        prof.validate()
+        t = np.linspace(0.0, prof.duration, 20001)
+        s, v, _, _ = prof.at(t)
+        assert s[-1] == pytest.approx(0.152, abs=1e-9)
+        bound = np.where(s <= 0.076, floor[0], floor[1])
+        assert np.max(v - bound) <= 1e-9, (v_c, float(np.max(v)))

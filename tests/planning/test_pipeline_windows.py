@@ -80,11 +80,13 @@ def test_a_ramp_from_a_corner_into_a_slow_arc_is_refined_not_crawled(planner) ->
     from cnc_emu.planning import get_planner
 
     m = load_machine("hsc")
-    text = (
-        "G21 G90 G64 P0.005\nG0 X0 Y0 Z0\nG1 X5 Y0 Z0 F3446\nG1 X5.2 Y0.3 Z-0.1\n"
-        "G17 G2 X5.2 Y0.3 I-1.9 J-0.2 F62\nM2\n"
-    )
-    path = Path.from_program(parse_string(text, "slow_arc.ngc", m), m, smoothing="off")
+    path = Path.from_program(parse_string(SLOW_ARC, "slow_arc.ngc", m), m, smoothing="off")
     prof = get_planner(planner).plan(path, m)  # checks the feed against the programmed one
     at_feed = 2 * math.pi * math.hypot(1.9, 0.2) / (62 / 60)  # the circle at F62: 11.62 s
     assert prof.duration < at_feed + 0.5, (planner, prof.duration, at_feed)
+
+
+SLOW_ARC = (
+    "G21 G90 G64 P0.005\nG0 X0 Y0 Z0\nG1 X5 Y0 Z0 F3446\nG1 X5.2 Y0.3 Z-0.1\n"
+    "G17 G2 X5.2 Y0.3 I-1.9 J-0.2 F62\nM2\n"
+)
