@@ -39,6 +39,10 @@ _HELPERS = (
 _LOCK = threading.Lock()  # the planner thread and the interpolation may compile at once
 
 
+QUAD_ABS_TOL = 1e-12  # [mm per unit of parameter] the halving rule also accepts an interval whose
+# halves agree to this: below it the difference is rounding noise (where the parametric speed is
+# tiny, e.g. at repeated control points, 1e-11 relative was never met and a tick halved 2^40 times)
+
 def _compiled(name: str) -> Any:
     """The numba-compiled kernel ``name`` (numba is imported on the first NURBS evaluation, not
     with the package; ``cache=True``: compiled once per installation). The helpers a kernel
@@ -321,7 +325,7 @@ def _gl_lengths_kernel(
                 acc += _pspeed_at(starts, coef, mm + h * gl_x[g]) * gl_w[g]
             rv = h * acc
             fine = lv + rv
-            if abs(fine - whole) <= rel_tol * abs(fine) + 1e-300:
+            if abs(fine - whole) <= rel_tol * abs(fine) + QUAD_ABS_TOL * (hi - lo):
                 total += fine
                 continue
             st_lo[n], st_hi[n], st_whole[n], st_depth[n] = mid, hi, rv, depth + 1
@@ -456,7 +460,7 @@ def _padapt(
             acc += _pspeed_in(coef, k, mm + h * gl_x[g] - origin) * gl_w[g]
         rv = h * acc
         fine = lv + rv
-        if abs(fine - whole) <= rel_tol * abs(fine) + 1e-300:
+        if abs(fine - whole) <= rel_tol * abs(fine) + QUAD_ABS_TOL * (hi - lo):
             total += fine
             continue
         st_lo[n], st_hi[n], st_whole[n], st_depth[n] = mid, hi, rv, depth + 1

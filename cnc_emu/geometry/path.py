@@ -260,6 +260,46 @@ def _junction(a: PathSegment, b: PathSegment, stop_after: bool, dwell_s: float) 
     )
 
 
+NURBS_CORNER = 1e-3  # [rad] a user NURBS whose tangent turns more at a knot is rejected
+
+
+def _tangent_continuous(curve: Nurbs) -> None:
+    """Raise GeometryError where a user NURBS turns its tangent at a knot of multiplicity =
+    degree: the curve is only C0 there, a corner inside one curve that no planner sees as a
+    junction, so the setpoints would step there. The curve passes through a control point at
+    such a knot and its one-sided tangents lie along the control polygon's legs either side
+    (weights are positive), which is exact where a tiny knot span makes derivatives unreliable.
+    """
+    p, kv, pts = curve.degree, curve.knots, curve.points
+    inner = kv[p + 1 : len(kv) - p - 1]
+    if len(inner) == 0:
+        return
+    values, first, counts = np.unique(inner, return_index=True, return_counts=True)
+    for u, j, c in zip(values.tolist(), (first + p + 1).tolist(), counts.tolist()):
+        if c < p:
+            continue
+        i = j - 1  # the control point the curve passes through at u
+        legs = []
+        for step in (-1, 1):
+            k = i + step
+            while 0 <= k < len(pts) and np.linalg.norm(pts[k] - pts[i]) <= 1e-12:
+                k += step
+            if not 0 <= k < len(pts):
+                break
+            legs.append((pts[i] - pts[k]) if step < 0 else (pts[k] - pts[i]))
+        if len(legs) < 2:
+            continue
+        a, b = legs
+        cos_t = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+        if cos_t < math.cos(NURBS_CORNER):
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, cos_t))))
+            raise GeometryError(
+                f"the NURBS has a corner at knot u={u:.6g} of [0, 1]: its tangent turns "
+                f"{ang:.3g}° there (an inner knot of multiplicity {c} = its degree); split it "
+                "into two NURBS there, or round the corner"
+            )
+
+
 def _segment(it, machine: MachineConfig, vmax: np.ndarray) -> PathSegment | None:
     start = np.asarray(it.start, dtype=float)
     end = np.asarray(it.end, dtype=float)
@@ -273,6 +313,7 @@ def _segment(it, machine: MachineConfig, vmax: np.ndarray) -> PathSegment | None
             return None
     elif isinstance(it, NurbsMove):
         curve = Nurbs(it.degree, it.knots, it.points, it.weights)
+        _tangent_continuous(curve)
         # the length is at least the chord: only a (nearly) closed curve needs it here
         if np.linalg.norm(curve.points[-1] - curve.points[0]) < MIN_LENGTH:
             if curve.length < MIN_LENGTH:

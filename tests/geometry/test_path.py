@@ -39,3 +39,30 @@ def test_junctions_and_stops():
     idx, local = path.locate([0.0, 15.0, path.length])
     assert idx.tolist() == [0, 1, 6] and local[1] == pytest.approx(5.0)
     np.testing.assert_allclose(path.position([15.0])[0], [15, 0, 0])
+
+
+def test_a_user_nurbs_with_a_corner_at_a_knot_is_rejected_with_its_line() -> None:
+    """A cubic G6.2 whose inner knot has multiplicity 3 is only C0 there: where its control
+    polygon turns at that knot's control point, the curve has a corner inside one curve that
+    no planner sees as a junction (the setpoints' jerk reached ~600x the limit at such a knot).
+    It is rejected at the block's line, before any motion; with a straight polygon through
+    that point it is accepted."""
+    from cnc_emu.errors import GcodeError
+    from cnc_emu.gcode import parse_string
+
+    m = load_machine("default")
+
+    def prog(after: list[tuple[int, int]]) -> str:
+        # knots 0 0 0 0 1 1 1 2 2 2 2: the curve passes through (10, 0) at the triple knot 1
+        pts = [(3, 0), (6, 0), (10, 0), *after]
+        knots = [0, 0, 0, 1, 1, 1]
+        lines = ["G21 G90 G64", "G0 X0 Y0 Z0", "G6.2 P4 K0 X0 Y0 Z0 R1 F600"]
+        lines += [f"K{k} X{x} Y{y} Z0 R1" for k, (x, y) in zip(knots, pts)]
+        return "\n".join([*lines, "K2", "K2", "K2", "K2", "M2"]) + "\n"
+
+    corner = prog([(10, 4), (10, 8), (10, 12)])  # legs (4, 0) then (0, 4): 90°
+    with pytest.raises(GcodeError, match=r"corner\.ngc:3:1: the NURBS has a corner at knot"):
+        Path.from_program(parse_string(corner, "corner.ngc", m), m)
+    straight = prog([(14, 0), (18, 0), (22, 0)])
+    path = Path.from_program(parse_string(straight, "straight.ngc", m), m)
+    assert path.length == pytest.approx(22.0, rel=1e-9)
