@@ -129,7 +129,128 @@ def _segments_params(
     """:func:`_segment_params` of many segments at once: curves are bisected wherever the
     tangent turns by more than ``TURN_STEP`` or the pointwise bound changes by more than
     ``BOUND_STEP`` between neighbours, up to 14 rounds; each round evaluates the new midpoints
-    only, every segment's in one batch (the same points and values as one segment at a time)."""
+    only, every segment's in one batch (the same points and values as one segment at a time).
+
+    Only the pairs a round made (the halves of the pairs it split, and the pairs whose midpoint
+    it dropped) are tested in the next: the other pairs of neighbours passed before and are the
+    same. The points are put in order once at the end (the same grid, pair tests and batches as
+    :func:`_segments_params_reference`, which tests every pair in every round)."""
+    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
+    us, ds, ids = [], [], []
+    for i, c in enumerate(curves):
+        u, refine = _initial_params(c, min_points)
+        out.append((u, None))
+        if refine:
+            us.append(u)
+            ds.append(c.derivatives(u, 3))
+            ids.append(i)
+    if not ids:
+        return out
+    n_seg = len(ids)
+    sid = np.repeat(np.arange(n_seg), [len(u) for u in us])
+    u = np.concatenate(us)
+    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
+    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
+
+    def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        c2, c3 = s_derivatives(dd)[1:]
+        kap = np.linalg.norm(c2, axis=1)
+        return kap, _point_bound(c2, c3, seg_feed[sel], machine, True, geo_jerk)
+
+    kap, vb = bounds(d, sid)
+    lv = np.log(np.maximum(vb, 1e-9))
+    count = np.bincount(sid, minlength=n_seg)
+    # the pairs to test, in grid order: their ends' parameter, segment, point and the values
+    # the test needs (first every pair of neighbours in a segment)
+    inner = np.flatnonzero(sid[1:] == sid[:-1])
+    lo, hi = inner, inner + 1
+    pu = (u[lo], u[hi])
+    psid = sid[lo]
+    pc = (d[0][lo], d[0][hi])
+    pk = (kap[lo], kap[hi])
+    pl = (lv[lo], lv[hi])
+    chunks = [(u, sid, d)]  # the points: the first ones, then each round's midpoints
+    for _ in range(14):
+        ds_ = np.linalg.norm(pc[1] - pc[0], axis=1)
+        turn = 0.5 * (pk[1] + pk[0]) * ds_
+        rel = np.abs(pl[1] - pl[0])
+        bad = (turn > TURN_STEP) | (rel > BOUND_STEP)
+        # pairs of segments not yet above the point limit (the others are not split again:
+        # their segments' counts only grow)
+        bad &= (count <= MAX_POINTS_PER_SEGMENT)[psid]
+        pair = np.flatnonzero(bad)
+        if len(pair) == 0:
+            break
+        mids = 0.5 * (pu[0][pair] + pu[1][pair])
+        msid = psid[pair]
+        cuts = np.flatnonzero(np.diff(msid)) + 1
+        parts = [
+            curves[ids[int(msid[a])]].derivatives(mids[a:b], 3)
+            for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
+        ]
+        dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
+        kap_m, vb_m = bounds(dm, msid)
+        lv_m = np.log(np.maximum(vb_m, 1e-9))
+        # a midpoint equal to an end of its pair (adjacent floats) is dropped: the pair stays
+        # (and is split again in the next round, as the reference does)
+        ok = (mids != pu[0][pair]) & (mids != pu[1][pair])
+        new = np.flatnonzero(ok)
+        chunks.append((mids[new], msid[new], [x[new] for x in dm]))
+        count = count + np.bincount(msid[new], minlength=n_seg)
+        # the next round's pairs, in order: (left, mid) and (mid, right) of each split pair,
+        # the pair itself where its midpoint was dropped
+        reps = np.where(ok, 2, 1)
+        at = np.cumsum(reps) - reps  # each split pair's first new pair
+        first = np.repeat(pair, reps)
+        second = np.zeros(len(first), dtype=bool)
+        second[at[new] + 1] = True
+        left = ~second  # the pairs that start at the old left end
+        right = np.zeros(len(first), dtype=bool)  # the pairs that end at the old right end
+        right[at[new] + 1] = True
+        right[at[~ok]] = True
+        mid_of = np.repeat(np.arange(len(pair)), reps)  # the split pair each new pair is from
+        how = (first, mid_of, left, right)
+        pu = _pair_ends(pu, mids, how)
+        pc = _pair_ends(pc, dm[0], how)
+        pk = _pair_ends(pk, kap_m, how)
+        pl = _pair_ends(pl, lv_m, how)
+        psid = psid[first]
+    # every point, in the grid order (by segment, then parameter: the midpoints lie strictly
+    # inside their pairs)
+    u = np.concatenate([c[0] for c in chunks])
+    sid = np.concatenate([c[1] for c in chunks])
+    order = np.lexsort((u, sid))
+    u, sid = u[order], sid[order]
+    d = [np.concatenate([c[2][k] for c in chunks])[order] for k in range(4)]
+    edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
+    for k, i in enumerate(ids):
+        lo_k, hi_k = edges[k], edges[k + 1]
+        out[i] = (u[lo_k:hi_k], [x[lo_k:hi_k] for x in d])
+    return out
+
+
+def _pair_ends(
+    old: tuple[np.ndarray, np.ndarray], mid: np.ndarray, how: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A value at both ends of the next round's pairs (:func:`_segments_params`): from the
+    ends of the pair each comes from (``old``, indexed by ``first``) or from its midpoint
+    (``mid``, indexed by ``mid_of``); ``left``/``right``: the pairs that keep the old end."""
+    first, mid_of, left, right = how
+    two = old[0].ndim == 2
+    a = np.where(left[:, None] if two else left, old[0][first], mid[mid_of])
+    b = np.where(right[:, None] if two else right, old[1][first], mid[mid_of])
+    return a, b
+
+
+def _segments_params_reference(
+    curves: list,
+    feeds: list[float],
+    machine: MachineConfig,
+    min_points: int,
+    geo_jerk: float = JERK_SHARE,
+) -> list[tuple[np.ndarray, list[np.ndarray] | None]]:
+    """:func:`_segments_params` testing every pair of neighbours in every round (the reference
+    of its pair queue, kept for the tests: the same points and values)."""
     out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
     us, ds, ids = [], [], []
     for i, c in enumerate(curves):

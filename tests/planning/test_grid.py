@@ -67,6 +67,35 @@ def test_segments_refined_together_get_what_each_gets_alone() -> None:
     assert refined >= 2
 
 
+def test_pair_queue_refinement_equals_testing_every_pair(monkeypatch) -> None:
+    """Testing only the pairs the last round made gives the grid of testing every pair of
+    neighbours in every round: random NURBS, the star and a compressed path, and with a point
+    limit per segment that stops the refinement early."""
+    from cnc_emu.bench.planning import random_curve
+    from cnc_emu.planning import grid as grid_mod
+
+    m = load_machine("paper-star")
+    star = Path.from_program(parse_file(SAMPLES / "star.ngc", m), m)
+    text = "G64 P0.01\nG1 F3000 X0 Y0\n" + "".join(
+        f"G1 X{0.4 * k:.3f} Y{3.0 * np.sin(0.3 * k):.4f}\n" for k in range(1, 60)
+    )
+    hsc = load_machine("hsc")
+    wave = Path.from_program(parse_string(text, "<wave>", hsc), hsc, smoothing="compress")
+    cases = [([random_curve(seed)], [m.max_feed], m) for seed in (1, 4)]
+    cases.append(([g.curve for g in star.segments], [g.feed for g in star.segments], m))
+    cases.append(([g.curve for g in wave.segments], [g.feed for g in wave.segments], hsc))
+    for limit in (grid_mod.MAX_POINTS_PER_SEGMENT, 600):
+        monkeypatch.setattr(grid_mod, "MAX_POINTS_PER_SEGMENT", limit)
+        for curves, feeds, machine in cases:
+            fast = grid_mod._segments_params(curves, feeds, machine, 252)
+            ref = grid_mod._segments_params_reference(curves, feeds, machine, 252)
+            for (u, d), (u_r, d_r) in zip(fast, ref, strict=True):
+                assert np.array_equal(u, u_r)
+                assert (d is None) == (d_r is None)
+                if d is not None:
+                    assert all(np.array_equal(x, y) for x, y in zip(d, d_r))
+
+
 def test_refined_points_lie_at_their_arc_length_from_the_segment_start() -> None:
     """refine_grid integrates each new point's arc length from its left neighbour: the sum
     must equal the length from the segment's start (graded and equal steps, fitted splines and
