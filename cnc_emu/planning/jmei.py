@@ -835,17 +835,24 @@ def _jmei_compiled(
 ) -> JmeiResult:
     """:func:`jmei`'s crossing loop with the scan merge in one numba kernel (:func:`_loop_kernel`,
     the same steps and float operations as the Python loop); ``span_limits`` (Python) is called
-    from it as the Python loop calls it, constant ``am``, ``jm`` without."""
+    from it as the Python loop calls it, constant ``am``, ``jm`` without. The span limits of
+    :func:`~cnc_emu.planning.pipeline.axis_room` (their ``room`` attribute: the closure's cache
+    and arrays) are computed in the kernel itself (:func:`_room_limits`: the same values)."""
     n = len(gs)
     corner = _mask(n, corner_set)
     gs = np.ascontiguousarray(gs, dtype=float)
     exact = span_limits is not None
     a_c, j_c = (0.0, 0.0) if exact else (float(am), float(jm))
+    room = getattr(span_limits, "room", None) if exact else None
+    in_kernel = room is not None
     kernel = _fused("_loop_kernel")
     before = getattr(_LIMITS, "fn", None)
     _LIMITS.fn = span_limits
     try:
-        out = kernel(gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+        out = kernel(
+            gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL,
+            room if in_kernel else _NO_ROOM, in_kernel,
+        )  # fmt: skip
     finally:
         _LIMITS.fn = before
     ci, v_c, merged, anchors, t, s, v, a, j, n_added = out
@@ -898,10 +905,59 @@ def _stable_order(s):
     return order
 
 
-def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk):
+def _room_limits(ci, gv, room):
+    # numba: the span limits of pipeline.axis_room's closure `limits(ci, gv)` (its reference),
+    # from its cache and arrays (`room`; the cache is updated as the closure updates it), with
+    # the same kernels on the same spans: the same values
+    seen_end, seen_am, seen_jm, vv_end, s, vv, t1, c2, c3, inv_t, al, jl, caps, bounded = room
+    n = ci.shape[0] - 1
+    am = np.empty(n)
+    jm = np.empty(n)
+    nn = 0
+    for k in range(n):
+        am[k] = seen_am[ci[k]]
+        jm[k] = seen_jm[ci[k]]
+        if seen_end[ci[k]] != ci[k + 1]:
+            nn += 1
+    if nn == 0:
+        return am, jm
+    new = np.empty(nn, dtype=np.int64)
+    lo = np.empty(nn, dtype=np.int64)
+    hi = np.empty(nn, dtype=np.int64)
+    q = 0
+    for k in range(n):
+        if seen_end[ci[k]] != ci[k + 1]:
+            new[q], lo[q], hi[q] = k, ci[k], ci[k + 1]
+            q += 1
+    # the peak of each new span with the machine's limits, below the top of the feed between
+    # its corners (np.maximum.reduceat over [lo, hi) in the closure)
+    top = np.empty(nn)
+    v1 = np.empty(nn)
+    v2 = np.empty(nn)
+    dist = np.empty(nn)
+    for q in range(nn):
+        t = vv_end[lo[q]]
+        for i in range(lo[q] + 1, hi[q]):
+            t = max(t, vv_end[i])
+        top[q] = t
+        v1[q], v2[q], dist[q] = gv[lo[q]], gv[hi[q]], s[hi[q]] - s[lo[q]]
+    peak = _nb_peaks(v1, v2, dist, top, np.full(nn, caps[0]), np.full(nn, caps[1]))
+    a_mx, j_mx, floor_a, floor_j = caps[0], caps[1], caps[2], caps[3]
+    am_new, jm_new = _nb_room(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, gv, peak, a_mx, j_mx,
+                              floor_a, floor_j, a_mx, j_mx, bounded)  # fmt: skip
+    for q in range(nn):
+        am[new[q]], jm[new[q]] = am_new[q], jm_new[q]
+        seen_end[lo[q]], seen_am[lo[q]], seen_jm[lo[q]] = hi[q], am_new[q], jm_new[q]
+    return am, jm
+
+
+def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk,
+               room, in_kernel):  # fmt: skip
     # _plan_corners on masks (numba): the corner indices, their bound and the plan
     ci = np.flatnonzero(corner)
-    if exact:
+    if exact and in_kernel:
+        am, jm = _nb_room_limits(ci, gv, room)  # axis_room's limits, computed here
+    elif exact:
         # the caller's span limits (Python, the same call as the Python loop makes)
         with _objmode(am="float64[::1]", jm="float64[::1]"):
             am, jm = _limits_now(ci, gv)
@@ -969,7 +1025,8 @@ def _stair_kernel(gs, gv, cross, stair, new, pad):
             new[k] = True
 
 
-def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2):
+def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2, room,
+                 in_kernel):  # fmt: skip
     # numba kernel of jmei's crossing loop with the scan merge: the same steps as the Python
     # loop, on masks of the grid points instead of sets
     n = gs.shape[0]
@@ -983,8 +1040,9 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
             np.zeros(1, np.bool_))  # fmt: skip
     no_ci = np.zeros(0, np.int64)
     ci, v_in, out = _nb_plan_step(
-        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none
-    )
+        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none, room,
+        in_kernel,
+    )  # fmt: skip
     gv_prev = gv.copy()
     cross = np.zeros((0, 4))
     has_prev = False
@@ -1011,7 +1069,8 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
                 corner[i] = True
                 added[i] = True
         ci, v_in, out = _nb_plan_step(
-            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk, room,
+            in_kernel,
         )  # fmt: skip
     if any_stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
@@ -1032,6 +1091,7 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
                         low_from[ci[k]] = True
                 ci, v_in, out = _nb_plan_step(
                     gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+                    room, in_kernel,
                 )  # fmt: skip
     v_c, d, rows, anchors, t, s, v, a, j, pk = out
     merged = np.zeros(ci.shape[0], dtype=np.bool_)
@@ -1754,6 +1814,8 @@ _nb_limit = _limit_kernel
 _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
 _nb_loop = _loop_kernel
+_nb_room_limits = _room_limits
+_nb_room: Any = None  # pipeline._room_kernel, bound by _fused (pipeline imports this module)
 _KERNELS = {
     "_nb_tdist": _tdist,
     "_nb_scan_step": _scan_step,
@@ -1772,6 +1834,7 @@ _KERNELS = {
     "_nb_stair": _stair_kernel,
     "_nb_plan_step": _plan_step,
     "_nb_loop": _loop_kernel,
+    "_nb_room_limits": _room_limits,
 }
 _FUSED: dict[str, Any] = {}
 _objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)
@@ -1783,6 +1846,15 @@ _NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
     np.zeros((0, 3)),
     np.zeros((0, 45)),
     np.zeros(1, dtype=np.bool_),
+)
+_NO_ROOM = (  # _loop_kernel's `room` without axis_room's span limits (not read)
+    np.zeros(0, dtype=np.int64),
+    *(np.zeros(0) for _ in range(5)),
+    *(np.zeros((0, 3)) for _ in range(4)),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(4),
+    False,
 )
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 
@@ -1796,11 +1868,14 @@ def _fused(name: str) -> Any:
             if not _FUSED:
                 from numba import njit, objmode
 
+                from cnc_emu.planning.pipeline import _room_kernel
+
                 globals()["_objmode"] = objmode
                 # (_plan_step calls the Python span limits in object mode: it holds the GIL)
+                kernels = {**_KERNELS, "_nb_room": _room_kernel}
                 compiled = {
-                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in _KERNELS.items()
+                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in kernels.items()
                 }
                 globals().update(compiled)
-                _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
+                _FUSED.update({f.__name__: compiled[h] for h, f in kernels.items()})
     return _FUSED[name]

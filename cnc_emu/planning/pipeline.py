@@ -188,6 +188,14 @@ def axis_room(
         seen_end[lo], seen_am[lo], seen_jm[lo] = hi, am_new, jm_new
         return am, jm
 
+    # what the compiled JMEI loop needs to compute the same limits itself, without calling back
+    # into Python (jmei._room_limits; the cache arrays are shared with this closure)
+    c = np.ascontiguousarray
+    caps_f = np.array([machine.max_accel, machine.max_jerk, floor_a, floor_j], dtype=float)
+    limits.room = (  # type: ignore[attr-defined]
+        seen_end, seen_am, seen_jm, c(vv_end), c(s_grid), c(vv),
+        c(t1), c(c2), c(c3), c(inv_t), c(al), c(jl), caps_f, bool(bounded),
+    )  # fmt: skip
     return limits
 
 

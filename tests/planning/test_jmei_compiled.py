@@ -126,6 +126,38 @@ def test_compiled_loop_with_axis_room_equals_the_python_loop(monkeypatch) -> Non
     assert added > 0
 
 
+def test_axis_room_limits_in_the_kernel_equal_the_closure() -> None:
+    """The compiled loop computes axis_room's span limits itself (from the closure's cache and
+    arrays): the same values as the closure, for corner sets that grow and change (cache hits
+    and misses), on the bound the staircase lowers too."""
+    pytest.importorskip("numba")
+    from cnc_emu.config import load_machine
+    from cnc_emu.gcode import parse_file
+    from cnc_emu.geometry import Path
+    from cnc_emu.planning import get_planner, pipeline
+    from cnc_emu.planning.grid import build_grid
+
+    machine = load_machine("paper-star")
+    path = Path.from_program(parse_file(STAR, machine), machine)
+    grid = build_grid(path, machine, 0, len(path.segments) - 1)
+    planner = get_planner("tfss")
+    v = planner.stage_one().bound(grid, machine, 0.0, grid.vmax).v
+    closure = pipeline.axis_room(grid, v, machine, planner.shares)
+    fresh = pipeline.axis_room(grid, v, machine, planner.shares)  # its own cache
+    kernel = jm_mod._fused("_room_limits")
+    rng = np.random.default_rng(3)
+    n = grid.size
+    corners = {0, n - 1}
+    gv = v.copy()
+    for _ in range(12):
+        corners |= set(rng.integers(1, n - 1, 6).tolist())
+        ci = np.asarray(sorted(corners), dtype=np.int64)
+        a_ref, j_ref = closure(ci, gv)
+        a_k, j_k = kernel(ci, gv, fresh.room)
+        assert np.array_equal(a_ref, a_k) and np.array_equal(j_ref, j_k)
+        gv[rng.integers(1, n - 1, 20)] *= 0.97  # a lowered bound (the cache keeps its spans)
+
+
 def test_peak_paths_give_the_batch_bisection(monkeypatch) -> None:
     """The compiled plan's peaks from the per-span bisection paths (taken over from the last
     plan) equal the batch kernel's, whatever spans are batched together."""
