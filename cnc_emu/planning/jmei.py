@@ -1250,11 +1250,27 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         last = _nb_bisect(gs, ps[sel[i] + 1], True)
         counts[i] = min(max(3 * (last - first + 1), 6), 100000)
         h[i] = dt[sel[i]]
-    s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
+    # (_nb_probe's samples, their s and v only)
+    m1 = 0
+    for i in range(npc):
+        m1 += counts[i]
+    s1 = np.empty(m1)
+    v1 = np.empty(m1)
+    i = 0
+    for q in range(npc):
+        k, c, hk = sel[q], counts[q], h[q]
+        s0, v0, a0, j0 = ps[k], pv[k], pa[k], pj[k]
+        for m in range(c):
+            tau = (m / c) * hk
+            s1[i] = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * j0 / 6.0))
+            v1[i] = v0 + tau * (a0 + tau * j0 / 2.0)
+            i += 1
     # velocity_at_s at the grid points, inverted only where it can matter: on a piece of
     # constant feed it is the piece's feed (the inversion gives it exactly), and where the
     # piece's feed provably stays below the crossing threshold at the point it is left at 0
-    # (not above the bound, as the inverted feed would not be; no other use of it)
+    # (not above the bound, as the inverted feed would not be; no other use of it). The feed's
+    # range over the piece bounds the time the piece passes the point, and the feed over that
+    # part of the piece bounds the inverted feed (the inversion's tolerances added)
     npcs = pj.shape[0]
     sq = np.empty(nq)
     hq, s0q, v0q, a0q, jq = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
@@ -1288,9 +1304,24 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                         vv = v0 + tv * (a0 + tv * j0 / 2.0)
                         hi = max(hi, vv)
                         lo = min(lo, vv)
-                top = max(abs(hi), abs(lo))
-                top += 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
-                if not top * top < gv[g] * gv[g] * (1.0 + tol2) + 1e-12:
+                slack = 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
+                top = max(abs(hi), abs(lo)) + slack
+                lim = gv[g] * gv[g] * (1.0 + tol2) + 1e-12
+                if not top * top < lim and lo > 0.0:
+                    dx = x - ps[kq]
+                    wide = 1e-9 * h0 + 8.0 * 2.220446049250313e-16 * max(abs(x), 1.0) / lo
+                    tl = max(dx / hi - wide, 0.0)
+                    tu = min(dx / lo + wide, h0)
+                    if tl <= tu:
+                        va = v0 + tl * (a0 + tl * j0 / 2.0)
+                        vb = v0 + tu * (a0 + tu * j0 / 2.0)
+                        t2 = max(abs(va), abs(vb))
+                        if j0 != 0.0:
+                            tv = -a0 / j0
+                            if tl < tv < tu:
+                                t2 = max(t2, abs(v0 + tv * (a0 + tv * j0 / 2.0)))
+                        top = min(top, t2 + slack)
+                if not top * top < lim:
                     sq[nn], hq[nn], s0q[nn], v0q[nn], a0q[nn], jq[nn] = x, h0, ps[kq], v0, a0, j0
                     need[nn] = q
                     nn += 1
@@ -1324,10 +1355,13 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
             s[o], v[o] = gq[q], v2[q]
             q += 1
     # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
-    # g with gs[g] <= x < gs[g + 1] only moves on)
+    # g with gs[g] <= x < gs[g + 1] only moves on; its slope computed once)
     ng = gs.shape[0]
     b2 = np.empty(s.shape[0])
     g = 0
+    g_at = -1
+    slope = 0.0
+    y0 = 0.0
     for i in range(s.shape[0]):
         x = s[i]
         if x < gs[0]:
@@ -1340,9 +1374,12 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
             if g >= ng - 1 or gs[g] == x:
                 b2[i] = gv[g] * gv[g]
             else:
-                y0 = gv[g] * gv[g]
-                y1 = gv[g + 1] * gv[g + 1]
-                b2[i] = (y1 - y0) / (gs[g + 1] - gs[g]) * (x - gs[g]) + y0
+                if g != g_at:
+                    y0 = gv[g] * gv[g]
+                    y1 = gv[g + 1] * gv[g + 1]
+                    slope = (y1 - y0) / (gs[g + 1] - gs[g])
+                    g_at = g
+                b2[i] = slope * (x - gs[g]) + y0
     # the runs of consecutive samples above the bound
     ns = s.shape[0]
     out = np.empty(((ns + 1) // 2, 4))
