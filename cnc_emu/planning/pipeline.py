@@ -359,8 +359,16 @@ def _excess_kernel(s, v, a, j, k, xp, geo, al, jl, bounded):  # numba kernel of 
     m = xp.shape[0]
     out = np.empty(n)
     g = np.empty(9)
+    # np.interp's slope of each geometry column on each interval, computed once per interval
+    # (recomputed where the interval changes: the samples run along the profile)
+    slopes = np.empty(9)
+    k_at = -1
     for i in range(n):
         x, ki = s[i], k[i]
+        if 0 <= ki < m - 1 and ki != k_at:
+            for c in range(9):
+                slopes[c] = (geo[ki + 1, c] - geo[ki, c]) / (xp[ki + 1] - xp[ki])
+            k_at = ki
         for c in range(9):  # np.interp of each geometry column at x
             if ki < 0:
                 g[c] = geo[0, c]
@@ -369,7 +377,7 @@ def _excess_kernel(s, v, a, j, k, xp, geo, al, jl, bounded):  # numba kernel of 
             elif xp[ki] == x:
                 g[c] = geo[ki, c]
             else:
-                slope = (geo[ki + 1, c] - geo[ki, c]) / (xp[ki + 1] - xp[ki])
+                slope = slopes[c]
                 r = slope * (x - xp[ki]) + geo[ki, c]
                 if np.isnan(r):
                     r = slope * (x - xp[ki + 1]) + geo[ki + 1, c]
