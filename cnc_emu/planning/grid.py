@@ -23,6 +23,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.geometry import Arc, Line, Nurbs, Path
 from cnc_emu.geometry.curves import s_derivatives
+from cnc_emu.planning import jit
 
 CHORD_SAFETY = 0.95  # η_c: share of μ = 8δ/T² the bound may use
 JERK_SHARE = 0.45  # η_j: share of the axis jerk for the v³ geometric terms
@@ -153,12 +154,10 @@ def _segments_params(
     seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
 
     def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        c2, c3 = s_derivatives(dd)[1:]
-        kap = np.linalg.norm(c2, axis=1)
-        return kap, _point_bound(c2, c3, seg_feed[sel], machine, True, geo_jerk)
+        # κ and log(max(bound, 1e-9)) of the points (the pair test's values)
+        return _test_values(dd, seg_feed[sel], machine, geo_jerk)
 
-    kap, vb = bounds(d, sid)
-    lv = np.log(np.maximum(vb, 1e-9))
+    kap, lv = bounds(d, sid)
     count = np.bincount(sid, minlength=n_seg)
     # the pairs to test, in grid order: their ends' parameter, segment, point and the values
     # the test needs (first every pair of neighbours in a segment)
@@ -189,8 +188,7 @@ def _segments_params(
             for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
         ]
         dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
-        kap_m, vb_m = bounds(dm, msid)
-        lv_m = np.log(np.maximum(vb_m, 1e-9))
+        kap_m, lv_m = bounds(dm, msid)
         # a midpoint equal to an end of its pair (adjacent floats) is dropped: the pair stays
         # (and is split again in the next round, as the reference does)
         ok = (mids != pu[0][pair]) & (mids != pu[1][pair])
@@ -240,6 +238,62 @@ def _pair_ends(
     a = np.where(left[:, None] if two else left, old[0][first], mid[mid_of])
     b = np.where(right[:, None] if two else right, old[1][first], mid[mid_of])
     return a, b
+
+
+def _test_values(
+    d: list[np.ndarray], feed: np.ndarray, machine: MachineConfig, geo_jerk: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(κ, log(max(bound, 1e-9))) at points with the curve derivatives ``d`` (C and its first
+    three): :func:`s_derivatives` and :func:`_point_bound` in one numba kernel
+    (:func:`_test_kernel`, the same float operations) or in numpy (its reference)."""
+    mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
+    jl = _axis_limits(machine, "max_jerk")
+    if jit.HAVE_NUMBA and d[1].shape[1] == 3 and len(jl) == 3:
+        c = np.ascontiguousarray
+        args = (c(d[1], dtype=float), c(d[2], dtype=float), c(d[3], dtype=float))
+        return _TEST(*args, c(feed, dtype=float), float(mu), c(jl), float(geo_jerk))
+    c2, c3 = s_derivatives(d)[1:]
+    kap = np.linalg.norm(c2, axis=1)
+    vb = _point_bound(c2, c3, feed, machine, True, geo_jerk)
+    return kap, np.log(np.maximum(vb, 1e-9))
+
+
+def _test_kernel(d1, d2, d3, feed, mu, jl, geo_jerk):  # numba kernel of _test_values
+    n = d1.shape[0]
+    kap = np.empty(n)
+    lv = np.empty(n)
+    for i in range(n):
+        # s_derivatives (numpy's sums over the 3 axes run left to right)
+        x1, y1, z1 = d1[i, 0], d1[i, 1], d1[i, 2]
+        x2, y2, z2 = d2[i, 0], d2[i, 1], d2[i, 2]
+        x3, y3, z3 = d3[i, 0], d3[i, 1], d3[i, 2]
+        sig = np.sqrt((x1 * x1 + y1 * y1) + z1 * z1)
+        sig = max(sig, 1e-300)
+        us = 1.0 / sig
+        sp = ((x1 * x2 + y1 * y2) + z1 * z2) / sig
+        spp = (((x2 * x2 + y2 * y2) + z2 * z2) + ((x1 * x3 + y1 * y3) + z1 * z3)) / sig
+        spp = spp - sp * sp / sig
+        uss = -sp / sig**3.0
+        usss = us * (-spp / sig**3.0 + 3.0 * sp * sp / sig**4.0)
+        u2 = us * us
+        u3 = us**3.0
+        uu = us * uss
+        c2x, c2y, c2z = x2 * u2 + x1 * uss, y2 * u2 + y1 * uss, z2 * u2 + z1 * uss
+        c3x = (x3 * u3 + 3.0 * x2 * uu) + x1 * usss
+        c3y = (y3 * u3 + 3.0 * y2 * uu) + y1 * usss
+        c3z = (z3 * u3 + 3.0 * z2 * uu) + z1 * usss
+        # _point_bound
+        k = np.sqrt((c2x * c2x + c2y * c2y) + c2z * c2z)
+        kap[i] = k
+        v_chord = np.sqrt(mu / k) if k > 1e-300 else np.inf
+        r = max(max(abs(c3x) / jl[0], abs(c3y) / jl[1]), abs(c3z) / jl[2])
+        v_jerk = np.cbrt(geo_jerk / r) if r > 1e-300 else np.inf
+        vb = min(min(feed[i], v_chord), v_jerk)
+        lv[i] = np.log(max(vb, 1e-9))
+    return kap, lv
+
+
+_TEST = jit.lazy_njit(_test_kernel)
 
 
 def _segments_params_reference(

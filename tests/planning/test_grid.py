@@ -135,3 +135,25 @@ def test_spans_linspace_is_linspace_span_by_span():
         rows = _spans_linspace(edges, num)
         for i in range(len(edges) - 1):
             assert np.array_equal(rows[i], np.linspace(edges[i], edges[i + 1], num))
+
+
+def test_pair_test_values_kernel_equals_numpy(monkeypatch) -> None:
+    """The refinement's κ and log-bound at its points from the numba kernel equal numpy's
+    s_derivatives and _point_bound to the bit (straight points, no jerk term, feed caps)."""
+    import pytest
+
+    pytest.importorskip("numba")
+    from cnc_emu.planning import grid as grid_mod
+    from cnc_emu.planning import jit
+
+    m = load_machine("paper-star")
+    rng = np.random.default_rng(11)
+    n = 3000
+    d = [rng.normal(size=(n, 3)) * np.exp(rng.normal(size=(n, 1)) * 3) for _ in range(4)]
+    d[2][::7] = 0.0  # straight: no curvature
+    d[3][::5] = 0.0
+    feed = rng.uniform(10.0, 400.0, n)
+    fast = grid_mod._test_values(d, feed, m, 0.45)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+    ref = grid_mod._test_values(d, feed, m, 0.45)
+    assert np.array_equal(fast[0], ref[0]) and np.array_equal(fast[1], ref[1])
