@@ -155,7 +155,7 @@ def _segments_params(
 
     def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # κ and log(max(bound, 1e-9)) of the points (the pair test's values)
-        return _test_values(dd, seg_feed[sel], machine, geo_jerk)
+        return _chain(dd, seg_feed[sel], machine, True, geo_jerk)[3::2]
 
     kap, lv = bounds(d, sid)
     count = np.bincount(sid, minlength=n_seg)
@@ -240,27 +240,32 @@ def _pair_ends(
     return a, b
 
 
-def _test_values(
-    d: list[np.ndarray], feed: np.ndarray, machine: MachineConfig, geo_jerk: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(κ, log(max(bound, 1e-9))) at points with the curve derivatives ``d`` (C and its first
-    three): :func:`s_derivatives` and :func:`_point_bound` in one numba kernel
-    (:func:`_test_kernel`, the same float operations) or in numpy (its reference)."""
+def _chain(
+    d: list[np.ndarray], feed: np.ndarray, machine: MachineConfig, limits: bool, geo_jerk: float
+) -> tuple[np.ndarray, ...]:
+    """(C_s, C_ss, C_sss, κ, bound, log(max(bound, 1e-9))) at points with the curve derivatives
+    ``d`` (C and its first three): :func:`s_derivatives` and :func:`_point_bound` in one numba
+    kernel (:func:`_chain_kernel`, the same float operations) or in numpy (its reference)."""
     mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
     jl = _axis_limits(machine, "max_jerk")
-    if jit.HAVE_NUMBA and d[1].shape[1] == 3 and len(jl) == 3:
+    if jit.HAVE_NUMBA and d[1].ndim == 2 and d[1].shape[1] == 3 and len(jl) == 3:
         c = np.ascontiguousarray
         args = (c(d[1], dtype=float), c(d[2], dtype=float), c(d[3], dtype=float))
-        return _TEST(*args, c(feed, dtype=float), float(mu), c(jl), float(geo_jerk))
-    c2, c3 = s_derivatives(d)[1:]
+        feed = c(np.broadcast_to(np.asarray(feed, dtype=float), (len(d[1]),)))
+        return _CHAIN(*args, feed, float(mu), c(jl), float(geo_jerk), bool(limits))
+    c1, c2, c3 = s_derivatives(d)
     kap = np.linalg.norm(c2, axis=1)
-    vb = _point_bound(c2, c3, feed, machine, True, geo_jerk)
-    return kap, np.log(np.maximum(vb, 1e-9))
+    vb = _point_bound(c2, c3, feed, machine, limits, geo_jerk)
+    return c1, c2, c3, kap, vb, np.log(np.maximum(vb, 1e-9))
 
 
-def _test_kernel(d1, d2, d3, feed, mu, jl, geo_jerk):  # numba kernel of _test_values
+def _chain_kernel(d1, d2, d3, feed, mu, jl, geo_jerk, limits):  # numba kernel of _chain
     n = d1.shape[0]
+    c1 = np.empty((n, 3))
+    c2 = np.empty((n, 3))
+    c3 = np.empty((n, 3))
     kap = np.empty(n)
+    vb = np.empty(n)
     lv = np.empty(n)
     for i in range(n):
         # s_derivatives (numpy's sums over the 3 axes run left to right)
@@ -278,22 +283,29 @@ def _test_kernel(d1, d2, d3, feed, mu, jl, geo_jerk):  # numba kernel of _test_v
         u2 = us * us
         u3 = us**3.0
         uu = us * uss
+        c1[i, 0], c1[i, 1], c1[i, 2] = x1 * us, y1 * us, z1 * us
         c2x, c2y, c2z = x2 * u2 + x1 * uss, y2 * u2 + y1 * uss, z2 * u2 + z1 * uss
         c3x = (x3 * u3 + 3.0 * x2 * uu) + x1 * usss
         c3y = (y3 * u3 + 3.0 * y2 * uu) + y1 * usss
         c3z = (z3 * u3 + 3.0 * z2 * uu) + z1 * usss
+        c2[i, 0], c2[i, 1], c2[i, 2] = c2x, c2y, c2z
+        c3[i, 0], c3[i, 1], c3[i, 2] = c3x, c3y, c3z
         # _point_bound
         k = np.sqrt((c2x * c2x + c2y * c2y) + c2z * c2z)
         kap[i] = k
-        v_chord = np.sqrt(mu / k) if k > 1e-300 else np.inf
-        r = max(max(abs(c3x) / jl[0], abs(c3y) / jl[1]), abs(c3z) / jl[2])
-        v_jerk = np.cbrt(geo_jerk / r) if r > 1e-300 else np.inf
-        vb = min(min(feed[i], v_chord), v_jerk)
-        lv[i] = np.log(max(vb, 1e-9))
-    return kap, lv
+        if limits:
+            v_chord = np.sqrt(mu / k) if k > 1e-300 else np.inf
+            r = max(max(abs(c3x) / jl[0], abs(c3y) / jl[1]), abs(c3z) / jl[2])
+            v_jerk = np.cbrt(geo_jerk / r) if r > 1e-300 else np.inf
+            b = min(min(feed[i], v_chord), v_jerk)
+        else:
+            b = feed[i]
+        vb[i] = b
+        lv[i] = np.log(max(b, 1e-9))
+    return c1, c2, c3, kap, vb, lv
 
 
-_TEST = jit.lazy_njit(_test_kernel)
+_CHAIN = jit.lazy_njit(_chain_kernel)
 
 
 def _segments_params_reference(
@@ -466,8 +478,7 @@ def build_grid(
     sizes = [len(u) for u, _ in params]
     feeds = np.repeat([g.feed for g in segments], sizes)
     cat = [np.concatenate([x[k] for x in dd]) for k in range(4)]
-    c_all = s_derivatives(cat)
-    vb_all = _point_bound(c_all[1], c_all[2], feeds, machine, limits, geo_jerk)
+    *c_all, _, vb_all, _ = _chain(cat, feeds, machine, limits, geo_jerk)
     at = np.concatenate(([0], np.cumsum(sizes)))
     for i in range(first, last + 1):
         seg = path.segments[i]
@@ -655,12 +666,13 @@ def refine_grid(
     if ders:
         # the chain rule and the bounds of every curve's new points at once (row by row: the
         # same values as segment by segment), after the lines' points as s, seg, u above
-        c1, c2, c3 = s_derivatives([np.concatenate([d[q] for d in ders]) for q in range(4)])
         feeds = np.concatenate(new["v_feed"][1 if lines else 0 :])  # the curves' points' feeds
+        dd = [np.concatenate([d[q] for d in ders]) for q in range(4)]
+        c1, c2, c3, _, vb_new, _ = _chain(dd, feeds, machine, True, geo_jerk)
         new["t1"].append(c1)
         new["t2"].append(c2)
         new["t3"].append(c3)
-        new["vmax"].append(_point_bound(c2, c3, feeds, machine, True, geo_jerk))
+        new["vmax"].append(vb_new)
     cat = {k: np.concatenate(v) for k, v in new.items()}
     s = np.concatenate((grid.s, cat["s"]))
     order = np.argsort(s, kind="stable")

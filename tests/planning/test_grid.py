@@ -137,8 +137,8 @@ def test_spans_linspace_is_linspace_span_by_span():
             assert np.array_equal(rows[i], np.linspace(edges[i], edges[i + 1], num))
 
 
-def test_pair_test_values_kernel_equals_numpy(monkeypatch) -> None:
-    """The refinement's κ and log-bound at its points from the numba kernel equal numpy's
+def test_chain_rule_kernel_equals_numpy(monkeypatch) -> None:
+    """The grid's chain rule, κ and pointwise bound from the numba kernel equal numpy's
     s_derivatives and _point_bound to the bit (straight points, no jerk term, feed caps)."""
     import pytest
 
@@ -153,7 +153,9 @@ def test_pair_test_values_kernel_equals_numpy(monkeypatch) -> None:
     d[2][::7] = 0.0  # straight: no curvature
     d[3][::5] = 0.0
     feed = rng.uniform(10.0, 400.0, n)
-    fast = grid_mod._test_values(d, feed, m, 0.45)
-    monkeypatch.setattr(jit, "HAVE_NUMBA", False)
-    ref = grid_mod._test_values(d, feed, m, 0.45)
-    assert np.array_equal(fast[0], ref[0]) and np.array_equal(fast[1], ref[1])
+    for limits in (True, False):
+        monkeypatch.setattr(jit, "HAVE_NUMBA", True)
+        fast = grid_mod._chain(d, feed, m, limits, 0.45)
+        monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+        ref = grid_mod._chain(d, feed, m, limits, 0.45)
+        assert all(np.array_equal(x, y) for x, y in zip(fast, ref, strict=True))
