@@ -909,7 +909,8 @@ def _room_limits(ci, gv, room):
     # numba: the span limits of pipeline.axis_room's closure `limits(ci, gv)` (its reference),
     # from its cache and arrays (`room`; the cache is updated as the closure updates it), with
     # the same kernels on the same spans: the same values
-    seen_end, seen_am, seen_jm, vv_end, s, vv, t1, c2, c3, inv_t, al, jl, caps, bounded = room
+    seen_end, seen_am, seen_jm, vv_end, s, vv, t1, c2, c3, inv_t, al, jl, caps, bounded = room[:14]
+    f_corner, f_feed, f_speed = room[14:]  # pipeline.FastStarts
     n = ci.shape[0] - 1
     am = np.empty(n)
     jm = np.empty(n)
@@ -944,7 +945,8 @@ def _room_limits(ci, gv, room):
     peak = _nb_peaks(v1, v2, dist, top, np.full(nn, caps[0]), np.full(nn, caps[1]))
     a_mx, j_mx, floor_a, floor_j = caps[0], caps[1], caps[2], caps[3]
     am_new, jm_new = _nb_room(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, gv, peak, a_mx, j_mx,
-                              floor_a, floor_j, a_mx, j_mx, bounded)  # fmt: skip
+                              floor_a, floor_j, a_mx, j_mx, bounded, f_corner, f_feed,
+                              f_speed)  # fmt: skip
     for q in range(nn):
         am[new[q]], jm[new[q]] = am_new[q], jm_new[q]
         seen_end[lo[q]], seen_am[lo[q]], seen_jm[lo[q]] = hi[q], am_new[q], jm_new[q]
@@ -1892,6 +1894,9 @@ _NO_ROOM = (  # _loop_kernel's `room` without axis_room's span limits (not read)
     np.zeros(0),
     np.zeros(4),
     False,
+    np.zeros((2, 0), dtype=np.int64),
+    np.zeros((2, 0)),
+    np.zeros((2, 0)),
 )
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 

@@ -24,6 +24,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -161,6 +162,9 @@ def axis_room(
     seen_end = np.full(len(vv) + 1, -1)
     seen_am = np.zeros(len(vv) + 1)
     seen_jm = np.zeros(len(vv) + 1)
+    # the fastest start of each interval from the corner before it (row 0) and after it (row 1)
+    # as last computed: the corner, its feed and the speed (a split span keeps one side's)
+    fast = FastStarts.empty(len(vv))
 
     def limits(ci: np.ndarray, gv: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         starts = ci[:-1]
@@ -181,7 +185,7 @@ def axis_room(
         args = (lo, hi, s_grid, vv, t1, c2, c3, inv_t, al, jl, g, peak)
         caps = (a_mx, j_mx, floor_a, floor_j, machine.max_accel, machine.max_jerk, bounded)
         if jit.HAVE_NUMBA:
-            am_new, jm_new = _ROOM(*(np.ascontiguousarray(x) for x in args), *caps)
+            am_new, jm_new = _ROOM(*(np.ascontiguousarray(x) for x in args), *caps, *fast)
         else:
             am_new, jm_new = span_room_reference(*args, *caps)
         am[new], jm[new] = am_new, jm_new
@@ -194,7 +198,7 @@ def axis_room(
     caps_f = np.array([machine.max_accel, machine.max_jerk, floor_a, floor_j], dtype=float)
     limits.room = (  # type: ignore[attr-defined]
         seen_end, seen_am, seen_jm, c(vv_end), c(s_grid), c(vv),
-        c(t1), c(c2), c(c3), c(inv_t), c(al), c(jl), caps_f, bool(bounded),
+        c(t1), c(c2), c(c3), c(inv_t), c(al), c(jl), caps_f, bool(bounded), *fast,
     )  # fmt: skip
     return limits
 
@@ -263,8 +267,23 @@ def span_room_reference(
     return am, np.clip(np.minimum.reduceat(room_j, offsets), floor_j, max_jerk)
 
 
+class FastStarts(NamedTuple):
+    """:func:`_room_kernel`'s cache: per interval and side (row 0 from the span's start, row 1
+    from its end) the corner of the last fastest start computed there, the corner's feed then
+    and the speed (the same corner and feed give the same speed; corner -1: none yet)."""
+
+    corner: np.ndarray  # (2, intervals) int
+    feed: np.ndarray  # (2, intervals)
+    speed: np.ndarray  # (2, intervals)
+
+    @classmethod
+    def empty(cls, n: int) -> FastStarts:
+        return cls(np.full((2, n), -1, dtype=np.int64), np.zeros((2, n)), np.zeros((2, n)))
+
+
 def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, floor_a, floor_j,
-                 max_accel, max_jerk, bounded):  # fmt: skip  # numba kernel of span_room_reference
+                 max_accel, max_jerk, bounded, f_corner, f_feed, f_speed):  # fmt: skip
+    # numba kernel of span_room_reference; f_*: its FastStarts cache (read and updated)
     n = lo.shape[0]
     am = np.empty(n)
     jm = np.empty(n)
@@ -279,7 +298,11 @@ def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, 
             for side in range(2):
                 # fastest_speed from the span's start (to the interval's far end) and from its
                 # end (to the interval's near end)
-                v0 = g[a] if side == 0 else g[b]
+                c = a if side == 0 else b
+                v0 = g[c]
+                if f_corner[side, k] == c and f_feed[side, k] == v0:
+                    v = min(v, f_speed[side, k])  # as computed before from this corner
+                    continue
                 d = s[k + 1] - s[a] if side == 0 else s[b] - s[k]
                 d = max(d, 0.0)
                 s1 = v0 * tj + j_mx * (tj * tj * tj) / 6.0
@@ -295,6 +318,7 @@ def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, 
                 else:
                     va = v0 + 0.5 * a_mx * tj
                     f = np.sqrt(va * va + 2.0 * a_mx * max(d - s1, 0.0))
+                f_corner[side, k], f_feed[side, k], f_speed[side, k] = c, v0, f
                 v = min(v, f)
             v = v * (1.0 + 1e-9)
             vbuf[q] = v

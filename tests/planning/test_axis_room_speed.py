@@ -75,7 +75,20 @@ def test_span_room_kernel_equals_its_reference(bounded: bool) -> None:
     args = (lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak)
     caps = (2500.0, 50000.0, 2250.0, 27500.0, 2500.0, 50000.0, bounded)
     ref = pipeline.span_room_reference(*args, *caps)
-    got = pipeline._ROOM(*args, *caps)
+    fast = pipeline.FastStarts.empty(n)
+    got = pipeline._ROOM(*args, *caps, *fast)
     np.testing.assert_array_equal(got[0], ref[0])
     np.testing.assert_array_equal(got[1], ref[1])
     assert np.all(ref[0] >= 2250.0) and np.all(ref[1] >= 27500.0)
+    # the spans split at new corners, some corner feeds lowered: the kernel takes the fastest
+    # starts it computed before where the corner and its feed are the same
+    cuts2 = np.unique(np.concatenate((cuts, rng.choice(np.arange(1, n), 40, replace=False))))
+    lo2, hi2 = np.concatenate(([0], cuts2)), np.concatenate((cuts2, [n]))
+    g2 = g.copy()
+    g2[rng.choice(np.arange(n + 1), 20, replace=False)] *= 0.9
+    peak2 = np.maximum(np.maximum(g2[lo2], g2[hi2]), rng.uniform(0.0, 400.0, len(lo2)))
+    args2 = (lo2, hi2, s, vv, t1, c2, c3, inv_t, al, jl, g2, peak2)
+    ref2 = pipeline.span_room_reference(*args2, *caps)
+    got2 = pipeline._ROOM(*args2, *caps, *fast)
+    np.testing.assert_array_equal(got2[0], ref2[0])
+    np.testing.assert_array_equal(got2[1], ref2[1])
