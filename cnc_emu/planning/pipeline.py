@@ -370,25 +370,30 @@ def axis_excess(
     if not jit.HAVE_NUMBA:
         return axis_excess_reference(prof, grid, machine)
     s, v, a, j = probe_profile(prof, grid.s, per_interval=4)
-    k = np.searchsorted(grid.s, s, side="right") - 1
     geo = np.ascontiguousarray(np.hstack((grid.t1, grid.t2, grid.t3)), dtype=float)
     al = np.asarray(machine.axis_array("max_accel"), dtype=float)
     jl = np.asarray(machine.axis_array("max_jerk"), dtype=float)
     bounded = axis_jerk_bounded(machine)
-    return s, _EXCESS(s, v, a, j, k, np.ascontiguousarray(grid.s), geo, al, jl, bounded)
+    return s, _EXCESS(s, v, a, j, np.ascontiguousarray(grid.s), geo, al, jl, bounded)
 
 
-def _excess_kernel(s, v, a, j, k, xp, geo, al, jl, bounded):  # numba kernel of axis_excess
+def _excess_kernel(s, v, a, j, xp, geo, al, jl, bounded):  # numba kernel of axis_excess
     n = s.shape[0]
     m = xp.shape[0]
     out = np.empty(n)
     g = np.empty(9)
+    cnt = 0  # np.searchsorted(xp, x, side="right") of the last sample (a walk: they run along)
     # np.interp's slope of each geometry column on each interval, computed once per interval
     # (recomputed where the interval changes: the samples run along the profile)
     slopes = np.empty(9)
     k_at = -1
     for i in range(n):
-        x, ki = s[i], k[i]
+        x = s[i]
+        while cnt < m and xp[cnt] <= x:
+            cnt += 1
+        while cnt > 0 and xp[cnt - 1] > x:
+            cnt -= 1
+        ki = cnt - 1
         if 0 <= ki < m - 1 and ki != k_at:
             for c in range(9):
                 slopes[c] = (geo[ki + 1, c] - geo[ki, c]) / (xp[ki + 1] - xp[ki])

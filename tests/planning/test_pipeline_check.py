@@ -64,6 +64,16 @@ def test_compiled_axis_excess_equals_the_numpy_reference(monkeypatch):
     s_ref, ratio_ref = pipeline.axis_excess_reference(prof, grid, machine)
     assert np.array_equal(s, s_ref) and np.array_equal(ratio, ratio_ref)
     assert np.max(ratio) > pipeline.CHECK_TARGET  # the first plan of the star exceeds a limit
+    # the kernel finds each sample's grid interval by a walk along the samples: in any order,
+    # each sample gets its own ratio
+    s4, v4, a4, j4 = pipeline.probe_profile(prof, grid.s, per_interval=4)
+    perm = np.random.default_rng(1).permutation(len(s4))
+    geo = np.ascontiguousarray(np.hstack((grid.t1, grid.t2, grid.t3)))
+    al = np.asarray(machine.axis_array("max_accel"), dtype=float)
+    jl = np.asarray(machine.axis_array("max_jerk"), dtype=float)
+    args = (np.ascontiguousarray(grid.s), geo, al, jl, True)
+    shuffled = pipeline._EXCESS(s4[perm], v4[perm], a4[perm], j4[perm], *args)
+    assert np.array_equal(shuffled, pipeline._EXCESS(s4, v4, a4, j4, *args)[perm])
 
 
 def test_axis_room_asked_again_answers_as_a_fresh_one():
