@@ -23,6 +23,7 @@ import numpy as np
 from cnc_emu.config import MachineConfig
 from cnc_emu.geometry import Arc, Line, Nurbs, Path
 from cnc_emu.geometry.curves import s_derivatives
+from cnc_emu.planning import jit
 
 CHORD_SAFETY = 0.95  # η_c: share of μ = 8δ/T² the bound may use
 JERK_SHARE = 0.45  # η_j: share of the axis jerk for the v³ geometric terms
@@ -132,7 +133,193 @@ def _segments_params(
     """:func:`_segment_params` of many segments at once: curves are bisected wherever the
     tangent turns by more than ``TURN_STEP`` or the pointwise bound changes by more than
     ``BOUND_STEP`` between neighbours, up to 14 rounds; each round evaluates the new midpoints
-    only, every segment's in one batch (the same points and values as one segment at a time)."""
+    only, every segment's in one batch (the same points and values as one segment at a time).
+
+    Only the pairs a round made (the halves of the pairs it split, and the pairs whose midpoint
+    it dropped) are tested in the next: the other pairs of neighbours passed before and are the
+    same. The points are put in order once at the end (the same grid, pair tests and batches as
+    :func:`_segments_params_reference`, which tests every pair in every round)."""
+    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
+    us, ds, ids = [], [], []
+    for i, c in enumerate(curves):
+        u, refine = _initial_params(c, min_points)
+        out.append((u, None))
+        if refine:
+            us.append(u)
+            ds.append(c.derivatives(u, 3))
+            ids.append(i)
+    if not ids:
+        return out
+    n_seg = len(ids)
+    sid = np.repeat(np.arange(n_seg), [len(u) for u in us])
+    u = np.concatenate(us)
+    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
+    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
+
+    def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # κ and log(max(bound, 1e-9)) of the points (the pair test's values)
+        return _chain(dd, seg_feed[sel], machine, True, geo_jerk)[3::2]
+
+    kap, lv = bounds(d, sid)
+    count = np.bincount(sid, minlength=n_seg)
+    # the pairs to test, in grid order: their ends' parameter, segment, point and the values
+    # the test needs (first every pair of neighbours in a segment)
+    inner = np.flatnonzero(sid[1:] == sid[:-1])
+    lo, hi = inner, inner + 1
+    pu = (u[lo], u[hi])
+    psid = sid[lo]
+    pc = (d[0][lo], d[0][hi])
+    pk = (kap[lo], kap[hi])
+    pl = (lv[lo], lv[hi])
+    chunks = [(u, sid, d)]  # the points: the first ones, then each round's midpoints
+    for _ in range(14):
+        ds_ = np.linalg.norm(pc[1] - pc[0], axis=1)
+        turn = 0.5 * (pk[1] + pk[0]) * ds_
+        rel = np.abs(pl[1] - pl[0])
+        bad = (turn > TURN_STEP) | (rel > BOUND_STEP)
+        # pairs of segments not yet above the point limit (the others are not split again:
+        # their segments' counts only grow)
+        bad &= (count <= MAX_POINTS_PER_SEGMENT)[psid]
+        pair = np.flatnonzero(bad)
+        if len(pair) == 0:
+            break
+        mids = 0.5 * (pu[0][pair] + pu[1][pair])
+        msid = psid[pair]
+        cuts = np.flatnonzero(np.diff(msid)) + 1
+        parts = [
+            curves[ids[int(msid[a])]].derivatives(mids[a:b], 3)
+            for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
+        ]
+        dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
+        kap_m, lv_m = bounds(dm, msid)
+        # a midpoint equal to an end of its pair (adjacent floats) is dropped: the pair stays
+        # (and is split again in the next round, as the reference does)
+        ok = (mids != pu[0][pair]) & (mids != pu[1][pair])
+        new = np.flatnonzero(ok)
+        chunks.append((mids[new], msid[new], [x[new] for x in dm]))
+        count = count + np.bincount(msid[new], minlength=n_seg)
+        # the next round's pairs, in order: (left, mid) and (mid, right) of each split pair,
+        # the pair itself where its midpoint was dropped
+        reps = np.where(ok, 2, 1)
+        at = np.cumsum(reps) - reps  # each split pair's first new pair
+        first = np.repeat(pair, reps)
+        second = np.zeros(len(first), dtype=bool)
+        second[at[new] + 1] = True
+        left = ~second  # the pairs that start at the old left end
+        right = np.zeros(len(first), dtype=bool)  # the pairs that end at the old right end
+        right[at[new] + 1] = True
+        right[at[~ok]] = True
+        mid_of = np.repeat(np.arange(len(pair)), reps)  # the split pair each new pair is from
+        how = (first, mid_of, left, right)
+        pu = _pair_ends(pu, mids, how)
+        pc = _pair_ends(pc, dm[0], how)
+        pk = _pair_ends(pk, kap_m, how)
+        pl = _pair_ends(pl, lv_m, how)
+        psid = psid[first]
+    # every point, in the grid order (by segment, then parameter: the midpoints lie strictly
+    # inside their pairs)
+    u = np.concatenate([c[0] for c in chunks])
+    sid = np.concatenate([c[1] for c in chunks])
+    order = np.lexsort((u, sid))
+    u, sid = u[order], sid[order]
+    d = [np.concatenate([c[2][k] for c in chunks])[order] for k in range(4)]
+    edges = np.concatenate(([0], np.cumsum(np.bincount(sid, minlength=n_seg))))
+    for k, i in enumerate(ids):
+        lo_k, hi_k = edges[k], edges[k + 1]
+        out[i] = (u[lo_k:hi_k], [x[lo_k:hi_k] for x in d])
+    return out
+
+
+def _pair_ends(
+    old: tuple[np.ndarray, np.ndarray], mid: np.ndarray, how: tuple[np.ndarray, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """A value at both ends of the next round's pairs (:func:`_segments_params`): from the
+    ends of the pair each comes from (``old``, indexed by ``first``) or from its midpoint
+    (``mid``, indexed by ``mid_of``); ``left``/``right``: the pairs that keep the old end."""
+    first, mid_of, left, right = how
+    two = old[0].ndim == 2
+    a = np.where(left[:, None] if two else left, old[0][first], mid[mid_of])
+    b = np.where(right[:, None] if two else right, old[1][first], mid[mid_of])
+    return a, b
+
+
+def _chain(
+    d: list[np.ndarray], feed: np.ndarray, machine: MachineConfig, limits: bool, geo_jerk: float
+) -> tuple[np.ndarray, ...]:
+    """(C_s, C_ss, C_sss, κ, bound, log(max(bound, 1e-9))) at points with the curve derivatives
+    ``d`` (C and its first three): :func:`s_derivatives` and :func:`_point_bound` in one numba
+    kernel (:func:`_chain_kernel`, the same float operations) or in numpy (its reference)."""
+    mu = CHORD_SAFETY * 8.0 * machine.chord_tolerance / machine.period**2
+    jl = _axis_limits(machine, "max_jerk")
+    if jit.HAVE_NUMBA and d[1].ndim == 2 and d[1].shape[1] == 3 and len(jl) == 3:
+        c = np.ascontiguousarray
+        args = (c(d[1], dtype=float), c(d[2], dtype=float), c(d[3], dtype=float))
+        feed = c(np.broadcast_to(np.asarray(feed, dtype=float), (len(d[1]),)))
+        return _CHAIN(*args, feed, float(mu), c(jl), float(geo_jerk), bool(limits))
+    c1, c2, c3 = s_derivatives(d)
+    kap = np.linalg.norm(c2, axis=1)
+    vb = _point_bound(c2, c3, feed, machine, limits, geo_jerk)
+    return c1, c2, c3, kap, vb, np.log(np.maximum(vb, 1e-9))
+
+
+def _chain_kernel(d1, d2, d3, feed, mu, jl, geo_jerk, limits):  # numba kernel of _chain
+    n = d1.shape[0]
+    c1 = np.empty((n, 3))
+    c2 = np.empty((n, 3))
+    c3 = np.empty((n, 3))
+    kap = np.empty(n)
+    vb = np.empty(n)
+    lv = np.empty(n)
+    for i in range(n):
+        # s_derivatives (numpy's sums over the 3 axes run left to right)
+        x1, y1, z1 = d1[i, 0], d1[i, 1], d1[i, 2]
+        x2, y2, z2 = d2[i, 0], d2[i, 1], d2[i, 2]
+        x3, y3, z3 = d3[i, 0], d3[i, 1], d3[i, 2]
+        sig = np.sqrt((x1 * x1 + y1 * y1) + z1 * z1)
+        sig = max(sig, 1e-300)
+        us = 1.0 / sig
+        sp = ((x1 * x2 + y1 * y2) + z1 * z2) / sig
+        spp = (((x2 * x2 + y2 * y2) + z2 * z2) + ((x1 * x3 + y1 * y3) + z1 * z3)) / sig
+        spp = spp - sp * sp / sig
+        uss = -sp / sig**3.0
+        usss = us * (-spp / sig**3.0 + 3.0 * sp * sp / sig**4.0)
+        u2 = us * us
+        u3 = us**3.0
+        uu = us * uss
+        c1[i, 0], c1[i, 1], c1[i, 2] = x1 * us, y1 * us, z1 * us
+        c2x, c2y, c2z = x2 * u2 + x1 * uss, y2 * u2 + y1 * uss, z2 * u2 + z1 * uss
+        c3x = (x3 * u3 + 3.0 * x2 * uu) + x1 * usss
+        c3y = (y3 * u3 + 3.0 * y2 * uu) + y1 * usss
+        c3z = (z3 * u3 + 3.0 * z2 * uu) + z1 * usss
+        c2[i, 0], c2[i, 1], c2[i, 2] = c2x, c2y, c2z
+        c3[i, 0], c3[i, 1], c3[i, 2] = c3x, c3y, c3z
+        # _point_bound
+        k = np.sqrt((c2x * c2x + c2y * c2y) + c2z * c2z)
+        kap[i] = k
+        if limits:
+            v_chord = np.sqrt(mu / k) if k > 1e-300 else np.inf
+            r = max(max(abs(c3x) / jl[0], abs(c3y) / jl[1]), abs(c3z) / jl[2])
+            v_jerk = np.cbrt(geo_jerk / r) if r > 1e-300 else np.inf
+            b = min(min(feed[i], v_chord), v_jerk)
+        else:
+            b = feed[i]
+        vb[i] = b
+        lv[i] = np.log(max(b, 1e-9))
+    return c1, c2, c3, kap, vb, lv
+
+
+_CHAIN = jit.lazy_njit(_chain_kernel)
+
+
+def _segments_params_reference(
+    curves: list,
+    feeds: list[float],
+    machine: MachineConfig,
+    min_points: int,
+    geo_jerk: float = JERK_SHARE,
+) -> list[tuple[np.ndarray, list[np.ndarray] | None]]:
+    """:func:`_segments_params` testing every pair of neighbours in every round (the reference
+    of its pair queue, kept for the tests: the same points and values)."""
     out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
     us, ds, ids = [], [], []
     for i, c in enumerate(curves):
@@ -297,8 +484,7 @@ def build_grid(
     sizes = [len(u) for u, _ in params]
     feeds = np.repeat([g.feed for g in segments], sizes)
     cat = [np.concatenate([x[k] for x in dd]) for k in range(4)]
-    c_all = s_derivatives(cat)
-    vb_all = _point_bound(c_all[1], c_all[2], feeds, machine, limits, geo_jerk)
+    *c_all, _, vb_all, _ = _chain(cat, feeds, machine, limits, geo_jerk)
     at = np.concatenate(([0], np.cumsum(sizes)))
     for i in range(first, last + 1):
         seg = path.segments[i]
@@ -486,12 +672,13 @@ def refine_grid(
     if ders:
         # the chain rule and the bounds of every curve's new points at once (row by row: the
         # same values as segment by segment), after the lines' points as s, seg, u above
-        c1, c2, c3 = s_derivatives([np.concatenate([d[q] for d in ders]) for q in range(4)])
         feeds = np.concatenate(new["v_feed"][1 if lines else 0 :])  # the curves' points' feeds
+        dd = [np.concatenate([d[q] for d in ders]) for q in range(4)]
+        c1, c2, c3, _, vb_new, _ = _chain(dd, feeds, machine, True, geo_jerk)
         new["t1"].append(c1)
         new["t2"].append(c2)
         new["t3"].append(c3)
-        new["vmax"].append(_point_bound(c2, c3, feeds, machine, True, geo_jerk))
+        new["vmax"].append(vb_new)
     cat = {k: np.concatenate(v) for k, v in new.items()}
     s = np.concatenate((grid.s, cat["s"]))
     order = np.argsort(s, kind="stable")

@@ -897,17 +897,24 @@ def _jmei_compiled(
 ) -> JmeiResult:
     """:func:`jmei`'s crossing loop with the scan merge in one numba kernel (:func:`_loop_kernel`,
     the same steps and float operations as the Python loop); ``span_limits`` (Python) is called
-    from it as the Python loop calls it, constant ``am``, ``jm`` without."""
+    from it as the Python loop calls it, constant ``am``, ``jm`` without. The span limits of
+    :func:`~cnc_emu.planning.pipeline.axis_room` (their ``room`` attribute: the closure's cache
+    and arrays) are computed in the kernel itself (:func:`_room_limits`: the same values)."""
     n = len(gs)
     corner = _mask(n, corner_set)
     gs = np.ascontiguousarray(gs, dtype=float)
     exact = span_limits is not None
     a_c, j_c = (0.0, 0.0) if exact else (float(am), float(jm))
+    room = getattr(span_limits, "room", None) if exact else None
+    in_kernel = room is not None
     kernel = _fused("_loop_kernel")
     before = getattr(_LIMITS, "fn", None)
     _LIMITS.fn = span_limits
     try:
-        out = kernel(gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL)
+        out = kernel(
+            gs, gv, corner, a_c, j_c, exact, MAX_CROSS_ITER, STRIDE_AFTER, 2 * CROSS_TOL,
+            room if in_kernel else _NO_ROOM, in_kernel,
+        )  # fmt: skip
     finally:
         _LIMITS.fn = before
     ci, v_c, merged, anchors, t, s, v, a, j, n_added = out
@@ -960,10 +967,61 @@ def _stable_order(s):
     return order
 
 
-def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk):
+def _room_limits(ci, gv, room):
+    # numba: the span limits of pipeline.axis_room's closure `limits(ci, gv)` (its reference),
+    # from its cache and arrays (`room`; the cache is updated as the closure updates it), with
+    # the same kernels on the same spans: the same values
+    seen_end, seen_am, seen_jm, vv_end, s, vv, t1, c2, c3, inv_t, al, jl, caps, bounded = room[:14]
+    f_corner, f_feed, f_speed = room[14:]  # pipeline.FastStarts
+    n = ci.shape[0] - 1
+    am = np.empty(n)
+    jm = np.empty(n)
+    nn = 0
+    for k in range(n):
+        am[k] = seen_am[ci[k]]
+        jm[k] = seen_jm[ci[k]]
+        if seen_end[ci[k]] != ci[k + 1]:
+            nn += 1
+    if nn == 0:
+        return am, jm
+    new = np.empty(nn, dtype=np.int64)
+    lo = np.empty(nn, dtype=np.int64)
+    hi = np.empty(nn, dtype=np.int64)
+    q = 0
+    for k in range(n):
+        if seen_end[ci[k]] != ci[k + 1]:
+            new[q], lo[q], hi[q] = k, ci[k], ci[k + 1]
+            q += 1
+    # the peak of each new span with the machine's limits, below the top of the feed between
+    # its corners (np.maximum.reduceat over [lo, hi) in the closure)
+    top = np.empty(nn)
+    v1 = np.empty(nn)
+    v2 = np.empty(nn)
+    dist = np.empty(nn)
+    for q in range(nn):
+        t = vv_end[lo[q]]
+        for i in range(lo[q] + 1, hi[q]):
+            t = max(t, vv_end[i])
+        top[q] = t
+        v1[q], v2[q], dist[q] = gv[lo[q]], gv[hi[q]], s[hi[q]] - s[lo[q]]
+    peak = _nb_peaks(v1, v2, dist, top, np.full(nn, caps[0]), np.full(nn, caps[1]))
+    a_mx, j_mx, floor_a, floor_j = caps[0], caps[1], caps[2], caps[3]
+    am_new, jm_new = _nb_room(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, gv, peak, a_mx, j_mx,
+                              floor_a, floor_j, a_mx, j_mx, bounded, f_corner, f_feed,
+                              f_speed)  # fmt: skip
+    for q in range(nn):
+        am[new[q]], jm[new[q]] = am_new[q], jm_new[q]
+        seen_end[lo[q]], seen_am[lo[q]], seen_jm[lo[q]] = hi[q], am_new[q], jm_new[q]
+    return am, jm
+
+
+def _plan_step(gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, p_ci, pk,
+               room, in_kernel):  # fmt: skip
     # _plan_corners on masks (numba): the corner indices, their bound and the plan
     ci = np.flatnonzero(corner)
-    if exact:
+    if exact and in_kernel:
+        am, jm = _nb_room_limits(ci, gv, room)  # axis_room's limits, computed here
+    elif exact:
         # the caller's span limits (Python, the same call as the Python loop makes)
         with _objmode(am="float64[::1]", jm="float64[::1]"):
             am, jm = _limits_now(ci, gv)
@@ -1031,7 +1089,8 @@ def _stair_kernel(gs, gv, cross, stair, new, pad):
             new[k] = True
 
 
-def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2):
+def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after, tol2, room,
+                 in_kernel):  # fmt: skip
     # numba kernel of jmei's crossing loop with the scan merge: the same steps as the Python
     # loop, on masks of the grid points instead of sets
     n = gs.shape[0]
@@ -1045,8 +1104,9 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
             np.zeros(1, np.bool_))  # fmt: skip
     no_ci = np.zeros(0, np.int64)
     ci, v_in, out = _nb_plan_step(
-        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none
-    )
+        gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, no_ci, none, room,
+        in_kernel,
+    )  # fmt: skip
     gv_prev = gv.copy()
     cross = np.zeros((0, 4))
     has_prev = False
@@ -1073,7 +1133,8 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
                 corner[i] = True
                 added[i] = True
         ci, v_in, out = _nb_plan_step(
-            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+            gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk, room,
+            in_kernel,
         )  # fmt: skip
     if any_stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
@@ -1094,6 +1155,7 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
                         low_from[ci[k]] = True
                 ci, v_in, out = _nb_plan_step(
                     gs, gv, corner, stair, low_from, any_stair, floor_a, floor_j, exact, ci, pk,
+                    room, in_kernel,
                 )  # fmt: skip
     v_c, d, rows, anchors, t, s, v, a, j, pk = out
     merged = np.zeros(ci.shape[0], dtype=np.bool_)
@@ -1252,11 +1314,27 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         last = _nb_bisect(gs, ps[sel[i] + 1], True)
         counts[i] = min(max(3 * (last - first + 1), 6), 100000)
         h[i] = dt[sel[i]]
-    s1, v1, _, _ = _nb_probe(ps, pv, pa, pj, sel, counts, h)
+    # (_nb_probe's samples, their s and v only)
+    m1 = 0
+    for i in range(npc):
+        m1 += counts[i]
+    s1 = np.empty(m1)
+    v1 = np.empty(m1)
+    i = 0
+    for q in range(npc):
+        k, c, hk = sel[q], counts[q], h[q]
+        s0, v0, a0, j0 = ps[k], pv[k], pa[k], pj[k]
+        for m in range(c):
+            tau = (m / c) * hk
+            s1[i] = s0 + tau * (v0 + tau * (a0 / 2.0 + tau * j0 / 6.0))
+            v1[i] = v0 + tau * (a0 + tau * j0 / 2.0)
+            i += 1
     # velocity_at_s at the grid points, inverted only where it can matter: on a piece of
     # constant feed it is the piece's feed (the inversion gives it exactly), and where the
     # piece's feed provably stays below the crossing threshold at the point it is left at 0
-    # (not above the bound, as the inverted feed would not be; no other use of it)
+    # (not above the bound, as the inverted feed would not be; no other use of it). The feed's
+    # range over the piece bounds the time the piece passes the point, and the feed over that
+    # part of the piece bounds the inverted feed (the inversion's tolerances added)
     npcs = pj.shape[0]
     sq = np.empty(nq)
     hq, s0q, v0q, a0q, jq = np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq), np.empty(nq)
@@ -1290,9 +1368,24 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                         vv = v0 + tv * (a0 + tv * j0 / 2.0)
                         hi = max(hi, vv)
                         lo = min(lo, vv)
-                top = max(abs(hi), abs(lo))
-                top += 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
-                if not top * top < gv[g] * gv[g] * (1.0 + tol2) + 1e-12:
+                slack = 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
+                top = max(abs(hi), abs(lo)) + slack
+                lim = gv[g] * gv[g] * (1.0 + tol2) + 1e-12
+                if not top * top < lim and lo > 0.0:
+                    dx = x - ps[kq]
+                    wide = 1e-9 * h0 + 8.0 * 2.220446049250313e-16 * max(abs(x), 1.0) / lo
+                    tl = max(dx / hi - wide, 0.0)
+                    tu = min(dx / lo + wide, h0)
+                    if tl <= tu:
+                        va = v0 + tl * (a0 + tl * j0 / 2.0)
+                        vb = v0 + tu * (a0 + tu * j0 / 2.0)
+                        t2 = max(abs(va), abs(vb))
+                        if j0 != 0.0:
+                            tv = -a0 / j0
+                            if tl < tv < tu:
+                                t2 = max(t2, abs(v0 + tv * (a0 + tv * j0 / 2.0)))
+                        top = min(top, t2 + slack)
+                if not top * top < lim:
                     sq[nn], hq[nn], s0q[nn], v0q[nn], a0q[nn], jq[nn] = x, h0, ps[kq], v0, a0, j0
                     need[nn] = q
                     nn += 1
@@ -1326,10 +1419,13 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
             s[o], v[o] = gq[q], v2[q]
             q += 1
     # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
-    # g with gs[g] <= x < gs[g + 1] only moves on)
+    # g with gs[g] <= x < gs[g + 1] only moves on; its slope computed once)
     ng = gs.shape[0]
     b2 = np.empty(s.shape[0])
     g = 0
+    g_at = -1
+    slope = 0.0
+    y0 = 0.0
     for i in range(s.shape[0]):
         x = s[i]
         if x < gs[0]:
@@ -1342,9 +1438,12 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
             if g >= ng - 1 or gs[g] == x:
                 b2[i] = gv[g] * gv[g]
             else:
-                y0 = gv[g] * gv[g]
-                y1 = gv[g + 1] * gv[g + 1]
-                b2[i] = (y1 - y0) / (gs[g + 1] - gs[g]) * (x - gs[g]) + y0
+                if g != g_at:
+                    y0 = gv[g] * gv[g]
+                    y1 = gv[g + 1] * gv[g + 1]
+                    slope = (y1 - y0) / (gs[g + 1] - gs[g])
+                    g_at = g
+                b2[i] = slope * (x - gs[g]) + y0
     # the runs of consecutive samples above the bound
     ns = s.shape[0]
     out = np.empty(((ns + 1) // 2, 4))
@@ -1825,6 +1924,8 @@ _nb_limit = _limit_kernel
 _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
 _nb_loop = _loop_kernel
+_nb_room_limits = _room_limits
+_nb_room: Any = None  # pipeline._room_kernel, bound by _fused (pipeline imports this module)
 _KERNELS = {
     "_nb_tdist": _tdist,
     "_nb_scan_step": _scan_step,
@@ -1843,6 +1944,7 @@ _KERNELS = {
     "_nb_stair": _stair_kernel,
     "_nb_plan_step": _plan_step,
     "_nb_loop": _loop_kernel,
+    "_nb_room_limits": _room_limits,
 }
 _FUSED: dict[str, Any] = {}
 _objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)
@@ -1854,6 +1956,18 @@ _NO_PLAN = (  # _plan_kernel's `prev` when there is no last plan
     np.zeros((0, 3)),
     np.zeros((0, 45)),
     np.zeros(1, dtype=np.bool_),
+)
+_NO_ROOM = (  # _loop_kernel's `room` without axis_room's span limits (not read)
+    np.zeros(0, dtype=np.int64),
+    *(np.zeros(0) for _ in range(5)),
+    *(np.zeros((0, 3)) for _ in range(4)),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(4),
+    False,
+    np.zeros((2, 0), dtype=np.int64),
+    np.zeros((2, 0)),
+    np.zeros((2, 0)),
 )
 _FUSED_LOCK = threading.Lock()  # the planner thread and a test may compile at once
 
@@ -1867,11 +1981,14 @@ def _fused(name: str) -> Any:
             if not _FUSED:
                 from numba import njit, objmode
 
+                from cnc_emu.planning.pipeline import _room_kernel
+
                 globals()["_objmode"] = objmode
                 # (_plan_step calls the Python span limits in object mode: it holds the GIL)
+                kernels = {**_KERNELS, "_nb_room": _room_kernel}
                 compiled = {
-                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in _KERNELS.items()
+                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in kernels.items()
                 }
                 globals().update(compiled)
-                _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
+                _FUSED.update({f.__name__: compiled[h] for h, f in kernels.items()})
     return _FUSED[name]
