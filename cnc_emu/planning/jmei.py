@@ -801,6 +801,10 @@ def jmei(
         if extra_corners is not None:
             keep |= set(np.asarray(extra_corners, dtype=int).tolist())
         corner_set = passed_corners(gs, gv, corner_set, keep, am, jm, span_limits)
+    # the bound the plan must stay under: the staircase lowers ``gv`` (the plan's input), but its
+    # spans are safe under the bound it lowered, not under the lowered one (tested against that,
+    # the staircase's own last step crosses and the staircase moves on point by point)
+    gb = gv.copy()
     if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
         return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
@@ -811,7 +815,7 @@ def jmei(
     for it in range(MAX_CROSS_ITER):
         # after the first round only the spans that differ from the last plan's (pieces or
         # bound), or crossed in it, can cross: the others have the same pieces, samples, bound
-        cross = _changed_crossings(prev, plan, gs, gv, gv_prev, cross)
+        cross = _changed_crossings(prev, plan, gs, gv, gv_prev, cross, gb)
         if not cross:
             break
         prev, gv_prev = plan, gv.copy()
@@ -831,7 +835,7 @@ def jmei(
         )
     if stair:
         # a span next to the staircase that cruises high and still crosses: cruise low there
-        cross = _changed_crossings(None, plan, gs, gv, gv, [])
+        cross = _changed_crossings(None, plan, gs, gv, gv, [], gb)
         if cross:
             low_from = {int(plan.ci[k]) for k in _crossed_spans(plan, gs, cross)}
             plan = _plan_corners(
@@ -1108,6 +1112,7 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
         in_kernel,
     )  # fmt: skip
     gv_prev = gv.copy()
+    gb = gv.copy()  # the bound to stay under (the staircase lowers gv; see jmei)
     cross = np.zeros((0, 4))
     has_prev = False
     p_ci = ci
@@ -1116,7 +1121,7 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
         v_c, d, rows, anchors, t, s, v, a, j, pk = out
         if j.shape[0] == 0:
             break
-        cross = _nb_cross(gs, gv, gv_prev, ci, anchors, rows, s, v, a, j, d, has_prev, p_ci,
+        cross = _nb_cross(gs, gv, gv_prev, gb, ci, anchors, rows, s, v, a, j, d, has_prev, p_ci,
                           p_rows, cross[:, 2].copy(), tol2)  # fmt: skip
         if cross.shape[0] == 0:
             break
@@ -1141,7 +1146,7 @@ def _loop_kernel(gs, gv, corner, floor_a, floor_j, exact, max_iter, stride_after
         v_c, d, rows, anchors, t, s, v, a, j, pk = out
         if j.shape[0] > 0:
             has_prev = n < 0  # every span (False, not a literal: one compiled signature)
-            cross = _nb_cross(gs, gv, gv, ci, anchors, rows, s, v, a, j, d, has_prev, ci[:0],
+            cross = _nb_cross(gs, gv, gv, gb, ci, anchors, rows, s, v, a, j, d, has_prev, ci[:0],
                               rows[:0], np.zeros(0), tol2)  # fmt: skip
             if cross.shape[0] > 0:
                 sc = np.empty(ci.shape[0])
@@ -1204,14 +1209,17 @@ def _changed_crossings(
     gv: np.ndarray,
     gv_prev: np.ndarray,
     prev_cross: list,
+    gb: np.ndarray | None = None,
 ) -> list[tuple[float, float, float, float]]:
     """:func:`_crossings` of ``plan`` inside its spans (the corners are at most the bound by
     construction: at the corner grid points the profile's feed is the corner speed, and testing
     its numerical inversion there finds noise, e.g. 1e-6 mm/s above a zero bound at a window's
     end). With ``prev``, only the spans that may cross: new spans, spans whose slots or bound
     changed since ``prev``, and spans of ``prev`` that crossed (the same runs, in the same
-    order, as testing every span)."""
+    order, as testing every span). ``gv``: the plan's bound (``gv_prev`` the last plan's);
+    ``gb``: the bound the feed is tested against (default ``gv``)."""
     ci = plan.ci
+    gb = gv if gb is None else gb
     if jit.HAVE_NUMBA and plan.profile.pieces > 0:
         if prev is None:
             cp, prows, gvp, s_hit = ci[:0], plan.rows[:0], gv, np.zeros(0)
@@ -1220,7 +1228,7 @@ def _changed_crossings(
             s_hit = np.asarray([c[2] for c in prev_cross], dtype=float)
         p = plan.profile
         runs = _fused("_cross_kernel")(
-            gs, gv, gvp, ci, plan.anchors, plan.rows, p.s, p.v, p.a, p.j, plan.dt,
+            gs, gv, gvp, gb, ci, plan.anchors, plan.rows, p.s, p.v, p.a, p.j, plan.dt,
             prev is not None, cp, prows, s_hit, 2 * CROSS_TOL,
         )  # fmt: skip
         return [tuple(r) for r in runs.tolist()]
@@ -1229,7 +1237,7 @@ def _changed_crossings(
         return _crossings(
             plan.profile,
             gs,
-            gv,
+            gb,
             plan.dt,
             _ranges(plan.anchors[todo], plan.anchors[todo + 1]),
             _ranges(ci[todo] + 1, ci[todo + 1]),
@@ -1253,12 +1261,13 @@ def _changed_crossings(
     lo, hi = plan.anchors[todo], plan.anchors[todo + 1]
     pieces = _ranges(lo, hi)
     points = _ranges(ci[todo] + 1, ci[todo + 1])
-    return _crossings(plan.profile, gs, gv, plan.dt, pieces, points)
+    return _crossings(plan.profile, gs, gb, plan.dt, pieces, points)
 
 
-def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_prev, cp, prows,
+def _cross_kernel(gs, gv, gv_prev, gb, ci, anchors, rows, ps, pv, pa, pj, dt, has_prev, cp, prows,
                   s_hit, tol2):  # fmt: skip
-    # numba kernel of _changed_crossings: which spans to test, then _crossings on them
+    # numba kernel of _changed_crossings: which spans to test, then _crossings on them (against
+    # the bound gb)
     n = ci.shape[0] - 1
     todo = np.ones(n, dtype=np.bool_)
     if has_prev:
@@ -1370,7 +1379,7 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
                         lo = min(lo, vv)
                 slack = 1e-9 * (abs(v0) + abs(a0) * h0 + abs(j0) * h0 * h0) + 1e-9
                 top = max(abs(hi), abs(lo)) + slack
-                lim = gv[g] * gv[g] * (1.0 + tol2) + 1e-12
+                lim = gb[g] * gb[g] * (1.0 + tol2) + 1e-12
                 if not top * top < lim and lo > 0.0:
                     dx = x - ps[kq]
                     wide = 1e-9 * h0 + 8.0 * 2.220446049250313e-16 * max(abs(x), 1.0) / lo
@@ -1418,7 +1427,7 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
         else:
             s[o], v[o] = gq[q], v2[q]
             q += 1
-    # b² = np.interp(s, gs, gv²), the same operations as numpy's (s is sorted: the interval
+    # b² = np.interp(s, gs, gb²), the same operations as numpy's (s is sorted: the interval
     # g with gs[g] <= x < gs[g + 1] only moves on; its slope computed once)
     ng = gs.shape[0]
     b2 = np.empty(s.shape[0])
@@ -1429,18 +1438,18 @@ def _cross_kernel(gs, gv, gv_prev, ci, anchors, rows, ps, pv, pa, pj, dt, has_pr
     for i in range(s.shape[0]):
         x = s[i]
         if x < gs[0]:
-            b2[i] = gv[0] * gv[0]
+            b2[i] = gb[0] * gb[0]
         elif x > gs[ng - 1]:
-            b2[i] = gv[ng - 1] * gv[ng - 1]
+            b2[i] = gb[ng - 1] * gb[ng - 1]
         else:
             while g + 1 < ng and gs[g + 1] <= x:
                 g += 1
             if g >= ng - 1 or gs[g] == x:
-                b2[i] = gv[g] * gv[g]
+                b2[i] = gb[g] * gb[g]
             else:
                 if g != g_at:
-                    y0 = gv[g] * gv[g]
-                    y1 = gv[g + 1] * gv[g + 1]
+                    y0 = gb[g] * gb[g]
+                    y1 = gb[g + 1] * gb[g + 1]
                     slope = (y1 - y0) / (gs[g + 1] - gs[g])
                     g_at = g
                 b2[i] = slope * (x - gs[g]) + y0

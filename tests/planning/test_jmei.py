@@ -203,9 +203,9 @@ def test_the_changed_span_crossing_test_finds_what_testing_every_span_finds(monk
     real = jm_mod._changed_crossings
     calls: list[tuple[bool, bool]] = []
 
-    def both(prev, plan, gs, gv, gv_prev, cross):
-        got = real(prev, plan, gs, gv, gv_prev, cross)
-        assert got == real(None, plan, gs, gv, gv_prev, cross)
+    def both(prev, plan, gs, gv, gv_prev, cross, gb=None):
+        got = real(prev, plan, gs, gv, gv_prev, cross, gb)
+        assert got == real(None, plan, gs, gv, gv_prev, cross, gb)
         calls.append((prev is not None, bool(got)))
         return got
 

@@ -79,8 +79,8 @@ def test_compiled_loop_equals_the_python_loop(monkeypatch) -> None:
 
 
 def test_compiled_tfss_plan_equals_the_reference(monkeypatch) -> None:
-    """TFSS on a random NURBS whose stage two makes a staircase that moves on point by point
-    (about 26 rounds per call, three axis-check rounds): the same plan to the bit."""
+    """TFSS on a random NURBS whose stage two makes a staircase (about 7 rounds per call,
+    three axis-check rounds): the same plan to the bit."""
     pytest.importorskip("numba")
     from cnc_emu.bench.planning import random_curve
     from cnc_emu.config import load_machine
@@ -97,6 +97,43 @@ def test_compiled_tfss_plan_equals_the_reference(monkeypatch) -> None:
     for name in ("t", "s", "v", "a", "j"):
         assert np.array_equal(getattr(profs[0], name), getattr(profs[1], name)), name
     assert profs[0].stats["corners_added"] > 50
+
+
+def test_the_staircase_is_tested_against_the_bound_it_lowered(monkeypatch) -> None:
+    """The staircase lowers the bound around a crossing; its spans stay under the bound it
+    lowered, not under the lowered one (between two of its points the feed reaches the higher
+    one's lowered speed). Tested against the lowered bound, its own last step crossed and the
+    staircase moved on one grid point per round (random NURBS 4: about 20 rounds per call);
+    now each stage-two call of that plan makes one staircase."""
+    from cnc_emu.bench.planning import random_curve
+    from cnc_emu.config import load_machine
+    from cnc_emu.geometry import Path, PathSegment, SegmentKind
+    from cnc_emu.planning import get_planner, jit
+
+    stairs: list[int] = []
+    real = jm_mod._staircase
+
+    def spy(*args, **kw):
+        out = real(*args, **kw)
+        stairs.append(len(out))
+        return out
+
+    calls: list[int] = []
+    real_jmei = jm_mod.jmei
+
+    def count(*args, **kw):
+        calls.append(1)
+        return real_jmei(*args, **kw)
+
+    from cnc_emu.planning import pipeline
+
+    monkeypatch.setattr(jm_mod, "_staircase", spy)
+    monkeypatch.setattr(pipeline, "jmei", count)
+    monkeypatch.setattr(jit, "HAVE_NUMBA", False)
+    machine = load_machine("paper-star")
+    seg = PathSegment(random_curve(4), SegmentKind.FEED, machine.max_feed, 1)
+    get_planner("tfss").plan(Path.from_segments([seg]), machine)
+    assert stairs and len(stairs) <= len(calls)
 
 
 def test_compiled_loop_with_axis_room_equals_the_python_loop(monkeypatch) -> None:
