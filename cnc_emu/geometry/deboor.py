@@ -43,6 +43,7 @@ QUAD_ABS_TOL = 1e-12  # [mm per unit of parameter] the halving rule also accepts
 # halves agree to this: below it the difference is rounding noise (where the parametric speed is
 # tiny, e.g. at repeated control points, 1e-11 relative was never met and a tick halved 2^40 times)
 
+
 def _compiled(name: str) -> Any:
     """The numba-compiled kernel ``name`` (numba is imported on the first NURBS evaluation, not
     with the package; ``cache=True``: compiled once per installation). The helpers a kernel

@@ -293,10 +293,14 @@ def _tangent_continuous(curve: Nurbs) -> None:
         cos_t = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
         if cos_t < math.cos(NURBS_CORNER):
             ang = math.degrees(math.acos(max(-1.0, min(1.0, cos_t))))
+            how = (
+                "a degree-1 NURBS is a polyline: write it as G1 moves"
+                if p == 1
+                else "split it into two NURBS there, or round the corner"
+            )
             raise GeometryError(
                 f"the NURBS has a corner at knot u={u:.6g} of [0, 1]: its tangent turns "
-                f"{ang:.3g}° there (an inner knot of multiplicity {c} = its degree); split it "
-                "into two NURBS there, or round the corner"
+                f"{ang:.3g}° there (an inner knot of multiplicity {c} = its degree); {how}"
             )
 
 
