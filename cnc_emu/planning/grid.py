@@ -123,6 +123,27 @@ def _segment_params(
     return _segments_params([curve], [feed], machine, min_points, geo_jerk)[0]
 
 
+def _refine_start(curves: list, feeds: list, min_points: int) -> tuple[list, tuple | None]:
+    """The refinement's start: each curve's initial parameters (``out``, the result where no
+    curve refines), and for those that refine (None if none does) their indices, parameters,
+    the point-to-curve map, the points' parameters and derivatives, and their feeds."""
+    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
+    us, ds, ids = [], [], []
+    for i, c in enumerate(curves):
+        u, refine = _initial_params(c, min_points)
+        out.append((u, None))
+        if refine:
+            us.append(u)
+            ds.append(c.derivatives(u, 3))
+            ids.append(i)
+    if not ids:
+        return out, None
+    sid = np.repeat(np.arange(len(ids)), [len(u) for u in us])
+    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
+    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
+    return out, (ids, us, sid, np.concatenate(us), d, seg_feed)
+
+
 def _segments_params(
     curves: list,
     feeds: list[float],
@@ -139,22 +160,11 @@ def _segments_params(
     it dropped) are tested in the next: the other pairs of neighbours passed before and are the
     same. The points are put in order once at the end (the same grid, pair tests and batches as
     :func:`_segments_params_reference`, which tests every pair in every round)."""
-    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
-    us, ds, ids = [], [], []
-    for i, c in enumerate(curves):
-        u, refine = _initial_params(c, min_points)
-        out.append((u, None))
-        if refine:
-            us.append(u)
-            ds.append(c.derivatives(u, 3))
-            ids.append(i)
-    if not ids:
+    out, start = _refine_start(curves, feeds, min_points)
+    if start is None:
         return out
+    ids, us, sid, u, d, seg_feed = start
     n_seg = len(ids)
-    sid = np.repeat(np.arange(n_seg), [len(u) for u in us])
-    u = np.concatenate(us)
-    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
-    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
 
     def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         # κ and log(max(bound, 1e-9)) of the points (the pair test's values)
@@ -320,22 +330,11 @@ def _segments_params_reference(
 ) -> list[tuple[np.ndarray, list[np.ndarray] | None]]:
     """:func:`_segments_params` testing every pair of neighbours in every round (the reference
     of its pair queue, kept for the tests: the same points and values)."""
-    out: list[tuple[np.ndarray, list[np.ndarray] | None]] = []
-    us, ds, ids = [], [], []
-    for i, c in enumerate(curves):
-        u, refine = _initial_params(c, min_points)
-        out.append((u, None))
-        if refine:
-            us.append(u)
-            ds.append(c.derivatives(u, 3))
-            ids.append(i)
-    if not ids:
+    out, start = _refine_start(curves, feeds, min_points)
+    if start is None:
         return out
+    ids, us, sid, u, d, seg_feed = start
     n_seg = len(ids)
-    sid = np.repeat(np.arange(n_seg), [len(u) for u in us])
-    u = np.concatenate(us)
-    d = [np.concatenate([x[k] for x in ds]) for k in range(4)]
-    seg_feed = np.asarray([feeds[i] for i in ids], dtype=float)
 
     def bounds(dd: list[np.ndarray], sel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         c2, c3 = s_derivatives(dd)[1:]
