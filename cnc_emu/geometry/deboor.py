@@ -58,9 +58,11 @@ def _compiled(name: str) -> Any:
 
             for helper in _HELPERS:
                 if helper not in _COMPILED:
-                    globals()[helper] = njit(cache=True, nogil=True)(_PY[helper])
+                    globals()[helper] = njit(cache=True, nogil=True, error_model="numpy")(
+                        _PY[helper]
+                    )
                     _COMPILED[helper] = globals()[helper]
-            fn = njit(cache=True, nogil=True)(_PY.get(name, globals()[name]))
+            fn = njit(cache=True, nogil=True, error_model="numpy")(_PY.get(name, globals()[name]))
             _COMPILED[name] = fn
     return fn
 

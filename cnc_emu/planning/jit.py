@@ -15,14 +15,16 @@ HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 
 
 def lazy_njit(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """``fn`` compiled with ``numba.njit(cache=True, nogil=True)`` on its first call."""
+    """``fn`` compiled with ``numba.njit(cache=True, nogil=True, error_model="numpy")`` on its
+    first call (a float division by zero gives inf or NaN, as in the numpy reference, instead of
+    raising ZeroDivisionError)."""
     compiled: list[Any] = []
 
     def call(*args: Any) -> Any:
         if not compiled:
             from numba import njit
 
-            compiled.append(njit(cache=True, nogil=True)(fn))
+            compiled.append(njit(cache=True, nogil=True, error_model="numpy")(fn))
         return compiled[0](*args)
 
     call.__name__ = fn.__name__

@@ -1996,7 +1996,8 @@ def _fused(name: str) -> Any:
                 # (_plan_step calls the Python span limits in object mode: it holds the GIL)
                 kernels = {**_KERNELS, "_nb_room": _room_kernel}
                 compiled = {
-                    h: njit(cache=True, nogil=h != "_nb_plan_step")(f) for h, f in kernels.items()
+                    h: njit(cache=True, nogil=h != "_nb_plan_step", error_model="numpy")(f)
+                    for h, f in kernels.items()
                 }
                 globals().update(compiled)
                 _FUSED.update({f.__name__: compiled[h] for h, f in kernels.items()})

@@ -214,3 +214,17 @@ def test_chain_rule_kernel_equals_numpy(monkeypatch) -> None:
         monkeypatch.setattr(jit, "HAVE_NUMBA", False)
         ref = grid_mod._chain(d, feed, m, limits, 0.45)
         assert all(np.array_equal(x, y) for x, y in zip(fast, ref, strict=True))
+
+
+@pytest.mark.parametrize("planner", ["tfss", "scd"])
+def test_a_spline_with_zero_end_derivatives_plans(planner) -> None:
+    """`G5 ... I0 J0 P0 Q0` is a cubic whose parametric speed is zero at both ends: the chain
+    rule divides by it. The compiled kernels now take numpy's float semantics (inf / NaN, as their
+    references) instead of numba's ZeroDivisionError, which stopped every such program."""
+    from cnc_emu.planning import get_planner
+
+    m = load_machine("hsc")
+    text = "G21 G90 G17 G64\nG0 X0 Y0 Z0\nF1200\nG5 X3.2 Y0.5 I0 J0 P0 Q0\nG1 X6 Y0\nM2\n"
+    path = Path.from_program(parse_string(text, "g5.ngc", m), m)
+    prof = get_planner(planner).plan(path, m)
+    assert prof.s[-1] == pytest.approx(path.length, rel=1e-9)
