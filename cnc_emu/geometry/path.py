@@ -271,6 +271,22 @@ def _tangent_continuous(curve: Nurbs) -> None:
     (weights are positive), which is exact where a tiny knot span makes derivatives unreliable.
     """
     p, kv, pts = curve.degree, curve.knots, curve.points
+    # the parametric speed at both ends and either side of every knot: zero where control points
+    # meet there (a G5.2 point repeated, a G5 whose I J or P Q are 0), and the setpoints near such
+    # a point cannot follow the curve (the arc-length inverse loses its slope: jerk of 16-460x
+    # the limit by third differences at such junctions)
+    ends = np.concatenate(([0.0], np.unique(kv[p + 1 : len(kv) - p - 1]), [1.0]))
+    at = np.concatenate((np.nextafter(ends[1:], -np.inf), np.nextafter(ends[:-1], np.inf)))
+    speed = np.linalg.norm(curve.derivatives(np.clip(at, 0.0, 1.0), 1)[1], axis=1)
+    scale = max(float(np.max(np.linalg.norm(pts - pts[0], axis=1))), 1e-9)
+    slow = np.flatnonzero(~(speed > 1e-6 * scale))
+    if len(slow):
+        u = float(np.round(np.clip(at[slow[0]], 0.0, 1.0), 12))  # the knot (one ulp off it)
+        raise GeometryError(
+            f"the NURBS has no tangent at u={u:.6g} of [0, 1] (its parametric speed is zero "
+            "there: control points that meet, e.g. a repeated point or a G5 whose I J or P Q "
+            "are 0); move them apart"
+        )
     inner = kv[p + 1 : len(kv) - p - 1]
     if len(inner) == 0:
         return

@@ -66,3 +66,21 @@ def test_a_user_nurbs_with_a_corner_at_a_knot_is_rejected_with_its_line() -> Non
     straight = prog([(14, 0), (18, 0), (22, 0)])
     path = Path.from_program(parse_string(straight, "straight.ngc", m), m)
     assert path.length == pytest.approx(22.0, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    "block",
+    ["G5 X3.2 Y0.5 I0 J0 P-1 Q1", "G5.2 X0 Y0 P1 L3\nX2 Y1 P1\nX3.2 Y0.5 P1\nG5.3"],
+)
+def test_a_user_curve_without_a_tangent_at_an_end_is_rejected_with_its_line(block) -> None:
+    """A G5 whose I J are 0, or a G5.2 that repeats the current point, has zero parametric speed
+    at its start: no tangent there, and near it the arc-length inverse loses its slope (the
+    setpoints' jerk reached 16-460x the limit at such junctions). Rejected at its line, before
+    any motion."""
+    from cnc_emu.errors import GcodeError
+    from cnc_emu.gcode import parse_string
+
+    m = load_machine("hsc")
+    text = f"G21 G90 G17 G61\nG0 X0 Y0 Z0\nF1200\n{block}\nG1 X6 Y0\nM2\n"
+    with pytest.raises(GcodeError, match=r"z\.ngc:4:1: the NURBS has no tangent at u=0 "):
+        Path.from_program(parse_string(text, "z.ngc", m), m)

@@ -217,14 +217,19 @@ def test_chain_rule_kernel_equals_numpy(monkeypatch) -> None:
 
 
 @pytest.mark.parametrize("planner", ["tfss", "scd"])
-def test_a_spline_with_zero_end_derivatives_plans(planner) -> None:
-    """`G5 ... I0 J0 P0 Q0` is a cubic whose parametric speed is zero at both ends: the chain
-    rule divides by it. The compiled kernels now take numpy's float semantics (inf / NaN, as their
-    references) instead of numba's ZeroDivisionError, which stopped every such program."""
+def test_a_curve_with_zero_end_speed_does_not_stop_the_kernels(planner) -> None:
+    """A cubic whose first two control points meet has zero parametric speed at its start: the
+    chain rule divides by it. The compiled kernels take numpy's float semantics (inf / NaN, as
+    their references) instead of numba's ZeroDivisionError, which stopped the plan. (A user
+    NURBS like it, `G5 ... I0 J0`, is rejected at its line before planning; this is a curve the
+    program did not write.)"""
+    from cnc_emu.geometry import PathSegment, SegmentKind
+    from cnc_emu.geometry.curves import Nurbs
     from cnc_emu.planning import get_planner
 
     m = load_machine("hsc")
-    text = "G21 G90 G17 G64\nG0 X0 Y0 Z0\nF1200\nG5 X3.2 Y0.5 I0 J0 P0 Q0\nG1 X6 Y0\nM2\n"
-    path = Path.from_program(parse_string(text, "g5.ngc", m), m)
+    pts = [[0, 0, 0], [0, 0, 0], [2.0, 1.0, 0], [3.2, 0.5, 0]]
+    c = Nurbs(3, [0, 0, 0, 0, 1, 1, 1, 1], pts)
+    path = Path.from_segments([PathSegment(c, SegmentKind.FEED, 20.0, 1)])
     prof = get_planner(planner).plan(path, m)
     assert prof.s[-1] == pytest.approx(path.length, rel=1e-9)
