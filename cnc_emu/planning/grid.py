@@ -144,6 +144,17 @@ def _refine_start(curves: list, feeds: list, min_points: int) -> tuple[list, tup
     return out, (ids, us, sid, np.concatenate(us), d, seg_feed)
 
 
+def _mid_derivatives(curves: list, ids: list, mids: np.ndarray, msid: np.ndarray) -> list:
+    """Position and three derivatives at the midpoints ``mids`` (grouped by their refining curve
+    ``msid``, in order), each curve's in one call, concatenated."""
+    cuts = np.flatnonzero(np.diff(msid)) + 1
+    parts = [
+        curves[ids[int(msid[lo])]].derivatives(mids[lo:hi], 3)
+        for lo, hi in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
+    ]
+    return [np.concatenate([x[k] for x in parts]) for k in range(4)]
+
+
 def _segments_params(
     curves: list,
     feeds: list[float],
@@ -195,12 +206,7 @@ def _segments_params(
             break
         mids = 0.5 * (pu[0][pair] + pu[1][pair])
         msid = psid[pair]
-        cuts = np.flatnonzero(np.diff(msid)) + 1
-        parts = [
-            curves[ids[int(msid[a])]].derivatives(mids[a:b], 3)
-            for a, b in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
-        ]
-        dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
+        dm = _mid_derivatives(curves, ids, mids, msid)
         kap_m, lv_m = bounds(dm, msid)
         # a midpoint equal to an end of its pair (adjacent floats) is dropped: the pair stays
         # (and is split again in the next round, as the reference does)
@@ -355,12 +361,7 @@ def _segments_params_reference(
             break
         mids = 0.5 * (u[pair] + u[pair + 1])
         msid = sid[pair]
-        cuts = np.flatnonzero(np.diff(msid)) + 1
-        parts = [
-            curves[ids[int(msid[lo])]].derivatives(mids[lo:hi], 3)
-            for lo, hi in zip(np.concatenate(([0], cuts)), np.concatenate((cuts, [len(mids)])))
-        ]
-        dm = [np.concatenate([x[k] for x in parts]) for k in range(4)]
+        dm = _mid_derivatives(curves, ids, mids, msid)
         kap_m, vb_m = bounds(dm, msid)
         # insert each midpoint after its pair's first point (u is sorted within a segment and
         # the segments in order, so this is the merge by (segment, u)); a midpoint equal to an
