@@ -264,11 +264,12 @@ NURBS_CORNER = 1e-3  # [rad] a user NURBS whose tangent turns more at a knot is 
 
 
 def _tangent_continuous(curve: Nurbs) -> None:
-    """Raise GeometryError where a user NURBS turns its tangent at a knot of multiplicity =
-    degree: the curve is only C0 there, a corner inside one curve that no planner sees as a
-    junction, so the setpoints would step there. The curve passes through a control point at
-    such a knot and its one-sided tangents lie along the control polygon's legs either side
-    (weights are positive), which is exact where a tiny knot span makes derivatives unreliable.
+    """Raise GeometryError where a user NURBS has no tangent (zero parametric speed at an end or
+    either side of a knot) or turns its tangent at a knot of multiplicity = degree: the curve is
+    only C0 there, a corner inside one curve that no planner sees as a junction, so the
+    setpoints would step there. The curve passes through a control point at such a knot and its
+    one-sided tangents lie along the control polygon's legs either side (weights are positive),
+    which is exact where a tiny knot span makes derivatives unreliable.
     """
     p, kv, pts = curve.degree, curve.knots, curve.points
     # the parametric speed at both ends and either side of every knot: zero where control points
