@@ -272,11 +272,12 @@ def _tangent_continuous(curve: Nurbs) -> None:
     which is exact where a tiny knot span makes derivatives unreliable.
     """
     p, kv, pts = curve.degree, curve.knots, curve.points
+    inner = kv[p + 1 : len(kv) - p - 1]
     # the parametric speed at both ends and either side of every knot: zero where control points
     # meet there (a G5.2 point repeated, a G5 whose I J or P Q are 0), and the setpoints near such
     # a point cannot follow the curve (the arc-length inverse loses its slope: jerk of 16-460x
     # the limit by third differences at such junctions)
-    ends = np.concatenate(([0.0], np.unique(kv[p + 1 : len(kv) - p - 1]), [1.0]))
+    ends = np.concatenate(([0.0], np.unique(inner), [1.0]))
     at = np.concatenate((np.nextafter(ends[1:], -np.inf), np.nextafter(ends[:-1], np.inf)))
     speed = np.linalg.norm(curve.derivatives(np.clip(at, 0.0, 1.0), 1)[1], axis=1)
     scale = max(float(np.max(np.linalg.norm(pts - pts[0], axis=1))), 1e-9)
@@ -288,7 +289,6 @@ def _tangent_continuous(curve: Nurbs) -> None:
             "there: control points that meet, e.g. a repeated point or a G5 whose I J or P Q "
             "are 0); move them apart"
         )
-    inner = kv[p + 1 : len(kv) - p - 1]
     if len(inner) == 0:
         return
     values, first, counts = np.unique(inner, return_index=True, return_counts=True)

@@ -793,20 +793,18 @@ def jmei(
     base = find_corners(gv, prominence=CORNER_PROMINENCE * float(np.max(gv, initial=0.0)))
     corner_set = set(base.tolist())
     added: set[int] = set()
-    if extra_corners is not None:
-        corner_set |= set(np.asarray(extra_corners, dtype=int).tolist())
+    extra = set() if extra_corners is None else set(np.asarray(extra_corners, dtype=int).tolist())
+    corner_set |= extra
     fixed_start = v_start is not None
     if merge == "scan" and pass_dips:
-        keep = {0, len(gs) - 1}
-        if extra_corners is not None:
-            keep |= set(np.asarray(extra_corners, dtype=int).tolist())
+        keep = {0, len(gs) - 1} | extra
         corner_set = passed_corners(gs, gv, corner_set, keep, am, jm, span_limits)
+    if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
+        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     # the bound the plan must stay under: the staircase lowers ``gv`` (the plan's input), but its
     # spans are safe under the bound it lowered, not under the lowered one (tested against that,
     # the staircase's own last step crosses and the staircase moves on point by point)
     gb = gv.copy()
-    if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
-        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     stair: set[int] = set()  # the staircase's corners: the spans between two cruise low
     plan = _plan_corners(gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits)
     prev: _CornerPlan | None = None
