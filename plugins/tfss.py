@@ -24,8 +24,11 @@ from cnc_emu.planning.staged import StagedPlanner, StageOneStrategy
 MTTP_SOLVERS = ("reach", "lp", "lp-rbf")
 # TFSS knows the geometry and the stage-one bound along the path: stage two uses each span's
 # exact axis room (pipeline.axis_room), at least 0.9 A and 0.55 J of the smallest axis limits,
-# and passes the minima of the bound the feed cannot reach (jmei.passed_corners)
-TFSS_SHARES = Shares(accel=0.9, tan_jerk=0.55, geo_jerk=0.75, exact=True, pass_dips=True)
+# passes the minima of the bound the feed cannot reach (jmei.passed_corners), and follows a
+# slowly varying bound with one gentler bell instead of a staircase (jmei.relax_staircases)
+TFSS_SHARES = Shares(
+    accel=0.9, tan_jerk=0.55, geo_jerk=0.75, exact=True, pass_dips=True, relax=True
+)
 
 
 def mttp_problem(

@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,11 @@ CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to
 PASSED_SHARE = 0.6  # a corner the scan lowers below this share of its bound is passed (see
 # :func:`passed_corners`)
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
+RELAX_MIN_CORNERS = 8  # a staircase of at least this many spans is tried as one gentler bell
+RELAX_LEVELS = 12  # the gentler bells' jerk: the span's J halved up to this many times
+RELAX_STEP = 0.125  # ... found to this share of a halving (bisection)
+RELAX_TRIMS = (0, 1, 2, 3, 5, 8)  # steps kept at each end of a staircase (its first steps sit
+# where the bound is flattest: a bell from the corner itself crosses there)
 
 
 # (corner grid indices, the bound) -> the tangential (A, J) of each span between the corners
@@ -774,6 +779,7 @@ def jmei(
     extra_corners: np.ndarray | None = None,
     span_limits: SpanLimits | None = None,
     pass_dips: bool = False,
+    relax: bool = False,
 ) -> JmeiResult:
     """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
 
@@ -784,8 +790,9 @@ def jmei(
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
     everywhere. ``pass_dips`` (merge "scan"): the minima of the bound the scan lowers far below
     it are passed, not corners (:func:`passed_corners`; TFSS's stage two: SCD keeps a corner at
-    every minimum, as sharp-corner detection does). With numba and merge "scan" the crossing
-    loop runs compiled (:func:`_loop_kernel`).
+    every minimum, as sharp-corner detection does). ``relax``: staircases between corners of
+    the bound become one gentler bell where that is faster (:func:`relax_staircases`; TFSS). With
+    numba and merge "scan" the crossing loop runs compiled (:func:`_loop_kernel`).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -799,8 +806,10 @@ def jmei(
     if merge == "scan" and pass_dips:
         keep = {0, len(gs) - 1} | extra
         corner_set = passed_corners(gs, gv, corner_set, keep, am, jm, span_limits)
+    anchors = np.asarray(sorted(corner_set), dtype=int)
     if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
-        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
+        res = _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
+        return relax_staircases(res, gs, gv, anchors, am, jm, span_limits) if relax else res
     # the bound the plan must stay under: the staircase lowers ``gv`` (the plan's input), but its
     # spans are safe under the bound it lowered, not under the lowered one (tested against that,
     # the staircase's own last step crosses and the staircase moves on point by point)
@@ -840,7 +849,7 @@ def jmei(
                 gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair,
                 low_from, plan,
             )  # fmt: skip
-    return JmeiResult(
+    res = JmeiResult(
         profile=plan.profile,
         corners=len(base),
         corners_merged=int(np.sum(plan.merged)),
@@ -850,6 +859,168 @@ def jmei(
         corner_piece=plan.anchors,
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
+    )
+    return relax_staircases(res, gs, gb, anchors, am, jm, span_limits) if relax else res
+
+
+def _single_bell(
+    s0: float, v0: float, v1: float, dist: float, vmax: float, am: float, jm: float
+) -> FeedProfile | None:
+    """One bell (a = 0 at both ends) from (s0, v0) to (s0 + dist, v1) under ``vmax`` with these
+    limits, or None where it does not end there (no peak fits the distance)."""
+    vp = float(_reachable_peaks(*(np.array([x]) for x in (v0, v1, dist, vmax)), am, jm)[0])
+    pc = bell_pieces(v0, v1, vp, dist, am, jm)
+    keep = pc.dt > 1e-12
+    dt, jj = pc.dt[keep], pc.j[keep]
+    if len(dt) == 0:
+        return None
+    s, v, a = integrate_pieces(s0, v0, 0.0, dt, jj)
+    if (
+        abs(s[-1] - s0 - dist) > 1e-9 * max(1.0, dist)
+        or abs(v[-1] - v1) > 1e-6 * max(1.0, v1)
+        or abs(a[-1]) > 1e-6 * max(1.0, am)
+    ):
+        return None
+    return FeedProfile(t=np.concatenate(([0.0], np.cumsum(dt))), s=s, v=v, a=a[:-1], j=jj)
+
+
+def _gentlest_bell(
+    gs: np.ndarray, gb: np.ndarray, ia: int, ib: int, v0: float, v1: float, am: float, jm: float
+) -> FeedProfile | None:
+    """The fastest bell from corner ``ia`` to ``ib`` with jerk jm·2⁻ᵏ (k ≤ ``RELAX_LEVELS``)
+    that stays under the bound ``gb``: a lower jerk never makes a bell faster, so the smallest
+    such k (bisection to ``RELAX_STEP``, the crossings being assumed to vanish as k grows)."""
+    dist = float(gs[ib] - gs[ia])
+    vmax = float(np.max(gb[ia : ib + 1]))
+    sub_s, sub_b = gs[ia : ib + 1], gb[ia : ib + 1]
+
+    def under(k: float) -> FeedProfile | None:
+        p = _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
+        return p if p is not None and not _crossings(p, sub_s, sub_b) else None
+
+    best = under(RELAX_LEVELS)
+    if best is None:
+        return None
+    first = under(0)
+    if first is not None:
+        return first
+    lo, hi = 0.0, float(RELAX_LEVELS)
+    while hi - lo > RELAX_STEP:  # whole halvings first, then to RELAX_STEP of one
+        mid = math.floor(0.5 * (lo + hi)) if hi - lo > 1.0 else 0.5 * (lo + hi)
+        p = under(mid)
+        if p is None:
+            lo = mid
+        else:
+            hi, best = mid, p
+    return best
+
+
+def relax_staircases(
+    res: JmeiResult,
+    gs: np.ndarray,
+    gb: np.ndarray,
+    anchors: np.ndarray,
+    am: float,
+    jm: float,
+    span_limits: SpanLimits | None = None,
+) -> JmeiResult:
+    """Staircases replaced by one gentler bell where that is faster.
+
+    Where the bound rises or falls more slowly than a bell with the span's jerk (a chord-error
+    bound along a gently curved stretch), the crossing loop adds limiting points and the profile
+    becomes a staircase of bells with a = 0 at every step, far below the bound. Between two
+    corners of the bound (``anchors``: the corners before any limiting point was added) with at
+    least ``RELAX_MIN_CORNERS`` spans, one bell with the same corner speeds and a lower jerk
+    (:func:`_gentlest_bell`) can follow the bound instead; the first and last few steps may be
+    kept (``RELAX_TRIMS``). The fastest such bell that stays under ``gb`` replaces the steps it
+    spans if it takes less time. Its jerk and acceleration are at most the span's (A, J), and it
+    stays under the bound, so it keeps the limits the steps kept; the axis check measures it as
+    any other profile.
+    """
+    prof = res.profile
+    ci = np.searchsorted(gs, res.corner_s)
+    ka = np.flatnonzero(np.isin(ci, anchors))
+    swaps: list[tuple[int, int, int, int, FeedProfile]] = []
+    for x, y in zip(ka[:-1], ka[1:]):
+        if y - x < RELAX_MIN_CORNERS:
+            continue
+        best: tuple[float, int, int, FeedProfile] | None = None
+        for trim in RELAX_TRIMS:
+            px, py = x + trim, y - trim
+            if py - px < 2:
+                break
+            ia, ib = int(ci[px]), int(ci[py])
+            v0, v1 = float(res.corner_v[px]), float(res.corner_v[py])
+            if ib - ia > 1 and float(np.min(gb[ia + 1 : ib])) < min(v0, v1):
+                continue  # the bound dips below both ends: no bell fits under it
+            cur = float(prof.t[res.corner_piece[py]] - prof.t[res.corner_piece[px]])
+            if span_limits is not None:
+                a_s, j_s = span_limits(np.array([ia, ib]), gb)
+                a_, j_ = float(a_s[0]), float(j_s[0])
+            else:
+                a_, j_ = float(am), float(jm)
+            top = float(np.max(gb[ia : ib + 1]))
+            fast = _single_bell(float(gs[ia]), v0, v1, float(gs[ib] - gs[ia]), top, a_, j_)
+            gain_cap = cur - fast.duration if fast is not None else 0.0
+            if gain_cap <= 1e-9 * cur or (best is not None and gain_cap <= best[0]):
+                continue  # not even the steepest bell would beat the steps (or the best trim)
+            bell = _gentlest_bell(gs, gb, ia, ib, v0, v1, a_, j_)
+            if bell is None:
+                continue
+            gain = cur - bell.duration
+            if gain > 1e-9 * cur and (best is None or gain > best[0]):
+                best = (gain, px, py, bell)
+        if best is not None:
+            _, px, py, bell = best
+            swaps.append((px, py, int(res.corner_piece[px]), int(res.corner_piece[py]), bell))
+    if not swaps:
+        return res
+    return _swap_pieces(res, swaps)
+
+
+def _swap_pieces(res: JmeiResult, swaps: list) -> JmeiResult:
+    """``res`` with the pieces between corners px and py replaced by each swap's bell (sorted,
+    disjoint); the pieces kept keep their times, shifted by what the bells before them saved."""
+    prof = res.profile
+    t_, s_, v_, a_, j_ = [], [], [], [], []
+    drop = np.zeros(len(res.corner_s), dtype=bool)
+    shift = np.zeros(prof.pieces + 1, dtype=int)
+    last, off = 0, 0.0
+    for px, py, p0, p1, bell in swaps:
+        t_.append(prof.t[last:p0] + off)
+        s_.append(prof.s[last:p0])
+        v_.append(prof.v[last:p0])
+        a_.append(prof.a[last:p0])
+        j_.append(prof.j[last:p0])
+        t0 = float(prof.t[p0] + off)
+        t_.append(t0 + bell.t[:-1])
+        s_.append(bell.s[:-1])
+        v_.append(bell.v[:-1])
+        a_.append(bell.a)
+        j_.append(bell.j)
+        off = t0 + bell.duration - float(prof.t[p1])
+        last = p1
+        drop[px + 1 : py] = True
+        shift[p1:] += bell.pieces - (p1 - p0)
+    t_.append(prof.t[last:] + off)
+    s_.append(prof.s[last:])
+    v_.append(prof.v[last:])
+    a_.append(prof.a[last:])
+    j_.append(prof.j[last:])
+    keep = ~drop
+    piece = res.corner_piece[keep]
+    return replace(
+        res,
+        profile=FeedProfile(
+            t=np.concatenate(t_),
+            s=np.concatenate(s_),
+            v=np.concatenate(v_),
+            a=np.concatenate(a_),
+            j=np.concatenate(j_),
+        ),
+        corner_s=res.corner_s[keep],
+        corner_v=res.corner_v[keep],
+        corner_piece=piece + shift[piece],
     )
 
 

@@ -95,6 +95,8 @@ class Shares:
     # least ``accel`` and ``tan_jerk`` (below that, the axis check holds the limits)
     pass_dips: bool = False  # stage two passes the bound's minima it cannot reach instead of
     # stopping to accelerate at them (:func:`cnc_emu.planning.jmei.passed_corners`; scan merge)
+    relax: bool = False  # stage two replaces staircases under a slowly varying bound by one
+    # gentler bell where that is faster (:func:`cnc_emu.planning.jmei.relax_staircases`)
 
 
 def axis_jerk_bounded(machine: MachineConfig) -> bool:
@@ -552,6 +554,7 @@ def plan_window(
             extra_corners=_corner_index(grid, corner_at),
             span_limits=axis_room(grid, so.v, machine, sh) if sh.exact else None,
             pass_dips=sh.pass_dips,
+            relax=sh.relax,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1

@@ -287,3 +287,43 @@ def test_a_span_that_cannot_cruise_at_rest_peaks_under_its_bound(monkeypatch, nu
         assert s[-1] == pytest.approx(0.152, abs=1e-9)
         bound = np.where(s <= 0.076, floor[0], floor[1])
         assert np.max(v - bound) <= 1e-9, (v_c, float(np.max(v)))
+
+
+def _wave_bound() -> tuple[np.ndarray, np.ndarray]:
+    """A chord-error-like bound: 70 ↔ 122 mm/s in waves 64 mm long (a gently curved stretch
+    whose bound rises far more slowly than a bell with the full jerk)."""
+    s = np.linspace(0.0, 128.0, 1601)
+    return s, 96.0 - 26.0 * np.cos(2.0 * np.pi * s / 64.0)
+
+
+@pytest.mark.parametrize("numba", [True, False])
+def test_a_slowly_rising_bound_is_followed_by_one_gentle_bell_not_a_staircase(
+    monkeypatch, numba
+) -> None:
+    """Where the bound rises slowly, the crossing loop leaves a staircase (a = 0 at every step)
+    far below it; with ``relax`` one bell with a lower jerk follows the bound instead, between
+    the same corners, under the bound and within the limits."""
+    from cnc_emu.planning import jit
+
+    monkeypatch.setattr(jit, "HAVE_NUMBA", numba and jit.HAVE_NUMBA)
+    s, v = _wave_bound()
+    am, jm = 2250.0, 27500.0
+    stairs = jmei(s, v, am, jm, v_start=70.0, merge="scan", pass_dips=True)
+    res = jmei(s, v, am, jm, v_start=70.0, merge="scan", pass_dips=True, relax=True)
+    assert stairs.corners_added >= 20  # the staircase this replaces
+    ideal = float(np.sum(np.diff(s) / (0.5 * (v[1:] + v[:-1]))))  # riding the bound itself
+    # measured: staircase 1.6067 s, one gentle bell per wave 1.4225 s, the bound itself 1.3851 s
+    assert res.profile.duration < stairs.profile.duration * 0.95, (res, stairs)
+    assert res.profile.duration < ideal * 1.03, (res.profile.duration, ideal)
+    prof = res.profile
+    prof.validate()
+    tt = np.linspace(0.0, prof.duration, 400001)
+    ss, vv, aa, jj = prof.at(tt)
+    assert np.max(vv - np.interp(ss, s, v)) <= 2 * 5e-5 * 122.0
+    assert np.max(np.abs(aa)) <= am * (1 + 1e-9) and np.max(np.abs(jj)) <= jm * (1 + 1e-9)
+    # integrate the profile numerically: it ends where the bound ends, at the same corner feed
+    assert float(np.sum(0.5 * (vv[1:] + vv[:-1]) * np.diff(tt))) == pytest.approx(128.0, rel=1e-6)
+    assert prof.v[-1] == pytest.approx(stairs.profile.v[-1], abs=1e-9)
+    assert set(np.round(res.corner_s, 9)) <= set(np.round(stairs.corner_s, 9))
+    ci = np.searchsorted(prof.t, prof.t[res.corner_piece])
+    assert np.allclose(prof.v[ci], res.corner_v) and np.allclose(prof.s[ci], res.corner_s)

@@ -1,22 +1,19 @@
 """Monotonicity of TFSS in its limits (issue 11): raising a limit must not slow the plan by more
 than 0.5 %. Seeded sweeps over random NURBS the planner was not tuned on.
 
-Not achieved yet: the scan merge (the default) removes Algorithm 1's lowering of whole corner
-runs, but the bells between the bound's minima still make some plans slower when the axis
-acceleration limit is raised (README, "Monotone in the limits?"). Measured 2026-12-22, after spans
-without a peak cruise at their higher corner speed: of the six sweeps here only seed 0's
-max_accel ×0.7 → ×1.0 rises, 2.6540 s → 2.6811 s (+1.0 %; it was +1.8 %, and max_feed rose too):
-the higher bound decelerates into a plateau of the bound earlier, the bell crosses it earlier, the
-limiting point added there as a corner shortens the first span and lowers its peak. The test is a
-strict xfail: it fails the suite as soon as the planner becomes monotone on these inputs, so the
-marker goes.
+Held on these inputs since stage two follows a slowly varying bound with one gentle bell
+instead of a staircase (``jmei.relax_staircases``). Measured 2026-12-22 (×0.7, ×1.0, ×1.4):
+seed 0 max_feed 2.6312 / 2.6325 / 2.6325 s (+0.05 %), max_accel 2.6541 / 2.6325 / 2.6407 s
+(+0.31 %), max_jerk falling; seed 2 never rises by more than 0.01 %. Before, seed 0's
+max_accel ×0.7 → ×1.0 rose 2.6540 s → 2.6811 s (+1.0 %): the higher bound decelerated into a
+plateau earlier, the bell crossed it earlier, and the limiting point added there shortened the
+first span and lowered its peak. The wider sweep (27 of them) is in the README.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-import pytest
 from planner_cases import random_nurbs
 
 from cnc_emu.config import load_machine
@@ -50,7 +47,6 @@ def _rises(seed: int) -> list[str]:
     return out
 
 
-@pytest.mark.xfail(strict=True, reason="TFSS is not yet monotone in max_feed / max_accel")
 def test_raising_a_limit_never_slows_the_plan():
     rises = [r for seed in (0, 2) for r in _rises(seed)]
     print("\n".join(rises))  # the failing inputs
