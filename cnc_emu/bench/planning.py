@@ -34,7 +34,7 @@ from cnc_emu.planning.scurve import (
     transition_distance,
 )
 from cnc_emu.samples.cam import generate_cam_program
-from cnc_emu.samples.curves import pentagram_nurbs
+from cnc_emu.samples.curves import pentagram_nurbs, trochoid
 from cnc_emu.samples.programs import carving_program, pocket_program, raster_program
 
 BENCHMARKS: list[Benchmark] = []  # this module's, in table order
@@ -342,6 +342,40 @@ def planning_time(quick: bool) -> list[Figure]:
             Figure(group, f"{label}: planning CPU time", d["cpu_s"], "s", d["machining_s"],
                    "machining time", "aim ≤ 0.05")
         )  # fmt: skip
+    return figs
+
+
+def tfss_vs_scd_cases(quick: bool) -> list[tuple[str, Curve, str, float]]:
+    """(name, curve, machine, feed) of the TFSS-against-SCD machining-time group: trochoids
+    (gently curved: with δ = 0.1 µm the chord-error bound rises far more slowly than a bell) and
+    random NURBS, on `default` at F150 mm/s and on `paper-star` at its max_feed."""
+    rng = np.random.default_rng(SEED)
+    curves: list[tuple[str, Curve]] = [("trochoid 15/12/5", trochoid(15.0, 12.0, 5))]
+    for _ in range(1 if quick else 4):
+        a, b, k = float(rng.uniform(10, 25)), float(rng.uniform(2, 9)), int(rng.integers(3, 7))
+        curves.append((f"trochoid {a:.1f}/{b:.1f}/{k}", trochoid(a, b, k)))
+    curves += [(f"random NURBS {s}", random_curve(s)) for s in range(1, 2 if quick else 5)]
+    return [
+        (name, c, mach, feed)
+        for name, c in curves
+        for mach, feed in (("default", 150.0), ("paper-star", 500.0))
+    ]
+
+
+@benchmark(BENCHMARKS, "TFSS vs SCD machining time")
+def tfss_vs_scd(quick: bool) -> list[Figure]:
+    """Machining time of TFSS against SCD (the paper's baseline) on single curves: the paper's
+    claim is that TFSS is faster; a ratio above 1 is a curve where it is not."""
+    from cnc_emu.planning import get_planner
+
+    group = "TFSS vs SCD machining time (single curves)"
+    figs = []
+    for name, curve, mach, feed in tfss_vs_scd_cases(quick):
+        m = load_machine(mach)
+        path = Path.from_segments([PathSegment(curve, SegmentKind.FEED, feed, 1)])
+        t = get_planner("tfss").plan(path, m).duration
+        t_scd = get_planner("scd").plan(path, m).duration
+        figs.append(Figure(group, f"{name}, {mach}", t, "s", t_scd, "SCD"))
     return figs
 
 

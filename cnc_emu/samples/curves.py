@@ -63,3 +63,12 @@ def heart_curve(scale: float = 2.0, points: int = 300) -> Nurbs:
     x = 16 * np.sin(t) ** 3
     y = 13 * np.cos(t) - 5 * np.cos(2 * t) - 2 * np.cos(3 * t) - np.cos(4 * t)
     return _through(scale * np.column_stack([x, y, np.zeros(points)]))
+
+
+def trochoid(a: float, b: float, k: int, points: int = 400) -> Nurbs:
+    """The closed curve (a cos t + b cos kt, a sin t − b sin kt), t ∈ [0, 2π], in XY, through
+    ``points`` points: k + 1 waves per turn, without loops where b·k < a."""
+    t = np.linspace(0.0, 2.0 * np.pi, points)
+    x = a * np.cos(t) + b * np.cos(k * t)
+    y = a * np.sin(t) - b * np.sin(k * t)
+    return _through(np.column_stack([x, y, np.zeros(points)]))
