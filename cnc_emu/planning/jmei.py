@@ -923,6 +923,7 @@ def relax_staircases(
     am: float,
     jm: float,
     span_limits: SpanLimits | None = None,
+    min_corners: int = RELAX_MIN_CORNERS,
 ) -> JmeiResult:
     """Staircases replaced by one gentler bell where that is faster.
 
@@ -930,7 +931,7 @@ def relax_staircases(
     bound along a gently curved stretch), the crossing loop adds limiting points and the profile
     becomes a staircase of bells with a = 0 at every step, far below the bound. Between two
     corners of the bound (``anchors``: the corners before any limiting point was added) with at
-    least ``RELAX_MIN_CORNERS`` spans, one bell with the same corner speeds and a lower jerk
+    least ``min_corners`` spans, one bell with the same corner speeds and a lower jerk
     (:func:`_gentlest_bell`) can follow the bound instead; the first and last few steps may be
     kept (``RELAX_TRIMS``). The fastest such bell that stays under ``gb`` replaces the steps it
     spans if it takes less time. Its jerk and acceleration are at most the span's (A, J), and it
@@ -942,7 +943,7 @@ def relax_staircases(
     ka = np.flatnonzero(np.isin(ci, anchors))
     swaps: list[tuple[int, int, int, int, FeedProfile]] = []
     for x, y in zip(ka[:-1], ka[1:]):
-        if y - x < RELAX_MIN_CORNERS:
+        if y - x < min_corners:
             continue
         best: tuple[float, int, int, FeedProfile] | None = None
         for trim in RELAX_TRIMS:

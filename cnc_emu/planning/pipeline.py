@@ -33,7 +33,7 @@ from cnc_emu.errors import InfeasibleError, PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
-from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile
+from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile, relax_staircases
 from cnc_emu.planning.jmei import _reachable_peaks as reachable_peaks
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
@@ -49,6 +49,8 @@ REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
 EXACT_SHARE = 0.95  # exact axis-wise bounds (axis_room) use this share of each axis limit
+POLISH_MIN_CORNERS = 2  # after the axis check, staircases of this many spans are tried as one
+# gentle bell too (kept only if the axis check passes on it)
 AXIS_VELOCITY_MARGIN = 1e-3  # the tangent turns ≤ 0.04 rad between grid points: |T_k| varies
 # by less than this between neighbours beyond the larger of the two
 
@@ -544,6 +546,7 @@ def plan_window(
                 break
             so = lowered
             stats.stage_one_solve_s += so.solve_time_s
+        limits = axis_room(grid, so.v, machine, sh) if sh.exact else None
         res = jmei(
             grid.s,
             so.v,
@@ -552,7 +555,7 @@ def plan_window(
             v_start=v_start,
             merge=merge,
             extra_corners=_corner_index(grid, corner_at),
-            span_limits=axis_room(grid, so.v, machine, sh) if sh.exact else None,
+            span_limits=limits,
             pass_dips=sh.pass_dips,
             relax=sh.relax,
         )
@@ -561,6 +564,8 @@ def plan_window(
         over = ratio > CHECK_TARGET
         worst = float(np.max(ratio, initial=0.0))
         if not np.any(over):
+            if sh.relax and merge == "scan":
+                res = _polished(res, grid, so.v, machine, am, jm, v_start, corner_at, limits)
             break
         s_worst = float(s_bad[int(np.argmax(ratio))])
         if rnd == CHECK_ROUNDS - 1:
@@ -587,6 +592,37 @@ def plan_window(
     stats.corners_added = res.corners_added
     stats.mttp_time_s = first.time_s
     return res, first, stats, grid
+
+
+def _polished(
+    res: JmeiResult,
+    grid: PathGrid,
+    v: np.ndarray,
+    machine: MachineConfig,
+    am: float,
+    jm: float,
+    v_start: float,
+    corner_at: float | None,
+    limits: SpanLimits | None,
+) -> JmeiResult:
+    """The checked plan with its shorter staircases (``POLISH_MIN_CORNERS`` spans and more) also
+    tried as one gentle bell (:func:`~cnc_emu.planning.jmei.relax_staircases`), kept only where
+    the axis check passes on the result: inside the check's rounds a gentle bell over a short
+    staircase can cost more rounds of lowering than it gains.
+
+    ``v`` is the bound stage two planned under (the last round's); the corners kept are those
+    found in it, the ends and the window's committed corner."""
+    gb = np.maximum(np.asarray(v, dtype=float), 0.0).copy()
+    gb[0] = min(gb[0], v_start)
+    ci = np.searchsorted(grid.s, res.corner_s)
+    keep = ci[np.isin(res.corner_s, res.found_s)]
+    extra = _corner_index(grid, corner_at)
+    anchors = np.union1d(keep, [0, grid.size - 1] + ([] if extra is None else extra.tolist()))
+    new = relax_staircases(res, grid.s, gb, anchors, am, jm, limits, POLISH_MIN_CORNERS)
+    if new is res:
+        return res
+    _, ratio = axis_excess(new.profile, grid, machine)
+    return res if np.any(ratio > CHECK_TARGET) else new
 
 
 def _corner_index(grid: PathGrid, s: float | None) -> np.ndarray | None:
