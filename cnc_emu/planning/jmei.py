@@ -51,9 +51,11 @@ CORNER_PROMINENCE = 2e-3  # share of the top feed a minimum must stand out by to
 PASSED_SHARE = 0.6  # a corner the scan lowers below this share of its bound is passed (see
 # :func:`passed_corners`)
 V_EPS = 1e-3  # [mm/s] below this a span does not cruise (it would take forever)
-RELAX_MIN_CORNERS = 8  # a staircase of at least this many spans is tried as one gentler bell
+RELAX_MIN_CORNERS = 2  # a staircase of at least this many spans is tried as one gentler bell
 RELAX_LEVELS = 12  # the gentler bells' jerk: the span's J halved up to this many times
 RELAX_STEP = 0.125  # ... found to this share of a halving (bisection)
+RELAX_GROUPS = 6  # staircases tried per call, those with the most time to gain first
+RELAX_MIN_GAIN = 0.01  # ... if a bell could save this share of their time
 RELAX_TRIMS = (0, 1, 2, 3, 5, 8)  # steps kept at each end of a staircase (its first steps sit
 # where the bound is flattest: a bell from the corner itself crosses there)
 
@@ -779,7 +781,6 @@ def jmei(
     extra_corners: np.ndarray | None = None,
     span_limits: SpanLimits | None = None,
     pass_dips: bool = False,
-    relax: bool = False,
 ) -> JmeiResult:
     """Re-plan the bound ``gv`` (feed at grid arc lengths ``gs``) with jerk-limited bells.
 
@@ -790,9 +791,9 @@ def jmei(
     axis-wise room, see :func:`cnc_emu.planning.pipeline.axis_room`); default ``am``, ``jm``
     everywhere. ``pass_dips`` (merge "scan"): the minima of the bound the scan lowers far below
     it are passed, not corners (:func:`passed_corners`; TFSS's stage two: SCD keeps a corner at
-    every minimum, as sharp-corner detection does). ``relax``: staircases between corners of
-    the bound become one gentler bell where that is faster (:func:`relax_staircases`; TFSS). With
-    numba and merge "scan" the crossing loop runs compiled (:func:`_loop_kernel`).
+    every minimum, as sharp-corner detection does). With numba and merge "scan" the crossing
+    loop runs compiled (:func:`_loop_kernel`). TFSS's pipeline then replaces staircases by gentle
+    bells where that is faster (:func:`relax_staircases`).
     """
     gv = np.maximum(np.asarray(gv, dtype=float), 0.0).copy()
     if v_start is not None:
@@ -806,10 +807,8 @@ def jmei(
     if merge == "scan" and pass_dips:
         keep = {0, len(gs) - 1} | extra
         corner_set = passed_corners(gs, gv, corner_set, keep, am, jm, span_limits)
-    anchors = np.asarray(sorted(corner_set), dtype=int)
     if jit.HAVE_NUMBA and merge == "scan" and len(gs) > 1:
-        res = _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
-        return relax_staircases(res, gs, gv, anchors, am, jm, span_limits) if relax else res
+        return _jmei_compiled(gs, gv, base, corner_set, am, jm, span_limits)
     # the bound the plan must stay under: the staircase lowers ``gv`` (the plan's input), but its
     # spans are safe under the bound it lowered, not under the lowered one (tested against that,
     # the staircase's own last step crosses and the staircase moves on point by point)
@@ -849,7 +848,7 @@ def jmei(
                 gs, gv, corner_set, added, am, jm, merge, fixed_start, span_limits, stair,
                 low_from, plan,
             )  # fmt: skip
-    res = JmeiResult(
+    return JmeiResult(
         profile=plan.profile,
         corners=len(base),
         corners_merged=int(np.sum(plan.merged)),
@@ -860,7 +859,6 @@ def jmei(
         found_s=gs[base],
         merged_s=gs[plan.ci][plan.merged],
     )
-    return relax_staircases(res, gs, gb, anchors, am, jm, span_limits) if relax else res
 
 
 def _single_bell(
@@ -898,15 +896,29 @@ def _gentlest_bell(
         p = _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
         return p if p is not None and not _crossings(p, sub_s, sub_b) else None
 
-    best = under(RELAX_LEVELS)
+    # the gentlest jerk whose transition between the corners still fits the span (lower ones
+    # cannot end there): bisection on the scalar transition distance, no bell built
+    k_fit = float(RELAX_LEVELS)
+    if transition_distance_1(v0, v1, am, jm * 0.5**k_fit) > dist:
+        lo_k, hi_k = 0.0, k_fit
+        for _ in range(20):
+            mid = 0.5 * (lo_k + hi_k)
+            if transition_distance_1(v0, v1, am, jm * 0.5**mid) > dist:
+                hi_k = mid
+            else:
+                lo_k = mid
+        k_fit = lo_k
+    best = under(k_fit)
     if best is None:
         return None
     first = under(0)
     if first is not None:
         return first
-    lo, hi = 0.0, float(RELAX_LEVELS)
+    lo, hi = 0.0, k_fit
     while hi - lo > RELAX_STEP:  # whole halvings first, then to RELAX_STEP of one
-        mid = math.floor(0.5 * (lo + hi)) if hi - lo > 1.0 else 0.5 * (lo + hi)
+        mid = math.floor(0.5 * (lo + hi))
+        if not lo < mid < hi:
+            mid = 0.5 * (lo + hi)
         p = under(mid)
         if p is None:
             lo = mid
@@ -941,10 +953,19 @@ def relax_staircases(
     prof = res.profile
     ci = np.searchsorted(gs, res.corner_s)
     ka = np.flatnonzero(np.isin(ci, anchors))
+    groups = [(int(x), int(y)) for x, y in zip(ka[:-1], ka[1:]) if y - x >= min_corners]
+    # the staircases with the most time to gain first, at most RELAX_GROUPS of them (each costs
+    # a few bells and crossing tests), and only where a bell could gain RELAX_MIN_GAIN of the
+    # steps' time: a bell rises, then falls, so it is at most the bound's unimodal envelope
+    pot = []
+    for x, y in groups:
+        cur = float(prof.t[res.corner_piece[y]] - prof.t[res.corner_piece[x]])
+        pot.append((cur - _unimodal_time(gs[ci[x] : ci[y] + 1], gb[ci[x] : ci[y] + 1])) / cur)
+    order = np.argsort(pot, kind="stable")[::-1][:RELAX_GROUPS]
+    groups = sorted(groups[k] for k in order if pot[k] > RELAX_MIN_GAIN)
+    room = _group_limits(groups, ci, gb, am, jm, span_limits)
     swaps: list[tuple[int, int, int, int, FeedProfile]] = []
-    for x, y in zip(ka[:-1], ka[1:]):
-        if y - x < min_corners:
-            continue
+    for x, y in groups:
         best: tuple[float, int, int, FeedProfile] | None = None
         for trim in RELAX_TRIMS:
             px, py = x + trim, y - trim
@@ -955,13 +976,12 @@ def relax_staircases(
             if ib - ia > 1 and float(np.min(gb[ia + 1 : ib])) < min(v0, v1):
                 continue  # the bound dips below both ends: no bell fits under it
             cur = float(prof.t[res.corner_piece[py]] - prof.t[res.corner_piece[px]])
-            if span_limits is not None:
-                a_s, j_s = span_limits(np.array([ia, ib]), gb)
-                a_, j_ = float(a_s[0]), float(j_s[0])
-            else:
-                a_, j_ = float(am), float(jm)
+            a_, j_ = room[(ia, ib)]
+            dist = float(gs[ib] - gs[ia])
+            if transition_distance_1(v0, v1, a_, j_) > dist:
+                continue  # no bell with these limits joins the two corners
             top = float(np.max(gb[ia : ib + 1]))
-            fast = _single_bell(float(gs[ia]), v0, v1, float(gs[ib] - gs[ia]), top, a_, j_)
+            fast = _single_bell(float(gs[ia]), v0, v1, dist, top, a_, j_)
             gain_cap = cur - fast.duration if fast is not None else 0.0
             if gain_cap <= 1e-9 * cur or (best is not None and gain_cap <= best[0]):
                 continue  # not even the steepest bell would beat the steps (or the best trim)
@@ -971,12 +991,54 @@ def relax_staircases(
             gain = cur - bell.duration
             if gain > 1e-9 * cur and (best is None or gain > best[0]):
                 best = (gain, px, py, bell)
+                break  # the least trimmed bell that gains: more trims keep more steps
         if best is not None:
             _, px, py, bell = best
             swaps.append((px, py, int(res.corner_piece[px]), int(res.corner_piece[py]), bell))
     if not swaps:
         return res
     return _swap_pieces(res, swaps)
+
+
+def _unimodal_time(s: np.ndarray, b: np.ndarray) -> float:
+    """Time along the highest unimodal feed under the bound ``b`` (rising to the bound's
+    maximum, then falling): a lower bound on any bell's time between these points."""
+    if len(s) < 2:
+        return 0.0
+    p = int(np.argmax(b))
+    env = np.concatenate(
+        (np.minimum.accumulate(b[: p + 1][::-1])[::-1], np.minimum.accumulate(b[p:])[1:])
+    )
+    mid = 0.5 * (env[1:] + env[:-1])
+    return float(np.sum(np.diff(s) / np.maximum(mid, 1e-9)))
+
+
+def _group_limits(
+    groups: list[tuple[int, int]],
+    ci: np.ndarray,
+    gb: np.ndarray,
+    am: float,
+    jm: float,
+    span_limits: SpanLimits | None,
+) -> dict[tuple[int, int], tuple[float, float]]:
+    """(A, J) of every span :func:`relax_staircases` may try, by its grid points: one call of
+    ``span_limits`` per trim (the spans of one trim are disjoint, so their ends, sorted, pair up
+    as consecutive corners)."""
+    out: dict[tuple[int, int], tuple[float, float]] = {}
+    for trim in RELAX_TRIMS:
+        pairs = [(int(ci[x + trim]), int(ci[y - trim])) for x, y in groups if y - x - 2 * trim >= 2]
+        if not pairs:
+            break
+        if span_limits is None:
+            out.update({p: (float(am), float(jm)) for p in pairs})
+            continue
+        ends = np.unique(np.array(pairs, dtype=int).ravel())
+        a_s, j_s = span_limits(ends, gb)
+        at = {int(e): k for k, e in enumerate(ends[:-1])}
+        for ia, ib in pairs:
+            k = at[ia]
+            out[(ia, ib)] = (float(a_s[k]), float(j_s[k]))
+    return out
 
 
 def _swap_pieces(res: JmeiResult, swaps: list) -> JmeiResult:

@@ -49,8 +49,6 @@ REFINE_ROUNDS = 3
 RAMP_STEP = 0.02  # max change of the stage-one feed between grid points, share of the top feed
 MIN_SPACING = 1e-4  # [mm] refinement stops here
 EXACT_SHARE = 0.95  # exact axis-wise bounds (axis_room) use this share of each axis limit
-POLISH_MIN_CORNERS = 2  # after the axis check, staircases of this many spans are tried as one
-# gentle bell too (kept only if the axis check passes on it)
 AXIS_VELOCITY_MARGIN = 1e-3  # the tangent turns ≤ 0.04 rad between grid points: |T_k| varies
 # by less than this between neighbours beyond the larger of the two
 
@@ -97,8 +95,8 @@ class Shares:
     # least ``accel`` and ``tan_jerk`` (below that, the axis check holds the limits)
     pass_dips: bool = False  # stage two passes the bound's minima it cannot reach instead of
     # stopping to accelerate at them (:func:`cnc_emu.planning.jmei.passed_corners`; scan merge)
-    relax: bool = False  # stage two replaces staircases under a slowly varying bound by one
-    # gentler bell where that is faster (:func:`cnc_emu.planning.jmei.relax_staircases`)
+    relax: bool = False  # once the axis check passes, staircases under a slowly varying bound
+    # become one gentler bell where that is faster and the check still passes (:func:`_polished`)
 
 
 def axis_jerk_bounded(machine: MachineConfig) -> bool:
@@ -557,7 +555,6 @@ def plan_window(
             extra_corners=_corner_index(grid, corner_at),
             span_limits=limits,
             pass_dips=sh.pass_dips,
-            relax=sh.relax,
         )
         s_bad, ratio = axis_excess(res.profile, grid, machine)
         stats.check_rounds = rnd + 1
@@ -605,10 +602,10 @@ def _polished(
     corner_at: float | None,
     limits: SpanLimits | None,
 ) -> JmeiResult:
-    """The checked plan with its shorter staircases (``POLISH_MIN_CORNERS`` spans and more) also
-    tried as one gentle bell (:func:`~cnc_emu.planning.jmei.relax_staircases`), kept only where
-    the axis check passes on the result: inside the check's rounds a gentle bell over a short
-    staircase can cost more rounds of lowering than it gains.
+    """The checked plan with its staircases tried as gentle bells
+    (:func:`~cnc_emu.planning.jmei.relax_staircases`), kept only if the axis check passes on the
+    result. Done once, after the check's rounds: inside them a gentle bell can cost more rounds
+    of lowering than it gains (and each try costs bells and crossing tests).
 
     ``v`` is the bound stage two planned under (the last round's); the corners kept are those
     found in it, the ends and the window's committed corner."""
@@ -618,7 +615,7 @@ def _polished(
     keep = ci[np.isin(res.corner_s, res.found_s)]
     extra = _corner_index(grid, corner_at)
     anchors = np.union1d(keep, [0, grid.size - 1] + ([] if extra is None else extra.tolist()))
-    new = relax_staircases(res, grid.s, gb, anchors, am, jm, limits, POLISH_MIN_CORNERS)
+    new = relax_staircases(res, grid.s, gb, anchors, am, jm, limits)
     if new is res:
         return res
     _, ratio = axis_excess(new.profile, grid, machine)

@@ -2,15 +2,15 @@
 than 0.5 %. Seeded sweeps over random NURBS the planner was not tuned on.
 
 Held on these inputs since stage two follows a slowly varying bound with one gentle bell
-instead of a staircase (``jmei.relax_staircases``, and after the axis check on shorter staircases
-too: ``pipeline._polished``). Measured 2026-12-22 (×0.7, ×1.0, ×1.4, ×2.0): seed 0 max_feed
-2.6312 / 2.6325 / 2.6325 / 2.6325 s (+0.05 %), max_accel 2.6445 / 2.6325 / 2.6407 / 2.6407 s
-(+0.31 %), max_jerk 2.7705 / 2.6325 / 2.4015 / 2.3601 s; seed 2 rises by 0.31 % at most (max_accel
-×1.4 → ×2.0). Before the gentle bells, seed 0's max_accel ×0.7 → ×1.0 rose 2.6540 s → 2.6811 s
-(+1.0 %: the higher bound decelerated into a plateau earlier, the bell crossed it earlier, and
-the limiting point added there shortened the first span and lowered its peak); without the
-polishing after the axis check, seed 0's max_jerk ×1.4 → ×2.0 rises 2.4023 s → 2.4242 s
-(+0.91 %). The wider sweep (27 of them) is in the README.
+instead of a staircase once the axis check passes (``jmei.relax_staircases`` from
+``pipeline._polished``). Measured 2026-12-22 (×0.7, ×1.0, ×1.4, ×2.0): seed 0 max_feed
+2.5816 / 2.5830 / 2.5830 / 2.5830 s (+0.05 %), max_accel 2.5846 / 2.5830 / 2.5766 / 2.5766 s,
+max_jerk falling; seed 2 rises by 0.16 % at most (max_accel ×1.0 → ×1.4). Before the gentle
+bells, seed 0's max_accel ×0.7 → ×1.0 rose 2.6540 s → 2.6811 s (+1.0 %: the higher bound
+decelerated into a plateau earlier, the bell crossed it earlier, and the limiting point added
+there shortened the first span and lowered its peak); with the gentle bells tried inside the
+axis check's rounds only (staircases of 8 spans or more), seed 0's max_jerk ×1.4 → ×2.0 rose
+2.4023 s → 2.4242 s (+0.91 %). The wider sweep (27 of them) is in the README.
 """
 
 from __future__ import annotations

@@ -243,7 +243,7 @@ def test_tfss_is_not_slower_than_scd_on_gently_curved_chord_limited_curves(seed)
     """With δ = 0.1 µm (``paper-star``) the chord-error bound along a gently curved trochoid
     rises far more slowly than a bell with the full jerk: TFSS's staircase of limiting points
     used to make it slower than SCD (hypotrochoid 15/12/5: TFSS 4.458 s, SCD 4.374 s; now
-    4.234 s). Seeded trochoids beside it."""
+    4.157 s). Seeded trochoids beside it."""
     if seed is None:
         a, b, k = 15.0, 12.0, 5
     else:
