@@ -960,7 +960,8 @@ def relax_staircases(
     pot = []
     for x, y in groups:
         cur = float(prof.t[res.corner_piece[y]] - prof.t[res.corner_piece[x]])
-        pot.append((cur - _unimodal_time(gs[ci[x] : ci[y] + 1], gb[ci[x] : ci[y] + 1])) / cur)
+        ride = _unimodal_time(gs[ci[x] : ci[y] + 1], gb[ci[x] : ci[y] + 1])
+        pot.append((cur - ride) / cur if cur > 0.0 else 0.0)
     order = np.argsort(pot, kind="stable")[::-1][:RELAX_GROUPS]
     groups = sorted(groups[k] for k in order if pot[k] > RELAX_MIN_GAIN)
     room = _group_limits(groups, ci, gb, am, jm, span_limits)
