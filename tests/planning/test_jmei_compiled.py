@@ -51,18 +51,25 @@ def _both(monkeypatch, *args, **kw) -> tuple[JmeiResult, JmeiResult, list[str]]:
     return fast, ref, used
 
 
-def test_compiled_loop_equals_the_python_loop(monkeypatch) -> None:
-    """Random bounds with curvature-limited plateaus (crossings, limiting points, long runs and
-    the staircase), with a committed start feed or without: the same plan and counts."""
-    pytest.importorskip("numba")
+def _spy_staircase(monkeypatch) -> list[int]:
+    """The number of points of each staircase ``jmei`` makes, as it makes them."""
     stairs: list[int] = []
     real = jm_mod._staircase
 
     def spy(*args, **kw):
-        stairs.append(1)
-        return real(*args, **kw)
+        out = real(*args, **kw)
+        stairs.append(len(out))
+        return out
 
     monkeypatch.setattr(jm_mod, "_staircase", spy)
+    return stairs
+
+
+def test_compiled_loop_equals_the_python_loop(monkeypatch) -> None:
+    """Random bounds with curvature-limited plateaus (crossings, limiting points, long runs and
+    the staircase), with a committed start feed or without: the same plan and counts."""
+    pytest.importorskip("numba")
+    stairs = _spy_staircase(monkeypatch)
     added = 0
     for seed in range(6):
         rng = np.random.default_rng(seed)
@@ -110,14 +117,6 @@ def test_the_staircase_is_tested_against_the_bound_it_lowered(monkeypatch) -> No
     from cnc_emu.geometry import Path, PathSegment, SegmentKind
     from cnc_emu.planning import get_planner, jit
 
-    stairs: list[int] = []
-    real = jm_mod._staircase
-
-    def spy(*args, **kw):
-        out = real(*args, **kw)
-        stairs.append(len(out))
-        return out
-
     calls: list[int] = []
     real_jmei = jm_mod.jmei
 
@@ -127,7 +126,7 @@ def test_the_staircase_is_tested_against_the_bound_it_lowered(monkeypatch) -> No
 
     from cnc_emu.planning import pipeline
 
-    monkeypatch.setattr(jm_mod, "_staircase", spy)
+    stairs = _spy_staircase(monkeypatch)
     monkeypatch.setattr(pipeline, "jmei", count)
     monkeypatch.setattr(jit, "HAVE_NUMBA", False)
     machine = load_machine("paper-star")

@@ -9,12 +9,12 @@ from hypothesis import strategies as st
 from planner_cases import mixed_program, random_nurbs, zigzag
 
 from cnc_emu.config import load_machine
-from cnc_emu.geometry import Nurbs, Path, PathSegment, SegmentKind
+from cnc_emu.geometry import Path, PathSegment, SegmentKind
 from cnc_emu.planning import get_planner
 from cnc_emu.planning.base import join_chunks
 from cnc_emu.planning.pipeline import tangential_limits
 from cnc_emu.planning.verify import check_profile
-from cnc_emu.samples.curves import pentagram_path
+from cnc_emu.samples.curves import pentagram_path, trochoid
 
 STAR = load_machine("paper-star")
 
@@ -225,19 +225,6 @@ def test_tangential_jerk_mode_bounds_only_the_tangential_jerk():
     assert r.summary["limit_violations_axis_accel"] == 0
 
 
-def _trochoid(a: float, b: float, k: int, points: int = 400) -> Nurbs:
-    """The closed curve (a cos t + b cos kt, a sin t − b sin kt), a cubic through ``points``."""
-    from scipy.interpolate import make_interp_spline
-
-    t = np.linspace(0.0, 2.0 * np.pi, points)
-    p = np.column_stack(
-        [a * np.cos(t) + b * np.cos(k * t), a * np.sin(t) - b * np.sin(k * t), 0 * t]
-    )
-    u = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))])
-    sp = make_interp_spline(u / u[-1], p, k=3)
-    return Nurbs(3, np.asarray(sp.t), np.asarray(sp.c), np.ones(len(sp.c)))
-
-
 @pytest.mark.parametrize("seed", [None, 1, 2, 3])
 def test_tfss_is_not_slower_than_scd_on_gently_curved_chord_limited_curves(seed) -> None:
     """With δ = 0.1 µm (``paper-star``) the chord-error bound along a gently curved trochoid
@@ -250,7 +237,7 @@ def test_tfss_is_not_slower_than_scd_on_gently_curved_chord_limited_curves(seed)
         rng = np.random.default_rng(seed)
         a, b, k = float(rng.uniform(10, 25)), float(rng.uniform(2, 9)), int(rng.integers(3, 7))
     m = load_machine("paper-star")
-    path = Path.from_segments([PathSegment(_trochoid(a, b, k), SegmentKind.FEED, 500.0, 1)])
+    path = Path.from_segments([PathSegment(trochoid(a, b, k), SegmentKind.FEED, 500.0, 1)])
     tfss = get_planner("tfss").plan(path, m).duration
     scd = get_planner("scd").plan(path, m).duration
     print(f"trochoid a={a:.4f} b={b:.4f} k={k}: tfss {tfss:.4f} s, scd {scd:.4f} s")
