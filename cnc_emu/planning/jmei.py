@@ -882,6 +882,18 @@ def _single_bell(
     return FeedProfile(t=np.concatenate(([0.0], np.cumsum(dt))), s=s, v=v, a=a[:-1], j=jj)
 
 
+def _steepest_time(
+    s0: float, v0: float, v1: float, dist: float, vmax: float, am: float, jm: float
+) -> float:
+    """The duration of :func:`_single_bell` with these arguments, or -1.0 where it is None (by
+    the kernel without building the profile, with numba)."""
+    if jit.HAVE_NUMBA:
+        none = np.zeros(0)
+        return float(_fused("_bell_time")(s0, v0, v1, dist, vmax, am, jm, none, none, False))
+    bell = _single_bell(s0, v0, v1, dist, vmax, am, jm)
+    return -1.0 if bell is None else bell.duration
+
+
 def _gentlest_bell(
     gs: np.ndarray, gb: np.ndarray, ia: int, ib: int, v0: float, v1: float, am: float, jm: float
 ) -> FeedProfile | None:
@@ -891,6 +903,21 @@ def _gentlest_bell(
     dist = float(gs[ib] - gs[ia])
     vmax = float(np.max(gb[ia : ib + 1]))
     sub_s, sub_b = gs[ia : ib + 1], gb[ia : ib + 1]
+    if jit.HAVE_NUMBA:  # the same search in one kernel, then the bell it found
+        k = _fused("_gentle_kernel")(
+            float(gs[ia]),
+            v0,
+            v1,
+            dist,
+            vmax,
+            am,
+            jm,
+            sub_s,
+            sub_b * sub_b,
+            float(RELAX_LEVELS),
+            RELAX_STEP,
+        )
+        return None if k < 0.0 else _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
 
     def under(k: float) -> FeedProfile | None:
         p = _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
@@ -924,6 +951,154 @@ def _gentlest_bell(
             lo = mid
         else:
             hi, best = mid, p
+    return best
+
+
+def _interp1(x, xp, fp):
+    # np.interp(x, xp, fp) for one x on a strictly increasing xp (numba helper: numpy's rule)
+    n = xp.shape[0]
+    if x >= xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    j = _nb_bisect(xp, x, True) - 1
+    if xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    res = slope * (x - xp[j]) + fp[j]
+    if np.isnan(res):
+        res = slope * (x - xp[j + 1]) + fp[j + 1]
+        if np.isnan(res) and fp[j] == fp[j + 1]:
+            res = fp[j]
+    return res
+
+
+def _bell_time(s0, v0, v1, dist, vmax, am, jm, gs, gb2, test):
+    # numba kernel of _single_bell(s0, v0, v1, dist, vmax, am, jm) and, if `test`, _crossings
+    # against (gs, gb2 = gb²), with the same float operations: the bell's duration, or -1.0 where
+    # it does not end at (dist, v1, a = 0), or -2.0 where it crosses the bound
+    x = np.empty((6, 1))
+    x[0, 0], x[1, 0], x[2, 0], x[3, 0], x[4, 0], x[5, 0] = v0, v1, dist, vmax, am, jm
+    vp = _nb_peaks(x[0], x[1], x[2], x[3], x[4], x[5])[0]
+    r = am * am / jm
+    dt = np.empty(7)
+    jj = np.empty(7)
+    n = 0
+    for leg in range(2):
+        va, vb = (v0, vp) if leg == 0 else (vp, v1)
+        dv = vb - va
+        sgn = 1.0 if dv >= 0 else -1.0
+        dv = abs(dv)
+        if leg == 1:  # the cruise between the legs (bell_pieces)
+            cruise = dist - _nb_tdist(v0, vp, am, jm, r) - _nb_tdist(vp, v1, am, jm, r)
+            if cruise > 0.0 and vp > 0.0:
+                dt[n], jj[n] = cruise / vp, 0.0
+                n += 1
+        if dv <= 0.0:
+            continue
+        if dv > r:
+            tj = am / jm
+            ta = dv / am - tj
+            dt[n], jj[n] = tj, sgn * jm
+            n += 1
+            if ta > 0.0:
+                dt[n], jj[n] = ta, sgn * 0.0
+                n += 1
+            dt[n], jj[n] = tj, sgn * -jm
+            n += 1
+        else:
+            tj = np.sqrt(dv / jm)
+            dt[n], jj[n] = tj, sgn * jm
+            dt[n + 1], jj[n + 1] = tj, sgn * -jm
+            n += 2
+    m = 0
+    for k in range(n):  # keep = dt > 1e-12
+        if dt[k] > 1e-12:
+            dt[m], jj[m] = dt[k], jj[k]
+            m += 1
+    if m == 0:
+        return -1.0
+    s = np.empty(m + 1)
+    v = np.empty(m + 1)
+    a = np.empty(m + 1)
+    t = np.empty(m + 1)
+    s[0], v[0], a[0], t[0] = s0, v0, 0.0, 0.0
+    for k in range(m):
+        h = dt[k]
+        s[k + 1] = s[k] + h * (v[k] + h * (a[k] / 2.0 + h * jj[k] / 6.0))
+        v[k + 1] = v[k] + h * (a[k] + h * jj[k] / 2.0)
+        a[k + 1] = a[k] + h * jj[k]
+        t[k + 1] = t[k] + h
+    if (
+        abs(s[m] - s0 - dist) > 1e-9 * max(1.0, dist)
+        or abs(v[m] - v1) > 1e-6 * max(1.0, v1)
+        or abs(a[m]) > 1e-6 * max(1.0, am)
+    ):
+        return -1.0
+    if not test:
+        return t[m]
+    vm = v.copy()  # FeedProfile's v is clipped at 0
+    for k in range(m + 1):
+        vm[k] = max(v[k], 0.0)
+    lim = 1.0 + 2 * CROSS_TOL
+    ng = gs.shape[0]
+    for k in range(m):  # probe_profile(per_interval=3, min_per_piece=6) of every piece
+        first = _nb_bisect(gs, s[k], False)
+        last = _nb_bisect(gs, s[k + 1], True)
+        c = min(max(3 * (last - first + 1), 6), 100000)
+        hk = t[k + 1] - t[k]
+        for q in range(c):
+            tau = (q / c) * hk
+            sq = s[k] + tau * (vm[k] + tau * (a[k] / 2.0 + tau * jj[k] / 6.0))
+            vq = vm[k] + tau * (a[k] + tau * jj[k] / 2.0)
+            if vq * vq > _nb_interp1(sq, gs, gb2) * lim + 1e-12:
+                return -2.0
+    if vm[m] * vm[m] > _nb_interp1(s[m], gs, gb2) * lim + 1e-12:
+        return -2.0
+    sqa = np.empty(ng)  # the grid points exactly (velocity_at_s, one inversion call)
+    ha = np.empty(ng)
+    s0a = np.empty(ng)
+    v0a = np.empty(ng)
+    a0a = np.empty(ng)
+    ja = np.empty(ng)
+    for g in range(ng):
+        sq = min(max(gs[g], s[0]), s[m])
+        k = min(max(_nb_bisect(s, sq, True) - 1, 0), m - 1)
+        sqa[g], ha[g], s0a[g], v0a[g], a0a[g], ja[g] = sq, t[k + 1] - t[k], s[k], vm[k], a[k], jj[k]
+    vg = _nb_invert(sqa, ha, s0a, v0a, a0a, ja)
+    for g in range(ng):
+        if vg[g] * vg[g] > gb2[g] * lim + 1e-12:
+            return -2.0
+    return t[m]
+
+
+def _gentle_kernel(s0, v0, v1, dist, vmax, am, jm, gs, gb2, levels, step):
+    # numba kernel of _gentlest_bell's search: the k of the bell it returns, or -1.0 for None
+    k_fit = levels
+    jf = jm * 0.5**k_fit
+    if _nb_tdist(v0, v1, am, jf, am * am / jf) > dist:
+        lo_k, hi_k = 0.0, k_fit
+        for _ in range(20):
+            mid = 0.5 * (lo_k + hi_k)
+            jf = jm * 0.5**mid
+            if _nb_tdist(v0, v1, am, jf, am * am / jf) > dist:
+                hi_k = mid
+            else:
+                lo_k = mid
+        k_fit = lo_k
+    if _nb_bell_time(s0, v0, v1, dist, vmax, am, jm * 0.5**k_fit, gs, gb2, True) < 0.0:
+        return -1.0
+    if _nb_bell_time(s0, v0, v1, dist, vmax, am, jm, gs, gb2, True) >= 0.0:
+        return 0.0
+    lo, hi, best = 0.0, k_fit, k_fit
+    while hi - lo > step:
+        mid = math.floor(0.5 * (lo + hi))
+        if not lo < mid < hi:
+            mid = 0.5 * (lo + hi)
+        if _nb_bell_time(s0, v0, v1, dist, vmax, am, jm * 0.5**mid, gs, gb2, True) >= 0.0:
+            hi, best = mid, mid
+        else:
+            lo = mid
     return best
 
 
@@ -964,7 +1139,7 @@ def relax_staircases(
         pot.append((cur - ride) / cur if cur > 0.0 else 0.0)
     order = np.argsort(pot, kind="stable")[::-1][:RELAX_GROUPS]
     groups = sorted(groups[k] for k in order if pot[k] > RELAX_MIN_GAIN)
-    room = _group_limits(groups, ci, gb, am, jm, span_limits)
+    room: dict[int, dict[tuple[int, int], tuple[float, float]]] = {}  # by trim, when needed
     swaps: list[tuple[int, int, int, int, FeedProfile]] = []
     for x, y in groups:
         best: tuple[float, int, int, FeedProfile] | None = None
@@ -977,13 +1152,15 @@ def relax_staircases(
             if ib - ia > 1 and float(np.min(gb[ia + 1 : ib])) < min(v0, v1):
                 continue  # the bound dips below both ends: no bell fits under it
             cur = float(prof.t[res.corner_piece[py]] - prof.t[res.corner_piece[px]])
-            a_, j_ = room[(ia, ib)]
+            if trim not in room:
+                room[trim] = _group_limits(groups, ci, gb, am, jm, span_limits, trim)
+            a_, j_ = room[trim][(ia, ib)]
             dist = float(gs[ib] - gs[ia])
             if transition_distance_1(v0, v1, a_, j_) > dist:
                 continue  # no bell with these limits joins the two corners
             top = float(np.max(gb[ia : ib + 1]))
-            fast = _single_bell(float(gs[ia]), v0, v1, dist, top, a_, j_)
-            gain_cap = cur - fast.duration if fast is not None else 0.0
+            fast = _steepest_time(float(gs[ia]), v0, v1, dist, top, a_, j_)
+            gain_cap = cur - fast if fast >= 0.0 else 0.0
             if gain_cap <= 1e-9 * cur or (best is not None and gain_cap <= best[0]):
                 continue  # not even the steepest bell would beat the steps (or the best trim)
             bell = _gentlest_bell(gs, gb, ia, ib, v0, v1, a_, j_)
@@ -1021,25 +1198,18 @@ def _group_limits(
     am: float,
     jm: float,
     span_limits: SpanLimits | None,
+    trim: int,
 ) -> dict[tuple[int, int], tuple[float, float]]:
-    """(A, J) of every span :func:`relax_staircases` may try, by its grid points: one call of
-    ``span_limits`` per trim (the spans of one trim are disjoint, so their ends, sorted, pair up
-    as consecutive corners)."""
-    out: dict[tuple[int, int], tuple[float, float]] = {}
-    for trim in RELAX_TRIMS:
-        pairs = [(int(ci[x + trim]), int(ci[y - trim])) for x, y in groups if y - x - 2 * trim >= 2]
-        if not pairs:
-            break
-        if span_limits is None:
-            out.update({p: (float(am), float(jm)) for p in pairs})
-            continue
-        ends = np.unique(np.array(pairs, dtype=int).ravel())
-        a_s, j_s = span_limits(ends, gb)
-        at = {int(e): k for k, e in enumerate(ends[:-1])}
-        for ia, ib in pairs:
-            k = at[ia]
-            out[(ia, ib)] = (float(a_s[k]), float(j_s[k]))
-    return out
+    """(A, J) of the spans :func:`relax_staircases` may try with this trim, by their grid
+    points: one call of ``span_limits`` (the spans of one trim are disjoint, so their ends,
+    sorted, pair up as consecutive corners)."""
+    pairs = [(int(ci[x + trim]), int(ci[y - trim])) for x, y in groups if y - x - 2 * trim >= 2]
+    if span_limits is None or not pairs:
+        return {p: (float(am), float(jm)) for p in pairs}
+    ends = np.unique(np.array(pairs, dtype=int).ravel())
+    a_s, j_s = span_limits(ends, gb)
+    at = {int(e): k for k, e in enumerate(ends[:-1])}
+    return {(ia, ib): (float(a_s[at[ia]]), float(j_s[at[ia]])) for ia, ib in pairs}
 
 
 def _swap_pieces(res: JmeiResult, swaps: list) -> JmeiResult:
@@ -2167,6 +2337,9 @@ _nb_stair = _stair_kernel
 _nb_plan_step = _plan_step
 _nb_loop = _loop_kernel
 _nb_room_limits = _room_limits
+_nb_interp1 = _interp1
+_nb_bell_time = _bell_time
+_nb_gentle = _gentle_kernel
 _nb_room: Any = None  # pipeline._room_kernel, bound by _fused (pipeline imports this module)
 _KERNELS = {
     "_nb_tdist": _tdist,
@@ -2187,6 +2360,9 @@ _KERNELS = {
     "_nb_plan_step": _plan_step,
     "_nb_loop": _loop_kernel,
     "_nb_room_limits": _room_limits,
+    "_nb_interp1": _interp1,
+    "_nb_bell_time": _bell_time,
+    "_nb_gentle": _gentle_kernel,
 }
 _FUSED: dict[str, Any] = {}
 _objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)

@@ -237,3 +237,35 @@ def test_compiled_search_and_stable_order_equal_numpy() -> None:
         s[swap], s[swap + 1] = s[swap + 1], s[swap].copy()  # a few steps reversed
         s[rng.integers(0, 200, 20)] = s[0]  # ties
         assert np.array_equal(order(s), np.argsort(s, kind="stable"))
+
+
+def test_compiled_gentle_bell_search_equals_the_python_search(monkeypatch) -> None:
+    """``_gentlest_bell`` on random slowly varying bounds between two corners (none fits, the
+    span's own jerk fits, or a halved one): the kernel finds the same bell, to the bit."""
+    pytest.importorskip("numba")
+    from cnc_emu.planning import jit
+
+    kinds = {"none": 0, "full": 0, "gentler": 0}
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        n = int(rng.integers(8, 120))
+        gs = np.cumsum(rng.uniform(0.05, 1.0, n))
+        base = rng.uniform(40.0, 160.0)
+        gb = base + rng.uniform(5.0, 60.0) * np.sin(np.linspace(0, rng.uniform(0.5, 3.0), n))
+        gb = np.maximum(gb + rng.normal(0.0, rng.uniform(0.0, 2.0), n), 5.0)
+        v0 = float(min(gb[0], gb[-1]) * rng.uniform(0.3, 1.0))
+        v1 = float(min(gb[0], gb[-1]) * rng.uniform(0.3, 1.0))
+        am, jm = float(rng.uniform(500.0, 3000.0)), float(rng.uniform(5e3, 1e5))
+        got = []
+        for compiled in (True, False):
+            monkeypatch.setattr(jit, "HAVE_NUMBA", compiled)
+            got.append(jm_mod._gentlest_bell(gs, gb, 0, n - 1, v0, v1, am, jm))
+        fast, ref = got
+        assert (fast is None) == (ref is None), seed
+        if ref is None:
+            kinds["none"] += 1
+            continue
+        for name in ("t", "s", "v", "a", "j"):
+            assert np.array_equal(getattr(fast, name), getattr(ref, name)), (seed, name)
+        kinds["full" if np.max(np.abs(ref.j)) == jm else "gentler"] += 1
+    assert all(kinds.values()), kinds  # every outcome of the search was compared
