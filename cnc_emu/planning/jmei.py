@@ -56,6 +56,9 @@ RELAX_LEVELS = 12  # the gentler bells' jerk: the span's J halved up to this man
 RELAX_STEP = 0.125  # ... found to this share of a halving (bisection)
 RELAX_GROUPS = 6  # staircases tried per call, those with the most time to gain first
 RELAX_MIN_GAIN = 0.01  # ... if a bell could save this share of their time
+ROOM_TRIALS = 14  # axis_room's span limits: all of A_t's room, then 13 golden-section steps
+GOLDEN = 0.6180339887498949  # (√5 − 1)/2
+ROOM_LOW = 0.5  # ... searched down to this share of the room
 RELAX_TRIMS = (0, 1, 2, 3, 5, 8)  # steps kept at each end of a staircase (its first steps sit
 # where the bound is flattest: a bell from the corner itself crosses there)
 
@@ -1374,6 +1377,117 @@ def _stable_order(s):
     return order
 
 
+def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, floor_a, floor_j,
+                 max_accel, max_jerk, bounded, f_corner, f_feed, f_speed):  # fmt: skip
+    # numba kernel of pipeline.span_room_reference (here, beside the kernels that call it, so
+    # that numba's cache, keyed on this file, is renewed with them); f_*: its FastStarts
+    # cache (read and updated)
+    n = lo.shape[0]
+    am = np.empty(n)
+    jm = np.empty(n)
+    tj = a_mx / j_mx
+    for i in range(n):
+        a, b = lo[i], hi[i]
+        vbuf = np.empty(b - a)
+        ra = np.inf
+        for q in range(b - a):
+            k = a + q
+            v = min(vv[k], peak[i])
+            for side in range(2):
+                # fastest_speed from the span's start (to the interval's far end) and from its
+                # end (to the interval's near end)
+                c = a if side == 0 else b
+                v0 = g[c]
+                if f_corner[side, k] == c and f_feed[side, k] == v0:
+                    v = min(v, f_speed[side, k])  # as computed before from this corner
+                    continue
+                d = s[k + 1] - s[a] if side == 0 else s[b] - s[k]
+                d = max(d, 0.0)
+                s1 = v0 * tj + j_mx * (tj * tj * tj) / 6.0
+                p, qq = 6.0 * v0 / j_mx, -6.0 * d / j_mx
+                r = np.sqrt(qq * qq / 4.0 + (p * p * p) / 27.0)
+                t = max(np.cbrt(-qq / 2.0 + r) + np.cbrt(-qq / 2.0 - r), 0.0)
+                for _ in range(2):
+                    t -= (j_mx * (t * t * t) / 6.0 + v0 * t - d) / (
+                        0.5 * j_mx * t * t + v0 + 1e-300
+                    )
+                if d <= s1:
+                    f = v0 + 0.5 * j_mx * t * t
+                else:
+                    va = v0 + 0.5 * a_mx * tj
+                    f = np.sqrt(va * va + 2.0 * a_mx * max(d - s1, 0.0))
+                f_corner[side, k], f_feed[side, k], f_speed[side, k] = c, v0, f
+                v = min(v, f)
+            v = v * (1.0 + 1e-9)
+            vbuf[q] = v
+            for x in range(t1.shape[1]):
+                if t1[k, x] > 1e-12:
+                    ra = min(ra, (al[x] - c2[k, x] * v * v) * inv_t[k, x])
+        am[i] = min(max(ra, floor_a), max_accel)
+        if not bounded:
+            jm[i] = floor_j
+            continue
+        # the acceleration room costs jerk room (the mixed term): A_t is the one in
+        # [ROOM_LOW·A_t, A_t] whose J_t(A_t) makes the transition of dv fastest (golden
+        # section, span_room_reference); evaluation 0 is all of the acceleration room
+        dv = peak[i] - min(g[a], g[b])
+        x_lo, x_hi = ROOM_LOW * am[i], am[i]
+        aa = am[i]
+        t_c, t_d, x_c, x_d, best = 0.0, 0.0, 0.0, 0.0, np.inf
+        left = False
+        for trial in range(ROOM_TRIALS):
+            if trial == 1:
+                x_c = x_hi - GOLDEN * (x_hi - x_lo)
+                aa = x_c
+            elif trial == 2:
+                x_d = x_lo + GOLDEN * (x_hi - x_lo)
+                aa = x_d
+            elif trial > 2:
+                left = t_c < t_d
+                if left:
+                    x_hi, x_d, t_d = x_d, x_c, t_c
+                    x_c = x_hi - GOLDEN * (x_hi - x_lo)
+                    aa = x_c
+                else:
+                    x_lo, x_c, t_c = x_c, x_d, t_d
+                    x_d = x_lo + GOLDEN * (x_hi - x_lo)
+                    aa = x_d
+            rj = np.inf
+            for q in range(b - a):
+                k = a + q
+                v = vbuf[q]
+                for x in range(t1.shape[1]):
+                    if t1[k, x] > 1e-12:
+                        rj = min(
+                            rj,
+                            (jl[x] - c3[k, x] * (v * v * v) - 3.0 * c2[k, x] * v * aa)
+                            * inv_t[k, x],
+                        )
+            jt = min(max(rj, floor_j), max_jerk)
+            if dv > aa * aa / jt:  # transition_time(v, v + dv)
+                tt = aa / jt + dv / aa
+            else:
+                tt = 2.0 * np.sqrt(dv / jt)
+            if trial == 0:
+                jm[i] = jt
+                best = tt
+                if not (dv > 0.0 and x_lo < x_hi):
+                    break
+                continue
+            if trial == 1:
+                t_c = tt
+            elif trial == 2:
+                t_d = tt
+            elif left:
+                t_c = tt
+            else:
+                t_d = tt
+            if tt < best:
+                best = tt
+                am[i], jm[i] = aa, jt
+    return am, jm
+
+
 def _room_limits(ci, gv, room):
     # numba: the span limits of pipeline.axis_room's closure `limits(ci, gv)` (its reference),
     # from its cache and arrays (`room`; the cache is updated as the closure updates it), with
@@ -2340,7 +2454,7 @@ _nb_room_limits = _room_limits
 _nb_interp1 = _interp1
 _nb_bell_time = _bell_time
 _nb_gentle = _gentle_kernel
-_nb_room: Any = None  # pipeline._room_kernel, bound by _fused (pipeline imports this module)
+_nb_room = _room_kernel
 _KERNELS = {
     "_nb_tdist": _tdist,
     "_nb_scan_step": _scan_step,
@@ -2398,8 +2512,6 @@ def _fused(name: str) -> Any:
         with _FUSED_LOCK:
             if not _FUSED:
                 from numba import njit, objmode
-
-                from cnc_emu.planning.pipeline import _room_kernel
 
                 globals()["_objmode"] = objmode
                 # (_plan_step calls the Python span limits in object mode: it holds the GIL)

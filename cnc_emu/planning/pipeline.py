@@ -33,7 +33,17 @@ from cnc_emu.errors import InfeasibleError, PlanningWarning
 from cnc_emu.geometry import Path
 from cnc_emu.planning import jit
 from cnc_emu.planning.grid import PathGrid, build_grid, refine_grid
-from cnc_emu.planning.jmei import JmeiResult, SpanLimits, jmei, probe_profile, relax_staircases
+from cnc_emu.planning.jmei import (
+    GOLDEN,
+    ROOM_LOW,
+    ROOM_TRIALS,
+    JmeiResult,
+    SpanLimits,
+    _room_kernel,
+    jmei,
+    probe_profile,
+    relax_staircases,
+)
 from cnc_emu.planning.jmei import _reachable_peaks as reachable_peaks
 from cnc_emu.planning.mttp import traversal_time
 from cnc_emu.planning.profile import FeedProfile
@@ -143,6 +153,10 @@ def axis_room(
     and at least the derated shares of :func:`tangential_limits` (where the geometry leaves less,
     the axis check lowers the bound as before). A straight move along one axis gets η·A, η·J of
     that axis instead of the shares of the smallest axis limit.
+
+    J_t falls as A_t grows (the mixed term), so A_t is then chosen in [``ROOM_LOW``·A_t, A_t]
+    for the fastest transition from the span's lower corner to its peak
+    (:func:`span_room_reference`): any A_t below the room is as safe, with its own J_t.
     """
     sh = shares or Shares()
     floor_a, floor_j = tangential_limits(machine, sh)
@@ -264,11 +278,64 @@ def span_room_reference(
     am = np.clip(np.minimum.reduceat(room_a, offsets), floor_a, max_accel)
     if not bounded:
         return am, np.full(len(lo), floor_j)
-    a_i = np.repeat(am, n_i)[:, None]
-    with np.errstate(invalid="ignore"):
-        room_j = (jl - c3[idx] * (v_i * v_i * v_i) - 3.0 * c2_ * v_i * a_i) * inv_
-        room_j = np.min(np.where(moves, room_j, np.inf), axis=1)
-    return am, np.clip(np.minimum.reduceat(room_j, offsets), floor_j, max_jerk)
+    c3_ = c3[idx]
+
+    def room_j(a_t: np.ndarray) -> np.ndarray:
+        a_i = np.repeat(a_t, n_i)[:, None]
+        with np.errstate(invalid="ignore"):
+            rj = (jl - c3_ * (v_i * v_i * v_i) - 3.0 * c2_ * v_i * a_i) * inv_
+            rj = np.min(np.where(moves, rj, np.inf), axis=1)
+        return np.clip(np.minimum.reduceat(rj, offsets), floor_j, max_jerk)
+
+    # the acceleration room costs jerk room (the mixed term 3·C_ss·v·a_t): A_t is the one in
+    # [ROOM_LOW·A_t, A_t] whose J_t(A_t) makes the transition from the lower corner to the span's
+    # peak under the machine's limits (dv) fastest, by golden section: the transition time is
+    # unimodal in A_t (convex while the transition reaches A_t, rising after). Evaluation 0, all
+    # of the acceleration room, is kept unless another is faster. So no jerk room is kept for an
+    # acceleration the bell does not use, and a larger acceleration limit does not slow a span.
+    def t_of(a_t: np.ndarray, j_t: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            three = dv > a_t * a_t / j_t
+            return np.where(three, a_t / j_t + dv / a_t, 2.0 * np.sqrt(dv / j_t))
+
+    dv = peak - np.minimum(g[lo], g[hi])
+    jm = room_j(am)
+    best = t_of(am, jm)
+    x_lo, x_hi = ROOM_LOW * am, am.copy()
+    active = (dv > 0.0) & (x_lo < x_hi)
+    x_c = x_hi - GOLDEN * (x_hi - x_lo)
+    x_d = x_lo + GOLDEN * (x_hi - x_lo)
+    t_c = t_d = best
+    for trial in range(1, ROOM_TRIALS):
+        if not np.any(active):
+            break
+        if trial == 1:
+            aa = x_c
+        elif trial == 2:
+            aa = x_d
+        else:
+            left = t_c < t_d
+            x_hi = np.where(left, x_d, x_hi)
+            x_lo = np.where(left, x_lo, x_c)
+            x_c, x_d = (
+                np.where(left, x_hi - GOLDEN * (x_hi - x_lo), x_d),
+                np.where(left, x_c, x_lo + GOLDEN * (x_hi - x_lo)),
+            )
+            t_c, t_d = np.where(left, t_c, t_d), np.where(left, t_c, t_d)
+            aa = np.where(left, x_c, x_d)
+        aa = np.where(active, aa, am)
+        jt = room_j(aa)
+        tt = t_of(aa, jt)
+        if trial == 1:
+            t_c = tt
+        elif trial == 2:
+            t_d = tt
+        else:
+            t_c, t_d = np.where(left, tt, t_c), np.where(left, t_d, tt)
+        up = active & (tt < best)
+        best = np.where(up, tt, best)
+        am, jm = np.where(up, aa, am), np.where(up, jt, jm)
+    return am, jm
 
 
 class FastStarts(NamedTuple):
@@ -283,68 +350,6 @@ class FastStarts(NamedTuple):
     @classmethod
     def empty(cls, n: int) -> FastStarts:
         return cls(np.full((2, n), -1, dtype=np.int64), np.zeros((2, n)), np.zeros((2, n)))
-
-
-def _room_kernel(lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak, a_mx, j_mx, floor_a, floor_j,
-                 max_accel, max_jerk, bounded, f_corner, f_feed, f_speed):  # fmt: skip
-    # numba kernel of span_room_reference; f_*: its FastStarts cache (read and updated)
-    n = lo.shape[0]
-    am = np.empty(n)
-    jm = np.empty(n)
-    tj = a_mx / j_mx
-    for i in range(n):
-        a, b = lo[i], hi[i]
-        vbuf = np.empty(b - a)
-        ra = np.inf
-        for q in range(b - a):
-            k = a + q
-            v = min(vv[k], peak[i])
-            for side in range(2):
-                # fastest_speed from the span's start (to the interval's far end) and from its
-                # end (to the interval's near end)
-                c = a if side == 0 else b
-                v0 = g[c]
-                if f_corner[side, k] == c and f_feed[side, k] == v0:
-                    v = min(v, f_speed[side, k])  # as computed before from this corner
-                    continue
-                d = s[k + 1] - s[a] if side == 0 else s[b] - s[k]
-                d = max(d, 0.0)
-                s1 = v0 * tj + j_mx * (tj * tj * tj) / 6.0
-                p, qq = 6.0 * v0 / j_mx, -6.0 * d / j_mx
-                r = np.sqrt(qq * qq / 4.0 + (p * p * p) / 27.0)
-                t = max(np.cbrt(-qq / 2.0 + r) + np.cbrt(-qq / 2.0 - r), 0.0)
-                for _ in range(2):
-                    t -= (j_mx * (t * t * t) / 6.0 + v0 * t - d) / (
-                        0.5 * j_mx * t * t + v0 + 1e-300
-                    )
-                if d <= s1:
-                    f = v0 + 0.5 * j_mx * t * t
-                else:
-                    va = v0 + 0.5 * a_mx * tj
-                    f = np.sqrt(va * va + 2.0 * a_mx * max(d - s1, 0.0))
-                f_corner[side, k], f_feed[side, k], f_speed[side, k] = c, v0, f
-                v = min(v, f)
-            v = v * (1.0 + 1e-9)
-            vbuf[q] = v
-            for x in range(t1.shape[1]):
-                if t1[k, x] > 1e-12:
-                    ra = min(ra, (al[x] - c2[k, x] * v * v) * inv_t[k, x])
-        am[i] = min(max(ra, floor_a), max_accel)
-        if not bounded:
-            jm[i] = floor_j
-            continue
-        rj = np.inf
-        for q in range(b - a):
-            k = a + q
-            v = vbuf[q]
-            for x in range(t1.shape[1]):
-                if t1[k, x] > 1e-12:
-                    rj = min(
-                        rj,
-                        (jl[x] - c3[k, x] * (v * v * v) - 3.0 * c2[k, x] * v * am[i]) * inv_t[k, x],
-                    )
-        jm[i] = min(max(rj, floor_j), max_jerk)
-    return am, jm
 
 
 _ROOM = jit.lazy_njit(_room_kernel)

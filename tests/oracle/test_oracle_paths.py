@@ -86,8 +86,14 @@ def test_path_through_the_oracle(tmp_path: Path, name: str, mapper: str) -> None
     if mapper != "taylor1":
         # taylor1 (first order, for comparison) ignores the tangential acceleration in its
         # update: near the stops its setpoints exceed the axis jerk (measured 49,806 mm/s³ on Y
-        # against 40,000 on non-tangent-joins; 2.4e6 before its drift was blended out)
-        assert np.all(np.array(res["max_axis_jerk"]) <= j_lim * 1.05), res
+        # against 40,000 on non-tangent-joins; 2.4e6 before its drift was blended out).
+        # taylor2's truncation adds to the plan's jerk on the G6.2 NURBS of non-tangent-joins:
+        # measured 42,516 mm/s³ on X (1.063×) where the exact mapper gives 38,003 (the plan's
+        # 0.95), since stage two trades acceleration room for jerk room there; 38,119 before
+        j_share = 1.08 if mapper == "taylor2" else 1.05
+        assert np.all(np.array(res["max_axis_jerk"]) <= j_lim * j_share), res
+        if mapper == "exact":  # the plan itself: within the limits (its 0.95 share)
+            assert np.all(np.array(res["max_axis_jerk"]) <= j_lim * (1 + 1e-3)), res
     np.testing.assert_allclose(res["start_xyz"], start, rtol=0, atol=1e-9)
     np.testing.assert_allclose(res["end_xyz"], end, rtol=0, atol=1e-9)
     # every join is crossed (or stopped at) without a jump

@@ -92,3 +92,56 @@ def test_span_room_kernel_equals_its_reference(bounded: bool) -> None:
     got2 = pipeline._ROOM(*args2, *caps, *fast)
     np.testing.assert_array_equal(got2[0], ref2[0])
     np.testing.assert_array_equal(got2[1], ref2[1])
+
+
+def _room_case(seed: int):
+    rng = np.random.default_rng(seed)
+    n = 300
+    s = np.cumsum(rng.uniform(0.01, 0.5, n + 1))
+    vv = rng.uniform(20.0, 150.0, n)
+    t1 = np.abs(rng.normal(size=(n, 3))) / np.sqrt(3.0)
+    # curvature and its derivative where the mixed term 3·C_ss·v·a_t takes a good part of the
+    # axis jerk (C_ss ~ 0.01 /mm at 150 mm/s and 2,000 mm/s²: ~9,000 of 47,500 mm/s³)
+    c2 = np.abs(rng.normal(size=(n, 3))) * rng.uniform(0.002, 0.02)
+    c3 = np.abs(rng.normal(size=(n, 3))) * rng.uniform(1e-5, 5e-4)
+    inv_t = 1.0 / t1
+    cuts = np.sort(rng.choice(np.arange(1, n), 25, replace=False))
+    lo, hi = np.concatenate(([0], cuts)), np.concatenate((cuts, [n]))
+    g = rng.uniform(0.0, 100.0, n + 1)
+    peak = np.maximum(np.maximum(g[lo], g[hi]), rng.uniform(0.0, 150.0, len(lo)))
+    al, jl = np.array([2375.0, 2375.0, 1900.0]), np.array([47500.0, 47500.0, 38000.0])
+    return (lo, hi, s, vv, t1, c2, c3, inv_t, al, jl, g, peak)
+
+
+def _transition_times(args: tuple, a: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """Each span's transition (a, j) from its lower corner feed to its peak."""
+    lo, hi, g, peak = args[0], args[1], args[10], args[11]
+    dv = peak - np.minimum(g[lo], g[hi])
+    with np.errstate(invalid="ignore"):
+        return np.where(dv > a * a / j, a / j + dv / a, 2.0 * np.sqrt(np.maximum(dv, 0.0) / j))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_span_room_trades_acceleration_for_jerk(monkeypatch, seed: int) -> None:
+    """The acceleration room costs jerk room (3·C_ss·v·a_t): the span's A_t is chosen for the
+    fastest transition from its lower corner to its peak, in [ROOM_LOW·room, room]. That
+    transition is never slower than with all of the acceleration room, and faster on some spans.
+    (The range scales with the room: raising the acceleration limit can make a span's transition
+    up to 0.9 % slower in these cases, where the best A_t lies below half the new room.)"""
+    from cnc_emu.planning import jit, pipeline
+
+    args = _room_case(seed)
+    caps = (2500.0, 50000.0, 2250.0, 27500.0, 2500.0, 50000.0, True)
+    a, j = pipeline.span_room_reference(*args, *caps)
+    t = _transition_times(args, a, j)
+    if jit.HAVE_NUMBA:  # the compiled kernel searches the same way: the same values
+        got = pipeline._ROOM(*args, *caps, *pipeline.FastStarts.empty(len(args[3])))
+        np.testing.assert_array_equal(got[0], a)
+        np.testing.assert_array_equal(got[1], j)
+    with monkeypatch.context() as mp:
+        mp.setattr(pipeline, "ROOM_TRIALS", 1)  # all of the room, no search
+        a0, j0 = pipeline.span_room_reference(*args, *caps)
+    t0 = _transition_times(args, a0, j0)
+    assert np.all(t <= t0), (seed, np.flatnonzero(t > t0))
+    assert np.any(t < t0 * (1 - 1e-3)), seed  # the search changed something here
+    assert np.all(a <= a0) and np.all(j >= j0)
