@@ -52,7 +52,7 @@ from cnc_emu.geometry.curves import (
     s_derivatives,
     segment_distances,
 )
-from cnc_emu.geometry.deboor import clamp
+from cnc_emu.geometry.deboor import clamp, polyline_distances
 
 TANGENT_ANGLE = 1e-4  # [rad] as in the Path: smaller turns are tangent joins
 MAX_TURN = math.radians(170.0)  # [rad] near-reversals are not blended (a hairpin: a stop anyway)
@@ -148,6 +148,9 @@ def blendable(curve: Curve) -> bool:
 
 def _frame(curve: Curve, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, unit tangent and curvature vector at local arc length s."""
+    if isinstance(curve, Line):  # parametrized by arc length: the same values, no arrays
+        u0 = min(max(float(s), 0.0), curve.length)
+        return curve.p0 + u0 * curve.direction, curve.direction.copy(), np.zeros(3)
     u = curve.u_at_length(np.array([s]))
     d = curve.derivatives(u, 3)
     c1, c2, _ = s_derivatives(d)
@@ -155,7 +158,12 @@ def _frame(curve: Curve, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _dist_to_polyline(x: np.ndarray, poly: np.ndarray) -> np.ndarray:
-    """Distance of each point of x (n, 3) to the polyline poly (m, 3)."""
+    """Distance of each point of x (n, 3) to the polyline poly (m, 3): compiled where numba is
+    installed (``deboor.polyline_distances`` over every interval: the same bits)."""
+    half = (len(poly) - 1) // 2
+    fast = polyline_distances(x, np.full(len(x), half), poly, half + 1)
+    if fast is not None:
+        return fast
     return segment_distances(x[:, None, :], poly[None, :-1], poly[None, 1:]).min(axis=1)
 
 

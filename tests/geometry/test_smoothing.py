@@ -431,3 +431,22 @@ def test_irregular_chords_are_fitted_with_two_spans_per_move(monkeypatch):
     # one spline, against pieces with a blend between
     assert (got["fitted_runs"], got["blends"]) == (1, 0)
     assert old["fitted_runs"] > 1 and old["blends"] > 0
+
+
+def test_distance_to_polyline_compiled_equals_numpy(monkeypatch) -> None:
+    """The blends' deviation (``_dist_to_polyline``) by the compiled kernel over every interval
+    is the numpy minimum over all segments, to the bit (polylines of 2 to 60 points)."""
+    pytest.importorskip("numba")
+    from cnc_emu.geometry import deboor, smoothing
+    from cnc_emu.geometry.curves import segment_distances
+
+    rng = np.random.default_rng(11)
+    for m in (2, 3, 4, 7, 60):
+        x = rng.normal(size=(80, 3))
+        poly = np.cumsum(rng.normal(size=(m, 3)), axis=0)
+        poly[1] = poly[0] if m > 2 else poly[1]  # a degenerate interval (a point)
+        ref = segment_distances(x[:, None, :], poly[None, :-1], poly[None, 1:]).min(axis=1)
+        assert np.array_equal(smoothing._dist_to_polyline(x, poly), ref), m
+        monkeypatch.setattr(deboor, "HAVE_NUMBA", False)
+        assert np.array_equal(smoothing._dist_to_polyline(x, poly), ref), m
+        monkeypatch.setattr(deboor, "HAVE_NUMBA", True)
