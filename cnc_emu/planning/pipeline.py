@@ -292,7 +292,8 @@ def span_room_reference(
     # peak under the machine's limits (dv) fastest, by golden section: the transition time is
     # unimodal in A_t (convex while the transition reaches A_t, rising after). Evaluation 0, all
     # of the acceleration room, is kept unless another is faster. So no jerk room is kept for an
-    # acceleration the bell does not use, and a larger acceleration limit does not slow a span.
+    # acceleration the bell does not use. (The range scales with the room: a larger acceleration
+    # limit can still slow a span whose best A_t lies below half of the new room.)
     def t_of(a_t: np.ndarray, j_t: np.ndarray) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore"):
             three = dv > a_t * a_t / j_t
