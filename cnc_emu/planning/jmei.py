@@ -872,7 +872,14 @@ def _single_bell(
     vp = float(_reachable_peaks(*(np.array([x]) for x in (v0, v1, dist, vmax)), am, jm)[0])
     pc = bell_pieces(v0, v1, vp, dist, am, jm)
     keep = pc.dt > 1e-12
-    dt, jj = pc.dt[keep], pc.j[keep]
+    return _bell_profile(s0, v0, v1, dist, am, pc.dt[keep], pc.j[keep])
+
+
+def _bell_profile(
+    s0: float, v0: float, v1: float, dist: float, am: float, dt: np.ndarray, jj: np.ndarray
+) -> FeedProfile | None:
+    """The profile of a bell's pieces from (s0, v0, a = 0), or None where it does not end at
+    (s0 + dist, v1, a = 0)."""
     if len(dt) == 0:
         return None
     s, v, a = integrate_pieces(s0, v0, 0.0, dt, jj)
@@ -920,7 +927,11 @@ def _gentlest_bell(
             float(RELAX_LEVELS),
             RELAX_STEP,
         )
-        return None if k < 0.0 else _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
+        if k < 0.0:
+            return None
+        dt, jj = np.empty(7), np.empty(7)
+        m = _fused("_bell_pieces")(v0, v1, dist, vmax, am, jm * 0.5**k, dt, jj)
+        return _bell_profile(float(gs[ia]), v0, v1, dist, am, dt[:m], jj[:m])
 
     def under(k: float) -> FeedProfile | None:
         p = _single_bell(float(gs[ia]), v0, v1, dist, vmax, am, jm * 0.5**k)
@@ -976,16 +987,13 @@ def _interp1(x, xp, fp):
     return res
 
 
-def _bell_time(s0, v0, v1, dist, vmax, am, jm, gs, gb2, test):
-    # numba kernel of _single_bell(s0, v0, v1, dist, vmax, am, jm) and, if `test`, _crossings
-    # against (gs, gb2 = gb²), with the same float operations: the bell's duration, or -1.0 where
-    # it does not end at (dist, v1, a = 0), or -2.0 where it crosses the bound
+def _bell_pieces(v0, v1, dist, vmax, am, jm, dt, jj):
+    # numba helper: scurve.bell_pieces of _single_bell (its peak by _peak_kernel) into dt, jj
+    # (length 7), the pieces of dt ≤ 1e-12 dropped; returns how many are kept
     x = np.empty((6, 1))
     x[0, 0], x[1, 0], x[2, 0], x[3, 0], x[4, 0], x[5, 0] = v0, v1, dist, vmax, am, jm
     vp = _nb_peaks(x[0], x[1], x[2], x[3], x[4], x[5])[0]
     r = am * am / jm
-    dt = np.empty(7)
-    jj = np.empty(7)
     n = 0
     for leg in range(2):
         va, vb = (v0, vp) if leg == 0 else (vp, v1)
@@ -1019,6 +1027,16 @@ def _bell_time(s0, v0, v1, dist, vmax, am, jm, gs, gb2, test):
         if dt[k] > 1e-12:
             dt[m], jj[m] = dt[k], jj[k]
             m += 1
+    return m
+
+
+def _bell_time(s0, v0, v1, dist, vmax, am, jm, gs, gb2, test):
+    # numba kernel of _single_bell(s0, v0, v1, dist, vmax, am, jm) and, if `test`, _crossings
+    # against (gs, gb2 = gb²), with the same float operations: the bell's duration, or -1.0 where
+    # it does not end at (dist, v1, a = 0), or -2.0 where it crosses the bound
+    dt = np.empty(7)
+    jj = np.empty(7)
+    m = _nb_bell_pieces(v0, v1, dist, vmax, am, jm, dt, jj)
     if m == 0:
         return -1.0
     s = np.empty(m + 1)
@@ -2453,6 +2471,7 @@ _nb_loop = _loop_kernel
 _nb_room_limits = _room_limits
 _nb_interp1 = _interp1
 _nb_bell_time = _bell_time
+_nb_bell_pieces = _bell_pieces
 _nb_gentle = _gentle_kernel
 _nb_room = _room_kernel
 _KERNELS = {
@@ -2476,6 +2495,7 @@ _KERNELS = {
     "_nb_room_limits": _room_limits,
     "_nb_interp1": _interp1,
     "_nb_bell_time": _bell_time,
+    "_nb_bell_pieces": _bell_pieces,
     "_nb_gentle": _gentle_kernel,
 }
 _FUSED: dict[str, Any] = {}
