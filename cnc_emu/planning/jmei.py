@@ -56,11 +56,11 @@ RELAX_LEVELS = 12  # the gentler bells' jerk: the span's J halved up to this man
 RELAX_STEP = 0.125  # ... found to this share of a halving (bisection)
 RELAX_GROUPS = 6  # staircases tried per call, those with the most time to gain first
 RELAX_MIN_GAIN = 0.01  # ... if a bell could save this share of their time
+RELAX_TRIMS = (0, 1, 2, 3, 5, 8)  # steps kept at each end of a staircase (its first steps sit
+# where the bound is flattest: a bell from the corner itself crosses there)
 ROOM_TRIALS = 14  # axis_room's span limits: all of A_t's room, then 13 golden-section steps
 GOLDEN = 0.6180339887498949  # (√5 − 1)/2
 ROOM_LOW = 0.5  # ... searched down to this share of the room
-RELAX_TRIMS = (0, 1, 2, 3, 5, 8)  # steps kept at each end of a staircase (its first steps sit
-# where the bound is flattest: a bell from the corner itself crosses there)
 
 
 # (corner grid indices, the bound) -> the tangential (A, J) of each span between the corners
@@ -1131,7 +1131,6 @@ def relax_staircases(
     am: float,
     jm: float,
     span_limits: SpanLimits | None = None,
-    min_corners: int = RELAX_MIN_CORNERS,
 ) -> JmeiResult:
     """Staircases replaced by one gentler bell where that is faster.
 
@@ -1139,7 +1138,7 @@ def relax_staircases(
     bound along a gently curved stretch), the crossing loop adds limiting points and the profile
     becomes a staircase of bells with a = 0 at every step, far below the bound. Between two
     corners of the bound (``anchors``: the corners before any limiting point was added) with at
-    least ``min_corners`` spans, one bell with the same corner speeds and a lower jerk
+    least ``RELAX_MIN_CORNERS`` spans, one bell with the same corner speeds and a lower jerk
     (:func:`_gentlest_bell`) can follow the bound instead; the first and last few steps may be
     kept (``RELAX_TRIMS``). The fastest such bell that stays under ``gb`` replaces the steps it
     spans if it takes less time. Its jerk and acceleration are at most the span's (A, J), and it
@@ -1149,7 +1148,7 @@ def relax_staircases(
     prof = res.profile
     ci = np.searchsorted(gs, res.corner_s)
     ka = np.flatnonzero(np.isin(ci, anchors))
-    groups = [(int(x), int(y)) for x, y in zip(ka[:-1], ka[1:]) if y - x >= min_corners]
+    groups = [(int(x), int(y)) for x, y in zip(ka[:-1], ka[1:]) if y - x >= RELAX_MIN_CORNERS]
     # the staircases with the most time to gain first, at most RELAX_GROUPS of them (each costs
     # a few bells and crossing tests), and only where a bell could gain RELAX_MIN_GAIN of the
     # steps' time: a bell rises, then falls, so it is at most the bound's unimodal envelope
@@ -2497,6 +2496,7 @@ _KERNELS = {
     "_nb_bell_time": _bell_time,
     "_nb_bell_pieces": _bell_pieces,
     "_nb_gentle": _gentle_kernel,
+    "_nb_room": _room_kernel,
 }
 _FUSED: dict[str, Any] = {}
 _objmode: Any = None  # numba.objmode, bound by _fused (the compiled loop calls span limits)
@@ -2535,11 +2535,10 @@ def _fused(name: str) -> Any:
 
                 globals()["_objmode"] = objmode
                 # (_plan_step calls the Python span limits in object mode: it holds the GIL)
-                kernels = {**_KERNELS, "_nb_room": _room_kernel}
                 compiled = {
                     h: njit(cache=True, nogil=h != "_nb_plan_step", error_model="numpy")(f)
-                    for h, f in kernels.items()
+                    for h, f in _KERNELS.items()
                 }
                 globals().update(compiled)
-                _FUSED.update({f.__name__: compiled[h] for h, f in kernels.items()})
+                _FUSED.update({f.__name__: compiled[h] for h, f in _KERNELS.items()})
     return _FUSED[name]

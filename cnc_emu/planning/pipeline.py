@@ -24,7 +24,7 @@ import time
 import warnings
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -39,7 +39,7 @@ from cnc_emu.planning.jmei import (
     ROOM_TRIALS,
     JmeiResult,
     SpanLimits,
-    _room_kernel,
+    _fused,
     jmei,
     probe_profile,
     relax_staircases,
@@ -353,7 +353,10 @@ class FastStarts(NamedTuple):
         return cls(np.full((2, n), -1, dtype=np.int64), np.zeros((2, n)), np.zeros((2, n)))
 
 
-_ROOM = jit.lazy_njit(_room_kernel)
+def _ROOM(*args: Any) -> tuple[np.ndarray, np.ndarray]:  # noqa: N802
+    """``jmei._room_kernel`` compiled: the same dispatcher as the one the compiled crossing loop
+    calls (not a second compilation of it)."""
+    return _fused("_room_kernel")(*args)
 
 
 def _ranges(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
